@@ -1,0 +1,90 @@
+"""The four component kinds, as structural types.
+
+A component is any object with these attributes and methods; nothing needs to inherit from
+anything. Coarse states are always 1-D float arrays of length ``coarse_dim`` (m >= 1), never
+bare floats; the bifurcation parameter ``p`` is a float.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from coarseframe.coarse import CoarseTimestepper
+    from coarseframe.observe import Observer
+
+Vector = NDArray[np.float64]
+MicroState = Any
+"""Whatever a simulator evolves: an array, a lattice, a particle list. Opaque to the core."""
+
+
+@runtime_checkable
+class Timestepper(Protocol):
+    """A microscopic simulator seen through lift, evolve and restrict.
+
+    Attributes:
+        coarse_names: one name per coarse variable, e.g. ``("theta",)``.
+        coarse_bounds: ``(lo, hi)`` per coarse variable; states outside are refused.
+        parameter: name of the bifurcation parameter ``p``.
+        parameter_bounds: ``(lo, hi)`` accepted for ``p``.
+        parameter_default: the model's configured value of ``p``.
+        horizon: default reporting horizon ``T`` of one coarse step.
+        stochastic: whether ``evolve`` consumes random numbers (ensembles are averaged).
+        realizations: default ensemble size ``N_run`` (1 for deterministic models).
+    """
+
+    coarse_names: tuple[str, ...]
+    coarse_bounds: tuple[tuple[float, float], ...]
+    parameter: str
+    parameter_bounds: tuple[float, float]
+    parameter_default: float
+    horizon: float
+    stochastic: bool
+    realizations: int
+
+    def lift(self, x: Vector, p: float, rng: np.random.Generator) -> MicroState:
+        """Build a microscopic state consistent with the coarse state ``x``."""
+        ...
+
+    def evolve(self, state: MicroState, p: float, horizon: float,
+               rng: np.random.Generator) -> MicroState:
+        """Advance ``state`` by time ``horizon`` at parameter ``p``."""
+        ...
+
+    def restrict(self, state: MicroState) -> Vector:
+        """Measure the coarse state (length ``len(coarse_names)``) of ``state``."""
+        ...
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """Extracts a coarse quantity (a steady state, a Jacobian, ...) from a coarse timestepper.
+
+    Returns a result object (see :mod:`coarseframe.results`) carrying the estimate, its standard
+    error and diagnostics.
+    """
+
+    def estimate(self, phi: CoarseTimestepper, x: Vector, p: float) -> Any:
+        """Estimate at the coarse state ``x`` and parameter ``p``."""
+        ...
+
+
+@runtime_checkable
+class Designer(Protocol):
+    """Computes feedback gains ``K`` (``u = -K z``) for a discrete-time linear model."""
+
+    def design(self, A: NDArray[np.float64], B: NDArray[np.float64]) -> Any:
+        """Return a design result for ``z(k+1) = A z(k) + B u(k)``."""
+        ...
+
+
+@runtime_checkable
+class Continuator(Protocol):
+    """Traces a branch of coarse steady states and returns a branch result."""
+
+    def trace(self, phi: CoarseTimestepper, *, observers: list[Observer] | None = None) -> Any:
+        """Follow the branch of ``phi``'s coarse fixed points."""
+        ...

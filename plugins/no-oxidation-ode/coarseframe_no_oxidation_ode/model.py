@@ -1,0 +1,139 @@
+"""Equation (7): d(theta)/dt = alpha (1 - theta) - gamma theta - kr (1 - theta)^2 theta.
+
+``theta`` is the NO coverage, ``kr`` the reaction rate constant (the bifurcation parameter).
+Besides the timestepper, the module carries the model's known answers (steady-state branch,
+turning points, exact linearization) that tests and figures compare against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import attrs
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from coarseframe.params import bounded
+
+Vector = NDArray[np.float64]
+
+
+@attrs.frozen
+class NoOxidationKinetics:
+    """Rate constants of the NO + H2 surface reaction and the analytic facts of equation (7)."""
+
+    alpha: float = bounded(1.0, 0.0, math.inf, doc="adsorption rate constant")
+    gamma: float = bounded(0.01, 0.0, math.inf, doc="desorption rate constant")
+    kr: float = bounded(2.0, 0.0, math.inf, doc="reaction rate constant (bifurcation parameter)")
+    T: float = bounded(0.5, 0.0, math.inf, lo_open=True, doc="reporting horizon of one coarse step")
+
+    coarse_names = ("theta",)
+    coarse_bounds = ((0.0, 1.0),)
+    parameter = "kr"
+    parameter_bounds = (0.0, math.inf)
+
+    @property
+    def parameter_default(self) -> float:
+        return self.kr
+
+    @property
+    def horizon(self) -> float:
+        return self.T
+
+    def rate(self, theta: ArrayLike, kr: float) -> NDArray[np.float64]:
+        """Right-hand side f(theta, kr) of equation (7)."""
+        theta = np.asarray(theta, dtype=np.float64)
+        return self.alpha * (1 - theta) - self.gamma * theta - kr * (1 - theta) ** 2 * theta
+
+    def rate_dtheta(self, theta: ArrayLike, kr: float) -> NDArray[np.float64]:
+        """df/dtheta: the continuous-time eigenvalue at a steady state."""
+        theta = np.asarray(theta, dtype=np.float64)
+        return -self.alpha - self.gamma - kr * ((1 - theta) ** 2 - 2 * theta * (1 - theta))
+
+    @staticmethod
+    def rate_dkr(theta: ArrayLike) -> NDArray[np.float64]:
+        """df/dkr."""
+        theta = np.asarray(theta, dtype=np.float64)
+        return -((1 - theta) ** 2) * theta
+
+    def steady_kr(self, theta: ArrayLike) -> NDArray[np.float64]:
+        """The kr at which ``theta`` (in (0, 1)) is a steady state: the branch kr(theta)."""
+        theta = np.asarray(theta, dtype=np.float64)
+        return (self.alpha * (1 - theta) - self.gamma * theta) / ((1 - theta) ** 2 * theta)
+
+    def steady_states(self, kr: float) -> NDArray[np.float64]:
+        """All steady coverages in [0, 1] at ``kr``, ascending (one or three, two at a fold)."""
+        coefficients = [-kr, 2 * kr, -(self.alpha + self.gamma + kr), self.alpha]
+        if kr == 0:
+            return np.array([self.alpha / (self.alpha + self.gamma)])
+        roots = np.roots(coefficients)
+        real = np.sort(roots[np.abs(roots.imag) < 1e-9].real)
+        real = real[(real >= 0) & (real <= 1)]
+        # polish each root with Newton on the cubic
+        for _ in range(3):
+            real = real - self.rate(real, kr) / self.rate_dtheta(real, kr)
+        return real
+
+    def folds(self) -> list[tuple[float, float]]:
+        """Turning points (theta, kr) of the branch, where dkr/dtheta = 0, ascending in theta."""
+        def slope(theta: float) -> float:
+            h = 1e-7
+            return float(self.steady_kr(theta + h) - self.steady_kr(theta - h)) / (2 * h)
+
+        grid = np.linspace(1e-3, self.alpha / (self.alpha + self.gamma) - 1e-6, 4001)
+        values = [slope(t) for t in grid]
+        folds = []
+        for left, right, v_left, v_right in zip(grid, grid[1:], values, values[1:], strict=False):
+            if v_left * v_right < 0:
+                theta = brentq(slope, left, right, xtol=1e-14)
+                folds.append((theta, float(self.steady_kr(theta))))
+        return folds
+
+    def time_T_map(self, theta: float, kr: float, T: float | None = None) -> float:
+        """Phi_T(theta, kr) of the ODE, accurate to about 1e-12."""
+        return float(self._integrate([theta], kr, T)[0])
+
+    def linearization(self, theta: float, kr: float, T: float | None = None) -> tuple[float, float]:
+        """Exact A = dPhi_T/dtheta and B = dPhi_T/dkr from the variational equations."""
+        final = self._integrate([theta, 1.0, 0.0], kr, T)
+        return float(final[1]), float(final[2])
+
+    def _integrate(self, y0: list[float], kr: float, T: float | None) -> Vector:
+        """Integrate theta (and, with three entries, its sensitivities) over T."""
+
+        def rhs(_t: float, y: Vector) -> Vector:
+            theta = y[0]
+            out = np.empty_like(y)
+            out[0] = self.rate(theta, kr)
+            if len(y) == 3:
+                f_theta = self.rate_dtheta(theta, kr)
+                out[1] = f_theta * y[1]
+                out[2] = f_theta * y[2] + self.rate_dkr(theta)
+            return out
+
+        horizon = self.T if T is None else T
+        solution = solve_ivp(rhs, (0.0, horizon), np.asarray(y0, dtype=np.float64),
+                             method="DOP853", rtol=1e-13, atol=1e-15)
+        if not solution.success:
+            raise RuntimeError(f"ODE integration failed: {solution.message}")
+        return solution.y[:, -1]
+
+
+@attrs.frozen
+class NoOxidationODE(NoOxidationKinetics):
+    """Mean-field NO oxidation, equation (7) of the paper (deterministic)."""
+
+    stochastic = False
+    realizations = 1
+
+    def lift(self, x: Vector, p: float, rng: np.random.Generator) -> Vector:
+        return np.array(x, dtype=np.float64)
+
+    def evolve(self, state: Vector, p: float, horizon: float,
+               rng: np.random.Generator) -> Vector:
+        return np.array([self.time_T_map(float(state[0]), p, horizon)])
+
+    def restrict(self, state: Vector) -> Vector:
+        return state
