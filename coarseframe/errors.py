@@ -33,6 +33,6 @@ def check_range(name: str, value: float, lo: float, hi: float, *, lo_open: bool 
     low_ok = value > lo if lo_open else value >= lo
     high_ok = value < hi if hi_open else value <= hi
     if not (low_ok and high_ok):
-        left = "(" if lo_open else "["
-        right = ")" if hi_open else "]"
+        left = "(" if lo_open or lo == -float("inf") else "["
+        right = ")" if hi_open or hi == float("inf") else "]"
         raise InputError(f"{name} = {value!r} is outside the accepted range {left}{lo}, {hi}{right}")

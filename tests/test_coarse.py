@@ -1,0 +1,122 @@
+"""CoarseTimestepper: ensemble statistics, seeding across executors, input checks."""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import attrs
+import numpy as np
+import pytest
+
+from coarseframe import CoarseTimestepper, InputError, Seed, SimulatorError
+
+
+@attrs.frozen
+class NoisyShift:
+    """x -> x + p + N(0, 1) per component (m = 2), for exact ensemble statistics."""
+
+    fail_with: float | None = None
+    coarse_names = ("a", "b")
+    coarse_bounds = ((-10.0, 10.0), (-10.0, 10.0))
+    parameter = "p"
+    parameter_bounds = (-5.0, 5.0)
+    parameter_default = 0.0
+    horizon = 1.0
+    stochastic = True
+    realizations = 400
+
+    def lift(self, x, p, rng):
+        return np.array(x)
+
+    def evolve(self, state, p, horizon, rng):
+        if self.fail_with is not None:
+            return np.full(2, self.fail_with)
+        return state + p + rng.standard_normal(2)
+
+    def restrict(self, state):
+        return state
+
+
+def test_mean_and_standard_error_are_those_of_the_ensemble():
+    phi = CoarseTimestepper(NoisyShift(), seed=5, executor="serial")
+    step = phi([1.0, -1.0], 0.5)
+    assert step.samples.shape == (400, 2)
+    np.testing.assert_allclose(step.mean, step.samples.mean(axis=0))
+    np.testing.assert_allclose(step.stderr, step.samples.std(axis=0, ddof=1) / 20)
+    # the true mean is x + p and the true stderr is 1/sqrt(400) = 0.05
+    assert np.all(np.abs(step.mean - [1.5, -0.5]) < 4.5 * 0.05)
+    assert np.all(np.abs(step.stderr - 0.05) < 4.5 * 0.05 / np.sqrt(2 * 399))
+
+
+@pytest.mark.parametrize("executor", ["threads", "processes", ThreadPoolExecutor(3)])
+def test_same_seed_same_numbers_whatever_the_executor(executor):
+    with CoarseTimestepper(NoisyShift(), seed=11, executor="serial") as serial:
+        reference = [serial([0.1, 0.2], 0.3), serial([0.1, 0.2], 0.3)]
+    with CoarseTimestepper(NoisyShift(), seed=11, executor=executor, workers=3) as parallel:
+        steps = [parallel([0.1, 0.2], 0.3), parallel([0.1, 0.2], 0.3)]
+    assert steps == reference
+    assert not np.array_equal(steps[0].mean, steps[1].mean)  # successive calls draw anew
+
+
+def test_kmc_same_seed_across_executors(kmc_factory):
+    model = kmc_factory(sites=5000, realizations=7)
+    results = []
+    for executor in ("serial", "threads", "processes"):
+        with CoarseTimestepper(model, seed=3, executor=executor) as phi:
+            results.append(phi([0.4], 4.0))
+    assert results[0] == results[1] == results[2]
+
+
+def test_reusing_a_seed_gives_common_random_numbers():
+    phi = CoarseTimestepper(NoisyShift(), seed=2, executor="serial")
+    seed = phi.next_seed()
+    base, shifted = phi([0.0, 0.0], 0.0, seed=seed), phi([1.0, 1.0], 0.0, seed=seed)
+    np.testing.assert_allclose(shifted.samples - base.samples, 1.0)
+    assert seed == Seed(2, (0,))
+
+
+def test_deterministic_model_runs_inline_with_zero_stderr(ode):
+    phi = CoarseTimestepper(ode)
+    step = phi([0.3], 2.0)
+    assert step.realizations == 1 and step.stderr.tolist() == [0.0]
+
+
+@pytest.mark.parametrize(("x", "p", "message"), [
+    ([0.1], 0.0, r"x must have 2 component\(s\) \(a, b\)"),
+    ([11.0, 0.0], 0.0, r"a = 11.0 is outside the accepted range \[-10.0, 10.0\]"),
+    ([0.0, np.nan], 0.0, r"b = nan is outside"),
+    ([0.0, 0.0], 6.0, r"p = 6.0 is outside the accepted range \[-5.0, 5.0\]"),
+    ([0.0, 0.0], "x", r"p must be a real number"),
+])
+def test_bad_state_or_parameter_is_named(x, p, message):
+    with pytest.raises(InputError, match=message):
+        CoarseTimestepper(NoisyShift(), executor="serial")(x, p)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"realizations": 0}, "realizations = 0 must be at least 1"),
+    ({"horizon": 0.0}, r"horizon T = 0.0 is outside the accepted range \(0.0, inf\)"),
+    ({"seed": -1}, "seed = -1 must be a non-negative integer"),
+    ({"executor": "gpu"}, "executor = 'gpu'; accepted"),
+])
+def test_bad_configuration_is_named(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        CoarseTimestepper(NoisyShift(), **kwargs)
+
+
+def test_non_finite_output_is_a_simulator_error():
+    phi = CoarseTimestepper(NoisyShift(fail_with=np.nan), executor="serial")
+    with pytest.raises(SimulatorError, match="non-finite coarse state .* in realization 0"):
+        phi([0.0, 0.0], 0.0)
+
+
+def test_observers_see_every_call():
+    seen = []
+
+    class Spy:
+        def notify(self, topic, record):
+            seen.append((topic, record))
+
+    phi = CoarseTimestepper(NoisyShift(), executor="serial", observers=[Spy()])
+    step = phi([0.0, 0.0], 0.0)
+    assert seen == [("coarse_step", step)]
