@@ -1,0 +1,1 @@
+"""Stochastic SIS epidemic: the model of docs/writing-a-plugin.md."""
