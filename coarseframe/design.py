@@ -1,0 +1,479 @@
+"""Feedback design on the arclength-augmented discrete-time model.
+
+The continuator linearizes the coarse timestepper at the predictor and appends the arclength
+condition as an integrator state ``q``; with ``z = [dx; q]`` and ``u = dp``::
+
+    z(k+1) = [[A, 0], [a, 1]] z(k) + [[B], [beta]] u(k),   u = -K z
+
+Designers (:class:`PolePlacement`, :class:`DiscreteLQR`) take the augmented matrices and return
+a :class:`Design`. Before any gain is computed, the PBH test (:func:`controllability`) refuses a
+model whose modes the parameter cannot move, with a message that says which mode and why,
+because a gain computed for such a model is garbage rather than merely poor.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import numbers
+from collections.abc import Sequence
+from typing import Any
+
+import attrs
+import control
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from coarseframe.errors import ControllabilityError, InputError, check_range
+from coarseframe.observe import Broadcast
+from coarseframe.params import bounded
+from coarseframe.protocols import Designer
+from coarseframe.results import array_field
+
+log = logging.getLogger(__name__)
+
+DEFAULT_RTOL = 1e-6
+"""Default PBH tolerance on the normalized margin, see :func:`controllability`."""
+
+POLE_RTOL = 1e-6
+"""Accepted relative mismatch between the achieved and the target characteristic polynomial.
+
+It catches a solver that misses, not rounding: the closed-loop polynomial is computed to about
+eps * cond * |A - B K|, far below 1e-6 for any design whose gains mean something, and a pole
+off by 1e-6 changes the loop's convergence rate by as little."""
+
+
+def _finite_matrix(name: str, value: ArrayLike, ndim: int) -> NDArray[np.float64]:
+    """``value`` as a finite float array of ``ndim`` dimensions, or an InputError."""
+    try:
+        array = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a real array, got {value!r}") from None
+    if ndim == 1 and (array.ndim == 0 or (array.ndim == 2 and 1 in array.shape)):
+        array = array.reshape(-1)  # a scalar, a row or a column
+    if array.ndim != ndim:
+        raise InputError(f"{name} must be {'a vector' if ndim == 1 else 'a matrix'}, "
+                         f"got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise InputError(f"{name} must be finite, got {array.tolist()}")
+    return array
+
+
+def augment(A: ArrayLike, B: ArrayLike, a: ArrayLike,
+            beta: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The augmented pair ``([[A, 0], [a, 1]], [[B], [beta]])`` of shapes (m+1, m+1), (m+1, 1).
+
+    :param A: coarse Jacobian dPhi_T/dx, (m, m); a scalar model passes a 1x1 matrix.
+    :param B: control matrix dPhi_T/dp, (m,) or (m, 1).
+    :param a: secant row (x1 - x0)^T / dS, (m,) or (1, m).
+    :param beta: secant slope (p1 - p0) / dS.
+    """
+    A, B = _single_input_pair(A, B)
+    m = A.shape[0]
+    a = _finite_matrix("a", a, 1)
+    if a.shape != (m,):
+        raise InputError(f"a must have m = {m} entries to match A, got {a.size}")
+    if not (isinstance(beta, numbers.Real) and math.isfinite(beta)):
+        raise InputError(f"beta must be a finite real number, got {beta!r}")
+    A_aug = np.zeros((m + 1, m + 1))
+    A_aug[:m, :m] = A
+    A_aug[m, :m] = a
+    A_aug[m, m] = 1.0
+    B_aug = np.vstack([B, [[float(beta)]]])
+    return A_aug, B_aug
+
+
+def _as_pairs(values: ArrayLike) -> NDArray[np.float64]:
+    """Complex numbers as an (n, 2) float array of ``[real, imag]`` rows: JSON-safe."""
+    flat = np.asarray(values, dtype=np.complex128).reshape(-1)
+    return np.column_stack([flat.real, flat.imag]).reshape(-1, 2)
+
+
+def complex_poles(pairs: ArrayLike) -> NDArray[np.complex128]:
+    """The complex numbers stored as ``[real, imag]`` rows in :class:`Design` and friends."""
+    pairs = np.asarray(pairs, dtype=np.float64).reshape(-1, 2)
+    return pairs[:, 0] + 1j * pairs[:, 1]
+
+
+def _slowest_first(values: ArrayLike) -> NDArray[np.complex128]:
+    """Eigenvalues ordered by decreasing modulus (ties: real part, then imaginary part)."""
+    values = np.asarray(values, dtype=np.complex128).reshape(-1)
+    return values[np.lexsort((-values.imag, -values.real, -np.abs(values)))]
+
+
+def _format(value: complex) -> str:
+    value = complex(value)
+    return f"{value.real:.6g}" if value.imag == 0 else f"{value.real:.6g}{value.imag:+.6g}j"
+
+
+def _unpaired(values: Sequence[complex], tol: float = 1e-12) -> complex | None:
+    """A non-real value in ``values`` whose complex conjugate is missing, else None."""
+    lower = [complex(v) for v in values if complex(v).imag < 0]
+    for value in (complex(v) for v in values if complex(v).imag > 0):
+        match = next((w for w in lower if abs(w - value.conjugate()) <= tol * (1 + abs(w))), None)
+        if match is None:
+            return value
+        lower.remove(match)
+    return lower[0] if lower else None
+
+
+@attrs.frozen
+class UncontrollableMode:
+    """A mode the input cannot move: ``w^H A = lambda w^H`` and ``w^H B ~ 0``.
+
+    Attributes:
+        eigenvalue: ``[real, imag]`` of the mode's eigenvalue.
+        left_vector: ``w`` (unit norm) as ``[real, imag]`` rows, the left singular vector of the
+            PBH matrix belonging to its smallest singular value.
+        margin: that smallest singular value of the normalized PBH matrix.
+        cause: ``"parameter"`` when ``w`` has no component on the arclength state ``q`` (the
+            control matrix alone fails to reach the mode), ``"arclength"`` otherwise (the
+            secant row ``(a, beta)`` cancels what B would do).
+    """
+
+    eigenvalue: NDArray[np.float64] = array_field()
+    left_vector: NDArray[np.float64] = array_field()
+    margin: float = attrs.field(converter=float)
+    cause: str
+
+    @property
+    def value(self) -> complex:
+        return complex(*self.eigenvalue)
+
+    @property
+    def message(self) -> str:
+        """One line: which mode, how uncontrollable, and what to change."""
+        head = (f"the augmented model's mode mu = {_format(self.value)} is uncontrollable "
+                f"(PBH margin {self.margin:.2g})")
+        if self.cause == "parameter":
+            return (f"{head}: the control matrix B = dPhi_T/dp is (nearly) zero along it, so the "
+                    f"parameter has no authority there; choose or rescale another parameter, or "
+                    f"change the step dS so the predictor moves off this point")
+        return (f"{head}: the secant/arclength row (a, beta) does not see it (the secant is "
+                f"orthogonal to the branch); change the step dS or the two previous points")
+
+
+@attrs.frozen
+class Controllability:
+    """PBH test of an augmented pair: ``rank [mu I - A, B] = n`` at every eigenvalue ``mu``.
+
+    Attributes:
+        controllable: no eigenvalue's margin is below ``rtol``.
+        eigenvalues: eigenvalues of ``A`` as ``[real, imag]`` rows, slowest first.
+        margins: per eigenvalue, the smallest singular value of the normalized PBH matrix
+            ``[(mu I - A)/|A|, B/|B|]`` (0 = exactly uncontrollable, at most about 1).
+        rtol: the tolerance the margins were judged by.
+        uncontrollable: the modes whose margin is below ``rtol``.
+    """
+
+    controllable: bool
+    eigenvalues: NDArray[np.float64] = array_field()
+    margins: NDArray[np.float64] = array_field()
+    rtol: float = attrs.field(converter=float)
+    uncontrollable: tuple[UncontrollableMode, ...] = attrs.field(converter=tuple)
+
+    @property
+    def margin(self) -> float:
+        """The smallest margin: the distance of the model from losing controllability."""
+        return float(np.min(self.margins))
+
+    @property
+    def stabilizable(self) -> bool:
+        """Every uncontrollable mode is already stable (``|mu| < 1``)."""
+        return all(abs(mode.value) < 1 for mode in self.uncontrollable)
+
+    def check(self, *, stabilizable: bool = False) -> None:
+        """Raise :class:`ControllabilityError` for the first mode a designer cannot accept.
+
+        :param stabilizable: accept uncontrollable modes that are already stable.
+        """
+        for mode in self.uncontrollable:
+            if not (stabilizable and abs(mode.value) < 1):
+                raise ControllabilityError(mode.message)
+
+
+def controllability(A: ArrayLike, B: ArrayLike, *, rtol: float = DEFAULT_RTOL) -> Controllability:
+    """PBH test of the pair ``(A, B)`` with margins relative to the matrices' scale.
+
+    The PBH matrix is normalized as ``[(mu I - A)/|A|_2, B/|B|_2]``: controllability does not
+    depend on the units of the input, so neither does the margin, and dividing by ``|A|`` makes
+    it relative to the size of the dynamics (an augmented A has an eigenvalue 1, so
+    ``|A| >= 1``). A mode counts as uncontrollable when its margin is below ``rtol``. The default
+    1e-6 sits above the rounding error of the test itself (at a fold, mu -> 1 meets the
+    integrator's eigenvalue 1 in a Jordan block whose eigenvalues are computed only to about
+    sqrt(eps) = 1.5e-8, which shifts the margin as much) and below any authority a controller
+    could use: the gain needed grows like 1/margin, and a gain 1e6 times the model's scale
+    computed from estimated A and B would steer the noise, not the system.
+
+    :param A: square (n, n) matrix, usually the augmented ``[[A, 0], [a, 1]]``.
+    :param B: (n,) or (n, 1) single input, usually ``[[B], [beta]]``.
+    :param rtol: tolerance in (0, 1) on the normalized margin.
+    """
+    A, B = _single_input_pair(A, B)
+    _check_rtol(rtol)
+    n = A.shape[0]
+    scale_A = np.linalg.norm(A, 2) or 1.0
+    norm_B = np.linalg.norm(B)
+    B_hat = B / norm_B if norm_B > 0 else B
+    eigenvalues = _slowest_first(scipy.linalg.eigvals(A))
+    margins, modes = [], []
+    for mu in eigenvalues:
+        pbh = np.hstack([(mu * np.eye(n) - A) / scale_A, B_hat])
+        left, sigma, _ = np.linalg.svd(pbh)
+        margin = float(sigma[-1])
+        margins.append(margin)
+        if margin < rtol:
+            w = left[:, -1]
+            cause = "parameter" if abs(w[-1]) <= math.sqrt(rtol) else "arclength"
+            modes.append(UncontrollableMode(_as_pairs(mu)[0], _as_pairs(w), margin, cause))
+    return Controllability(controllable=not modes, eigenvalues=_as_pairs(eigenvalues),
+                           margins=np.array(margins), rtol=rtol, uncontrollable=tuple(modes))
+
+
+def _check_rtol(rtol: float) -> None:
+    if not (isinstance(rtol, numbers.Real) and math.isfinite(rtol)):
+        raise InputError(f"rtol must be a finite real number, got {rtol!r}")
+    check_range("rtol", rtol, 0.0, 1.0, lo_open=True, hi_open=True)
+
+
+def _single_input_pair(A: ArrayLike,
+                       B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``A`` as a square (n, n) and ``B`` as an (n, 1) float array, or an InputError."""
+    A = _finite_matrix("A", A, 2)
+    n = A.shape[0]
+    if A.shape != (n, n) or n < 1:
+        raise InputError(f"A must be a square (n, n) matrix, got shape {A.shape}")
+    B = _finite_matrix("B", B, 1)
+    if B.shape != (n,):
+        raise InputError(f"B must be a single input column with n = {n} entries, "
+                         f"got shape {B.shape}")
+    return A, B.reshape(n, 1)
+
+
+@attrs.frozen
+class Design:
+    """Gains ``K`` (``u = -K z``) for an augmented model, with what they achieve.
+
+    Attributes:
+        K: (1, n) gain row; ``k1 = K[0, :-1]`` act on dx, ``k2 = K[0, -1]`` on q.
+        A, B: the augmented model the gains were designed for.
+        requested_poles: the target spectrum as ``[real, imag]`` rows (given poles first, then
+            any open-loop eigenvalues kept in place); empty for designs that place no poles.
+        closed_loop_poles: eigenvalues of ``A - B K``, slowest first, ``[real, imag]`` rows.
+        open_loop_poles: eigenvalues of ``A``, slowest first, ``[real, imag]`` rows.
+        method: the algorithm that produced ``K`` (``"place"``, ``"acker"``, ``"dlqr"``).
+        controllability: the PBH report of ``(A, B)``.
+    """
+
+    K: NDArray[np.float64] = array_field()
+    A: NDArray[np.float64] = array_field()
+    B: NDArray[np.float64] = array_field()
+    requested_poles: NDArray[np.float64] = array_field()
+    closed_loop_poles: NDArray[np.float64] = array_field()
+    open_loop_poles: NDArray[np.float64] = array_field()
+    method: str
+    controllability: Controllability
+
+    @property
+    def k1(self) -> NDArray[np.float64]:
+        """Gains on the state deviation dx (length m)."""
+        return self.K[0, :-1]
+
+    @property
+    def k2(self) -> float:
+        """Gain on the arclength integrator q."""
+        return float(self.K[0, -1])
+
+    @property
+    def spectral_radius(self) -> float:
+        """Largest closed-loop |mu|; below 1 the loop is locally stable."""
+        return float(np.max(np.abs(complex_poles(self.closed_loop_poles))))
+
+
+def _make_design(A: NDArray[np.float64], B: NDArray[np.float64], K: NDArray[np.float64],
+                 requested: ArrayLike, method: str, report: Controllability) -> Design:
+    closed = _slowest_first(scipy.linalg.eigvals(A - B @ K))
+    design = Design(K=K, A=A, B=B, requested_poles=_as_pairs(requested),
+                    closed_loop_poles=_as_pairs(closed), open_loop_poles=report.eigenvalues,
+                    method=method, controllability=report)
+    log.debug("%s design: K = %s, closed-loop poles %s", method, K.tolist(),
+              ", ".join(map(_format, closed)))
+    return design
+
+
+def _to_poles(value: Any) -> tuple[complex | float, ...]:
+    """Poles from a sequence or a ``"0.93, 0.91"`` string; real ones stored as floats."""
+    items = value.replace(",", " ").split() if isinstance(value, str) else value
+    if isinstance(items, numbers.Number):
+        items = (items,)
+    try:
+        poles = tuple(complex(item) for item in items)
+    except (TypeError, ValueError):
+        raise InputError(f"poles must be a sequence of numbers, got {value!r}") from None
+    return tuple(p.real if p.imag == 0 else p for p in poles)
+
+
+def _check_poles(instance: Any, attribute: attrs.Attribute, poles: tuple[complex, ...]) -> None:
+    if not poles:
+        raise InputError("poles must name at least one pole, got none")
+    for pole in poles:
+        if not (math.isfinite(abs(pole)) and abs(pole) < 1):
+            raise InputError(f"poles = {pole!r} is outside the accepted range |lambda| < 1 "
+                             f"(the open unit disc, where the discrete-time loop is stable)")
+    unpaired = _unpaired(poles)
+    if unpaired is not None:
+        raise InputError(f"poles: complex poles must come in conjugate pairs, "
+                         f"{_format(unpaired)} has no partner {_format(unpaired.conjugate())}")
+
+
+def _rtol_field() -> Any:
+    return bounded(DEFAULT_RTOL, 0.0, 1.0, lo_open=True, hi_open=True,
+                   doc="PBH tolerance on the normalized margin (see controllability)")
+
+
+@attrs.frozen
+class PolePlacement:
+    """Pole placement on the augmented model (the paper's design): slow poles where you say.
+
+    With ``n = m + 1`` poles every closed-loop eigenvalue is placed. With fewer, they go to the
+    slowest open-loop modes (largest ``|mu|``) and the remaining fast modes stay where they are,
+    as the separation of slow and fast time scales allows.
+    """
+
+    poles: tuple[complex | float, ...] = attrs.field(default=(0.93, 0.91), converter=_to_poles,
+                                                    validator=_check_poles)
+    rtol: float = _rtol_field()
+
+    def target(self, open_loop: ArrayLike) -> NDArray[np.complex128]:
+        """The full closed-loop spectrum asked for: the poles, then the kept fast modes."""
+        open_loop = _slowest_first(open_loop)
+        n, k = open_loop.size, len(self.poles)
+        if k > n:
+            raise InputError(f"poles: {k} given, but the augmented model has only n = m + 1 = {n} "
+                             f"modes; give at most {n}")
+        kept = open_loop[k:]
+        unstable = int(np.sum(np.abs(open_loop) >= 1))
+        if k < unstable:
+            raise InputError(f"poles: {k} given, but {unstable} open-loop modes have |mu| >= 1 "
+                             f"(the integrator's 1 among them) and would stay so; give at least "
+                             f"{unstable}")
+        split = _unpaired(kept)
+        if split is not None:
+            raise InputError(f"poles: {k} given, which splits the complex open-loop pair "
+                             f"{_format(split)} and its conjugate; give {k - 1} or {k + 1}")
+        kept = np.where(kept.imag == 0, kept.real, kept)
+        return np.concatenate([np.asarray(self.poles, dtype=np.complex128), kept])
+
+    def design(self, A: ArrayLike, B: ArrayLike) -> Design:
+        """Gains placing the poles of the augmented pair ``(A, B)``."""
+        A, B = _single_input_pair(A, B)
+        report = controllability(A, B, rtol=self.rtol)
+        report.check()
+        target = self.target(complex_poles(report.eigenvalues))
+        K, method = _place(A, B, target, report)
+        return _make_design(A, B, K, target, method, report)
+
+
+def _polynomial_mismatch(closed_loop: NDArray[np.float64], target: ArrayLike) -> float:
+    """Relative distance of the characteristic polynomials.
+
+    Polynomials, not eigenvalues: a repeated target pole becomes a Jordan block whose computed
+    eigenvalues split by about sqrt(eps), while its polynomial coefficients stay exact to eps.
+    """
+    want = np.poly(np.asarray(target))
+    got = np.poly(closed_loop)
+    return float(np.max(np.abs(got - want)) / np.max(np.abs(want)))
+
+
+def _place(A: NDArray[np.float64], B: NDArray[np.float64], target: NDArray[np.complex128],
+           report: Controllability) -> tuple[NDArray[np.float64], str]:
+    """``control.place`` (robust, distinct poles) and, failing that, ``control.acker``.
+
+    scipy's YT method behind ``place`` refuses a pole repeated more than rank(B) = 1 times;
+    Ackermann's formula takes any poles of a single-input pair. ``acker`` returns (n,) or
+    (1, n) depending on the version, hence ``atleast_2d``.
+    """
+    misses = []
+    for method, solver in (("place", control.place), ("acker", control.acker)):
+        try:
+            K = np.atleast_2d(np.real(solver(A, B, target))).astype(np.float64)
+        except ValueError as exc:
+            misses.append(f"{method}: {exc}")
+            continue
+        mismatch = _polynomial_mismatch(A - B @ K, target)
+        if mismatch <= POLE_RTOL:
+            return K, method
+        misses.append(f"{method}: closed-loop polynomial off by {mismatch:.2g}")
+    raise ControllabilityError(
+        f"pole placement missed the requested poles ({'; '.join(misses)}): the model is nearly "
+        f"uncontrollable (PBH margin {report.margin:.2g}); change the step dS, the poles or the "
+        f"parameter")
+
+
+def _to_weight_matrix(value: Any) -> tuple[tuple[float, ...], ...] | None:
+    """A state weight as nested tuples (hashable, comparable, JSON-safe), or None."""
+    if value is None:
+        return None
+    matrix = _finite_matrix("Q", value, 2)
+    return tuple(tuple(float(x) for x in row) for row in matrix)
+
+
+@attrs.frozen
+class DiscreteLQR:
+    """Infinite-horizon discrete LQR on the augmented model, an alternative to pole placement.
+
+    Minimizes ``sum z^T Q z + r u^2`` with ``Q = q_weight * (Q or I)`` and ``r = r_weight``
+    (one input, so R is that scalar). It needs only stabilizability: uncontrollable modes that
+    are already stable are accepted and stay where they are.
+    """
+
+    q_weight: float = bounded(1.0, 0.0, math.inf, lo_open=True, doc="scale of the state weight")
+    r_weight: float = bounded(1.0, 0.0, math.inf, lo_open=True, doc="weight of the input dp^2")
+    Q: tuple[tuple[float, ...], ...] | None = attrs.field(default=None,
+                                                         converter=_to_weight_matrix)
+    rtol: float = _rtol_field()
+
+    def state_weight(self, n: int) -> NDArray[np.float64]:
+        """The (n, n) state weight, checked symmetric positive semi-definite."""
+        if self.Q is None:
+            return self.q_weight * np.eye(n)
+        Q = np.array(self.Q)
+        if Q.shape != (n, n):
+            raise InputError(f"Q must be an (n, n) = ({n}, {n}) matrix for this model, "
+                             f"got shape {Q.shape}")
+        if not np.allclose(Q, Q.T) or np.min(np.linalg.eigvalsh(Q)) < -1e-12 * np.abs(Q).max():
+            raise InputError("Q must be symmetric positive semi-definite")
+        return self.q_weight * Q
+
+    def design(self, A: ArrayLike, B: ArrayLike) -> Design:
+        """LQR gains for the augmented pair ``(A, B)``."""
+        A, B = _single_input_pair(A, B)
+        report = controllability(A, B, rtol=self.rtol)
+        report.check(stabilizable=True)
+        Q = self.state_weight(A.shape[0])
+        try:
+            K, _, _ = control.dlqr(A, B, Q, [[self.r_weight]])
+        except ValueError as exc:  # numpy's LinAlgError is a ValueError
+            raise InputError(f"Q: the Riccati equation has no stabilizing solution with this "
+                             f"state weight ({exc}); every unstable mode must show in Q") from None
+        design = _make_design(A, B, np.atleast_2d(K), np.empty(0), "dlqr", report)
+        if design.spectral_radius >= 1:
+            raise ControllabilityError(f"dlqr returned an unstable closed loop (spectral radius "
+                                       f"{design.spectral_radius:.6g}); the model is nearly "
+                                       f"uncontrollable (PBH margin {report.margin:.2g})")
+        return design
+
+
+def design_feedback(designer: Designer, A: ArrayLike, B: ArrayLike, a: ArrayLike, beta: float,
+                    *, observers: Broadcast | None = None) -> Design:
+    """Augment ``(A, B)`` with the secant ``(a, beta)``, design, and announce the design.
+
+    The built-in designers run the PBH test on the augmented pair themselves (each with the
+    acceptance rule it needs), so it is not repeated here.
+    """
+    A_aug, B_aug = augment(A, B, a, beta)
+    design = designer.design(A_aug, B_aug)
+    if observers is not None:
+        observers.notify("design", design)
+    return design

@@ -1,0 +1,268 @@
+"""Controller design on the arclength-augmented model: paper figures, properties, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linear_sum_assignment
+
+import coarseframe
+from coarseframe.design import (
+    Design,
+    DiscreteLQR,
+    PolePlacement,
+    augment,
+    complex_poles,
+    controllability,
+    design_feedback,
+)
+from coarseframe.errors import ControllabilityError, InputError
+from coarseframe.observe import Broadcast
+
+# GUIDE.md section 1 / paper section III: Euler-step estimates at (theta1, kr1) on the lower fold.
+PAPER = {"A": [[1.0405]], "B": [-0.063], "a": [1.0544], "beta": -0.9319}
+
+
+def paper_model() -> tuple[np.ndarray, np.ndarray]:
+    return augment(**PAPER)
+
+
+def worst_match(achieved: np.ndarray, wanted: np.ndarray) -> float:
+    """Largest distance after pairing each achieved eigenvalue with its own wanted one."""
+    distance = np.abs(achieved[:, None] - wanted[None, :])
+    rows, cols = linear_sum_assignment(distance)
+    return float(distance[rows, cols].max())
+
+
+class Recorder:
+    def __init__(self) -> None:
+        self.records: list[tuple[str, object]] = []
+
+    def notify(self, topic: str, record: object) -> None:
+        self.records.append((topic, record))
+
+
+# --- the paper's design --------------------------------------------------------------------
+
+def test_paper_gains() -> None:
+    design = PolePlacement(poles=(0.93, 0.91)).design(*paper_model())
+    np.testing.assert_allclose(design.K, [[0.06617, -0.21963]], rtol=1e-4)
+    assert (round(float(design.k1[0]), 4), round(design.k2, 4)) == (0.0662, -0.2196)
+    assert design.method == "place"
+    assert worst_match(complex_poles(design.closed_loop_poles), np.array([0.93, 0.91])) < 1e-12
+    assert design.controllability.controllable
+
+
+def test_design_feedback_augments_designs_and_announces() -> None:
+    recorder = Recorder()
+    design = design_feedback(PolePlacement(), **PAPER, observers=Broadcast([recorder]))
+    assert recorder.records == [("design", design)]
+    np.testing.assert_allclose(design.K, [[0.06617, -0.21963]], rtol=1e-4)
+    np.testing.assert_array_equal(design.A, [[1.0405, 0.0], [1.0544, 1.0]])
+    np.testing.assert_array_equal(design.B, [[-0.063], [-0.9319]])
+
+
+def test_design_is_a_value() -> None:
+    first = PolePlacement().design(*paper_model())
+    second = PolePlacement().design(*paper_model())
+    assert first == second and isinstance(first, Design)
+    assert first.closed_loop_poles.shape == (2, 2)  # [real, imag] rows: JSON-safe
+
+
+# --- properties over random controllable systems -------------------------------------------
+
+GRID = np.linspace(-0.9, 0.95, 13)  # pole candidates 0.15 apart: distinct, well separated
+
+
+@st.composite
+def placement_problems(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    m = draw(st.integers(1, 5))
+    n = m + 1
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    A = 0.3 * np.eye(m) + rng.normal(size=(m, m)) / np.sqrt(m)
+    A_aug, B_aug = augment(A, rng.normal(size=m), rng.normal(size=m), float(rng.normal()))
+    indices = draw(st.lists(st.integers(0, GRID.size - 1), min_size=n, max_size=n, unique=True))
+    poles = GRID[indices].astype(complex)
+    if n >= 2 and draw(st.booleans()):  # swap two real poles for a conjugate pair
+        radius, angle = draw(st.floats(0.1, 0.95)), draw(st.floats(0.2, 2.9))
+        poles[:2] = radius * np.exp(1j * angle), radius * np.exp(-1j * angle)
+    return A_aug, B_aug, poles
+
+
+def eigenvector_condition(A: np.ndarray, B: np.ndarray, poles: np.ndarray) -> float:
+    """Condition number of the closed-loop eigenvectors, known before any design.
+
+    With one input, ``(A - B K) v = lambda v`` gives ``v ~ (lambda I - A)^-1 B`` whatever K is.
+    Computed eigenvalues of ``A - B K`` carry errors of about eps * cond * |A - B K|, so only a
+    well-conditioned problem can show whether K places the poles to 1e-8.
+    """
+    n = A.shape[0]
+    V = np.column_stack([np.linalg.solve(pole * np.eye(n) - A, B[:, 0]) for pole in poles])
+    return float(np.linalg.cond(V / np.linalg.norm(V, axis=0)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(placement_problems())
+def test_closed_loop_poles_are_the_requested_ones(problem) -> None:
+    A_aug, B_aug, poles = problem
+    assume(eigenvector_condition(A_aug, B_aug, poles) < 1e4)  # also excludes uncontrollable
+    design = PolePlacement(poles=tuple(poles)).design(A_aug, B_aug)
+    achieved = scipy.linalg.eigvals(A_aug - B_aug @ design.K)
+    assert worst_match(achieved, poles) < 1e-8
+    assert worst_match(complex_poles(design.closed_loop_poles), poles) < 1e-8
+    assert design.K.shape == (1, A_aug.shape[0]) and design.k1.shape == (A_aug.shape[0] - 1,)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(-0.9, 0.95), st.integers(0, 2**32 - 1))
+def test_repeated_pole_uses_ackermann(pole: float, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    A_aug, B_aug = augment([[rng.uniform(0.5, 1.5)]], [rng.normal()], [rng.normal()],
+                           float(rng.normal()))
+    assume(controllability(A_aug, B_aug).margin > 1e-3)
+    design = PolePlacement(poles=(pole, pole)).design(A_aug, B_aug)
+    assert design.method == "acker"
+    # A double pole is a Jordan block whose computed eigenvalues split by ~sqrt(eps); its
+    # characteristic polynomial and the eigenvalues' mean are exact to rounding.
+    closed = A_aug - B_aug @ design.K
+    np.testing.assert_allclose(np.poly(closed), [1.0, -2 * pole, pole**2], atol=1e-8)
+    assert abs(np.trace(closed) / 2 - pole) < 1e-8
+
+
+def test_fewer_poles_move_the_slow_modes_and_keep_the_fast_ones() -> None:
+    rng = np.random.default_rng(7)
+    S = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    A = S @ np.diag([1.05, 0.2, 0.1]) @ S.T  # one slow mode, two fast ones
+    A_aug, B_aug = augment(A, rng.normal(size=3), rng.normal(size=3), -0.9)
+    design = PolePlacement(poles=(0.93, 0.91)).design(A_aug, B_aug)
+    wanted = np.array([0.93, 0.91, 0.2, 0.1])
+    assert worst_match(complex_poles(design.closed_loop_poles), wanted) < 1e-8
+    np.testing.assert_allclose(complex_poles(design.requested_poles), wanted, atol=1e-12)
+
+
+# --- refusals: uncontrollable models --------------------------------------------------------
+
+def test_zero_control_matrix_is_refused_naming_the_mode() -> None:
+    A_aug, B_aug = augment([[1.0405]], [0.0], [1.0544], -0.9319)
+    with pytest.raises(ControllabilityError, match=r"mu = 1\.0405 .*control matrix B") as info:
+        PolePlacement().design(A_aug, B_aug)
+    assert "\n" not in str(info.value)
+    with pytest.raises(ControllabilityError, match=r"mu = 1\.0405"):
+        DiscreteLQR().design(A_aug, B_aug)  # unstable as well: not even stabilizable
+
+
+def test_mode_invisible_to_b_and_a_is_refused() -> None:
+    A_aug, B_aug = augment(np.diag([0.5, 1.04]), [0.0, -0.06], [0.0, 1.0], -0.9)
+    report = controllability(A_aug, B_aug)
+    assert not report.controllable and report.stabilizable
+    [mode] = report.uncontrollable
+    assert mode.value == 0.5 and mode.cause == "parameter"
+    with pytest.raises(ControllabilityError, match=r"mu = 0\.5 "):
+        PolePlacement().design(A_aug, B_aug)
+    # LQR needs only stabilizability: the stable mode stays where it is.
+    design = DiscreteLQR().design(A_aug, B_aug)
+    assert design.spectral_radius < 1
+    assert worst_match(complex_poles(design.closed_loop_poles)[[1]], np.array([0.5])) < 1e-12
+
+
+def test_secant_blind_to_the_branch_is_refused() -> None:
+    # beta = a (A - 1)^-1 B: the arclength condition does not change along the branch tangent.
+    A, B, a = 1.0405, -0.063, 1.0544
+    A_aug, B_aug = augment([[A]], [B], [a], a * B / (A - 1))
+    with pytest.raises(ControllabilityError, match=r"mu = 1 .*\(a, beta\)"):
+        PolePlacement().design(A_aug, B_aug)
+
+
+def test_tolerance_is_relative_to_scale_and_blind_to_parameter_units() -> None:
+    weak = augment([[1.0405]], [1e-9], [1.0544], -0.9319)
+    assert not controllability(*weak).controllable
+    assert controllability(*augment([[1.0405]], [1e-4], [1.0544], -0.9319)).controllable
+    A_aug, B_aug = paper_model()
+    np.testing.assert_allclose(controllability(A_aug, 1e6 * B_aug).margins,
+                               controllability(A_aug, B_aug).margins, rtol=1e-12)
+    with pytest.raises(InputError, match="rtol"):
+        controllability(A_aug, B_aug, rtol=0.0)
+
+
+# --- refusals: bad input --------------------------------------------------------------------
+
+@pytest.mark.parametrize("poles", [(1.0, 0.9), (0.9, -1.2), (0.6j + 0.9, 0.9 - 0.6j), (),
+                                   (0.9 + 0.1j, 0.8), "abc", (float("nan"), 0.5)])
+def test_bad_poles_are_refused(poles) -> None:
+    with pytest.raises(InputError, match="poles"):
+        PolePlacement(poles=poles)
+
+
+def test_too_many_poles_are_refused() -> None:
+    with pytest.raises(InputError, match=r"poles: 3 given.*n = m \+ 1 = 2"):
+        PolePlacement(poles=(0.9, 0.8, 0.7)).design(*paper_model())
+
+
+def test_too_few_poles_to_stabilize_are_refused() -> None:
+    with pytest.raises(InputError, match=r"poles: 1 given, but 2 open-loop modes have \|mu\| >= 1"):
+        PolePlacement(poles=(0.93,)).design(*paper_model())
+
+
+def test_poles_splitting_a_complex_open_loop_pair_are_refused() -> None:
+    rotation = 0.5 * np.array([[np.cos(1.0), -np.sin(1.0)], [np.sin(1.0), np.cos(1.0)]])
+    A = scipy.linalg.block_diag([[1.05]], rotation)  # slow 1.05, then the integrator's 1
+    A_aug, B_aug = augment(A, [1.0, 1.0, 0.5], [1.0, 0.3, 0.2], -0.5)
+    with pytest.raises(InputError, match="poles: 3 given, which splits"):
+        PolePlacement(poles=(0.9, 0.8, 0.7)).design(A_aug, B_aug)
+    design = PolePlacement(poles=(0.9, 0.8)).design(A_aug, B_aug)
+    assert design.spectral_radius < 1
+
+
+@pytest.mark.parametrize("args, name", [
+    (([[1.0, 0.0]], [1.0], [1.0], 0.5), "A"),
+    (([[1.0]], [1.0, 2.0], [1.0], 0.5), "B"),
+    ((np.eye(2), [1.0, 2.0], [1.0], 0.5), "a"),
+    (([[1.0]], [1.0], [1.0], float("inf")), "beta"),
+    (([[np.nan]], [1.0], [1.0], 0.5), "A"),
+])
+def test_augment_checks_shapes(args, name) -> None:
+    with pytest.raises(InputError, match=rf"^{name} "):
+        augment(*args)
+
+
+def test_augment_builds_the_arclength_model() -> None:
+    A_aug, B_aug = augment([[0.9, 0.1], [0.0, 0.8]], [[0.5], [0.2]], [[0.3, 0.4]], -0.7)
+    np.testing.assert_array_equal(A_aug, [[0.9, 0.1, 0], [0.0, 0.8, 0], [0.3, 0.4, 1]])
+    np.testing.assert_array_equal(B_aug, [[0.5], [0.2], [-0.7]])
+
+
+# --- LQR ------------------------------------------------------------------------------------
+
+def test_dlqr_is_stable_and_solves_the_riccati_equation() -> None:
+    A_aug, B_aug = paper_model()
+    Q, r = np.diag([2.0, 0.5]), 3.0
+    design = DiscreteLQR(r_weight=r, Q=Q).design(A_aug, B_aug)
+    assert design.method == "dlqr" and design.spectral_radius < 1
+    S = scipy.linalg.solve_discrete_are(A_aug, B_aug, Q, [[r]])
+    K = np.linalg.solve(r + B_aug.T @ S @ B_aug, B_aug.T @ S @ A_aug)
+    np.testing.assert_allclose(design.K, K, rtol=1e-8)
+
+
+@pytest.mark.parametrize("kwargs, name", [({"r_weight": 0.0}, "r_weight"),
+                                          ({"q_weight": -1.0}, "q_weight"),
+                                          ({"Q": np.eye(3)}, "Q"),
+                                          ({"Q": [[1.0, 2.0], [0.0, 1.0]]}, "Q")])
+def test_dlqr_bad_weights_are_refused(kwargs, name) -> None:
+    with pytest.raises(InputError, match=name):
+        DiscreteLQR(**kwargs).design(*paper_model())
+
+
+# --- registry -------------------------------------------------------------------------------
+
+def test_designers_come_from_the_registry() -> None:
+    registry = coarseframe.Registry()
+    designer = registry.create("designer", "pole-placement", poles=(0.9, 0.8))
+    assert isinstance(designer, coarseframe.Designer)
+    design = designer.design(*paper_model())
+    assert worst_match(complex_poles(design.closed_loop_poles), np.array([0.9, 0.8])) < 1e-12
+    assert registry.create("designer", "dlqr").design(*paper_model()).spectral_radius < 1
+    with pytest.raises(InputError, match="designer 'pole-placement'.*poles"):
+        registry.create("designer", "pole-placement", poles=(1.5,))
