@@ -20,7 +20,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import attrs
-import control
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
@@ -394,6 +393,8 @@ def _place(A: NDArray[np.float64], B: NDArray[np.float64], target: NDArray[np.co
     Ackermann's formula takes any poles of a single-input pair. ``acker`` returns (n,) or
     (1, n) depending on the version, hence ``atleast_2d``.
     """
+    import control  # deferred: importing python-control costs ~1 s, paid only when designing
+
     misses = []
     for method, solver in (("place", control.place), ("acker", control.acker)):
         try:
@@ -448,6 +449,8 @@ class DiscreteLQR:
 
     def design(self, A: ArrayLike, B: ArrayLike) -> Design:
         """LQR gains for the augmented pair ``(A, B)``."""
+        import control  # deferred, as in _place
+
         A, B = _single_input_pair(A, B)
         report = controllability(A, B, rtol=self.rtol)
         report.check(stabilizable=True)
