@@ -1,0 +1,255 @@
+"""Recorder: an observer that writes every record of a run to an MCAP log as it happens.
+
+One channel per topic, JSON messages (:mod:`coarseframe.serialize`) with a JSON Schema, so
+Foxglove opens the log as it is. The log is written incrementally and made durable (chunk
+closed, file flushed and fsync'ed) after every record on a :data:`FLUSH_TOPICS` topic, and at
+least every ``flush_interval`` seconds otherwise: a process killed at any moment leaves a
+log that holds every branch point, fold, stop, error and configuration record announced
+before the kill. The recorder never steers: its own failures are logged, never raised into
+the run.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import threading
+import time
+from collections.abc import Iterable, Mapping
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import attrs
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from coarseframe import serialize
+from coarseframe.errors import check_range
+from coarseframe.log.format import (
+    FORMAT_RECORD,
+    FORMAT_VERSION,
+    MESSAGE_ENCODING,
+    PROFILE,
+    SCHEMA_ENCODING,
+    LogError,
+    schema_name,
+)
+from coarseframe.observe import TOPICS
+
+log = logging.getLogger(__name__)
+
+FLUSH_TOPICS = frozenset({"config", "branch_point", "fold", "stop", "error"})
+"""Topics whose records are on disk before :meth:`Recorder.notify` returns."""
+
+
+def _version() -> str:
+    try:
+        return metadata.version("coarseframe")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def topic_schema(topic: str, classes: Iterable[type]) -> dict[str, Any]:
+    """The JSON Schema of a topic's channel: an object tagged ``__type__`` whose properties
+    are those of every class the topic carries (a property the classes disagree on is left
+    out, so the schema holds for each of them)."""
+    classes = list(dict.fromkeys(classes))
+    properties: dict[str, Any] = {}
+    conflicts: set[str] = set()
+    for cls in classes:
+        for name, schema in serialize.json_schema_for(cls)["properties"].items():
+            if name == serialize.TYPE_KEY:
+                continue
+            if properties.setdefault(name, schema) != schema:
+                conflicts.add(name)
+    tags = [serialize.type_tag(cls) for cls in classes]
+    return {
+        "$schema": serialize.JSON_SCHEMA_DRAFT,
+        "title": schema_name(topic),
+        "description": (f"coarseframe {topic!r} records, one of: {', '.join(tags)} "
+                        "(named by __type__)" if tags else f"coarseframe {topic!r} records"),
+        "type": "object",
+        "properties": {serialize.TYPE_KEY: {"type": "string"},
+                       **{k: v for k, v in properties.items() if k not in conflicts}},
+        "required": [serialize.TYPE_KEY] if tags else [],
+    }
+
+
+class Recorder:
+    """Writes every ``(topic, record)`` it is notified of to an MCAP log.
+
+    Attach it like any observer (``CoarseTimestepper(model, observers=[recorder])``) and close
+    it (or use it as a context manager) to write the log's summary and footer; a log that was
+    never closed is still readable up to its last flush.
+
+    :param path: the log file; created, or overwritten if it exists.
+    :param topic_classes: the record classes a topic will carry, so its channel schema lists
+        all their fields; the class of a topic's first record is always included.
+    :param chunk_size: bytes of messages buffered before a chunk is written out.
+    :param flush_interval: seconds after which any record makes the recorder flush.
+    :raises LogError: if the file cannot be created or written.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *,
+                 topic_classes: Mapping[str, Iterable[type]] | None = None,
+                 chunk_size: int = 64 * 1024, flush_interval: float = 2.0) -> None:
+        check_range("chunk_size", chunk_size, 1, math.inf)
+        check_range("flush_interval", flush_interval, 0.0, math.inf)
+        self._topic_classes = {topic: tuple(classes)
+                               for topic, classes in (topic_classes or {}).items()}
+        unknown = sorted(set(self._topic_classes) - set(TOPICS))
+        if unknown:
+            raise LogError(f"topic_classes names unknown topic(s) {', '.join(unknown)}; "
+                           f"topics are {', '.join(TOPICS)}")
+        not_attrs = [repr(c) for cs in self._topic_classes.values() for c in cs
+                     if not (isinstance(c, type) and attrs.has(c))]
+        if not_attrs:
+            raise LogError(f"topic_classes must list attrs classes, got {', '.join(not_attrs)}")
+        self.path = Path(path)
+        self.flush_interval = float(flush_interval)
+        self.written = 0
+        """Records accepted so far (each has the MCAP sequence number 1, 2, ...)."""
+        self.flushed = 0
+        """Records known to be on disk: a crash from now on loses none of them."""
+        self.failed = False
+        self._lock = threading.Lock()
+        self._channels: dict[str, int] = {}
+        self._dropped = 0
+        try:
+            self._file = open(self.path, "wb")  # closed by close()
+        except OSError as exc:
+            raise LogError(f"cannot create log file {str(path)!r}: {exc.strerror or exc}") from None
+        self._writer: Writer | None = Writer(self._file, chunk_size=int(chunk_size),
+                                             compression=CompressionType.ZSTD)
+        try:
+            self._writer.start(profile=PROFILE, library=f"coarseframe {_version()}; "
+                                                        f"{LIBRARY_IDENTIFIER}")
+            self._writer.add_metadata(FORMAT_RECORD, {
+                "format_version": str(FORMAT_VERSION),
+                "coarseframe_version": _version(),
+                "created": datetime.now(UTC).isoformat(timespec="seconds"),
+            })
+            self._flush()
+        except OSError as exc:
+            self._writer = None
+            self._close_file()
+            raise LogError(f"cannot write log file {str(path)!r}: {exc.strerror or exc}") from None
+
+    def __repr__(self) -> str:
+        return f"Recorder({str(self.path)!r})"
+
+    @property
+    def closed(self) -> bool:
+        return self._file.closed
+
+    # -- the observer ------------------------------------------------------------------------
+    def notify(self, topic: str, record: Any) -> None:
+        """Write one record; never raises (failures are logged)."""
+        with self._lock:
+            if self._writer is None:
+                self._drop(topic)
+                return
+            if topic not in TOPICS:
+                log.error("%r: record on unknown topic %r not written; topics are %s", self,
+                          topic, ", ".join(TOPICS))
+                return
+            try:
+                data = serialize.dumps(record)
+            except Exception:  # an unencodable record is skipped; the rest of the log goes on
+                log.exception("%r: could not encode a %s record of type %s; skipped", self,
+                              topic, type(record).__qualname__)
+                return
+            try:
+                self._write(topic, record, data)
+            except Exception:  # the file is unusable: stop writing, keep the run going
+                self._fail("writing")
+
+    def flush(self) -> None:
+        """Put every record so far on disk now (the recorder also does this by itself)."""
+        with self._lock:
+            if self._writer is not None:
+                try:
+                    self._flush()
+                except Exception:
+                    self._fail("flushing")
+
+    def close(self) -> None:
+        """Write the summary and footer and close the file; safe to call twice."""
+        with self._lock:
+            if not self._file.closed:
+                self._finish()
+            if self._dropped:
+                log.warning("%r: %d record(s) arrived after the log stopped and were not "
+                            "written", self, self._dropped)
+                self._dropped = 0
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    # -- internals ---------------------------------------------------------------------------
+    def _write(self, topic: str, record: Any, data: bytes) -> None:
+        assert self._writer is not None
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._channels[topic] = self._register(topic, record)
+        now = time.time_ns()
+        self._writer.add_message(channel, log_time=now, data=data, publish_time=now,
+                                 sequence=self.written + 1)
+        self.written += 1
+        if topic in FLUSH_TOPICS or time.monotonic() - self._last_flush >= self.flush_interval:
+            self._flush()
+
+    def _register(self, topic: str, record: Any) -> int:
+        assert self._writer is not None
+        classes = list(self._topic_classes.get(topic, ()))
+        if attrs.has(type(record)):
+            classes.append(type(record))
+        schema = json.dumps(topic_schema(topic, classes)).encode("utf-8")
+        schema_id = self._writer.register_schema(schema_name(topic), SCHEMA_ENCODING, schema)
+        return self._writer.register_channel(topic, MESSAGE_ENCODING, schema_id)
+
+    def _flush(self) -> None:
+        assert self._writer is not None
+        self._writer.flush()
+        os.fsync(self._file.fileno())
+        self._last_flush = time.monotonic()
+        self.flushed = self.written
+
+    def _finish(self) -> None:
+        try:
+            if self._writer is not None:
+                self._writer.finish()
+                self._file.flush()
+                os.fsync(self._file.fileno())
+                self.flushed = self.written
+        except Exception:
+            log.exception("%r: could not finish the log; it stays readable up to record %d",
+                          self, self.flushed)
+        finally:
+            self._writer = None
+            self._close_file()
+
+    def _fail(self, action: str) -> None:
+        log.exception("%r: %s failed; recording stopped. The log stays readable up to record "
+                      "%d of %d", self, action, self.flushed, self.written)
+        self.failed = True
+        self._writer = None
+        self._close_file()
+
+    def _drop(self, topic: str) -> None:
+        if not self._dropped:
+            log.warning("%r %s: %s record not written (further ones are counted)", self,
+                        "stopped after a write failure" if self.failed else "is closed", topic)
+        self._dropped += 1
+
+    def _close_file(self) -> None:
+        try:
+            self._file.close()
+        except OSError:  # the buffer could not be written either; the intact prefix remains
+            log.debug("%r: closing the file failed", self, exc_info=True)
