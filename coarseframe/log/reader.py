@@ -124,7 +124,7 @@ class _Scanner:
     def fail(self, problem: str) -> LogError:
         return LogError(f"{self.path!r} {problem}")
 
-    def scan(self, stream: IO[bytes]) -> _Result:
+    def scan(self, stream: IO[bytes]) -> RunLog:
         magic = stream.read(len(MAGIC))
         if not magic:
             raise self.fail("is empty (0 bytes): not a coarseframe log")
