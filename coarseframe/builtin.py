@@ -4,9 +4,19 @@ from __future__ import annotations
 
 from coarseframe.design import DiscreteLQR, PolePlacement
 from coarseframe.hookspecs import hookimpl
+from coarseframe.jacobian import FiniteDifference, Regression, Stability
+from coarseframe.steady import Newton, Simulation
 
 
 @hookimpl
 def coarseframe_designers() -> dict[str, type]:
     """Pole placement (the paper's design) and discrete LQR on the augmented model."""
     return {"pole-placement": PolePlacement, "dlqr": DiscreteLQR}
+
+
+@hookimpl
+def coarseframe_estimators() -> dict[str, type]:
+    """Steady states ("simulation", "newton"), A and B ("finite-difference", "regression") and
+    the eigenvalues of A with the stability verdict ("stability")."""
+    return {"simulation": Simulation, "newton": Newton, "finite-difference": FiniteDifference,
+            "regression": Regression, "stability": Stability}

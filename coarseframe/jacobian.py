@@ -1,0 +1,330 @@
+"""Coarse Jacobian A = dPhi_T/dx and control matrix B = dPhi_T/dp from the timestepper alone.
+
+Every perturbed run reuses the base run's :class:`~coarseframe.results.Seed` (common random
+numbers): realization i meets the same random stream at every perturbation, so its own slope
+is a low-noise difference. Realizations are independent, so the standard errors, and the
+covariance of [vec(A), B], are the spread of the per-realization slopes divided by sqrt(R).
+
+Perturbation rule (:func:`perturbation_units`). Every coordinate v (each x_j, and p) moves by
+the same relative amount, h = rel * max(1, |v|):
+
+* deterministic model: rel = eps^(1/3), which balances the O(h^2) truncation error of a central
+  difference against rounding;
+* stochastic model: rel = ``factor`` * max_j sigma_j / max(1, |x_j|), sigma_j the spread of a
+  single realization of Phi_T at the base point. Such a step stands out of each realization's
+  own noise, and its truncation bias Phi''' h^2 / 6 = O(sigma^2) (O(1/N) for a lattice of N
+  sites, the order of the model's own finite-size bias) stays small against the
+  common-random-number noise, which for a jump process falls only like 1/sqrt(N h R);
+* when a state coordinate's samples lie on a lattice (a KMC coverage n/N), its step is a whole
+  number of lattice quanta, at least ``min_quanta``, so that the rounding in ``lift`` cancels
+  exactly between the two sides of the stencil;
+* a stochastic perturbation that fewer than 75% of the realizations respond to at all (a
+  parameter that matters only through rare events) is grown until they do
+  (:data:`MIN_RESPONSE`).
+
+The runs go to +-h k/K, k = 1..K (K = ``points``); the per-realization slope is the least-squares
+slope over them (K = 1: the central difference). Near a bound the stencil is moved inward until
+it fits, which makes the estimate refer to the moved centre.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import attrs
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from coarseframe.coarse import CoarseTimestepper
+from coarseframe.errors import InputError
+from coarseframe.estimate import Linearization, Spectrum, announce, as_pairs
+from coarseframe.observe import Broadcast
+from coarseframe.params import bounded
+from coarseframe.protocols import Vector
+from coarseframe.results import CoarseStep
+
+log = logging.getLogger(__name__)
+
+DEFAULT_FACTOR = 4.0
+"""Stochastic step in single-realization spreads (see the module docstring)."""
+
+DEFAULT_MIN_QUANTA = 4
+"""Smallest step, in lattice quanta, when the restricted samples lie on a lattice."""
+
+MIN_RESPONSE = 0.75
+"""Share of realizations that must respond to a perturbation (a different outcome on its two
+sides). A difference made of a few discrete events (a parameter that barely matters where the
+reaction rarely fires) is mostly zero, and the spread of such samples understates its error;
+at 75% the responses average 1.4 or more events (Poisson)."""
+
+MAX_GROWTH_ROUNDS = 3
+"""How often a perturbation too small to respond to is grown (by up to 10x each time)."""
+
+MAX_RELATIVE_STEP = 0.5
+"""Largest perturbation the growth may reach, relative to max(1, |v|)."""
+
+_CBRT_EPS = float(np.finfo(np.float64).eps) ** (1 / 3)
+
+
+def lattice_quantum(values: ArrayLike) -> float | None:
+    """Spacing of the lattice that ``values`` lie on, or ``None`` when they do not look like one.
+
+    It takes three distinct values at least: the spacing is the smallest gap, accepted when
+    every other gap is a whole multiple of it.
+    """
+    distinct = np.unique(np.asarray(values, dtype=np.float64))
+    if distinct.size < 3:
+        return None
+    gaps = np.diff(distinct)
+    quantum = float(gaps.min())
+    multiples = gaps / quantum
+    return quantum if bool(np.all(np.abs(multiples - np.rint(multiples)) < 1e-6)) else None
+
+
+def require_spread(phi: CoarseTimestepper) -> None:
+    """Refuse a stochastic timestepper whose single realization gives no standard error."""
+    if phi.stochastic and phi.realizations < 2:
+        raise InputError(f"realizations = {phi.realizations}: stochastic estimates need at "
+                         "least 2 realizations for their standard errors")
+
+
+def perturbation_units(phi: CoarseTimestepper, base: CoarseStep, *, points: int = 1,
+                       factor: float = DEFAULT_FACTOR,
+                       min_quanta: int = DEFAULT_MIN_QUANTA) -> tuple[Vector, float]:
+    """Offset unit u for each state coordinate and for p: the runs go to +-u k, k = 1..points.
+
+    ``base`` is Phi_T at the base point; its realization spread sets the stochastic step.
+    """
+    x_scale = np.maximum(1.0, np.abs(base.x))
+    rel = _CBRT_EPS
+    if phi.stochastic:
+        spread = base.samples.std(axis=0, ddof=1)
+        rel = max(rel, factor * float(np.max(spread / x_scale)))
+    unit_x = rel * x_scale / points
+    if phi.stochastic:
+        for j in range(phi.dim):
+            quantum = lattice_quantum(base.samples[:, j])
+            if quantum is not None:
+                unit_x[j] = quantum * max(min_quanta, round(unit_x[j] / quantum))
+    return unit_x, rel * max(1.0, abs(base.p)) / points
+
+
+def _centre(name: str, value: float, reach: float, bounds: tuple[float, float]) -> float:
+    """``value`` moved inward just enough that ``value +- reach`` lies within ``bounds``."""
+    lo, hi = bounds
+    if hi - lo < 2 * reach:
+        raise InputError(f"{name}: perturbations of +-{reach:.3g} do not fit in [{lo}, {hi}]; "
+                         "lower factor or points")
+    centre = min(max(value, lo + reach), hi - reach)
+    if centre != value:
+        log.debug("stencil for %s moved from %r to %r to stay inside [%r, %r]",
+                  name, value, centre, lo, hi)
+    return centre
+
+
+def _coordinate(phi: CoarseTimestepper, base: CoarseStep,
+                direction: int) -> tuple[str, float, tuple[float, float]]:
+    """Name, base value and bounds of direction j (j < m: the state coordinate x_j; m: p)."""
+    model = phi.model
+    if direction < phi.dim:
+        lo, hi = model.coarse_bounds[direction]
+        return model.coarse_names[direction], float(base.x[direction]), (lo, hi)
+    lo, hi = model.parameter_bounds
+    return model.parameter, base.p, (lo, hi)
+
+
+def _stencil(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: float,
+             points: int) -> tuple[NDArray[np.float64], float]:
+    """Per-realization least-squares slopes (R, m) over the runs at +-unit k, k = 1..points,
+    and the share of realizations whose outcome differs between the two outermost runs."""
+    name, value, bounds = _coordinate(phi, base, direction)
+    levels = np.concatenate([-np.arange(points, 0, -1), np.arange(1, points + 1)])
+    offsets = unit * levels
+    centre = _centre(name, value, float(offsets.max()), bounds)
+    weighted = np.zeros_like(base.samples)
+    outcomes = []
+    for offset in offsets:
+        x, p = base.x.copy(), base.p
+        if direction < phi.dim:
+            x[direction] = centre + offset
+        else:
+            p = centre + offset
+        samples = phi(x, p, seed=base.seed).samples
+        weighted += offset * samples
+        outcomes.append(samples)
+    responded = float(np.mean(np.any(outcomes[0] != outcomes[-1], axis=1)))
+    return weighted / float(np.sum(offsets**2)), responded
+
+
+def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: float,
+            points: int) -> tuple[NDArray[np.float64], float, int]:
+    """Per-realization slopes (R, m) along one coordinate (j < m: x_j; j = m: p), with the
+    offset unit finally used and the coarse steps spent.
+
+    A stochastic perturbation that fewer than :data:`MIN_RESPONSE` of the realizations respond
+    to is grown and run again (at most :data:`MAX_GROWTH_ROUNDS` times, never beyond
+    :data:`MAX_RELATIVE_STEP`).
+    """
+    name, value, bounds = _coordinate(phi, base, direction)
+    steps = rounds = 0
+    while True:
+        slopes, responded = _stencil(phi, base, direction, unit, points)
+        steps += 2 * points
+        if not phi.stochastic or responded >= MIN_RESPONSE:
+            return slopes, unit, steps
+        events = -math.log1p(-responded)  # mean number of events behind a response (Poisson)
+        growth = 10 if events == 0 else min(10, max(2, math.ceil(3 / events)))
+        reach = growth * unit * points
+        if (rounds == MAX_GROWTH_ROUNDS or reach > MAX_RELATIVE_STEP * max(1.0, abs(value))
+                or bounds[1] - bounds[0] < 2 * reach):
+            log.warning("only %.0f%% of the realizations respond to a perturbation of +-%.3g "
+                        "in %s; its standard error may be too small",
+                        100 * responded, unit * points, name)
+            return slopes, unit, steps
+        unit *= growth
+        rounds += 1
+
+
+def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1,
+              factor: float = DEFAULT_FACTOR, min_quanta: int = DEFAULT_MIN_QUANTA,
+              parameter: bool = True, base: CoarseStep | None = None) -> Linearization:
+    """A (and, with ``parameter``, B) at (x, p) with per-realization error bars.
+
+    :param points: perturbations per side, K (1: central differences, more: regression).
+    :param factor, min_quanta: the stochastic perturbation rule (module docstring).
+    :param parameter: also estimate B; without it B and its covariance are NaN.
+    :param base: Phi_T(x, p) already computed; its seed is reused for every run (otherwise a
+        base run is made with a fresh seed).
+    :return: the linearization; ``steps`` counts every coarse step, the base run included.
+    """
+    x = phi.check_state(x)
+    p = phi.check_parameter(p)
+    require_spread(phi)
+    steps = 0
+    if base is None:
+        base = phi(x, p)
+        steps += 1
+    elif not (np.array_equal(base.x, x) and base.p == p):
+        raise InputError(f"base was computed at x={base.x.tolist()}, p={base.p}, "
+                         f"not at x={x.tolist()}, p={p}")
+    m, realizations = phi.dim, base.realizations
+    unit_x, unit_p = perturbation_units(phi, base, points=points, factor=factor,
+                                        min_quanta=min_quanta)
+    slopes = np.full((realizations, m, m + 1), np.nan)
+    for direction in range(m + 1 if parameter else m):
+        unit = unit_x[direction] if direction < m else unit_p
+        slopes[:, :, direction], used, spent = _slopes(phi, base, direction, unit, points)
+        steps += spent
+        if direction < m:
+            unit_x[direction] = used
+        else:
+            unit_p = used
+    vectors = np.concatenate([slopes[:, :, :m].reshape(realizations, -1), slopes[:, :, m]],
+                             axis=1)
+    size = vectors.shape[1]
+    if realizations > 1:
+        deviations = vectors - vectors.mean(axis=0)
+        cov = deviations.T @ deviations / ((realizations - 1) * realizations)
+    else:
+        cov = np.zeros((size, size))
+    if not parameter:
+        cov[m * m:, :] = np.nan
+        cov[:, m * m:] = np.nan
+    stderr = np.sqrt(np.diag(cov))
+    mean = slopes.mean(axis=0)
+    result = Linearization(
+        x=x, p=p, horizon=base.horizon, phi=base.mean, phi_stderr=base.stderr,
+        A=mean[:, :m], A_stderr=stderr[:m * m].reshape(m, m), B=mean[:, m:],
+        B_stderr=stderr[m * m:].reshape(m, 1), cov=cov, h_x=unit_x * points,
+        h_p=unit_p * points, points=points, realizations=realizations, steps=steps,
+        method="finite-difference" if points == 1 else "regression", seed=base.seed)
+    log.debug("A = %s +- %s, B = %s +- %s at x=%s, p=%r (%d coarse steps)", result.A.tolist(),
+              result.A_stderr.tolist(), result.B.tolist(), result.B_stderr.tolist(), x.tolist(),
+              p, steps)
+    return result
+
+
+def _stderr(gradient: NDArray[np.complex128], cov: NDArray[np.float64],
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Standard errors of the real and imaginary parts of linear functions of vec(A)."""
+    def spread(g: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", g, cov, g), 0.0))
+
+    return spread(gradient.real), spread(gradient.imag)
+
+
+def spectrum(linearization: Linearization) -> Spectrum:
+    """Eigenvalues of A with first-order error bars, their rates log(mu)/T, and |mu| < 1.
+
+    The error of each simple eigenvalue is propagated from the covariance of vec(A) through
+    d(mu) = l^H dA r / (l^H r), with l and r its left and right eigenvectors.
+    """
+    A = linearization.A
+    m = A.shape[0]
+    cov = linearization.A_cov
+    mu, left, right = scipy.linalg.eig(A, left=True, right=True)
+    order = np.lexsort((-mu.imag, -mu.real, -np.abs(mu)))
+    mu, left, right = mu[order], left[:, order], right[:, order]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gradient = (np.einsum("ji,ki->ijk", left.conj(), right).reshape(m, m * m)
+                    / np.sum(left.conj() * right, axis=0)[:, None])
+        modulus = np.abs(mu)
+        modulus_gradient = (mu.conj()[:, None] * gradient).real / modulus[:, None]
+        rates = np.log(mu.astype(np.complex128)) / linearization.horizon
+        rate_gradient = gradient / (mu * linearization.horizon)[:, None]
+    mu_re, mu_im = _stderr(gradient, cov)
+    moduli_stderr, _ = _stderr(modulus_gradient.astype(np.complex128), cov)
+    rate_re, rate_im = _stderr(rate_gradient, cov)
+    radius, radius_stderr = float(modulus[0]), float(moduli_stderr[0])
+    if radius_stderr > 0:
+        confidence = 0.5 * (1 + math.erf(abs(1 - radius) / (radius_stderr * math.sqrt(2))))
+    else:
+        confidence = 0.5 if radius == 1 or math.isnan(radius_stderr) else 1.0
+    return Spectrum(eigenvalues=as_pairs(mu), eigenvalues_stderr=np.column_stack([mu_re, mu_im]),
+                    moduli_stderr=moduli_stderr, rates=as_pairs(rates),
+                    rates_stderr=np.column_stack([rate_re, rate_im]), spectral_radius=radius,
+                    spectral_radius_stderr=radius_stderr, stable=radius < 1,
+                    confidence=confidence, linearization=linearization)
+
+
+@attrs.frozen
+class _Perturbations:
+    """The perturbation rule's knobs, shared by the linearizing estimators."""
+
+    factor: float = bounded(DEFAULT_FACTOR, 0.0, math.inf, lo_open=True,
+                            doc="stochastic step, in single-realization spreads")
+    min_quanta: int = bounded(DEFAULT_MIN_QUANTA, 1, math.inf, integer=True,
+                              doc="smallest step in lattice quanta")
+
+    def _linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float) -> Linearization:
+        return linearize(phi, x, p, **attrs.asdict(self))
+
+    def estimate(self, phi: CoarseTimestepper, x: ArrayLike, p: float,
+                 observers: Broadcast | None = None) -> Linearization:
+        return announce(observers, self._linearize(phi, x, p))
+
+
+@attrs.frozen
+class FiniteDifference(_Perturbations):
+    """A and B by central differences with common random numbers."""
+
+
+@attrs.frozen
+class Regression(_Perturbations):
+    """A and B by per-realization least squares over perturbations +-h k/K, k = 1..K."""
+
+    points: int = bounded(3, 2, 50, integer=True, doc="perturbations K per side")
+
+
+@attrs.frozen
+class Stability(_Perturbations):
+    """Eigenvalues of the coarse Jacobian with error bars, and whether all |mu| < 1."""
+
+    points: int = bounded(1, 1, 50, integer=True,
+                          doc="perturbations per side (1: central differences)")
+
+    def estimate(self, phi: CoarseTimestepper, x: ArrayLike, p: float,
+                 observers: Broadcast | None = None) -> Spectrum:
+        return announce(observers, spectrum(self._linearize(phi, x, p)))
