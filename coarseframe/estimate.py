@@ -54,6 +54,16 @@ def as_pairs(values: Any) -> NDArray[np.float64]:
     return np.column_stack([flat.real, flat.imag])
 
 
+def _same_float(a: float, b: float) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def float_field() -> Any:
+    """An attrs field holding a float, equal to another NaN when NaN (a record read back from a
+    log equals the live one)."""
+    return attrs.field(converter=float, eq=attrs.cmp_using(eq=_same_float))
+
+
 def _complex(pairs: NDArray[np.float64]) -> NDArray[np.complex128]:
     return pairs[:, 0] + 1j * pairs[:, 1]
 
@@ -93,7 +103,7 @@ class SteadyState(_Record):
     x: NDArray[np.float64] = array_field()
     stderr: NDArray[np.float64] = array_field()
     cov: NDArray[np.float64] = array_field()
-    p: float = attrs.field(converter=float)
+    p: float = float_field()
     success: bool = attrs.field(converter=bool)
     message: str
     method: str
@@ -101,8 +111,8 @@ class SteadyState(_Record):
     steps: int = attrs.field(converter=int)
     residual: NDArray[np.float64] = array_field()
     residual_stderr: NDArray[np.float64] = array_field()
-    spectral_radius: float = attrs.field(converter=float)
-    error_bound: float = attrs.field(converter=float)
+    spectral_radius: float = float_field()
+    error_bound: float = float_field()
     trajectory: NDArray[np.float64] = array_field()
 
 
@@ -126,8 +136,8 @@ class Linearization(_Record):
     """
 
     x: NDArray[np.float64] = array_field()
-    p: float = attrs.field(converter=float)
-    horizon: float = attrs.field(converter=float)
+    p: float = float_field()
+    horizon: float = float_field()
     phi: NDArray[np.float64] = array_field()
     phi_stderr: NDArray[np.float64] = array_field()
     A: NDArray[np.float64] = array_field()
@@ -136,7 +146,7 @@ class Linearization(_Record):
     B_stderr: NDArray[np.float64] = array_field()
     cov: NDArray[np.float64] = array_field()
     h_x: NDArray[np.float64] = array_field()
-    h_p: float = attrs.field(converter=float)
+    h_p: float = float_field()
     points: int = attrs.field(converter=int)
     realizations: int = attrs.field(converter=int)
     steps: int = attrs.field(converter=int)
@@ -177,10 +187,10 @@ class Spectrum(_Record):
     moduli_stderr: NDArray[np.float64] = array_field()
     rates: NDArray[np.float64] = array_field()
     rates_stderr: NDArray[np.float64] = array_field()
-    spectral_radius: float = attrs.field(converter=float)
-    spectral_radius_stderr: float = attrs.field(converter=float)
+    spectral_radius: float = float_field()
+    spectral_radius_stderr: float = float_field()
     stable: bool = attrs.field(converter=bool)
-    confidence: float = attrs.field(converter=float)
+    confidence: float = float_field()
     linearization: Linearization
 
     @property

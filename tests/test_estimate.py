@@ -10,7 +10,7 @@ import attrs
 import numpy as np
 import pytest
 
-from coarseframe import CoarseTimestepper, InputError
+from coarseframe import CoarseTimestepper, InputError, serialize
 from coarseframe.estimate import Linearization, SteadyState, Spectrum
 from coarseframe.jacobian import lattice_quantum, linearize, spectrum
 from coarseframe.observe import Broadcast
@@ -303,6 +303,7 @@ def test_registered_estimators_notify_and_print(registry, phi, branches, name, k
     assert recorder.records == [("estimate", result)]
     text = json.dumps(result.to_dict(), allow_nan=False)
     assert json.loads(text)["p" if kind is not Spectrum else "spectral_radius"] is not None
+    assert serialize.loads(serialize.dumps(result)) == result
 
 
 @pytest.mark.parametrize(("name", "params", "field"), [
