@@ -74,6 +74,7 @@ class CoarseTimestepper:
         if seed is not None and (not isinstance(seed, (int, np.integer)) or seed < 0):
             raise InputError(f"seed = {seed!r} must be a non-negative integer")
         self.entropy = int(np.random.SeedSequence(seed).entropy)
+        self.seeds_drawn = 0
         self.calls = 0
         self.observers = Broadcast(observers)
         self.workers = workers or os.cpu_count() or 1
@@ -120,8 +121,8 @@ class CoarseTimestepper:
 
     def next_seed(self) -> Seed:
         """A fresh seed for the next call; reuse it to get common random numbers."""
-        seed = Seed(self.entropy, (self.calls,))
-        self.calls += 1
+        seed = Seed(self.entropy, (self.seeds_drawn,))
+        self.seeds_drawn += 1
         return seed
 
     def check_state(self, x: ArrayLike) -> Vector:
@@ -155,6 +156,7 @@ class CoarseTimestepper:
         horizon = self.horizon if horizon is None else float(horizon)
         check_range("horizon T", horizon, 0.0, math.inf, lo_open=True, hi_open=True)
         seed = self.next_seed() if seed is None else seed
+        self.calls += 1
         samples = self._run(x, p, horizon, seed)
         if not np.all(np.isfinite(samples)):
             bad = int(np.argwhere(~np.isfinite(samples))[0, 0])

@@ -1,0 +1,131 @@
+"""Pseudo-arclength geometry in scaled units.
+
+Each coordinate (the m coarse variables and p) is divided by a scale before distances are
+taken, so that x and p count comparably wherever the branch goes. The scale of a coordinate is
+its spread over the last few accepted points, floored by the noise of the points (a step is
+never measured in units smaller than the fluctuations) and by a small fraction of the
+coordinate's spread along the whole branch. On the NO model's upper branch, where theta moves
+by 0.01 while kr moves by 24, theta is measured in hundredths and kr in units; past the fold
+the scales follow the branch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+from coarseframe.results import BranchPoint, array_field
+
+Vector = NDArray[np.float64]
+
+NOISE_FLOOR = 30.0
+"""A scale is at least this many standard errors of the points' coordinates."""
+BRANCH_FLOOR = 1e-3
+"""A scale is at least this fraction of the coordinate's spread along the whole branch."""
+ABSOLUTE_FLOOR = 1e-9
+"""A scale is at least this times (1 + |value|), for exact (deterministic) data."""
+
+
+def stacked(point: BranchPoint) -> Vector:
+    """(x, p) of a point as one vector."""
+    return np.append(point.x, point.p)
+
+
+@attrs.frozen
+class Scaling:
+    """Per-coordinate scales of (x_1..x_m, p)."""
+
+    scales: Vector = array_field()
+
+    @classmethod
+    def from_points(cls, points: Sequence[BranchPoint], window: int,
+                    noise: Vector | None = None) -> Scaling:
+        """Scales from the last ``window`` points; ``noise`` is the standard error of one
+        coarse step of the timestepper (x part), which floors the x scales too."""
+        values = np.array([stacked(pt) for pt in points])
+        errors = np.array([np.append(pt.x_stderr, pt.p_stderr) for pt in points])
+        recent = values[-window:]
+        spread = recent.max(axis=0) - recent.min(axis=0)
+        step_noise = np.zeros(values.shape[1]) if noise is None else np.append(noise, 0.0)
+        floors = np.maximum.reduce([
+            NOISE_FLOOR * np.maximum(errors[-window:].max(axis=0), step_noise),
+            BRANCH_FLOOR * (values.max(axis=0) - values.min(axis=0)),
+            ABSOLUTE_FLOOR * (1.0 + np.abs(values[-1])),
+        ])
+        return cls(np.maximum(spread, floors))
+
+    def to_scaled(self, z: Vector) -> Vector:
+        return np.asarray(z, dtype=np.float64) / self.scales
+
+    def to_physical(self, z: Vector) -> Vector:
+        return np.asarray(z, dtype=np.float64) * self.scales
+
+
+@attrs.frozen
+class Arc:
+    """The pseudo-arclength condition from the two last points, in scaled units.
+
+    ``g(z) = t . (z - z1) - step`` with ``t`` the unit secant from ``z0`` to ``z1``; its zero
+    set is the hyperplane ``step`` ahead of ``z1`` along the secant, and ``predictor`` is the
+    point of it on the secant line.
+    """
+
+    z1: Vector = array_field()
+    tangent: Vector = array_field()
+    step: float = attrs.field(converter=float)
+    scaling: Scaling
+
+    @classmethod
+    def through(cls, previous: BranchPoint, last: BranchPoint, step: float,
+                scaling: Scaling) -> Arc:
+        z0, z1 = scaling.to_scaled(stacked(previous)), scaling.to_scaled(stacked(last))
+        chord = z1 - z0
+        return cls(z1, chord / np.linalg.norm(chord), step, scaling)
+
+    @property
+    def a(self) -> Vector:
+        """dg/dx (scaled): the secant's x part, the paper's a."""
+        return self.tangent[:-1]
+
+    @property
+    def beta(self) -> float:
+        """dg/dp (scaled): the secant's p part, the paper's beta."""
+        return float(self.tangent[-1])
+
+    @property
+    def predictor(self) -> Vector:
+        """Scaled Euler step along the secant."""
+        return self.z1 + self.step * self.tangent
+
+    def residual(self, z: Vector) -> float:
+        """g(z) for a scaled point z."""
+        return float(self.tangent @ (np.asarray(z) - self.z1) - self.step)
+
+    def turn_noise(self, z_stderr: Vector, z1_stderr: Vector) -> float:
+        """Angle (radians) by which the noise of the new point and of z1 can tilt the chord."""
+        return float(np.hypot(np.linalg.norm(z_stderr), np.linalg.norm(z1_stderr)) / self.step)
+
+    def turn_angle(self, z: Vector) -> float:
+        """Angle (radians) between the secant and the chord from z1 to the scaled point z."""
+        chord = np.asarray(z) - self.z1
+        cosine = float(self.tangent @ chord) / float(np.linalg.norm(chord))
+        return float(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+def tangent(A: NDArray[np.float64], B: NDArray[np.float64]) -> Vector:
+    """Unit null vector (dx, dp) of [A - I, B], physical units: the branch direction."""
+    m = A.shape[0]
+    jacobian = np.hstack([A - np.eye(m), np.reshape(B, (m, 1))])
+    return np.linalg.svd(jacobian)[2][-1]
+
+
+def point_tangent(point: BranchPoint, scaling: Scaling, along: Vector) -> Vector | None:
+    """The point's branch tangent in scaled units, oriented like ``along``; None if unknown."""
+    if point.A.size == 0:
+        return None
+    direction = scaling.to_scaled(tangent(point.A, point.B))
+    direction /= np.linalg.norm(direction)
+    return direction if direction @ along >= 0 else -direction

@@ -1,0 +1,261 @@
+"""Pseudo-arclength continuation of coarse steady states, shared by both continuators.
+
+Each step: from the two last points, the secant and the arclength condition in scaled units
+(:mod:`coarseframe.arc`); A and B estimated at the predictor; a corrector (the paper's feedback
+loop, or Newton) iterated on the coarse timestepper until the noise-based rule says it has
+settled (:mod:`coarseframe.settle`). A point is accepted only if the corrector settled, the
+branch turned by less than ``max_turn`` degrees, and p stays in range; otherwise the step is
+halved and retried (a too-large step is never accepted on another branch). Easy steps grow.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import attrs
+import numpy as np
+from numpy.typing import ArrayLike
+
+from coarseframe.arc import Arc, Scaling, stacked
+from coarseframe.coarse import CoarseTimestepper
+from coarseframe.correct import Correction, Corrector, LinearModel
+from coarseframe.errors import InputError, SimulatorError
+from coarseframe.folds import locate_fold, turns_between
+from coarseframe.observe import Broadcast, Observer
+from coarseframe.params import bounded
+from coarseframe.results import Branch, BranchPoint, Fold, array_field
+from coarseframe.settle import SettleRule
+
+log = logging.getLogger(__name__)
+
+STOP_REASONS = {
+    "p_range": "the branch left the parameter range",
+    "max_points": "the requested number of points was reached",
+    "step_underflow": "the step fell below step_min without an accepted point",
+    "simulator_error": "the simulator failed",
+    "state_bounds": "the branch reached the bounds of the coarse state",
+}
+
+Linearize = Callable[[CoarseTimestepper, np.ndarray, float, Broadcast], LinearModel]
+
+
+@attrs.frozen
+class StepDecision:
+    """An accepted or rejected attempt at the next branch point: the ``branch_point`` topic."""
+
+    accepted: bool
+    reason: str
+    step: float = attrs.field(converter=float)
+    index: int
+    predictor: np.ndarray = array_field()
+    point: BranchPoint | None = None
+    iterations: int = 0
+    coarse_steps: int = 0
+
+
+@attrs.frozen
+class Stop:
+    """Why a trace ended: the ``stop`` topic."""
+
+    reason: str
+    message: str
+    points: int
+
+
+def _p_range(value: Any) -> tuple[float, float]:
+    lo, hi = (float(v) for v in value)
+    if not lo < hi:
+        raise InputError(f"p_range = ({lo}, {hi}) must have lo < hi")
+    return lo, hi
+
+
+@attrs.frozen(kw_only=True)
+class ContinuationConfig:
+    """Step control and stopping, common to the feedback and Newton continuators."""
+
+    step: float = bounded(0.7, 0.0, math.inf, lo_open=True,
+                          doc="initial arclength step (scaled units: about one recent spacing)")
+    step_min: float = bounded(0.05, 0.0, math.inf, lo_open=True, doc="smallest step tried")
+    step_max: float = bounded(1.4, 0.0, math.inf, lo_open=True, doc="largest step")
+    grow: float = bounded(1.4, 1.0, math.inf, doc="step growth after an easy point")
+    shrink: float = bounded(0.5, 0.0, 1.0, lo_open=True, hi_open=True,
+                            doc="step reduction after a rejected point")
+    max_points: int = bounded(80, 3, math.inf, integer=True, doc="points on the branch")
+    p_range: tuple[float, float] = attrs.field(default=(-math.inf, math.inf), converter=_p_range)
+    max_turn: float = bounded(35.0, 0.0, 90.0, lo_open=True,
+                              doc="largest angle (degrees) between successive secants")
+    max_iterations: int = bounded(40, 2, math.inf, integer=True,
+                                  doc="safety cap on corrector iterations per point")
+    settle_window: int = bounded(3, 2, math.inf, integer=True,
+                                 doc="iterations the settling rule looks at")
+    tolerance: float = bounded(1e-12, 0.0, math.inf, lo_open=True,
+                               doc="noise floor (relative) for deterministic models")
+    scale_window: int = bounded(4, 2, math.inf, integer=True,
+                                doc="points over which coordinate scales are taken")
+    refine_folds: bool = attrs.field(default=True, converter=bool)
+    """Deterministic models: re-solve near each fold until its location stops moving."""
+
+    @property
+    def rule(self) -> SettleRule:
+        return SettleRule(window=self.settle_window, tolerance=self.tolerance)
+
+
+def make_point(correction: Correction, arc: Arc, model: LinearModel,
+               coarse_steps: int) -> BranchPoint:
+    """The branch point of a successful correction, in physical units."""
+    z = arc.scaling.to_physical(correction.z)
+    stderr = arc.scaling.scales * np.sqrt(np.clip(np.diag(correction.covariance), 0, None))
+    mu = np.linalg.eigvals(model.A)
+    return BranchPoint(x=z[:-1], x_stderr=stderr[:-1], p=z[-1], p_stderr=stderr[-1],
+                       eigenvalues=mu, stable=bool(np.all(np.abs(mu) < 1)),
+                       coarse_steps=coarse_steps, step_size=arc.step, A=model.A,
+                       A_stderr=model.A_stderr, B=model.B, B_stderr=model.B_stderr)
+
+
+def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector: Corrector,
+                 linearize: Linearize, config: ContinuationConfig, *, name: str,
+                 observers: Sequence[Observer] = (),
+                 start_noise: Sequence[np.ndarray] = ()) -> Branch:
+    """Continue the branch from the two points ``start`` until a stop reason.
+
+    :param start_noise: standard errors of coarse steps taken at the start points (they
+        floor the coordinate scales before the first estimate, see :class:`Scaling`).
+    """
+    broadcast = Broadcast(observers)
+    points = list(start)
+    folds = []
+    step = config.step
+    rejected = 0
+    calls_at_start = phi.calls
+    reason, message = "max_points", STOP_REASONS["max_points"]
+    lo, hi = config.p_range
+    noise = np.max([pt_noise for pt_noise in start_noise], axis=0) if start_noise else None
+    while len(points) < config.max_points:
+        scaling = Scaling.from_points(points, config.scale_window, noise)
+        arc = Arc.through(points[-2], points[-1], step, scaling)
+        predictor = scaling.to_physical(arc.predictor)
+        before = phi.calls
+        try:
+            model = linearize(phi, np.clip(predictor[:-1], *np.array(
+                phi.model.coarse_bounds).T), float(predictor[-1]), broadcast)
+            correction = corrector.correct(phi, arc, model, config.rule, config.max_iterations,
+                                           broadcast)
+        except SimulatorError as exc:
+            broadcast.notify("error", Stop("simulator_error", str(exc), len(points)))
+            reason, message = "simulator_error", str(exc)
+            break
+        noise = model.base.stderr
+        verdict, turn = _judge(correction, arc, points[-1], config)
+        if verdict is None:
+            if not phi.stochastic:  # exact eigenvalues and tangent at the point itself
+                z = arc.scaling.to_physical(correction.z)
+                model = linearize(phi, z[:-1], float(z[-1]), broadcast)
+            point = make_point(correction, arc, model, phi.calls - before)
+            points.append(point)
+            broadcast.notify("branch_point", StepDecision(
+                True, "accepted", step, len(points) - 1, predictor, point,
+                correction.iterations, point.coarse_steps))
+            fold_scaling = Scaling.from_points(points, config.scale_window, noise)
+            if turns_between(points, fold_scaling):
+                fold = locate_fold(points, fold_scaling)
+                if fold is not None and config.refine_folds and not phi.stochastic:
+                    fold = refine_fold(phi, points[-2:], fold, fold_scaling, corrector,
+                                       linearize, config, broadcast)
+                if fold is not None:
+                    folds.append(fold)
+                    broadcast.notify("fold", fold)
+            step = _next_step(step, turn, config)
+            if not lo <= point.p <= hi:
+                reason, message = "p_range", (f"{phi.model.parameter} = {point.p:.6g} is outside "
+                                              f"p_range [{lo}, {hi}]")
+                break
+            continue
+        spent = phi.calls - before
+        rejected += 1
+        broadcast.notify("branch_point", StepDecision(
+            False, verdict, step, len(points), predictor, None, correction.iterations, spent))
+        log.info("step %.3g rejected: %s", step, verdict)
+        step *= config.shrink
+        if step < config.step_min:
+            reason, message = "step_underflow", f"{STOP_REASONS['step_underflow']}: {verdict}"
+            break
+    broadcast.notify("stop", Stop(reason, message, len(points)))
+    return Branch(model=name, parameter=phi.model.parameter, points=points, folds=folds,
+                  stop_reason=reason, coarse_steps=phi.calls - calls_at_start,
+                  rejected_steps=rejected)
+
+
+def refine_fold(phi: CoarseTimestepper, bracket: Sequence[BranchPoint], fold: Fold,
+                scaling: Scaling, corrector: Corrector, linearize: Linearize,
+                config: ContinuationConfig, broadcast: Broadcast, rounds: int = 8) -> Fold:
+    """Shrink the bracket around a fold: solve for the branch point on the hyperplane through
+    the interpolated fold (across the bracket's chord), keep the half where p still turns, and
+    interpolate again. The fold's stderr is the last change of its location (an interpolation
+    error; deterministic models have no noise)."""
+    left, right = bracket
+    after = fold.after
+    change = math.inf
+    for _ in range(rounds):
+        z_left = scaling.to_scaled(stacked(left))
+        chord = scaling.to_scaled(stacked(right)) - z_left
+        direction = chord / np.linalg.norm(chord)
+        offset = float(direction @ (scaling.to_scaled(np.append(fold.x, fold.p)) - z_left))
+        arc = Arc(z_left, direction, offset, scaling)
+        predictor = scaling.to_physical(arc.predictor)
+        model = linearize(phi, predictor[:-1], float(predictor[-1]), broadcast)
+        correction = corrector.correct(phi, arc, model, config.rule, config.max_iterations,
+                                       broadcast)
+        if not correction.success:
+            break
+        z = scaling.to_physical(correction.z)
+        middle = make_point(correction, arc, linearize(phi, z[:-1], float(z[-1]), broadcast), 0)
+        left, right = (left, middle) if turns_between([left, middle], scaling) else (middle, right)
+        refined = locate_fold([left, right], scaling)
+        if refined is None:
+            break
+        change = abs(refined.p - fold.p)
+        fold = refined
+        if change <= config.tolerance * (1.0 + abs(fold.p)):
+            break
+    return attrs.evolve(fold, p_stderr=0.0 if change == math.inf else change, after=after)
+
+
+def _next_step(step: float, turn: float, config: ContinuationConfig) -> float:
+    """Curvature control: aim at a turn of max_turn/3 per step, within shrink..grow."""
+    target = config.max_turn / 3
+    factor = config.grow if turn <= 0 else min(max(target / turn, config.shrink), config.grow)
+    return float(min(max(step * factor, config.step_min), config.step_max))
+
+
+def _judge(correction: Correction, arc: Arc, last: BranchPoint,
+           config: ContinuationConfig) -> tuple[str | None, float]:
+    """(None if the corrected point is acceptable else why not, its turn in degrees beyond
+    what noise explains)."""
+    if not correction.success:
+        return correction.message, math.inf
+    turn = math.degrees(arc.turn_angle(correction.z))
+    z_stderr = np.sqrt(np.clip(np.diag(correction.covariance), 0, None))
+    last_stderr = arc.scaling.to_scaled(np.append(last.x_stderr, last.p_stderr))
+    noise = math.degrees(arc.turn_noise(z_stderr, last_stderr))
+    excess = max(turn - 3 * noise, 0.0)
+    if excess > config.max_turn:
+        return (f"branch turned by {turn:.0f} degrees (max_turn {config.max_turn:g} "
+                f"+ {3 * noise:.0f} for noise)"), excess
+    return None, excess
+
+
+def describe_point(phi: CoarseTimestepper, x: ArrayLike, p: float, linearize: Linearize,
+                   broadcast: Broadcast) -> tuple[BranchPoint, np.ndarray]:
+    """A given starting point with its eigenvalues and tangent (from an estimate there), and
+    the standard error of a coarse step there. The point itself is taken as exact."""
+    x = phi.check_state(x)
+    before = phi.calls
+    model = linearize(phi, x, phi.check_parameter(p), broadcast)
+    mu = np.linalg.eigvals(model.A)
+    point = BranchPoint(x=x, x_stderr=np.zeros_like(x), p=p, p_stderr=0.0, eigenvalues=mu,
+                        stable=bool(np.all(np.abs(mu) < 1)), coarse_steps=phi.calls - before,
+                        A=model.A, A_stderr=model.A_stderr, B=model.B, B_stderr=model.B_stderr)
+    return point, model.base.stderr

@@ -1,0 +1,158 @@
+"""What a corrector gets and returns: the linear model at the predictor and the outcome.
+
+A corrector takes the arc (the pseudo-arclength condition in scaled units) and the coarse
+linearization estimated at the predictor, and iterates on the coarse timestepper until the
+noise-based settling rule (:mod:`coarseframe.settle`) says it has found the point of the branch
+on the arc, or gives up. The feedback corrector runs the paper's closed loop; the Newton
+corrector solves the same equations directly.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+from coarseframe.arc import Arc
+from coarseframe.coarse import CoarseTimestepper
+from coarseframe.jacobian import linearize
+from coarseframe.observe import Broadcast
+from coarseframe.results import CoarseStep, array_field
+from coarseframe.settle import Iterate, SettleRule, Settled
+
+Vector = NDArray[np.float64]
+
+
+@attrs.frozen
+class LinearModel:
+    """A and B = dPhi_T/dx, dPhi_T/dp at the predictor, physical units, and its base step."""
+
+    A: NDArray[np.float64] = array_field()
+    B: NDArray[np.float64] = array_field()
+    A_stderr: NDArray[np.float64] = array_field()
+    B_stderr: NDArray[np.float64] = array_field()
+    base: CoarseStep
+    coarse_steps: int
+
+    def scaled(self, arc: Arc) -> tuple[NDArray[np.float64], Vector]:
+        """(A, B) in the arc's scaled coordinates."""
+        s_x, s_p = arc.scaling.scales[:-1], arc.scaling.scales[-1]
+        return self.A * s_x[None, :] / s_x[:, None], self.B.reshape(-1) * s_p / s_x
+
+    def jacobian(self, arc: Arc) -> NDArray[np.float64]:
+        """J = [[A - I, B], [a, beta]] of F(z) = (Phi(z) - x, g(z)) in scaled units."""
+        A, B = self.scaled(arc)
+        m = A.shape[0]
+        return np.block([[A - np.eye(m), B[:, None]], [arc.a[None, :], np.array([[arc.beta]])]])
+
+
+def estimate_linear_model(phi: CoarseTimestepper, x: Vector, p: float,
+                          observers: Broadcast) -> LinearModel:
+    """A and B at (x, p) by finite differences with common random numbers, announced on the
+    ``estimate`` topic; the base step is kept so the corrector's first iteration reuses it."""
+    base = phi(x, p)
+    estimate = linearize(phi, x, p, base=base)
+    observers.notify("estimate", estimate)
+    return LinearModel(A=estimate.A, B=estimate.B.reshape(-1), A_stderr=estimate.A_stderr,
+                       B_stderr=estimate.B_stderr.reshape(-1), base=base,
+                       coarse_steps=estimate.steps + 1)
+
+
+@attrs.frozen
+class LoopIteration:
+    """One closed-loop (or Newton) iteration, physical units: the ``closed_loop`` topic."""
+
+    k: int
+    x: Vector = array_field()
+    p: float = attrs.field(converter=float)
+    q: float = attrs.field(converter=float)
+    g: float = attrs.field(converter=float)
+    mean: Vector = array_field()
+    stderr: Vector = array_field()
+
+
+@attrs.frozen
+class Correction:
+    """A corrector's outcome: the point in scaled units with its covariance, or why not."""
+
+    success: bool
+    message: str
+    iterations: int
+    coarse_steps: int
+    z: Vector | None = attrs.field(default=None, eq=False)
+    covariance: NDArray[np.float64] | None = attrs.field(default=None, eq=False)
+    history: tuple[LoopIteration, ...] = ()
+
+
+class Corrector(Protocol):
+    def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel,
+                rule: SettleRule, max_iterations: int, observers: Broadcast) -> Correction:
+        """Find the branch point on ``arc``."""
+        ...
+
+
+class Tracker:
+    """Runs a corrector's iterations: evaluates Phi at scaled points (reusing the
+    linearization's base step), announces each iteration and applies the settling rule."""
+
+    def __init__(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
+                 observers: Broadcast) -> None:
+        self.phi, self.arc, self.model, self.rule = phi, arc, model, rule
+        self.observers = observers
+        self.J = model.jacobian(arc)
+        self.calls = 0
+        self.history: list[Iterate] = []
+        self.loop: list[LoopIteration] = []
+
+    def physical(self, z: Vector) -> tuple[Vector, float]:
+        full = self.arc.scaling.to_physical(z)
+        return full[:-1], float(full[-1])
+
+    def evaluate(self, z: Vector) -> CoarseStep:
+        x, p = self.physical(z)
+        base = self.model.base
+        if np.array_equal(x, base.x) and p == base.p:
+            return base
+        self.calls += 1
+        lo, hi = np.array(self.phi.model.coarse_bounds).T
+        return self.phi(np.clip(x, lo, hi), p)
+
+    def step(self, z: Vector, q: float = 0.0,
+             g_sensitivity: Vector | None = None) -> tuple[Iterate, Settled | None]:
+        """Evaluate at ``z``; ``g_sensitivity`` says how noise in x reaches g (feedback)."""
+        step = self.evaluate(z)
+        s_x = self.arc.scaling.scales[:-1]
+        floor = self.rule.tolerance * (1.0 + np.abs(step.mean))
+        stderr = np.maximum(step.stderr, floor) / s_x
+        g_noise = self.rule.tolerance * (1.0 + self.arc.step)
+        if g_sensitivity is not None:
+            noise_in_x = self.history[-1].y_stderr if self.history else stderr
+            g_noise = max(g_noise, float(np.linalg.norm(g_sensitivity * noise_in_x)))
+        iterate = Iterate(z=z, y=step.mean / s_x, y_stderr=stderr, g=self.arc.residual(z),
+                          g_noise=g_noise, noisy=bool(np.any(step.stderr > 0)))
+        self.history.append(iterate)
+        x, p = self.physical(z)
+        record = LoopIteration(k=len(self.loop), x=x, p=p, q=q, g=iterate.g, mean=step.mean,
+                               stderr=step.stderr)
+        self.loop.append(record)
+        self.observers.notify("closed_loop", record)
+        return iterate, self.rule.settled(self.history, self.J)
+
+    def success(self, settled: Settled) -> Correction:
+        return Correction(True, "settled", len(self.loop), self.calls, settled.z,
+                          settled.covariance, tuple(self.loop))
+
+    def failure(self, message: str) -> Correction:
+        return Correction(False, message, len(self.loop), self.calls, history=tuple(self.loop))
+
+    def out_of_range(self, z: Vector) -> str | None:
+        """Why the scaled point z cannot be evaluated, or None."""
+        p = float(z[-1] * self.arc.scaling.scales[-1])
+        lo, hi = self.phi.model.parameter_bounds
+        if np.isfinite(p) and lo <= p <= hi:
+            return None
+        return f"{self.phi.model.parameter} = {p:.4g} left its range [{lo}, {hi}]"
+
+

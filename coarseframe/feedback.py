@@ -1,0 +1,82 @@
+"""The paper's corrector: the closed loop of a state-feedback controller on the parameter.
+
+With the arclength condition integrated as the extra state q and u = p - p1 = -K (x - x1, q),
+
+    x(k+1) = Phi_T(x(k), p(k)),   q(k+1) = q(k) + g(x(k), p(k)),
+
+settles (for a stabilizing K) where x = Phi_T(x, p) and g = 0: the branch point on the arc,
+stable or not. The loop starts at the predictor, with q(0) chosen so that p(0) is the
+predicted parameter, so its first coarse step is the linearization's base step.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import attrs
+import numpy as np
+
+from coarseframe.arc import Arc
+from coarseframe.coarse import CoarseTimestepper
+from coarseframe.correct import Correction, LinearModel, Tracker
+from coarseframe.design import PolePlacement, augment, design_feedback
+from coarseframe.errors import ControllabilityError, InputError
+from coarseframe.observe import Broadcast
+from coarseframe.protocols import Designer
+from coarseframe.settle import SettleRule
+
+log = logging.getLogger(__name__)
+
+
+@attrs.frozen
+class FeedbackCorrector:
+    """Designs K on the augmented model at the predictor and runs the closed loop.
+
+    With a pole-placement designer, only the critical modes are placed: the open-loop modes of
+    the augmented model with |mu| >= ``fast`` (the integrator's 1 always among them) get the
+    designer's poles, slowest first; faster modes keep their place, as the paper's separation
+    of time scales allows, so the gains do not fight the simulator's own fast relaxation.
+    """
+
+    designer: Designer
+    fast: float = 0.5
+
+    def _designer_for(self, A: np.ndarray, B: np.ndarray, arc: Arc) -> Designer:
+        if not isinstance(self.designer, PolePlacement):
+            return self.designer
+        A_aug, _ = augment(A, B, arc.a, arc.beta)
+        critical = int(np.sum(np.abs(np.linalg.eigvals(A_aug)) >= self.fast))
+        poles = self.designer.poles
+        if critical > len(poles):
+            raise InputError(f"poles: {len(poles)} given, but the augmented model has "
+                             f"{critical} slow modes (|mu| >= {self.fast}) to place")
+        return attrs.evolve(self.designer, poles=poles[:critical])
+
+    def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
+                max_iterations: int, observers: Broadcast) -> Correction:
+        A, B = model.scaled(arc)
+        try:
+            designer = self._designer_for(A, B, arc)
+            design = design_feedback(designer, A, B, arc.a, arc.beta, observers=observers)
+        except (ControllabilityError, InputError) as exc:
+            return Correction(False, f"design failed: {exc}", 0, 0)
+        if design.spectral_radius >= 1:
+            return Correction(False, f"designed loop is unstable (spectral radius "
+                                     f"{design.spectral_radius:.3g})", 0, 0)
+        k1, k2 = design.k1, design.k2
+        track = Tracker(phi, arc, model, rule, observers)
+        x1, p1 = arc.z1[:-1], float(arc.z1[-1])
+        z = arc.predictor
+        q = -(z[-1] - p1 + k1 @ (z[:-1] - x1)) / k2 if k2 != 0 else 0.0
+        g_sensitivity = arc.a - arc.beta * k1  # noise in x moves g directly and through p(x)
+        for _ in range(max_iterations):
+            iterate, settled = track.step(z, q, g_sensitivity)
+            if settled is not None:
+                return track.success(settled)
+            q += iterate.g
+            p_next = p1 - float(k1 @ (iterate.y - x1) + k2 * q)
+            z = np.append(iterate.y, p_next)
+            problem = track.out_of_range(z)
+            if problem:
+                return track.failure(f"closed loop diverged: {problem}")
+        return track.failure(f"closed loop did not settle in {max_iterations} iterations")

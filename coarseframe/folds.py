@@ -1,0 +1,110 @@
+"""Turning points: detected where dp/ds changes sign, located by Hermite interpolation.
+
+Each branch point carries its coarse linearization, whose null vector [A - I, B] t = 0 is the
+branch tangent t. Between two successive points whose tangents' p components have opposite
+signs, the branch is interpolated by the cubic Hermite curve through both points with those
+tangents, and the fold is where its dp/ds vanishes. Where tangents are unknown, a quadratic
+through the three points around the turn of p stands in.
+
+The fold's standard error comes from the noise: the location is recomputed for draws of the
+points (from their standard errors) and of their Jacobians and control matrices (from theirs),
+with a fixed generator so that results are reproducible.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+from coarseframe.arc import Scaling, point_tangent, stacked
+from coarseframe.results import BranchPoint, Fold
+
+DRAWS = 400
+Vector = NDArray[np.float64]
+
+
+def turns_between(points: Sequence[BranchPoint], scaling: Scaling) -> bool:
+    """Whether p turns between the last two points (tangents) or at the middle of the last
+    three (when tangents are unknown)."""
+    if len(points) < 2:
+        return False
+    first, last = points[-2], points[-1]
+    chord = scaling.to_scaled(stacked(last)) - scaling.to_scaled(stacked(first))
+    t0, t1 = point_tangent(first, scaling, chord), point_tangent(last, scaling, chord)
+    if t0 is not None and t1 is not None:
+        return bool(t0[-1] * t1[-1] < 0)
+    if len(points) < 3:
+        return False
+    p = [pt.p for pt in points[-3:]]
+    return (p[1] - p[0]) * (p[2] - p[1]) < 0
+
+
+def _hermite_turn(z0: Vector, z1: Vector, t0: Vector, t1: Vector) -> Vector | None:
+    """Point of the cubic Hermite curve (z0, t0) -> (z1, t1) where its last coordinate turns."""
+    length = float(np.linalg.norm(z1 - z0))
+    m0, m1 = length * t0, length * t1
+    # dp/dtau = (6t^2 - 6t)(p0 - p1) + (3t^2 - 4t + 1) m0 + (3t^2 - 2t) m1 for the p coordinate
+    dp, a0, a1 = z0[-1] - z1[-1], m0[-1], m1[-1]
+    coefficients = [6 * dp + 3 * a0 + 3 * a1, -6 * dp - 4 * a0 - 2 * a1, a0]
+    roots = np.roots(coefficients) if abs(coefficients[0]) > 1e-300 else np.roots(coefficients[1:])
+    real = roots[(np.abs(roots.imag) < 1e-12) & (roots.real >= 0) & (roots.real <= 1)].real
+    if real.size == 0:
+        return None
+    tau = float(real[np.argmin(np.abs(real - 0.5))])
+    h = np.array([2 * tau**3 - 3 * tau**2 + 1, tau**3 - 2 * tau**2 + tau,
+                  -2 * tau**3 + 3 * tau**2, tau**3 - tau**2])
+    return h[0] * z0 + h[1] * m0 + h[2] * z1 + h[3] * m1
+
+
+def _quadratic_turn(values: NDArray[np.float64]) -> Vector | None:
+    """Extremum of p of quadratics through three scaled points, parametrized by chord length."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(values, axis=0), axis=1))])
+    coefficients = [np.polyfit(s, values[:, j], 2) for j in range(values.shape[1])]
+    if coefficients[-1][0] == 0:
+        return None
+    root = -coefficients[-1][1] / (2 * coefficients[-1][0])
+    return np.array([np.polyval(c, root) for c in coefficients])
+
+
+def _turn(points: Sequence[BranchPoint], scaling: Scaling) -> Vector | None:
+    """The scaled fold between the last two points (or around the middle of the last three)."""
+    first, last = points[-2], points[-1]
+    z0, z1 = scaling.to_scaled(stacked(first)), scaling.to_scaled(stacked(last))
+    t0, t1 = point_tangent(first, scaling, z1 - z0), point_tangent(last, scaling, z1 - z0)
+    if t0 is not None and t1 is not None and t0[-1] * t1[-1] < 0:
+        return _hermite_turn(z0, z1, t0, t1)
+    if len(points) < 3:
+        return None
+    return _quadratic_turn(np.array([scaling.to_scaled(stacked(pt)) for pt in points[-3:]]))
+
+
+def _perturbed(point: BranchPoint, rng: np.random.Generator) -> BranchPoint:
+    """A draw of the point from its standard errors (state, parameter, A and B)."""
+    noisy = attrs.evolve(point, x=point.x + point.x_stderr * rng.standard_normal(point.x.shape),
+                         p=point.p + point.p_stderr * rng.standard_normal())
+    if point.A.size:
+        noisy = attrs.evolve(
+            noisy, A=point.A + point.A_stderr * rng.standard_normal(point.A.shape),
+            B=point.B + point.B_stderr * rng.standard_normal(point.B.shape))
+    return noisy
+
+
+def locate_fold(points: Sequence[BranchPoint], scaling: Scaling, seed: int = 0) -> Fold | None:
+    """The fold between the last two points of ``points``, with its noise-derived stderr."""
+    centre = _turn(points, scaling)
+    if centre is None:
+        return None
+    local = list(points[-3:])
+    noisy = any(np.any(pt.x_stderr > 0) or pt.p_stderr > 0 or np.any(pt.A_stderr > 0)
+                for pt in local)
+    spread = 0.0
+    if noisy:
+        rng = np.random.default_rng(seed)
+        draws = [_turn([_perturbed(pt, rng) for pt in local], scaling) for _ in range(DRAWS)]
+        values = np.array([d[-1] for d in draws if d is not None])
+        spread = float(np.std(values, ddof=1)) * scaling.scales[-1] if values.size > 1 else 0.0
+    physical = scaling.to_physical(centre)
+    return Fold(x=physical[:-1], p=physical[-1], p_stderr=spread, after=len(points) - 2)
