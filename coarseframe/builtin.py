@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from coarseframe.continuators import FeedbackContinuator, NewtonContinuator
 from coarseframe.design import DiscreteLQR, PolePlacement
 from coarseframe.hookspecs import hookimpl
 from coarseframe.jacobian import FiniteDifference, Regression, Stability
@@ -20,3 +21,9 @@ def coarseframe_estimators() -> dict[str, type]:
     the eigenvalues of A with the stability verdict ("stability")."""
     return {"simulation": Simulation, "newton": Newton, "finite-difference": FiniteDifference,
             "regression": Regression, "stability": Stability}
+
+
+@hookimpl
+def coarseframe_continuators() -> dict[str, type]:
+    """The paper's feedback-control continuation and the Newton pseudo-arclength baseline."""
+    return {"feedback": FeedbackContinuator, "newton": NewtonContinuator}

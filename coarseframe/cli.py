@@ -12,6 +12,8 @@ import logging
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 
 import numpy as np
@@ -117,6 +119,166 @@ def cmd_step(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def _estimate_payload(lin: Any, spec: Any) -> dict[str, Any]:
+    return {"x": lin.x.tolist(), "p": lin.p, "horizon": lin.horizon,
+            "A": lin.A.tolist(), "A_stderr": lin.A_stderr.tolist(),
+            "B": lin.B.reshape(-1).tolist(), "B_stderr": lin.B_stderr.reshape(-1).tolist(),
+            "eigenvalues": spec.eigenvalues.tolist(),
+            "eigenvalues_stderr": spec.eigenvalues_stderr.tolist(),
+            "rates": spec.rates.tolist(), "stable": spec.stable,
+            "coarse_steps": lin.steps}
+
+
+def cmd_estimate(args: argparse.Namespace, registry: Registry) -> int:
+    from coarseframe.jacobian import linearize, spectrum
+
+    with open_timestepper(args, registry) as phi:
+        lin = linearize(phi, args.x, point_parameter(args, phi), points=args.points)
+    spec = spectrum(lin)
+    if args.json:
+        print(json.dumps({"model": args.model, "parameter": phi.model.parameter,
+                          **_estimate_payload(lin, spec)}))
+        return 0
+    m = phi.dim
+    print(f"{args.model} at {_format_vector(phi.model.coarse_names, lin.x)}, "
+          f"{phi.model.parameter} = {lin.p:g} (T = {lin.horizon:g}, {lin.steps} coarse steps)")
+    for i in range(m):
+        row = "  ".join(f"{lin.A[i, j]: .6g} ± {lin.A_stderr[i, j]:.2g}" for j in range(m))
+        print(f"  A[{i}] = {row}")
+    print("  B    = " + "  ".join(f"{b: .6g} ± {e:.2g}" for b, e in
+                                 zip(lin.B.reshape(-1), lin.B_stderr.reshape(-1), strict=True)))
+    for (re, im), (se, _), (rr, ri) in zip(spec.eigenvalues, spec.eigenvalues_stderr,
+                                           spec.rates, strict=True):
+        mu = f"{re:.6g}" + (f"{im:+.3g}j" if im else "")
+        rate = f"{rr:.4g}" + (f"{ri:+.3g}j" if ri else "")
+        print(f"  mu   = {mu} ± {se:.2g}   (log(mu)/T = {rate})")
+    print(f"  {'stable' if spec.stable else 'unstable'} (confidence {spec.confidence:.3f})")
+    return 0
+
+
+def _continuation_params(args: argparse.Namespace, model: Any) -> dict[str, Any]:
+    params = parse_assignments(args.options)
+    if args.p_range is not None:
+        params["p_range"] = tuple(args.p_range)
+    elif "p_range" not in params and getattr(model, "trace_range", None) is not None:
+        params["p_range"] = tuple(model.trace_range)
+    return params
+
+
+def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
+    from coarseframe.log import Recorder
+    from coarseframe.progress import Progress
+    from coarseframe.run import TraceConfig, run_trace
+
+    model = registry.create("timestepper", args.model, **parse_assignments(args.params))
+    config = TraceConfig(model=args.model, model_params=parse_assignments(args.params),
+                         continuator=args.continuator,
+                         continuator_params=_continuation_params(args, model),
+                         executor=args.executor,
+                         **({} if args.seed is None else {"seed": args.seed}))
+    registry.create("continuator", config.continuator, **config.continuator_params)  # check
+    out = args.out or f"trace-{args.model}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+    observers = [] if args.quiet else [Progress(model.parameter, model.coarse_names)]
+    with Recorder(out) as recorder:
+        branch = run_trace(config, registry=registry, observers=[recorder, *observers])
+    print(f"{args.model}: {len(branch.points)} points, {len(branch.folds)} fold(s), stopped: "
+          f"{branch.stop_reason}; {branch.coarse_steps} coarse steps; log: {out}",
+          file=sys.stderr)
+    for fold in branch.folds:
+        state = _format_vector(model.coarse_names, fold.x)
+        print(f"  fold: {branch.parameter} = {fold.p:.6g} ± {fold.p_stderr:.2g} at {state}",
+              file=sys.stderr)
+    if args.json:
+        Path(args.json).write_text(json.dumps(branch.to_dict(), indent=1))
+    if args.plot:
+        write_branch_plot(branch, model, registry, args.plot)
+    return 0
+
+
+def write_branch_plot(branch: Any, model: Any, registry: Registry, path: str) -> None:
+    """The bifurcation diagram, with the model's mean-field reference traced and overlaid."""
+    from coarseframe import plot
+
+    reference = None
+    name = getattr(model, "reference_model", None)
+    if name is not None:
+        from coarseframe.run import TraceConfig, run_trace
+
+        params = {f: getattr(model, f) for f in ("alpha", "gamma", "T") if hasattr(model, f)}
+        reference = run_trace(TraceConfig(
+            model=name, model_params=params, continuator="newton",
+            continuator_params={"p_range": (min(branch.p), max(branch.p))}, seed=0),
+            registry=registry)
+    plot.save(plot.plot_branch(branch, coarse_name=model.coarse_names[0],
+                               reference=reference), path)
+
+
+def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
+    from coarseframe.continuation import ContinuationConfig, describe_point, paper_step
+    from coarseframe.correct import estimate_linear_model
+    from coarseframe.design import PolePlacement
+    from coarseframe.feedback import FeedbackCorrector
+    from coarseframe.observe import Broadcast
+
+    designs: list[Any] = []
+
+    class KeepDesigns:
+        def notify(self, topic: str, record: Any) -> None:
+            if topic == "design":
+                designs.append(record)
+
+    with open_timestepper(args, registry) as phi:
+        first, second = (describe_point(phi, x[:-1], x[-1], estimate_linear_model,
+                                        Broadcast())[0] for x in (args.start, args.end))
+        corrector = FeedbackCorrector(PolePlacement(poles=args.poles), fast=0.0)
+        config = ContinuationConfig(max_iterations=args.max_iterations)
+        correction, arc, lin = paper_step(phi, first, second, args.step, corrector,
+                                          estimate_linear_model, config,
+                                          observers=[KeepDesigns()])
+    design = designs[-1] if designs else None
+    result = {"model": args.model, "parameter": phi.model.parameter,
+              "settled": correction.success, "message": correction.message,
+              "iterations": correction.iterations, "A": lin.A.tolist(),
+              "B": lin.B.tolist(), "a": arc.a.tolist(), "beta": arc.beta,
+              "K": design.K.tolist() if design else None,
+              "transient": [{"k": it.k, "x": it.x.tolist(), "p": it.p, "q": it.q, "g": it.g}
+                            for it in correction.history]}
+    if correction.success:
+        z = correction.z
+        stderr = np.sqrt(np.clip(np.diag(correction.covariance), 0, None))
+        result.update(x=z[:-1].tolist(), x_stderr=stderr[:-1].tolist(), p=float(z[-1]),
+                      p_stderr=float(stderr[-1]))
+    if args.plot:
+        from coarseframe import plot
+
+        target = (result["x"], result["p"]) if correction.success else None
+        plot.save(plot.plot_transients(correction.history, parameter=phi.model.parameter,
+                                       coarse_names=phi.model.coarse_names, target=target),
+                  args.plot)
+    if args.json:
+        print(json.dumps(result))
+        return 0 if correction.success else 1
+    names = phi.model.coarse_names
+    print(f"predictor estimates: A = {lin.A.tolist()}, B = {lin.B.tolist()}; "
+          f"a = {arc.a.tolist()}, beta = {arc.beta:.4g}")
+    if design is not None:
+        print(f"poles {list(args.poles)} -> K = {design.K.tolist()} (u = -K z)")
+    if not correction.success:
+        print(f"did not settle: {correction.message}")
+        return 1
+    print(f"settled after {correction.iterations} iterations at "
+          f"{_format_vector(names, np.array(result['x']), np.array(result['x_stderr']))}, "
+          f"{phi.model.parameter} = {result['p']:.5g} ± {result['p_stderr']:.2g}")
+    return 0
+
+
+def _pair(text: str) -> list[float]:
+    values = _vector(text)
+    if len(values) < 2:
+        raise argparse.ArgumentTypeError(f"expected X,P (state then parameter), got {text!r}")
+    return values
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="coarseframe",
@@ -133,6 +295,44 @@ def build_parser() -> argparse.ArgumentParser:
     add_point_arguments(step)
     step.add_argument("--json", action="store_true", help="machine-readable output")
     step.set_defaults(run=cmd_step)
+
+    estimate = commands.add_parser("estimate", help="A = dPhi/dx, B = dPhi/dp and eigenvalues, "
+                                                    "with standard errors")
+    add_model_arguments(estimate)
+    add_point_arguments(estimate)
+    estimate.add_argument("--points", type=int, default=1,
+                          help="perturbations per side (1: central differences, >1: regression)")
+    estimate.add_argument("--json", action="store_true", help="machine-readable output")
+    estimate.set_defaults(run=cmd_estimate)
+
+    trace = commands.add_parser("trace", help="trace the coarse bifurcation diagram")
+    add_model_arguments(trace)
+    trace.add_argument("--continuator", default="feedback",
+                       help="feedback (the paper's method) or newton (default: feedback)")
+    trace.add_argument("--p-range", type=float, nargs=2, metavar=("LO", "HI"),
+                       help="parameter range (default: the model's suggested range)")
+    trace.add_argument("--option", dest="options", action="append", default=[],
+                       metavar="NAME=VALUE",
+                       help="continuator parameter, e.g. --option max_points=40 (repeatable)")
+    trace.add_argument("--out", help="MCAP log (default: trace-MODEL-TIME.mcap)")
+    trace.add_argument("--json", metavar="FILE", help="write the branch as JSON")
+    trace.add_argument("--plot", metavar="FILE.png", help="write the bifurcation diagram")
+    trace.add_argument("--quiet", action="store_true", help="no progress lines")
+    trace.set_defaults(run=cmd_trace)
+
+    point = commands.add_parser(
+        "point", help="one feedback step from two given points (the paper's Fig. 3)")
+    add_model_arguments(point)
+    point.add_argument("--from", dest="start", type=_pair, required=True, metavar="X0,P0")
+    point.add_argument("--to", dest="end", type=_pair, required=True, metavar="X1,P1")
+    point.add_argument("--step", type=float, required=True, metavar="DS",
+                       help="arclength step, natural units")
+    point.add_argument("--poles", type=_vector, default=[0.93, 0.91], metavar="P1,P2",
+                       help="closed-loop poles (default: the paper's 0.93,0.91)")
+    point.add_argument("--max-iterations", type=int, default=400)
+    point.add_argument("--json", action="store_true", help="machine-readable output")
+    point.add_argument("--plot", metavar="FILE.png", help="closed-loop transients (Figs. 3-4)")
+    point.set_defaults(run=cmd_point)
     return parser
 
 

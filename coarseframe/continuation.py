@@ -58,11 +58,11 @@ class StepDecision:
 
 @attrs.frozen
 class Stop:
-    """Why a trace ended: the ``stop`` topic."""
+    """Why a trace ended, with the finished branch: the ``stop`` topic."""
 
     reason: str
     message: str
-    points: int
+    branch: Branch | None = None
 
 
 def _p_range(value: Any) -> tuple[float, float]:
@@ -118,14 +118,18 @@ def make_point(correction: Correction, arc: Arc, model: LinearModel,
 def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector: Corrector,
                  linearize: Linearize, config: ContinuationConfig, *, name: str,
                  observers: Sequence[Observer] = (),
-                 start_noise: Sequence[np.ndarray] = ()) -> Branch:
+                 start_noise: Sequence[np.ndarray] = (), continuator: str = "") -> Branch:
     """Continue the branch from the two points ``start`` until a stop reason.
 
     :param start_noise: standard errors of coarse steps taken at the start points (they
         floor the coordinate scales before the first estimate, see :class:`Scaling`).
+    :param continuator: the continuator's name, recorded in the branch.
     """
     broadcast = Broadcast(observers)
     points = list(start)
+    for index, point in enumerate(points):
+        broadcast.notify("branch_point", StepDecision(True, "start", 0.0, index,
+                                                      np.append(point.x, point.p), point))
     folds = []
     step = config.step
     rejected = 0
@@ -136,6 +140,12 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
     while len(points) < config.max_points:
         scaling = Scaling.from_points(points, config.scale_window, noise)
         arc = Arc.through(points[-2], points[-1], step, scaling)
+        limited = _limit_to_range(arc, points[-1].p, config.p_range)
+        if limited is None:
+            reason, message = "p_range", (f"{phi.model.parameter} reached the end of p_range "
+                                          f"[{lo}, {hi}]")
+            break
+        arc = limited
         predictor = scaling.to_physical(arc.predictor)
         before = phi.calls
         try:
@@ -144,7 +154,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
             correction = corrector.correct(phi, arc, model, config.rule, config.max_iterations,
                                            broadcast)
         except SimulatorError as exc:
-            broadcast.notify("error", Stop("simulator_error", str(exc), len(points)))
+            broadcast.notify("error", Stop("simulator_error", str(exc)))
             reason, message = "simulator_error", str(exc)
             break
         noise = model.base.stderr
@@ -168,10 +178,6 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
                     folds.append(fold)
                     broadcast.notify("fold", fold)
             step = _next_step(step, turn, config)
-            if not lo <= point.p <= hi:
-                reason, message = "p_range", (f"{phi.model.parameter} = {point.p:.6g} is outside "
-                                              f"p_range [{lo}, {hi}]")
-                break
             continue
         spent = phi.calls - before
         rejected += 1
@@ -182,10 +188,11 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
         if step < config.step_min:
             reason, message = "step_underflow", f"{STOP_REASONS['step_underflow']}: {verdict}"
             break
-    broadcast.notify("stop", Stop(reason, message, len(points)))
-    return Branch(model=name, parameter=phi.model.parameter, points=points, folds=folds,
-                  stop_reason=reason, coarse_steps=phi.calls - calls_at_start,
-                  rejected_steps=rejected)
+    branch = Branch(model=name, parameter=phi.model.parameter, points=points, folds=folds,
+                    stop_reason=reason, coarse_steps=phi.calls - calls_at_start,
+                    rejected_steps=rejected, continuator=continuator)
+    broadcast.notify("stop", Stop(reason, message, branch))
+    return branch
 
 
 def refine_fold(phi: CoarseTimestepper, bracket: Sequence[BranchPoint], fold: Fold,
@@ -221,6 +228,19 @@ def refine_fold(phi: CoarseTimestepper, bracket: Sequence[BranchPoint], fold: Fo
         if change <= config.tolerance * (1.0 + abs(fold.p)):
             break
     return attrs.evolve(fold, p_stderr=0.0 if change == math.inf else change, after=after)
+
+
+def _limit_to_range(arc: Arc, p1: float, p_range: tuple[float, float]) -> Arc | None:
+    """The arc, shortened so that its predictor stays inside p_range; None at the boundary."""
+    lo, hi = p_range
+    predicted = float(arc.scaling.to_physical(arc.predictor)[-1])
+    if lo <= predicted <= hi:
+        return arc
+    boundary = hi if predicted > hi else lo
+    fraction = (boundary - p1) / (predicted - p1)
+    if fraction <= 1e-3:
+        return None
+    return attrs.evolve(arc, step=arc.step * fraction)
 
 
 def _next_step(step: float, turn: float, config: ContinuationConfig) -> float:
@@ -259,3 +279,18 @@ def describe_point(phi: CoarseTimestepper, x: ArrayLike, p: float, linearize: Li
                         stable=bool(np.all(np.abs(mu) < 1)), coarse_steps=phi.calls - before,
                         A=model.A, A_stderr=model.A_stderr, B=model.B, B_stderr=model.B_stderr)
     return point, model.base.stderr
+
+
+def paper_step(phi: CoarseTimestepper, first: BranchPoint, second: BranchPoint, step: float,
+               corrector: Corrector, linearize: Linearize, config: ContinuationConfig, *,
+               observers: Sequence[Observer] = ()) -> tuple[Correction, Arc, LinearModel]:
+    """One step exactly as the paper formulates it: natural units, a = (x1 - x0)/dS,
+    beta = (p1 - p0)/dS (not normalized), predictor (x1, p1) + dS (a, beta)."""
+    broadcast = Broadcast(observers)
+    scaling = Scaling(np.ones(phi.dim + 1))
+    z0, z1 = stacked(first), stacked(second)
+    arc = Arc(z1, (z1 - z0) / step, step, scaling)
+    predictor = arc.predictor
+    model = linearize(phi, predictor[:-1], float(predictor[-1]), broadcast)
+    return corrector.correct(phi, arc, model, config.rule, config.max_iterations,
+                             broadcast), arc, model

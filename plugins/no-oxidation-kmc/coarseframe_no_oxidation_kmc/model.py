@@ -51,6 +51,8 @@ class NoOxidationKMC(NoOxidationKinetics):
     realizations: int = bounded(100, 1, math.inf, integer=True, doc="ensemble size N_run")
 
     stochastic = True
+    reference_model = "no-oxidation-ode"
+    """Its mean-field limit, overlaid on figures."""
 
     def lift(self, x: NDArray[np.float64], p: float, rng: np.random.Generator) -> int:
         """n = round(theta N) occupied sites."""

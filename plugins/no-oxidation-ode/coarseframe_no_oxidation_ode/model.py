@@ -63,6 +63,8 @@ class NoOxidationKinetics:
     coarse_bounds = ((0.0, 1.0),)
     parameter = "kr"
     parameter_bounds = (0.0, math.inf)
+    trace_range = (2.0, 30.0)
+    """The paper's window: both turning points (kr ~ 3.96 and ~ 26.0) inside."""
 
     @property
     def parameter_default(self) -> float:

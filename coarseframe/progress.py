@@ -1,0 +1,58 @@
+"""A progress display for traces: an observer printing one line per branch point."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, TextIO
+
+import numpy as np
+
+
+class Progress:
+    """Prints accepted points, rejected steps, folds and the stop reason to ``stream``.
+
+    On a terminal the current line is rewritten in place; elsewhere (logs, CI) each event is
+    its own line.
+    """
+
+    def __init__(self, parameter: str = "p", names: tuple[str, ...] = ("x",),
+                 stream: TextIO | None = None) -> None:
+        self.parameter, self.names = parameter, names
+        self.stream = stream or sys.stderr
+        self.started = time.perf_counter()
+        self.points = 0
+        self.rejected = 0
+        self.steps = 0
+        self._live = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def _say(self, text: str, *, keep: bool = False) -> None:
+        if self._live:
+            end = "\n" if keep else ""
+            self.stream.write(f"\r\033[K{text}{end}")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def notify(self, topic: str, record: Any) -> None:
+        elapsed = time.perf_counter() - self.started
+        if topic == "coarse_step":
+            self.steps += 1
+        elif topic == "branch_point" and record.accepted:
+            self.points += 1
+            point = record.point
+            state = ", ".join(f"{n}={v:.5g}" for n, v in zip(self.names, point.x, strict=False))
+            mu = np.max(np.abs(point.multipliers)) if point.eigenvalues.size else float("nan")
+            self._say(f"[{elapsed:6.1f} s] point {self.points:3d}: {self.parameter}="
+                      f"{point.p:.5g} {state} |mu|={mu:.3f} "
+                      f"{'stable' if point.stable else 'unstable'} ({point.coarse_steps} steps)")
+        elif topic == "branch_point":
+            self.rejected += 1
+            self._say(f"[{elapsed:6.1f} s] step {record.step:.3g} rejected: {record.reason}")
+        elif topic == "fold":
+            self._say(f"[{elapsed:6.1f} s] fold at {self.parameter} = {record.p:.6g} ± "
+                      f"{record.p_stderr:.2g}", keep=True)
+        elif topic == "stop":
+            self._say(f"[{elapsed:6.1f} s] stopped ({record.reason}): {record.message}; "
+                      f"{self.points} points, {self.rejected} rejected steps, "
+                      f"{self.steps} coarse steps", keep=True)

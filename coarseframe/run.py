@@ -1,0 +1,96 @@
+"""A trace described by plain data, and the one place that turns that data into a run.
+
+:class:`TraceConfig` names the model, the continuator, their parameters, the start and the
+seed: everything that determines a trace, so a log that holds it can redo the run (replay,
+resume). :func:`run_trace` builds the components through the registry, announces the
+configuration on the ``config`` topic, and traces.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from importlib import metadata
+from typing import Any
+
+import attrs
+import numpy as np
+
+from coarseframe.coarse import CoarseTimestepper
+from coarseframe.continuators import Start
+from coarseframe.observe import Observer
+from coarseframe.plugins import Registry
+from coarseframe.results import Branch
+
+
+def _versions(registry: Registry, names: Sequence[tuple[str, str]]) -> dict[str, str]:
+    """Versions of coarseframe, the distributions providing the components, and numerics."""
+    versions = {}
+    for kind, name in names:
+        component = registry.get(kind, name)
+        if component.distribution:
+            versions[component.distribution] = component.version or "unknown"
+    for package in ("coarseframe", "numpy", "scipy", "control", "numba", "mcap"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            continue
+    return dict(sorted(versions.items()))
+
+
+@attrs.frozen(kw_only=True)
+class TraceConfig:
+    """Everything that determines a trace.
+
+    Attributes:
+        model, model_params: the timestepper's registry name and parameters.
+        continuator, continuator_params: the continuator's registry name and parameters.
+        seed: root random seed (the run's entropy: always set, so the run can be redone).
+        start: where the trace begins (None: the continuator's default).
+        executor: how realizations run ("auto", "serial", "processes", "threads").
+        versions: package versions (provenance; not used to rebuild the run).
+    """
+
+    model: str
+    model_params: Mapping[str, Any] = attrs.field(factory=dict, converter=dict)
+    continuator: str = "feedback"
+    continuator_params: Mapping[str, Any] = attrs.field(factory=dict, converter=dict)
+    seed: int = attrs.field(factory=lambda: int(np.random.SeedSequence().entropy),
+                            converter=int)
+    start: Start | None = None
+    executor: str = "auto"
+    versions: Mapping[str, str] = attrs.field(factory=dict, converter=dict)
+
+    def with_versions(self, registry: Registry) -> TraceConfig:
+        names = [("timestepper", self.model), ("continuator", self.continuator)]
+        return attrs.evolve(self, versions=_versions(registry, names))
+
+    def timestepper(self, registry: Registry, observers: Sequence[Observer] = ()
+                    ) -> CoarseTimestepper:
+        model = registry.create("timestepper", self.model, **self.model_params)
+        return CoarseTimestepper(model, seed=self.seed, executor=self.executor,
+                                 observers=observers, name=self.model)
+
+    def continuation(self, registry: Registry) -> Any:
+        return registry.create("continuator", self.continuator, **self.continuator_params)
+
+
+def run_trace(config: TraceConfig, *, registry: Registry | None = None,
+              observers: Sequence[Observer] = (),
+              phi: CoarseTimestepper | None = None) -> Branch:
+    """Build and run the trace ``config`` describes; observers see every record.
+
+    :param phi: a coarse timestepper to use instead of the one the config describes (a
+        replay serving recorded steps, for instance); it must match the config.
+    """
+    registry = registry or Registry()
+    config = config.with_versions(registry)
+    continuator = config.continuation(registry)
+    own = phi is None
+    phi = config.timestepper(registry, observers) if own else phi
+    try:
+        for observer in observers:
+            observer.notify("config", config)
+        return continuator.trace(phi, config.start, observers=observers, name=config.model)
+    finally:
+        if own:
+            phi.close()
