@@ -77,13 +77,20 @@ class Arc:
     tangent: Vector = array_field()
     step: float = attrs.field(converter=float)
     scaling: Scaling
+    curvature: Vector | None = attrs.field(default=None, eq=False)
+    """Second derivative of the branch at z1 per unit chord length (scaled), if known."""
 
     @classmethod
-    def through(cls, previous: BranchPoint, last: BranchPoint, step: float,
-                scaling: Scaling) -> Arc:
-        z0, z1 = scaling.to_scaled(stacked(previous)), scaling.to_scaled(stacked(last))
-        chord = z1 - z0
-        return cls(z1, chord / np.linalg.norm(chord), step, scaling)
+    def through(cls, points: Sequence[BranchPoint], step: float, scaling: Scaling) -> Arc:
+        """The arc from the last two of ``points``; with three, the predictor also follows
+        the branch's curvature (second differences over chord length)."""
+        z = [scaling.to_scaled(stacked(pt)) for pt in points[-3:]]
+        chord = z[-1] - z[-2]
+        curvature = None
+        if len(z) == 3:
+            h0, h1 = np.linalg.norm(z[1] - z[0]), np.linalg.norm(chord)
+            curvature = 2 * ((z[2] - z[1]) / h1 - (z[1] - z[0]) / h0) / (h0 + h1)
+        return cls(z[-1], chord / np.linalg.norm(chord), step, scaling, curvature)
 
     @property
     def a(self) -> Vector:
@@ -97,8 +104,12 @@ class Arc:
 
     @property
     def predictor(self) -> Vector:
-        """Scaled Euler step along the secant."""
-        return self.z1 + self.step * self.tangent
+        """Scaled step along the secant, bent by the curvature where known, on g = 0."""
+        guess = self.z1 + self.step * self.tangent
+        if self.curvature is None:
+            return guess
+        bent = guess + 0.5 * self.step**2 * self.curvature
+        return bent - self.residual(bent) * self.tangent / float(self.tangent @ self.tangent)
 
     def residual(self, z: Vector) -> float:
         """g(z) for a scaled point z."""

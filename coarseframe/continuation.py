@@ -95,8 +95,8 @@ class ContinuationConfig:
                                doc="noise floor (relative) for deterministic models")
     scale_window: int = bounded(4, 2, math.inf, integer=True,
                                 doc="points over which coordinate scales are taken")
-    refine_folds: bool = attrs.field(default=True, converter=bool)
-    """Deterministic models: re-solve near each fold until its location stops moving."""
+    fold_refinements: int = bounded(3, 0, math.inf, integer=True,
+                                    doc="extra points solved near each fold to locate it")
 
     @property
     def rule(self) -> SettleRule:
@@ -139,7 +139,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
     noise = np.max([pt_noise for pt_noise in start_noise], axis=0) if start_noise else None
     while len(points) < config.max_points:
         scaling = Scaling.from_points(points, config.scale_window, noise)
-        arc = Arc.through(points[-2], points[-1], step, scaling)
+        arc = Arc.through(points, step, scaling)
         limited = _limit_to_range(arc, points[-1].p, config.p_range)
         if limited is None:
             reason, message = "p_range", (f"{phi.model.parameter} reached the end of p_range "
@@ -171,7 +171,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
             fold_scaling = Scaling.from_points(points, config.scale_window, noise)
             if turns_between(points, fold_scaling):
                 fold = locate_fold(points, fold_scaling)
-                if fold is not None and config.refine_folds and not phi.stochastic:
+                if fold is not None and config.fold_refinements:
                     fold = refine_fold(phi, points[-2:], fold, fold_scaling, corrector,
                                        linearize, config, broadcast)
                 if fold is not None:
@@ -197,15 +197,16 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
 
 def refine_fold(phi: CoarseTimestepper, bracket: Sequence[BranchPoint], fold: Fold,
                 scaling: Scaling, corrector: Corrector, linearize: Linearize,
-                config: ContinuationConfig, broadcast: Broadcast, rounds: int = 8) -> Fold:
+                config: ContinuationConfig, broadcast: Broadcast) -> Fold:
     """Shrink the bracket around a fold: solve for the branch point on the hyperplane through
     the interpolated fold (across the bracket's chord), keep the half where p still turns, and
-    interpolate again. The fold's stderr is the last change of its location (an interpolation
-    error; deterministic models have no noise)."""
+    interpolate again, up to ``fold_refinements`` times or until the location stops moving.
+    The fold's stderr combines the noise (from :func:`locate_fold`) with the last change of
+    its location (the interpolation error)."""
     left, right = bracket
     after = fold.after
     change = math.inf
-    for _ in range(rounds):
+    for _ in range(config.fold_refinements):
         z_left = scaling.to_scaled(stacked(left))
         chord = scaling.to_scaled(stacked(right)) - z_left
         direction = chord / np.linalg.norm(chord)
@@ -227,7 +228,8 @@ def refine_fold(phi: CoarseTimestepper, bracket: Sequence[BranchPoint], fold: Fo
         fold = refined
         if change <= config.tolerance * (1.0 + abs(fold.p)):
             break
-    return attrs.evolve(fold, p_stderr=0.0 if change == math.inf else change, after=after)
+    interpolation = 0.0 if change == math.inf else change
+    return attrs.evolve(fold, p_stderr=math.hypot(fold.p_stderr, interpolation), after=after)
 
 
 def _limit_to_range(arc: Arc, p1: float, p_range: tuple[float, float]) -> Arc | None:

@@ -124,9 +124,14 @@ def _designer(value: Any) -> Designer | str:
 @attrs.frozen(kw_only=True)
 class FeedbackContinuator(_Continuator):
     """The paper's method: a pole-placement state-feedback loop on the parameter settles on
-    each branch point, stable or unstable."""
+    each branch point, stable or unstable.
 
-    poles: tuple[complex | float, ...] = attrs.field(default=(0.2, 0.1), converter=_to_poles,
+    The default poles are nearly deadbeat (the paper used 0.93 and 0.91): the loop then
+    reaches the point in two or three coarse steps, and the settling rule's window does the
+    rest; every coarse step of a microscopic simulator is costly.
+    """
+
+    poles: tuple[complex | float, ...] = attrs.field(default=(0.05, 0.02), converter=_to_poles,
                                                     validator=_check_poles)
     designer: Designer | str = attrs.field(default="pole-placement", converter=_designer)
     fast: float = bounded(0.5, 0.0, 1.0, doc="open-loop modes with |mu| below stay in place")

@@ -41,6 +41,12 @@ class LinearModel:
         s_x, s_p = arc.scaling.scales[:-1], arc.scaling.scales[-1]
         return self.A * s_x[None, :] / s_x[:, None], self.B.reshape(-1) * s_p / s_x
 
+    def jacobian_stderr(self, arc: Arc) -> NDArray[np.float64]:
+        """Standard errors of the [A, B] block of :meth:`jacobian`, scaled units."""
+        s_x, s_p = arc.scaling.scales[:-1], arc.scaling.scales[-1]
+        A_se = self.A_stderr * s_x[None, :] / s_x[:, None]
+        return np.hstack([A_se, (self.B_stderr.reshape(-1) * s_p / s_x)[:, None]])
+
     def jacobian(self, arc: Arc) -> NDArray[np.float64]:
         """J = [[A - I, B], [a, beta]] of F(z) = (Phi(z) - x, g(z)) in scaled units."""
         A, B = self.scaled(arc)
@@ -50,10 +56,11 @@ class LinearModel:
 
 def estimate_linear_model(phi: CoarseTimestepper, x: Vector, p: float,
                           observers: Broadcast) -> LinearModel:
-    """A and B at (x, p) by finite differences with common random numbers, announced on the
-    ``estimate`` topic; the base step is kept so the corrector's first iteration reuses it."""
+    """A and B at (x, p) by finite differences with common random numbers (forward ones for
+    stochastic models, where each coarse step is costly; central ones otherwise), announced on
+    the ``estimate`` topic; the base step is kept so the corrector's first iteration reuses it."""
     base = phi(x, p)
-    estimate = linearize(phi, x, p, base=base)
+    estimate = linearize(phi, x, p, base=base, one_sided=phi.stochastic)
     observers.notify("estimate", estimate)
     return LinearModel(A=estimate.A, B=estimate.B.reshape(-1), A_stderr=estimate.A_stderr,
                        B_stderr=estimate.B_stderr.reshape(-1), base=base,
@@ -102,6 +109,7 @@ class Tracker:
         self.phi, self.arc, self.model, self.rule = phi, arc, model, rule
         self.observers = observers
         self.J = model.jacobian(arc)
+        self.J_stderr = model.jacobian_stderr(arc)
         self.calls = 0
         self.history: list[Iterate] = []
         self.loop: list[LoopIteration] = []
@@ -138,7 +146,7 @@ class Tracker:
                                stderr=step.stderr)
         self.loop.append(record)
         self.observers.notify("closed_loop", record)
-        return iterate, self.rule.settled(self.history, self.J)
+        return iterate, self.rule.settled(self.history, self.J, self.J_stderr)
 
     def success(self, settled: Settled) -> Correction:
         return Correction(True, "settled", len(self.loop), self.calls, settled.z,

@@ -131,7 +131,8 @@ class Linearization(_Record):
         points: perturbations per side (1: central difference; K > 1: least squares over
             +-h k/K, k = 1..K).
         realizations, steps: ensemble size and coarse-timestepper calls spent.
-        method: ``"finite-difference"`` or ``"regression"``.
+        method: ``"finite-difference"`` (central), ``"forward-difference"`` or
+            ``"regression"``.
         seed: the common random numbers shared by every run (replays the estimate).
     """
 

@@ -34,7 +34,8 @@ class FeedbackCorrector:
 
     With a pole-placement designer, only the critical modes are placed: the open-loop modes of
     the augmented model with |mu| >= ``fast`` (the integrator's 1 always among them) get the
-    designer's poles, slowest first; faster modes keep their place, as the paper's separation
+    designer's poles, slowest first (if more modes are slow than poles were given, the
+    sequence continues by halving); faster modes keep their place, as the paper's separation
     of time scales allows, so the gains do not fight the simulator's own fast relaxation.
     """
 
@@ -46,11 +47,10 @@ class FeedbackCorrector:
             return self.designer
         A_aug, _ = augment(A, B, arc.a, arc.beta)
         critical = int(np.sum(np.abs(np.linalg.eigvals(A_aug)) >= self.fast))
-        poles = self.designer.poles
-        if critical > len(poles):
-            raise InputError(f"poles: {len(poles)} given, but the augmented model has "
-                             f"{critical} slow modes (|mu| >= {self.fast}) to place")
-        return attrs.evolve(self.designer, poles=poles[:critical])
+        poles = list(self.designer.poles)
+        while len(poles) < critical:  # continue the sequence geometrically (real poles)
+            poles.append(0.5 * abs(poles[-1]))
+        return attrs.evolve(self.designer, poles=tuple(poles[:critical]))
 
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:

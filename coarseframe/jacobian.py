@@ -135,6 +135,29 @@ def _coordinate(phi: CoarseTimestepper, base: CoarseStep,
     return model.parameter, base.p, (lo, hi)
 
 
+def _perturbed(phi: CoarseTimestepper, base: CoarseStep, direction: int,
+               value: float) -> NDArray[np.float64]:
+    """Per-realization outcomes with coordinate ``direction`` set to ``value`` (same seed)."""
+    x, p = base.x.copy(), base.p
+    if direction < phi.dim:
+        x[direction] = value
+    else:
+        p = value
+    return phi(x, p, seed=base.seed).samples
+
+
+def _forward(phi: CoarseTimestepper, base: CoarseStep, direction: int,
+             unit: float) -> tuple[NDArray[np.float64], float]:
+    """Per-realization one-sided slopes (R, m) against the base run (one coarse step: the
+    base is shared), stepping inward if +unit would leave the bounds; and the share of
+    realizations whose outcome differs from the base."""
+    _, value, bounds = _coordinate(phi, base, direction)
+    offset = unit if value + unit <= bounds[1] else -unit
+    samples = _perturbed(phi, base, direction, value + offset)
+    responded = float(np.mean(np.any(samples != base.samples, axis=1)))
+    return (samples - base.samples) / offset, responded
+
+
 def _stencil(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: float,
              points: int) -> tuple[NDArray[np.float64], float]:
     """Per-realization least-squares slopes (R, m) over the runs at +-unit k, k = 1..points,
@@ -146,12 +169,7 @@ def _stencil(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: flo
     weighted = np.zeros_like(base.samples)
     outcomes = []
     for offset in offsets:
-        x, p = base.x.copy(), base.p
-        if direction < phi.dim:
-            x[direction] = centre + offset
-        else:
-            p = centre + offset
-        samples = phi(x, p, seed=base.seed).samples
+        samples = _perturbed(phi, base, direction, centre + offset)
         weighted += offset * samples
         outcomes.append(samples)
     responded = float(np.mean(np.any(outcomes[0] != outcomes[-1], axis=1)))
@@ -159,7 +177,7 @@ def _stencil(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: flo
 
 
 def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: float,
-            points: int) -> tuple[NDArray[np.float64], float, int]:
+            points: int, one_sided: bool = False) -> tuple[NDArray[np.float64], float, int]:
     """Per-realization slopes (R, m) along one coordinate (j < m: x_j; j = m: p), with the
     offset unit finally used and the coarse steps spent.
 
@@ -170,8 +188,12 @@ def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: floa
     name, value, bounds = _coordinate(phi, base, direction)
     steps = rounds = 0
     while True:
-        slopes, responded = _stencil(phi, base, direction, unit, points)
-        steps += 2 * points
+        if one_sided:
+            slopes, responded = _forward(phi, base, direction, unit)
+            steps += 1
+        else:
+            slopes, responded = _stencil(phi, base, direction, unit, points)
+            steps += 2 * points
         if not phi.stochastic or responded >= MIN_RESPONSE:
             return slopes, unit, steps
         events = -math.log1p(-responded)  # mean number of events behind a response (Poisson)
@@ -189,10 +211,14 @@ def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: floa
 
 def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1,
               factor: float = DEFAULT_FACTOR, min_quanta: int = DEFAULT_MIN_QUANTA,
-              parameter: bool = True, base: CoarseStep | None = None) -> Linearization:
+              parameter: bool = True, base: CoarseStep | None = None,
+              one_sided: bool = False) -> Linearization:
     """A (and, with ``parameter``, B) at (x, p) with per-realization error bars.
 
     :param points: perturbations per side, K (1: central differences, more: regression).
+    :param one_sided: forward differences against the base run instead (one coarse step per
+        direction rather than two; truncation error O(h) instead of O(h^2)): what a
+        continuation wants when every coarse step counts and the base run is shared.
     :param factor, min_quanta: the stochastic perturbation rule (module docstring).
     :param parameter: also estimate B; without it B and its covariance are NaN.
     :param base: Phi_T(x, p) already computed; its seed is reused for every run (otherwise a
@@ -215,7 +241,8 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
     slopes = np.full((realizations, m, m + 1), np.nan)
     for direction in range(m + 1 if parameter else m):
         unit = unit_x[direction] if direction < m else unit_p
-        slopes[:, :, direction], used, spent = _slopes(phi, base, direction, unit, points)
+        slopes[:, :, direction], used, spent = _slopes(phi, base, direction, unit, points,
+                                                       one_sided)
         steps += spent
         if direction < m:
             unit_x[direction] = used
@@ -239,7 +266,8 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
         A=mean[:, :m], A_stderr=stderr[:m * m].reshape(m, m), B=mean[:, m:],
         B_stderr=stderr[m * m:].reshape(m, 1), cov=cov, h_x=unit_x * points,
         h_p=unit_p * points, points=points, realizations=realizations, steps=steps,
-        method="finite-difference" if points == 1 else "regression", seed=base.seed)
+        method=("forward-difference" if one_sided else
+                "finite-difference" if points == 1 else "regression"), seed=base.seed)
     log.debug("A = %s +- %s, B = %s +- %s at x=%s, p=%r (%d coarse steps)", result.A.tolist(),
               result.A_stderr.tolist(), result.B.tolist(), result.B_stderr.tolist(), x.tolist(),
               p, steps)

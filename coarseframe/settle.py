@@ -63,8 +63,14 @@ class SettleRule:
     alpha: float = 0.01
     tolerance: float = 1e-12
 
-    def settled(self, history: list[Iterate], J: NDArray[np.float64]) -> Settled | None:
-        """The settled fixed point, or None while the last iterations still move."""
+    def settled(self, history: list[Iterate], J: NDArray[np.float64],
+                J_stderr: NDArray[np.float64] | None = None) -> Settled | None:
+        """The settled fixed point, or None while the last iterations still move.
+
+        :param J_stderr: standard errors of the estimated [A, B] block of J (scaled): as the
+            iterates move, an error in the model shows up as scatter of the one-step
+            estimates, which the chi-square test then allows for.
+        """
         if len(history) < self.window:
             return None
         recent = history[-self.window:]
@@ -87,7 +93,12 @@ class SettleRule:
             variance[:m] = it.y_stderr ** 2
             covariances.append(J_inv @ np.diag(variance) @ J_inv.T)
         noise_space = np.array([(J @ e)[:m] for e in estimates])
-        weights = 1.0 / np.array([it.y_stderr ** 2 for it in recent])
+        variances = np.array([it.y_stderr ** 2 for it in recent])
+        if J_stderr is not None:
+            moves = np.array([it.z for it in recent])
+            moves -= moves.mean(axis=0)
+            variances = variances + (moves ** 2) @ (J_stderr ** 2).T
+        weights = 1.0 / variances
         centre = np.sum(noise_space * weights, axis=0) / np.sum(weights, axis=0)
         chi2 = float(np.sum((noise_space - centre) ** 2 * weights))
         if chi2 > stats.chi2.ppf(1 - self.alpha, m * (self.window - 1)):

@@ -1,0 +1,198 @@
+"""Command-line subcommands on run logs: ``show``, ``replay`` and ``resume``.
+
+``register(commands)`` adds them to the ``coarseframe`` parser's subcommands. A file that is
+not a readable trace log raises :class:`~coarseframe.log.LogError`, which the CLI prints as
+one line (exit status 2); warnings (a truncated log, an interrupted run) are printed as
+``coarseframe: warning: ...`` lines on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+import warnings
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coarseframe.continuation import STOP_REASONS
+from coarseframe.errors import CoarseframeError, InputError
+from coarseframe.log.reader import read_log
+from coarseframe.log.replay import ReplayReport, check_replay, resume
+from coarseframe.log.show import INTERRUPTED, branch_from_run_log, trace_config
+from coarseframe.plugins import Registry
+from coarseframe.results import Branch
+from coarseframe.run import TraceConfig
+
+Command = Callable[[argparse.Namespace, Registry], int]
+
+
+@contextlib.contextmanager
+def _warnings_as_lines() -> Iterator[None]:
+    """Show warnings as one ``coarseframe: warning:`` line each, without source lines."""
+    def show(message: Warning | str, *args: Any, **kwargs: Any) -> None:
+        print(f"coarseframe: warning: {message}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = show
+        yield
+
+
+def _quietly_warned(command: Command) -> Command:
+    def run(args: argparse.Namespace, registry: Registry) -> int:
+        with _warnings_as_lines():
+            return command(args, registry)
+    return run
+
+
+def _model(config: TraceConfig, registry: Registry) -> Any | None:
+    """The run's plugin timestepper, for names and the reference curve (None: not installed)."""
+    try:
+        return registry.create("timestepper", config.model, **config.model_params)
+    except CoarseframeError:
+        return None
+
+
+def _coarse_names(model: Any | None, dim: int) -> tuple[str, ...]:
+    if model is not None and len(model.coarse_names) == dim:
+        return tuple(model.coarse_names)
+    return ("x",) if dim == 1 else tuple(f"x[{i}]" for i in range(dim))
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _summary(branch: Branch) -> str:
+    why = "interrupted before its stop" if branch.stop_reason == INTERRUPTED else (
+        f"stopped: {branch.stop_reason} ({STOP_REASONS.get(branch.stop_reason, '')})"
+        if branch.stop_reason in STOP_REASONS else f"stopped: {branch.stop_reason}")
+    how = f", {branch.continuator} continuation" if branch.continuator else ""
+    return (f"{branch.model}{how}: {_plural(len(branch.points), 'point')}, "
+            f"{_plural(len(branch.folds), 'fold')}; {why}; "
+            f"{_plural(branch.coarse_steps, 'coarse step')}, "
+            f"{_plural(branch.rejected_steps, 'rejected step')}")
+
+
+def _print_branch(branch: Branch, names: tuple[str, ...]) -> None:
+    header = ["#", branch.parameter, *names, "stable", "max|mu|"]
+    rows = []
+    for index, point in enumerate(branch.points):
+        state = [f"{v:.6g} ± {e:.2g}" for v, e in zip(point.x, point.x_stderr, strict=True)]
+        mu = np.max(np.abs(point.multipliers)) if point.eigenvalues.size else float("nan")
+        rows.append([str(index), f"{point.p:.6g} ± {point.p_stderr:.2g}", *state,
+                     "yes" if point.stable else "no", f"{mu:.4f}"])
+    widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
+    for row in [header, *rows]:
+        print("  " + "  ".join(cell.rjust(width) for cell, width in zip(row, widths, strict=True)))
+    for fold in branch.folds:
+        state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, fold.x, strict=True))
+        print(f"  fold: {branch.parameter} = {fold.p:.6g} ± {fold.p_stderr:.2g} at {state} "
+              f"(between points {fold.after} and {fold.after + 1})")
+
+
+def _plot(branch: Branch, model: Any | None, registry: Registry, path: str) -> None:
+    from coarseframe import plot
+    from coarseframe.cli import write_branch_plot
+
+    if not branch.points:
+        raise InputError(f"--plot {path}: the log holds no branch points to plot")
+    if model is None:
+        plot.save(plot.plot_branch(branch), path)
+    else:
+        write_branch_plot(branch, model, registry, path)
+
+
+def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
+    run_log = read_log(args.log)
+    config = trace_config(run_log)
+    branch = branch_from_run_log(run_log, registry=registry)
+    model = _model(config, registry)
+    if args.plot:
+        _plot(branch, model, registry, args.plot)
+    if args.json:
+        print(json.dumps(branch.to_dict(), indent=1))
+        return 0
+    print(f"{args.log}: {_summary(branch)}")
+    dim = len(branch.points[0].x) if branch.points else 1
+    _print_branch(branch, _coarse_names(model, dim))
+    return 0
+
+
+def _report_json(report: ReplayReport) -> dict[str, Any]:
+    return {"log": report.path, "matched": report.matched, "mismatches": list(report.mismatches),
+            "recorded": report.recorded, "replayed": report.replayed,
+            "branch": report.branch.to_dict()}
+
+
+def cmd_replay(args: argparse.Namespace, registry: Registry) -> int:
+    report = check_replay(args.log, registry=registry)
+    if args.json:
+        print(json.dumps(_report_json(report), indent=1))
+        return 0 if report.matched else 1
+    verdict = ("decisions match the log: every record identical" if report.matched
+               else "the replay DIFFERS from the log")
+    print(f"{args.log}: replayed without simulating; {verdict}")
+    width = max(len(topic) for topic in report.recorded | report.replayed)
+    print(f"  {'topic'.ljust(width)}  recorded  replayed")
+    for topic in report.recorded | report.replayed:
+        print(f"  {topic.ljust(width)}  {report.recorded.get(topic, 0):8d}  "
+              f"{report.replayed.get(topic, 0):8d}")
+    for mismatch in report.mismatches:
+        print(f"  mismatch: {mismatch}")
+    print(f"  {_summary(report.branch)}")
+    return 0 if report.matched else 1
+
+
+def _resumed_name(log: str) -> str:
+    return f"{Path(log).stem}-resumed.mcap"
+
+
+def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
+    from coarseframe.progress import Progress
+
+    run_log = read_log(args.log)
+    model = _model(trace_config(run_log), registry)
+    out = args.out or _resumed_name(args.log)
+    observers = [] if model is None else [Progress(model.parameter, model.coarse_names)]
+    branch = resume(run_log, out, registry=registry, observers=observers)
+    recorded = len(run_log.records("coarse_step"))
+    simulated = read_log(out).counts().get("coarse_step", 0) - recorded
+    print(f"{args.log}: replayed {_plural(recorded, 'recorded coarse step')}, simulated "
+          f"{simulated} more; the whole run is in {out}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(branch.to_dict(), indent=1))
+    else:
+        print(f"{out}: {_summary(branch)}")
+    return 0
+
+
+def register(commands: Any) -> None:
+    """Add ``show``, ``replay`` and ``resume`` to the ``coarseframe`` subcommands
+    (``commands`` is the object ``ArgumentParser.add_subparsers`` returned)."""
+    show = commands.add_parser("show", help="the branch a run log holds (a killed run's too)")
+    show.add_argument("log", metavar="RUN.mcap", help="log written by `coarseframe trace`")
+    show.add_argument("--json", action="store_true",
+                      help="print the branch as JSON (the schema of `trace --json`)")
+    show.add_argument("--plot", metavar="FILE.png", help="write the bifurcation diagram")
+    show.set_defaults(run=_quietly_warned(cmd_show))
+
+    replay = commands.add_parser(
+        "replay", help="redo a trace from its log without simulating; check its decisions")
+    replay.add_argument("log", metavar="RUN.mcap", help="log of a finished trace")
+    replay.add_argument("--json", action="store_true", help="machine-readable report")
+    replay.set_defaults(run=_quietly_warned(cmd_replay))
+
+    resume_ = commands.add_parser(
+        "resume", help="continue an interrupted trace from its log, to the same branch")
+    resume_.add_argument("log", metavar="RUN.mcap", help="log of the interrupted trace")
+    resume_.add_argument("--out", metavar="NEW.mcap", default=None,
+                         help="log of the resumed run (default: RUN-resumed.mcap in the "
+                              "current directory)")
+    resume_.add_argument("--json", action="store_true", help="print the branch as JSON")
+    resume_.set_defaults(run=_quietly_warned(cmd_resume))

@@ -1,0 +1,290 @@
+"""Replay and resume: a trace redone from its log, with a timestepper serving the recorded steps.
+
+Everything a trace decides follows from its configuration and the outputs of its coarse
+timestepper. :class:`ReplayTimestepper` serves the log's recorded coarse steps, in order, to
+the same continuation code that ran live, after checking that each request (x, p, horizon,
+seed) is exactly the one recorded: so a replay recomputes every estimate, design, closed-loop
+iteration, branch point, fold and the stop bit for bit, without running the simulator, and
+a changed algorithm shows up as the first coarse step where the requests part.
+
+:func:`resume` continues a killed run: it replays what the log recorded and, when the
+recorded steps run out, lets the same timestepper simulate. Seeds come from the
+timestepper's call counter, so the live part draws exactly the random numbers the
+uninterrupted run would have, and the resumed branch equals the uninterrupted one.
+
+:func:`redesign` re-runs a designer on the augmented models a feedback trace recorded.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+from coarseframe.coarse import CoarseTimestepper
+from coarseframe.continuation import Stop
+from coarseframe.design import Design
+from coarseframe.errors import ControllabilityError, InputError, SimulatorError
+from coarseframe.log.format import LogError
+from coarseframe.log.reader import RunLog, read_log
+from coarseframe.log.recorder import Recorder
+from coarseframe.log.show import final_stop, trace_config
+from coarseframe.observe import TOPICS, Observer
+from coarseframe.plugins import Registry
+from coarseframe.protocols import Designer, Timestepper, Vector
+from coarseframe.results import Branch, CoarseStep, Seed
+from coarseframe.run import TraceConfig, run_trace
+
+LogSource = str | os.PathLike[str] | RunLog
+"""A log file, or a log already read with :func:`~coarseframe.log.read_log`."""
+
+
+def _read(source: LogSource) -> RunLog:
+    return source if isinstance(source, RunLog) else read_log(source)
+
+
+def _differences(step: CoarseStep, x: Vector, p: float, horizon: float, seed: Seed) -> list[str]:
+    """What differs between a recorded step and a request, as 'name requested/recorded'."""
+    wanted = {"x": x.tolist(), "p": p, "horizon": horizon,
+              "seed": (seed.entropy, seed.spawn_key)}
+    recorded = {"x": step.x.tolist(), "p": step.p, "horizon": step.horizon,
+                "seed": (step.seed.entropy, step.seed.spawn_key)}
+    return [f"{name} = {wanted[name]!r} requested, {recorded[name]!r} recorded"
+            for name in wanted if wanted[name] != recorded[name]]
+
+
+class ReplayTimestepper(CoarseTimestepper):
+    """A coarse timestepper that serves recorded coarse steps instead of simulating.
+
+    Call ``n`` must ask for exactly recorded step ``n`` (same x, p, horizon and seed), and gets
+    its recorded samples, from which mean and standard error are recomputed as live. The
+    model's lift, evolve and restrict are never called while recorded steps last; after that,
+    ``live=True`` simulates (resume), a recorded simulator ``failure`` is raised again (the
+    run ended on it), and otherwise the replay stops with :class:`LogError`.
+
+    :param model: the run's plugin timestepper (its metadata: names, bounds, ensemble size).
+    :param steps: the recorded coarse steps, in call order.
+    :param interrupted: the log ends before its run did (said in the error when steps run out).
+    :param kwargs: as for :class:`CoarseTimestepper`; the executor is only used when live.
+    """
+
+    def __init__(self, model: Timestepper, steps: Sequence[CoarseStep], *, live: bool = False,
+                 failure: str | None = None, interrupted: bool = False, **kwargs: Any) -> None:
+        if not live:
+            kwargs["executor"] = "serial"
+        super().__init__(model, **kwargs)
+        self.recorded = tuple(steps)
+        self.live = live
+        self.failure = failure
+        self.interrupted = interrupted
+        self.served = 0
+        """Recorded steps served so far."""
+        self.simulated = 0
+        """Steps simulated after the recorded ones ran out."""
+
+    def _run(self, x: Vector, p: float, horizon: float, seed: Seed) -> NDArray[np.float64]:
+        if self.served < len(self.recorded):
+            step = self.recorded[self.served]
+            problems = _differences(step, x, p, horizon, seed)
+            if step.samples.shape != (self.realizations, self.dim):
+                problems.append(f"samples of shape {step.samples.shape} recorded, "
+                                f"{(self.realizations, self.dim)} expected")
+            if problems:
+                raise LogError(f"replay diverged at coarse step {self.served + 1}: "
+                               + "; ".join(problems))
+            self.served += 1
+            return np.array(step.samples)
+        if self.live:
+            self.simulated += 1
+            return super()._run(x, p, horizon, seed)
+        if self.failure is not None:
+            raise SimulatorError(self.failure)
+        if self.interrupted:
+            raise LogError(f"the log ends after {len(self.recorded)} coarse step(s), before its "
+                           "run did: replay redoes only what was recorded; resume continues "
+                           "the run")
+        raise LogError(f"replay diverged at coarse step {self.served + 1}: the run asks for "
+                       f"more coarse steps than the {len(self.recorded)} the log recorded")
+
+    def check_exhausted(self) -> None:
+        """Raise :class:`LogError` if the run ended before using every recorded step."""
+        if self.served < len(self.recorded):
+            raise LogError(f"replay diverged: the run finished after {self.served} of the "
+                           f"{len(self.recorded)} coarse steps the log recorded")
+
+
+def _failure(run_log: RunLog) -> str | None:
+    """The simulator failure a run ended on, if its log says so."""
+    failures = [r.message for r in run_log.records("error")
+                if isinstance(r, Stop) and r.reason == "simulator_error"]
+    return failures[-1] if failures else None
+
+
+def replay_timestepper(run_log: RunLog, *, live: bool = False,
+                       registry: Registry | None = None,
+                       observers: Sequence[Observer] = ()) -> ReplayTimestepper:
+    """A :class:`ReplayTimestepper` for the trace a log recorded (the model is built from the
+    log's configuration, for its metadata only)."""
+    config = trace_config(run_log)
+    model = (registry or Registry()).create("timestepper", config.model, **config.model_params)
+    return ReplayTimestepper(model, run_log.records("coarse_step"), live=live,
+                             failure=_failure(run_log), interrupted=final_stop(run_log) is None,
+                             seed=config.seed, executor=config.executor, observers=observers,
+                             name=config.model)
+
+
+def _rerun(run_log: RunLog, *, live: bool, registry: Registry | None,
+           observers: Sequence[Observer]) -> Branch:
+    registry = registry or Registry()
+    with replay_timestepper(run_log, live=live, registry=registry, observers=observers) as phi:
+        branch = run_trace(trace_config(run_log), registry=registry, observers=observers, phi=phi)
+        phi.check_exhausted()
+    return branch
+
+
+def replay(source: LogSource, *, registry: Registry | None = None,
+           observers: Sequence[Observer] = ()) -> Branch:
+    """Redo a finished trace from its log alone, without simulating; returns its branch.
+
+    ``observers`` see every record of the replayed run, as they would have seen the live one.
+
+    :raises LogError: the log is unreadable or not a trace's; the replay diverged from the
+        log (the continuation code asks for a coarse step other than the one recorded, or for
+        more or fewer of them); the log ends before its run did (use :func:`resume`).
+    """
+    return _rerun(_read(source), live=False, registry=registry, observers=observers)
+
+
+@attrs.frozen
+class ReplayReport:
+    """How a replay compares with the log it replayed.
+
+    Attributes:
+        path: the log.
+        branch: the replayed branch.
+        recorded, replayed: records per topic in the log and in the replay.
+        mismatches: one line per topic whose records differ (empty: every record identical).
+    """
+
+    path: str
+    branch: Branch
+    recorded: dict[str, int]
+    replayed: dict[str, int]
+    mismatches: tuple[str, ...] = attrs.field(converter=tuple)
+
+    @property
+    def matched(self) -> bool:
+        return not self.mismatches
+
+
+class _Keep:
+    def __init__(self) -> None:
+        self.records: list[tuple[str, Any]] = []
+
+    def notify(self, topic: str, record: Any) -> None:
+        self.records.append((topic, record))
+
+
+def _comparable(topic: str, record: Any) -> Any:
+    """Package versions are provenance of the machine, not a decision: left out."""
+    return attrs.evolve(record, versions={}) if isinstance(record, TraceConfig) else record
+
+
+def _mismatch(topic: str, recorded: Sequence[Any], replayed: Sequence[Any]) -> str | None:
+    recorded = [_comparable(topic, r) for r in recorded]
+    replayed = [_comparable(topic, r) for r in replayed]
+    for number, (old, new) in enumerate(zip(recorded, replayed, strict=False), start=1):
+        if old != new:
+            return f"{topic}: record {number} differs ({type(old).__name__})"
+    if len(recorded) != len(replayed):
+        return f"{topic}: {len(recorded)} record(s) recorded, {len(replayed)} replayed"
+    return None
+
+
+def check_replay(source: LogSource, *, registry: Registry | None = None) -> ReplayReport:
+    """Replay a finished trace and compare every replayed record with the recorded one.
+
+    :raises LogError: as :func:`replay`.
+    """
+    run_log = _read(source)
+    keep = _Keep()
+    branch = replay(run_log, registry=registry, observers=[keep])
+    recorded = {topic: [e.record for e in run_log.entries if e.topic == topic]
+                for topic in TOPICS}
+    replayed = {topic: [r for t, r in keep.records if t == topic] for topic in TOPICS}
+    mismatches = [m for topic in TOPICS
+                  if (m := _mismatch(topic, recorded[topic], replayed[topic])) is not None]
+    return ReplayReport(path=run_log.path, branch=branch,
+                        recorded={t: len(r) for t, r in recorded.items() if r},
+                        replayed={t: len(r) for t, r in replayed.items() if r},
+                        mismatches=mismatches)
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+
+
+def resume(source: LogSource, out: str | os.PathLike[str], *, registry: Registry | None = None,
+           observers: Sequence[Observer] = ()) -> Branch:
+    """Continue an interrupted trace from its log, writing the whole run to the log ``out``.
+
+    The recorded coarse steps are replayed, then the run goes on simulating with the seeds
+    the uninterrupted run would have drawn, so the branch equals the uninterrupted run's. A
+    finished run's log resumes to its branch without simulating. ``out`` holds every record
+    of the resumed run (the replayed ones and the new ones), as a log of an uninterrupted
+    run would.
+
+    :raises LogError: the log is unreadable or not a trace's, the replay diverged from it,
+        or ``out`` is the log itself.
+    """
+    run_log = _read(source)
+    if _same_file(Path(run_log.path), Path(out)):
+        raise LogError(f"out = {os.fspath(out)!r} is the log being resumed; write the resumed "
+                       "run to another file")
+    with Recorder(out) as recorder:
+        return _rerun(run_log, live=final_stop(run_log) is None, registry=registry,
+                      observers=[recorder, *observers])
+
+
+@attrs.frozen
+class Redesign:
+    """A recorded design and what another designer makes of the same augmented model.
+
+    Attributes:
+        index: the design's place among the log's ``design`` records (0-based).
+        recorded: the design the run used.
+        redesigned: the other designer's design, or None if it failed.
+        error: why it failed.
+    """
+
+    index: int
+    recorded: Design
+    redesigned: Design | None
+    error: str = ""
+
+
+def redesign(source: LogSource, designer: Designer) -> tuple[Redesign, ...]:
+    """Run ``designer`` on the augmented model (A, B) of every design a trace recorded.
+
+    The models are those the run designed for: at each predictor, in the arc's scaled
+    coordinates. This needs no simulation, so designers can be compared on one run's data.
+
+    :raises LogError: the log holds no designs (a Newton trace, for instance, has none).
+    """
+    run_log = _read(source)
+    designs = [d for d in run_log.records("design") if isinstance(d, Design)]
+    if not designs:
+        raise LogError(f"{run_log.path!r} holds no design records: nothing to redesign (only "
+                       "feedback traces design controllers)")
+    results = []
+    for index, design in enumerate(designs):
+        try:
+            results.append(Redesign(index, design, designer.design(design.A, design.B)))
+        except (ControllabilityError, InputError) as exc:
+            results.append(Redesign(index, design, None, str(exc)))
+    return tuple(results)

@@ -1,0 +1,112 @@
+"""The branch a trace's log holds: the finished one, or what a killed run had converged.
+
+A finished trace's ``stop`` record carries its :class:`~coarseframe.results.Branch`. A run
+that was killed or crashed has no ``stop`` record, but every accepted point and every fold
+was flushed to disk as it was announced, so the branch up to the kill is rebuilt from the
+``branch_point`` and ``fold`` records, with stop reason ``"interrupted"``.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+from coarseframe.continuation import StepDecision, Stop
+from coarseframe.errors import CoarseframeError
+from coarseframe.log.format import LogError
+from coarseframe.log.reader import RunLog, TruncatedLogWarning, read_log
+from coarseframe.plugins import Registry
+from coarseframe.results import Branch, Fold
+from coarseframe.run import TraceConfig
+
+INTERRUPTED = "interrupted"
+"""Stop reason of a branch rebuilt from a log whose run never reached its stop."""
+
+
+def trace_config(run_log: RunLog) -> TraceConfig:
+    """The configuration of the trace a log recorded.
+
+    :raises LogError: the log holds no trace configuration (it records something else, such
+        as bare coarse steps) or more than one.
+    """
+    configs = [r for r in run_log.records("config") if isinstance(r, TraceConfig)]
+    if not configs:
+        raise LogError(f"{run_log.path!r} holds no trace configuration (no TraceConfig record on "
+                       "topic 'config'): it is not the log of a trace")
+    if len(configs) > 1:
+        raise LogError(f"{run_log.path!r} holds {len(configs)} trace configurations; a trace "
+                       "log holds one")
+    return configs[0]
+
+
+def final_stop(run_log: RunLog) -> Stop | None:
+    """The run's ``stop`` record (with its branch), or None if the run never got there."""
+    stops = [r for r in run_log.records("stop") if isinstance(r, Stop) and r.branch is not None]
+    return stops[-1] if stops else None
+
+
+def _parameter_name(config: TraceConfig, registry: Registry | None) -> str:
+    """The model's parameter name (the log does not hold it; the plugin does)."""
+    try:
+        return str((registry or Registry()).create("timestepper", config.model,
+                                                   **config.model_params).parameter)
+    except CoarseframeError as exc:
+        warnings.warn(f"cannot build model {config.model!r} to name its parameter ({exc}); "
+                      "calling it 'p'", stacklevel=3)
+        return "p"
+
+
+def rebuild_branch(run_log: RunLog, *, registry: Registry | None = None) -> Branch:
+    """The branch as far as a log's records go, whether or not the run finished.
+
+    Points are the accepted ``branch_point`` records (starting points included), folds the
+    ``fold`` records, ``rejected_steps`` counts the rejected attempts and ``coarse_steps`` the
+    coarse steps recorded after the last starting point. For a finished run this equals its
+    final branch except for the stop reason, which is always :data:`INTERRUPTED`.
+    """
+    config = trace_config(run_log)
+    points, rejected, last_start = [], 0, None
+    for entry in run_log.entries:
+        decision = entry.record
+        if entry.topic != "branch_point" or not isinstance(decision, StepDecision):
+            continue
+        if decision.accepted and decision.point is not None:
+            points.append(decision.point)
+            if decision.reason == "start":
+                last_start = entry.sequence
+        elif not decision.accepted:
+            rejected += 1
+    coarse_steps = 0 if last_start is None else sum(
+        1 for e in run_log.entries if e.topic == "coarse_step" and e.sequence > last_start)
+    folds = [f for f in run_log.records("fold") if isinstance(f, Fold)]
+    return Branch(model=config.model, parameter=_parameter_name(config, registry), points=points,
+                  folds=folds, stop_reason=INTERRUPTED, coarse_steps=coarse_steps,
+                  rejected_steps=rejected, continuator=config.continuator)
+
+
+def branch_from_run_log(run_log: RunLog, *, registry: Registry | None = None) -> Branch:
+    """:func:`branch_from_log` for a log already read."""
+    stop = final_stop(run_log)
+    if stop is not None:
+        assert stop.branch is not None
+        return stop.branch
+    branch = rebuild_branch(run_log, registry=registry)
+    errors = [r.message if isinstance(r, Stop) else str(r) for r in run_log.records("error")]
+    why = f"; its last error: {errors[-1]}" if errors else ""
+    warnings.warn(f"log {run_log.path!r} has no stop record: its run was interrupted{why}. "
+                  f"Branch rebuilt from the {len(branch.points)} point(s) and "
+                  f"{len(branch.folds)} fold(s) it had converged; the point it was working on "
+                  f"is lost (`coarseframe resume {run_log.path}` continues the run)",
+                  TruncatedLogWarning, stacklevel=2)
+    return branch
+
+
+def branch_from_log(path: str | os.PathLike[str], *, registry: Registry | None = None) -> Branch:
+    """The final branch of a trace's log; for a killed run's log, the branch up to the kill.
+
+    :param registry: names the model's parameter when the run did not finish.
+    :raises LogError: the file is not a readable coarseframe log, or not the log of a trace.
+    :warns TruncatedLogWarning: the run did not finish (and, from :func:`read_log`, the file
+        was cut short); the warning says what was kept.
+    """
+    return branch_from_run_log(read_log(path), registry=registry)
