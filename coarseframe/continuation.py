@@ -171,12 +171,20 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
             fold_scaling = Scaling.from_points(points, config.scale_window, noise)
             if turns_between(points, fold_scaling):
                 fold = locate_fold(points, fold_scaling)
+                failure = None
                 if fold is not None and config.fold_refinements:
-                    fold = refine_fold(phi, points[-2:], fold, fold_scaling, corrector,
-                                       linearize, config, broadcast)
+                    try:
+                        fold = refine_fold(phi, points[-2:], fold, fold_scaling, corrector,
+                                           linearize, config, broadcast)
+                    except SimulatorError as exc:  # keep the fold as interpolated
+                        failure = exc
                 if fold is not None:
                     folds.append(fold)
                     broadcast.notify("fold", fold)
+                if failure is not None:
+                    broadcast.notify("error", Stop("simulator_error", str(failure)))
+                    reason, message = "simulator_error", str(failure)
+                    break
             step = _next_step(step, turn, config)
             continue
         spent = phi.calls - before

@@ -1,0 +1,173 @@
+"""Continuation on the shipped models against the analytic branch of equation (7)."""
+
+from __future__ import annotations
+
+import json
+
+import attrs
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from coarseframe import CoarseTimestepper, InputError, Registry
+from coarseframe.continuation import ContinuationConfig, describe_point, paper_step
+from coarseframe.continuators import FeedbackContinuator, NewtonContinuator, Start
+from coarseframe.correct import estimate_linear_model
+from coarseframe.design import PolePlacement
+from coarseframe.feedback import FeedbackCorrector
+from coarseframe.observe import Broadcast
+from coarseframe.results import Branch
+
+FOLDS_KR = (26.020412504, 3.959587496)
+
+
+class Decisions:
+    """Collects the branch_point records of a trace."""
+
+    def __init__(self) -> None:
+        self.records = []
+
+    def notify(self, topic, record):
+        if topic == "branch_point":
+            self.records.append(record)
+
+
+def assert_on_the_ode_curve(ode, branch, sigmas=4.0):
+    """Every point solves the mean-field steady-state equation within its error bars."""
+    for point in branch.points:
+        theta, kr = point.x[0], point.p
+        residual = float(ode.rate(theta, kr))
+        error = np.hypot(float(ode.rate_dtheta(theta, kr)) * point.x_stderr[0],
+                         float(ode.rate_dkr(theta)) * point.p_stderr)
+        assert abs(residual) <= sigmas * error, (theta, kr, residual, error)
+
+
+@pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
+def test_ode_whole_s_curve_both_folds(ode, continuator):
+    branch = continuator(p_range=(2.0, 30.0)).trace(CoarseTimestepper(ode))
+    assert branch.stop_reason == "p_range"
+    assert branch.points[0].p == pytest.approx(2.0) and branch.points[-1].p > 29.9
+    assert [f.p for f in branch.folds] == pytest.approx(FOLDS_KR, rel=1e-6)
+    for point in branch.points:
+        theta, kr = point.x[0], point.p
+        assert abs(ode.time_T_map(theta, kr) - theta) <= 1e-9
+        assert point.stable == bool(ode.rate_dtheta(theta, kr) < 0)
+    thetas = np.array([pt.x[0] for pt in branch.points])
+    middle = (thetas > 0.51) & (thetas < 0.979)
+    assert middle.sum() >= 5 and not any(pt.stable for pt, m in zip(branch.points, middle) if m)
+    assert all(pt.stable for pt, m in zip(branch.points, thetas) if m > 0.981 or m < 0.5)
+
+
+@pytest.mark.slow
+def test_kmc_reduced_size_feedback_traces_the_s_curve(ode, kmc_factory):
+    """40,000 sites x 100 realizations: same S-curve, folds within 1% and covered by 4 sigma."""
+    phi = CoarseTimestepper(kmc_factory(sites=40_000), seed=11)
+    with phi:
+        branch = FeedbackContinuator(p_range=(2.0, 30.0)).trace(phi)
+    assert branch.stop_reason == "p_range"
+    assert len(branch.folds) == 2
+    for fold, exact in zip(branch.folds, FOLDS_KR, strict=True):
+        assert fold.p == pytest.approx(exact, rel=0.01)
+        assert abs(fold.p - exact) <= 4 * fold.p_stderr
+    assert_on_the_ode_curve(ode, branch)
+    assert not all(pt.stable for pt in branch.points)
+    assert np.mean([pt.coarse_steps for pt in branch.points[2:]]) <= 10
+
+
+def test_too_large_a_step_is_rejected_not_taken_on_another_branch(ode):
+    """A huge step from just before the upper fold: the corrector must not land elsewhere."""
+    start = Start.from_points([ode.steady_states(25.0)[1]], 25.0,
+                              [ode.steady_states(25.6)[1]], 25.6)
+    decisions = Decisions()
+    continuator = NewtonContinuator(step=40.0, step_max=40.0, max_points=6)
+    branch = continuator.trace(CoarseTimestepper(ode), start, observers=[decisions])
+    assert any(not d.accepted for d in decisions.records)
+    assert decisions.records[2].accepted is False  # the first attempt overshoots
+    thetas = [pt.x[0] for pt in branch.points]
+    assert np.all(np.abs(np.diff(thetas)) < 0.02)  # each point a neighbour of the last
+    assert branch.rejected_steps == sum(not d.accepted for d in decisions.records)
+
+
+def test_stop_reasons(ode):
+    phi = CoarseTimestepper(ode)
+    assert NewtonContinuator(max_points=5).trace(phi, Start.at_parameter(2.0)).stop_reason \
+        == "max_points"
+    stuck = NewtonContinuator(max_iterations=2, step_min=0.3)  # window 3 > 2 iterations
+    branch = stuck.trace(phi, Start.at_parameter(2.0))
+    assert branch.stop_reason == "step_underflow" and len(branch.points) == 2
+    assert branch.rejected_steps >= 1
+
+
+@attrs.frozen
+class Failing:
+    """The ODE, failing after ``after`` coarse steps (a crashing simulator)."""
+
+    inner: object
+    after: int
+    calls: list = attrs.field(factory=list)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def lift(self, x, p, rng):
+        return self.inner.lift(x, p, rng)
+
+    def evolve(self, state, p, horizon, rng):
+        self.calls.append(1)
+        if len(self.calls) > self.after:
+            raise RuntimeError("simulator crashed")
+        return self.inner.evolve(state, p, horizon, rng)
+
+    def restrict(self, state):
+        return self.inner.restrict(state)
+
+
+def test_a_failing_simulator_stops_the_trace_and_keeps_the_points(ode):
+    phi = CoarseTimestepper(Failing(ode, after=300))
+    branch = NewtonContinuator(p_range=(2.0, 30.0)).trace(phi)
+    assert branch.stop_reason == "simulator_error"
+    assert len(branch.points) > 3
+    for point in branch.points:
+        assert abs(ode.time_T_map(point.x[0], point.p) - point.x[0]) <= 1e-9
+
+
+def test_branch_json_round_trip_and_schema(ode):
+    branch = NewtonContinuator(max_points=8).trace(CoarseTimestepper(ode), Start.at_parameter(3.0))
+    data = json.loads(json.dumps(branch.to_dict()))
+    assert Branch.from_dict(data) == branch
+    assert {"model", "parameter", "points", "folds", "stop_reason"} <= set(data)
+    point = data["points"][3]
+    assert {"x", "x_stderr", "p", "p_stderr", "eigenvalues", "stable", "coarse_steps"} <= set(point)
+    assert len(point["eigenvalues"][0]) == 2
+
+
+def test_the_papers_fig3_step_on_the_ode(ode):
+    """From (0.4657, 3.985) and (0.4920, 3.9617), dS = 0.025, poles 0.93/0.91: the loop
+    settles on the branch point of the paper's arclength condition, past the fold."""
+    phi = CoarseTimestepper(ode)
+    first, second = (describe_point(phi, [x], p, estimate_linear_model, Broadcast())[0]
+                     for x, p in ((0.4657, 3.985), (0.4920, 3.9617)))
+    corrector = FeedbackCorrector(PolePlacement(poles=(0.93, 0.91)), fast=0.0)
+    correction, arc, _ = paper_step(phi, first, second, 0.025, corrector,
+                                    estimate_linear_model, ContinuationConfig(max_iterations=600))
+    assert arc.a.tolist() == pytest.approx([1.052]) and arc.beta == pytest.approx(-0.932)
+    condition = lambda t: (arc.a[0] * (t - 0.4920) + arc.beta * (ode.steady_kr(t) - 3.9617)
+                           - 0.025)
+    theta = brentq(condition, 0.505, 0.54)
+    assert correction.success
+    assert correction.z[0] == pytest.approx(theta, abs=1e-8)
+    assert correction.z[1] == pytest.approx(float(ode.steady_kr(theta)), abs=1e-8)
+    assert theta == pytest.approx(0.5157, abs=5e-4)  # the paper's theta*
+    assert correction.iterations > 20  # poles near 1: a slow loop, as in the paper's Fig. 4
+
+
+def test_bad_continuation_parameters_are_named():
+    registry = Registry()
+    with pytest.raises(InputError, match=r"p_range = \(5.0, 1.0\) must have lo < hi"):
+        registry.create("continuator", "feedback", p_range=(5, 1))
+    with pytest.raises(InputError, match=r"poles = 1.5 is outside the accepted range"):
+        registry.create("continuator", "feedback", poles=(1.5, 0.2))
+    with pytest.raises(InputError, match="max_turn = 120"):
+        registry.create("continuator", "newton", max_turn=120)
+    with pytest.raises(InputError, match="designer = 'magic'"):
+        FeedbackContinuator(designer="magic")
