@@ -69,6 +69,8 @@ class ReplayTimestepper(CoarseTimestepper):
 
     :param model: the run's plugin timestepper (its metadata: names, bounds, ensemble size).
     :param steps: the recorded coarse steps, in call order.
+    :param live: simulate once the recorded steps run out.
+    :param failure: the message of the simulator failure the recorded run ended on.
     :param interrupted: the log ends before its run did (said in the error when steps run out).
     :param kwargs: as for :class:`CoarseTimestepper`; the executor is only used when live.
     """
@@ -138,12 +140,10 @@ def replay_timestepper(run_log: RunLog, *, live: bool = False,
                              name=config.model)
 
 
-def _rerun(run_log: RunLog, *, live: bool, registry: Registry | None,
+def _rerun(run_log: RunLog, phi: ReplayTimestepper, registry: Registry,
            observers: Sequence[Observer]) -> Branch:
-    registry = registry or Registry()
-    with replay_timestepper(run_log, live=live, registry=registry, observers=observers) as phi:
-        branch = run_trace(trace_config(run_log), registry=registry, observers=observers, phi=phi)
-        phi.check_exhausted()
+    branch = run_trace(trace_config(run_log), registry=registry, observers=observers, phi=phi)
+    phi.check_exhausted()
     return branch
 
 
@@ -157,7 +157,10 @@ def replay(source: LogSource, *, registry: Registry | None = None,
         log (the continuation code asks for a coarse step other than the one recorded, or for
         more or fewer of them); the log ends before its run did (use :func:`resume`).
     """
-    return _rerun(_read(source), live=False, registry=registry, observers=observers)
+    run_log = _read(source)
+    registry = registry or Registry()
+    with replay_timestepper(run_log, registry=registry, observers=observers) as phi:
+        return _rerun(run_log, phi, registry, observers)
 
 
 @attrs.frozen
@@ -190,14 +193,14 @@ class _Keep:
         self.records.append((topic, record))
 
 
-def _comparable(topic: str, record: Any) -> Any:
+def _comparable(record: Any) -> Any:
     """Package versions are provenance of the machine, not a decision: left out."""
     return attrs.evolve(record, versions={}) if isinstance(record, TraceConfig) else record
 
 
 def _mismatch(topic: str, recorded: Sequence[Any], replayed: Sequence[Any]) -> str | None:
-    recorded = [_comparable(topic, r) for r in recorded]
-    replayed = [_comparable(topic, r) for r in replayed]
+    recorded = [_comparable(r) for r in recorded]
+    replayed = [_comparable(r) for r in replayed]
     for number, (old, new) in enumerate(zip(recorded, replayed, strict=False), start=1):
         if old != new:
             return f"{topic}: record {number} differs ({type(old).__name__})"
@@ -246,9 +249,14 @@ def resume(source: LogSource, out: str | os.PathLike[str], *, registry: Registry
     if _same_file(Path(run_log.path), Path(out)):
         raise LogError(f"out = {os.fspath(out)!r} is the log being resumed; write the resumed "
                        "run to another file")
-    with Recorder(out) as recorder:
-        return _rerun(run_log, live=final_stop(run_log) is None, registry=registry,
-                      observers=[recorder, *observers])
+    registry = registry or Registry()
+    live = final_stop(run_log) is None
+    with (replay_timestepper(run_log, live=live, registry=registry) as phi,
+          Recorder(out) as recorder):
+        everyone = [recorder, *observers]
+        for observer in everyone:
+            phi.observers.attach(observer)
+        return _rerun(run_log, phi, registry, everyone)
 
 
 @attrs.frozen
