@@ -15,13 +15,17 @@ $(STAMP): pyproject.toml plugins/no-oxidation-ode/pyproject.toml plugins/no-oxid
 install: $(STAMP)
 
 trace: $(STAMP)
-	$(BIN)/coarseframe step no-oxidation-kmc --x 0.4920 --p 3.9617 --seed 1
+	mkdir -p out
+	$(BIN)/coarseframe trace no-oxidation-kmc --seed 1 --out out/kmc-trace.mcap \
+		--json out/kmc-branch.json --plot out/kmc-diagram.png \
+		--plot-eigenvalues out/kmc-eigenvalues.png
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/kmc_step.py
+	$(BIN)/python benchmarks/trace_kmc.py
 
 clean:
 	rm -rf $(VENV)

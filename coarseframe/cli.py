@@ -192,6 +192,10 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
         Path(args.json).write_text(json.dumps(branch.to_dict(), indent=1))
     if args.plot:
         write_branch_plot(branch, model, registry, args.plot)
+    if args.plot_eigenvalues:
+        from coarseframe import plot
+
+        plot.save(plot.plot_eigenvalues(branch, horizon=model.horizon), args.plot_eigenvalues)
     return 0
 
 
@@ -317,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     trace.add_argument("--out", help="MCAP log (default: trace-MODEL-TIME.mcap)")
     trace.add_argument("--json", metavar="FILE", help="write the branch as JSON")
     trace.add_argument("--plot", metavar="FILE.png", help="write the bifurcation diagram")
+    trace.add_argument("--plot-eigenvalues", metavar="FILE.png",
+                       help="write the multipliers along the branch (paper Fig. 2)")
     trace.add_argument("--quiet", action="store_true", help="no progress lines")
     trace.set_defaults(run=cmd_trace)
 

@@ -58,3 +58,49 @@ def test_installed_command_prints_no_traceback():
     assert result.returncode == 2
     assert result.stderr.startswith("coarseframe: error: theta = -0.1 is outside")
     assert "Traceback" not in result.stderr
+
+
+def test_trace_writes_log_json_and_figures(tmp_path, capsys):
+    out, branch_json = tmp_path / "run.mcap", tmp_path / "branch.json"
+    diagram, eigen = tmp_path / "diagram.png", tmp_path / "eig.png"
+    assert main(["trace", "no-oxidation-ode", "--seed", "1", "--out", str(out), "--json",
+                 str(branch_json), "--plot", str(diagram), "--plot-eigenvalues", str(eigen),
+                 "--continuator", "newton"]) == 0
+    err = capsys.readouterr().err
+    assert "2 fold(s)" in err and "fold: kr = 26.0204" in err and "fold: kr = 3.95959" in err
+    data = json.loads(branch_json.read_text())
+    assert data["model"] == "no-oxidation-ode" and data["parameter"] == "kr"
+    assert data["stop_reason"] == "p_range" and len(data["folds"]) == 2
+    assert out.stat().st_size > 0 and diagram.stat().st_size > 0 and eigen.stat().st_size > 0
+
+
+def test_trace_bad_options_are_one_line_errors(tmp_path, capsys):
+    for args, message in [
+        (["--p-range", "5", "1"], "p_range = (5.0, 1.0) must have lo < hi"),
+        (["--option", "bogus=1"], "has no parameter 'bogus'"),
+        (["--continuator", "magic"], "no continuator named 'magic'"),
+    ]:
+        assert main(["trace", "no-oxidation-ode", "--out", str(tmp_path / "x.mcap"),
+                     *args]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+
+
+def test_point_reproduces_the_fig3_step_on_the_ode(capsys):
+    assert main(["point", "no-oxidation-ode", "--from", "0.4657,3.985", "--to", "0.4920,3.9617",
+                 "--step", "0.025", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["settled"] and result["x"][0] == pytest.approx(0.5157, abs=5e-4)
+    assert result["a"] == pytest.approx([1.052]) and result["beta"] == pytest.approx(-0.932)
+    assert len(result["transient"]) == result["iterations"]
+
+
+def test_estimate_prints_a_b_and_eigenvalues(capsys, ode):
+    assert main(["estimate", "no-oxidation-ode", "--x", "0.5", "--p", "3.96", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    A, B = ode.linearization(0.5, 3.96)
+    assert result["A"][0][0] == pytest.approx(A, abs=1e-6)
+    assert result["B"][0] == pytest.approx(B, abs=1e-6)
+    assert result["eigenvalues"] == [pytest.approx([A, 0.0], abs=1e-6)]
+    assert main(["estimate", "no-oxidation-ode", "--x", "0.5", "--p", "3.96"]) == 0
+    assert "mu   =" in capsys.readouterr().out

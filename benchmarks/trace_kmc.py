@@ -1,0 +1,90 @@
+"""Trace the paper-scale KMC bifurcation diagram with both continuators, in one run.
+
+Targets (issue 4): the whole diagram in <= 120 s on 2 cores with <= 8 coarse steps per
+point. The machine is shared and noisy, so besides seconds every figure is also given in
+units of one paper-scale coarse step measured in the same run, and feedback against newton.
+Also times the ODE trace (target: under a second on one core).
+
+    python benchmarks/trace_kmc.py [--sites 640000] [--seed 1] [--json results.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from coarseframe import CoarseTimestepper, Registry
+from coarseframe.run import TraceConfig, run_trace
+
+FOLDS_KR = (26.020412504, 3.959587496)
+
+
+def trace(registry: Registry, model: str, params: dict, continuator: str, seed: int,
+          executor: str = "auto") -> tuple[float, object]:
+    config = TraceConfig(model=model, model_params=params, continuator=continuator,
+                         continuator_params={"p_range": (2.0, 30.0)}, seed=seed,
+                         executor=executor)
+    started = time.perf_counter()
+    branch = run_trace(config, registry=registry)
+    return time.perf_counter() - started, branch
+
+
+def summary(name: str, seconds: float, branch, step_seconds: float) -> dict:
+    points = branch.points[2:]  # after the two starting points
+    per_point = float(np.mean([pt.coarse_steps for pt in points]))
+    folds = [(f.p, f.p_stderr) for f in branch.folds]
+    print(f"  {name:9s} {seconds:7.1f} s = {seconds / step_seconds:6.0f} coarse-step times, "
+          f"{len(branch.points)} points, {per_point:.2f} coarse steps/point "
+          f"({branch.coarse_steps} in all), {branch.rejected_steps} rejected, "
+          f"stop: {branch.stop_reason}")
+    for (p, se), exact in zip(folds, FOLDS_KR, strict=False):
+        # the ODE values are known to 9 decimals: sigmas only mean something above that
+        sigmas = f", {(p - exact) / se:+.1f} sigma" if se > 1e-8 else ""
+        print(f"            fold kr = {p:.9g} ± {se:.2g} (ODE {exact:.9g}: "
+              f"{(p - exact) / exact:+.1e} relative{sigmas})")
+    return {"seconds": seconds, "points": len(branch.points), "steps_per_point": per_point,
+            "coarse_steps": branch.coarse_steps, "folds": folds,
+            "stop_reason": branch.stop_reason}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sites", type=int, default=640_000)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--json", help="write the figures to this file")
+    args = parser.parse_args()
+    registry = Registry()
+    results: dict = {}
+
+    print("ODE (one core):")
+    for name in ("feedback", "newton"):
+        trace(registry, "no-oxidation-ode", {}, name, args.seed)  # compile, warm caches
+        seconds, branch = trace(registry, "no-oxidation-ode", {}, name, args.seed)
+        results[f"ode_{name}"] = summary(name, seconds, branch, 1.0)
+
+    kmc = registry.create("timestepper", "no-oxidation-kmc", sites=args.sites)
+    with CoarseTimestepper(kmc, seed=0) as phi:
+        phi([0.492], 3.9617)
+        started = time.perf_counter()
+        for _ in range(3):
+            phi([0.492], 3.9617)
+        step_seconds = (time.perf_counter() - started) / 3
+    print(f"KMC, {args.sites} sites x {kmc.realizations} realizations, all cores; one coarse "
+          f"step at (0.492, 3.9617) takes {step_seconds:.3f} s:")
+    for name in ("feedback", "newton"):
+        seconds, branch = trace(registry, "no-oxidation-kmc", {"sites": args.sites}, name,
+                                args.seed)
+        results[f"kmc_{name}"] = summary(name, seconds, branch, step_seconds)
+    ratio = results["kmc_feedback"]["seconds"] / results["kmc_newton"]["seconds"]
+    print(f"  feedback / newton wall time: {ratio:.2f}")
+    results["coarse_step_seconds"] = step_seconds
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump(results, handle, indent=1)
+
+
+if __name__ == "__main__":
+    main()
