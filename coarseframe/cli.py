@@ -339,6 +339,10 @@ def build_parser() -> argparse.ArgumentParser:
     point.add_argument("--json", action="store_true", help="machine-readable output")
     point.add_argument("--plot", metavar="FILE.png", help="closed-loop transients (Figs. 3-4)")
     point.set_defaults(run=cmd_point)
+
+    from coarseframe.log.commands import register
+
+    register(commands)  # show, replay, resume
     return parser
 
 
