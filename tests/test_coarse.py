@@ -120,3 +120,16 @@ def test_observers_see_every_call():
     phi = CoarseTimestepper(NoisyShift(), executor="serial", observers=[Spy()])
     step = phi([0.0, 0.0], 0.0)
     assert seen == [("coarse_step", step)]
+
+
+def test_dask_executor_gives_the_same_numbers(kmc_factory):
+    """Ensembles beyond one machine: a Dask cluster's executor, same seed, same numbers."""
+    distributed = pytest.importorskip("distributed")
+    model = kmc_factory(sites=3000, realizations=6)
+    with CoarseTimestepper(model, seed=8, executor="serial") as serial:
+        reference = serial([0.45], 4.2)
+    with distributed.Client(processes=False, n_workers=2, threads_per_worker=1,
+                            dashboard_address=None) as client:
+        with CoarseTimestepper(model, seed=8, executor=client.get_executor(),
+                               workers=3) as clustered:
+            assert clustered([0.45], 4.2) == reference
