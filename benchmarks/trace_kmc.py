@@ -32,20 +32,35 @@ def trace(registry: Registry, model: str, params: dict, continuator: str, seed: 
     return time.perf_counter() - started, branch
 
 
-def summary(name: str, seconds: float, branch, step_seconds: float) -> dict:
+def off_the_ode_curve(ode, branch) -> float:
+    """Largest distance of a point from the mean-field branch, in its own standard errors:
+    the residual of equation (7) at (theta, kr) over the error propagated from the point's."""
+    worst = 0.0
+    for point in branch.points:
+        theta, kr = point.x[0], point.p
+        error = np.hypot(float(ode.rate_dtheta(theta, kr)) * point.x_stderr[0],
+                         float(ode.rate_dkr(theta)) * point.p_stderr)
+        if error > 0:
+            worst = max(worst, abs(float(ode.rate(theta, kr))) / error)
+    return worst
+
+
+def summary(name: str, seconds: float, branch, step_seconds: float, ode) -> dict:
     points = branch.points[2:]  # after the two starting points
     per_point = float(np.mean([pt.coarse_steps for pt in points]))
     folds = [(f.p, f.p_stderr) for f in branch.folds]
+    worst = off_the_ode_curve(ode, branch)
     print(f"  {name:9s} {seconds:7.1f} s = {seconds / step_seconds:6.0f} coarse-step times, "
           f"{len(branch.points)} points, {per_point:.2f} coarse steps/point "
           f"({branch.coarse_steps} in all), {branch.rejected_steps} rejected, "
-          f"stop: {branch.stop_reason}")
+          f"stop: {branch.stop_reason}, farthest point {worst:.1f} sigma off the ODE curve")
     for (p, se), exact in zip(folds, FOLDS_KR, strict=False):
         # the ODE values are known to 9 decimals: sigmas only mean something above that
         sigmas = f", {(p - exact) / se:+.1f} sigma" if se > 1e-8 else ""
         print(f"            fold kr = {p:.9g} ± {se:.2g} (ODE {exact:.9g}: "
               f"{(p - exact) / exact:+.1e} relative{sigmas})")
     return {"seconds": seconds, "points": len(branch.points), "steps_per_point": per_point,
+            "max_sigma_off_ode": worst,
             "coarse_steps": branch.coarse_steps, "folds": folds,
             "stop_reason": branch.stop_reason}
 
@@ -57,13 +72,14 @@ def main() -> None:
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args()
     registry = Registry()
+    ode = registry.create("timestepper", "no-oxidation-ode")
     results: dict = {}
 
     print("ODE (one core):")
     for name in ("feedback", "newton"):
         trace(registry, "no-oxidation-ode", {}, name, args.seed)  # compile, warm caches
         seconds, branch = trace(registry, "no-oxidation-ode", {}, name, args.seed)
-        results[f"ode_{name}"] = summary(name, seconds, branch, 1.0)
+        results[f"ode_{name}"] = summary(name, seconds, branch, 1.0, ode)
 
     kmc = registry.create("timestepper", "no-oxidation-kmc", sites=args.sites)
     with CoarseTimestepper(kmc, seed=0) as phi:
@@ -77,7 +93,7 @@ def main() -> None:
     for name in ("feedback", "newton"):
         seconds, branch = trace(registry, "no-oxidation-kmc", {"sites": args.sites}, name,
                                 args.seed)
-        results[f"kmc_{name}"] = summary(name, seconds, branch, step_seconds)
+        results[f"kmc_{name}"] = summary(name, seconds, branch, step_seconds, ode)
     ratio = results["kmc_feedback"]["seconds"] / results["kmc_newton"]["seconds"]
     print(f"  feedback / newton wall time: {ratio:.2f}")
     results["coarse_step_seconds"] = step_seconds

@@ -7,6 +7,7 @@ bare floats; the bifurcation parameter ``p`` is a float.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -83,8 +84,13 @@ class Designer(Protocol):
 
 @runtime_checkable
 class Continuator(Protocol):
-    """Traces a branch of coarse steady states and returns a branch result."""
+    """Traces a branch of coarse steady states and returns a :class:`~coarseframe.results.Branch`.
 
-    def trace(self, phi: CoarseTimestepper, *, observers: list[Observer] | None = None) -> Any:
+    ``start`` is a :class:`~coarseframe.continuators.Start` (two known points, or a parameter
+    value to simulate at) or None for the continuator's default; observers see every record.
+    """
+
+    def trace(self, phi: CoarseTimestepper, start: Any = None, *,
+              observers: Sequence[Observer] = (), name: str | None = None) -> Any:
         """Follow the branch of ``phi``'s coarse fixed points."""
         ...
