@@ -9,8 +9,11 @@ thread pool for nogil kernels, a Dask ``client.get_executor()`` for a cluster).
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
+import signal
+import sys
 from collections.abc import Iterable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from typing import Any, Literal
@@ -24,6 +27,17 @@ from coarseframe.protocols import Timestepper, Vector
 from coarseframe.results import CoarseStep, Seed
 
 ExecutorChoice = Executor | Literal["auto", "serial", "processes", "threads"]
+
+
+def _die_with_parent() -> None:
+    """Worker initializer: on Linux, ask the kernel to end this worker when its parent dies,
+    so a killed trace leaves no orphaned simulators behind."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL("libc.so.6", use_errno=True)
+            libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
 
 
 def _run_block(model: Timestepper, x: Vector, p: float, horizon: float, seed: Seed,
@@ -90,7 +104,8 @@ class CoarseTimestepper:
         if choice == "serial":
             return None, False
         if choice == "processes":
-            return ProcessPoolExecutor(max_workers=self.workers), True
+            return ProcessPoolExecutor(max_workers=self.workers,
+                                       initializer=_die_with_parent), True
         if choice == "threads":
             return ThreadPoolExecutor(max_workers=self.workers), True
         raise InputError(f"executor = {choice!r}; accepted: 'auto', 'serial', 'processes', "

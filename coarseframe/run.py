@@ -16,8 +16,10 @@ import attrs
 import numpy as np
 
 from coarseframe.coarse import CoarseTimestepper
+from coarseframe.continuation import Stop
 from coarseframe.continuators import Start
-from coarseframe.observe import Observer
+from coarseframe.errors import CoarseframeError
+from coarseframe.observe import Broadcast, Observer
 from coarseframe.plugins import Registry
 from coarseframe.results import Branch
 
@@ -87,10 +89,14 @@ def run_trace(config: TraceConfig, *, registry: Registry | None = None,
     continuator = config.continuation(registry)
     own = phi is None
     phi = config.timestepper(registry, observers) if own else phi
+    broadcast = Broadcast(observers)
     try:
-        for observer in observers:
-            observer.notify("config", config)
-        return continuator.trace(phi, config.start, observers=observers, name=config.model)
+        broadcast.notify("config", config)
+        try:
+            return continuator.trace(phi, config.start, observers=observers, name=config.model)
+        except CoarseframeError as exc:  # leave the reason in the log before it propagates
+            broadcast.notify("error", Stop("error", f"{type(exc).__name__}: {exc}"))
+            raise
     finally:
         if own:
             phi.close()

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
+import time
 from concurrent.futures import ThreadPoolExecutor
 
 import attrs
@@ -133,3 +137,33 @@ def test_dask_executor_gives_the_same_numbers(kmc_factory):
         with CoarseTimestepper(model, seed=8, executor=client.get_executor(),
                                workers=3) as clustered:
             assert clustered([0.45], 4.2) == reference
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_worker_processes_die_with_a_killed_parent():
+    script = (
+        "import multiprocessing, sys, time\n"
+        "from coarseframe import CoarseTimestepper, Registry\n"
+        "model = Registry().create('timestepper', 'no-oxidation-kmc', sites=1000, "
+        "realizations=4)\n"
+        "phi = CoarseTimestepper(model, seed=1, executor='processes', workers=2)\n"
+        "phi([0.4], 4.0)\n"
+        "print(' '.join(str(p.pid) for p in multiprocessing.active_children()), flush=True)\n"
+        "time.sleep(60)\n")
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    workers = [int(pid) for pid in child.stdout.readline().split()]
+    assert workers
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(pid) for pid in workers):
+        time.sleep(0.1)
+    assert not any(_alive(pid) for pid in workers)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
