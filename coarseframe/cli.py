@@ -244,7 +244,8 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
     result = {"model": args.model, "parameter": phi.model.parameter,
               "settled": correction.success, "message": correction.message,
               "iterations": correction.iterations, "A": lin.A.tolist(),
-              "B": lin.B.tolist(), "a": arc.a.tolist(), "beta": arc.beta,
+              "A_stderr": lin.A_stderr.tolist(), "B": lin.B.tolist(),
+              "B_stderr": lin.B_stderr.tolist(), "a": arc.a.tolist(), "beta": arc.beta,
               "K": design.K.tolist() if design else None,
               "transient": [{"k": it.k, "x": it.x.tolist(), "p": it.p, "q": it.q, "g": it.g}
                             for it in correction.history]}
@@ -264,10 +265,11 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
         print(json.dumps(result))
         return 0 if correction.success else 1
     names = phi.model.coarse_names
-    print(f"predictor estimates: A = {lin.A.tolist()}, B = {lin.B.tolist()}; "
-          f"a = {arc.a.tolist()}, beta = {arc.beta:.4g}")
+    print(f"predictor estimates: A = {_matrix(lin.A, lin.A_stderr)}, "
+          f"B = {_matrix(lin.B, lin.B_stderr)}; a = {arc.a.tolist()}, beta = {arc.beta:.4g}")
     if design is not None:
-        print(f"poles {list(args.poles)} -> K = {design.K.tolist()} (u = -K z)")
+        gains = ", ".join(f"{k:.4g}" for k in design.K.reshape(-1))
+        print(f"poles {list(args.poles)} -> K = [{gains}] (u = -K z)")
     if not correction.success:
         print(f"did not settle: {correction.message}")
         return 1
@@ -275,6 +277,14 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
           f"{_format_vector(names, np.array(result['x']), np.array(result['x_stderr']))}, "
           f"{phi.model.parameter} = {result['p']:.5g} ± {result['p_stderr']:.2g}")
     return 0
+
+
+def _matrix(values: np.ndarray, errors: np.ndarray) -> str:
+    """``[1.0224 ± 0.0041]`` style, rows separated by ``;``."""
+    rows = np.atleast_2d(values)
+    errs = np.atleast_2d(errors)
+    return "[" + "; ".join(", ".join(f"{v:.5g} ± {e:.2g}" for v, e in zip(r, q, strict=True))
+                           for r, q in zip(rows, errs, strict=True)) + "]"
 
 
 def _pair(text: str) -> list[float]:
