@@ -153,6 +153,12 @@ class CoarseTimestepper:
             check_range(name, float(value), lo, hi)
         return vector
 
+    def clip(self, x: ArrayLike) -> Vector:
+        """``x`` moved into the model's coarse bounds (an extrapolated predictor may leave
+        them, e.g. a coverage just above 1 near the NO model's upper branch)."""
+        lo, hi = np.array(self.model.coarse_bounds, dtype=np.float64).T
+        return np.clip(np.asarray(x, dtype=np.float64), lo, hi)
+
     def check_parameter(self, p: float) -> float:
         """``p`` as a float inside the model's parameter range."""
         lo, hi = self.model.parameter_bounds

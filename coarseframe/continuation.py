@@ -36,7 +36,6 @@ STOP_REASONS = {
     "max_points": "the requested number of points was reached",
     "step_underflow": "the step fell below step_min without an accepted point",
     "simulator_error": "the simulator failed",
-    "state_bounds": "the branch reached the bounds of the coarse state",
 }
 
 Linearize = Callable[[CoarseTimestepper, np.ndarray, float, Broadcast], LinearModel]
@@ -136,7 +135,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
     calls_at_start = phi.calls
     reason, message = "max_points", STOP_REASONS["max_points"]
     lo, hi = config.p_range
-    noise = np.max([pt_noise for pt_noise in start_noise], axis=0) if start_noise else None
+    noise = np.max(start_noise, axis=0) if start_noise else None
     while len(points) < config.max_points:
         scaling = Scaling.from_points(points, config.scale_window, noise)
         arc = Arc.through(points, step, scaling)
@@ -149,20 +148,19 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector
         predictor = scaling.to_physical(arc.predictor)
         before = phi.calls
         try:
-            model = linearize(phi, np.clip(predictor[:-1], *np.array(
-                phi.model.coarse_bounds).T), float(predictor[-1]), broadcast)
+            model = linearize(phi, phi.clip(predictor[:-1]), float(predictor[-1]), broadcast)
             correction = corrector.correct(phi, arc, model, config.rule, config.max_iterations,
                                            broadcast)
+            noise = model.base.stderr
+            verdict, turn = _judge(correction, arc, points[-1], config)
+            if verdict is None and not phi.stochastic:  # exact eigenvalues, tangent at the point
+                z = arc.scaling.to_physical(correction.z)
+                model = linearize(phi, z[:-1], float(z[-1]), broadcast)
         except SimulatorError as exc:
             broadcast.notify("error", Stop("simulator_error", str(exc)))
             reason, message = "simulator_error", str(exc)
             break
-        noise = model.base.stderr
-        verdict, turn = _judge(correction, arc, points[-1], config)
         if verdict is None:
-            if not phi.stochastic:  # exact eigenvalues and tangent at the point itself
-                z = arc.scaling.to_physical(correction.z)
-                model = linearize(phi, z[:-1], float(z[-1]), broadcast)
             point = make_point(correction, arc, model, phi.calls - before)
             points.append(point)
             broadcast.notify("branch_point", StepDecision(

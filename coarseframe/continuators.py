@@ -71,8 +71,7 @@ class Start:
             if np.allclose(np.append(*self.points[0]), np.append(*self.points[1])):
                 raise InputError("the two starting points coincide; give two distinct points")
             return [d[0] for d in described], [d[1] for d in described]
-        lo = np.array([b[0] for b in phi.model.coarse_bounds])
-        hi = np.array([b[1] for b in phi.model.coarse_bounds])
+        lo, hi = np.array(phi.model.coarse_bounds, dtype=np.float64).T
         x = np.where(np.isfinite(lo + hi), (lo + hi) / 2, 0.0) if self.x is None else self.x
         p0 = phi.check_parameter(self.p)
         p1 = phi.check_parameter(p0 + self.direction * self.first_step * max(1.0, abs(p0)))

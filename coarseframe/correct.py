@@ -124,8 +124,7 @@ class Tracker:
         if np.array_equal(x, base.x) and p == base.p:
             return base
         self.calls += 1
-        lo, hi = np.array(self.phi.model.coarse_bounds).T
-        return self.phi(np.clip(x, lo, hi), p)
+        return self.phi(self.phi.clip(x), p)
 
     def step(self, z: Vector, q: float = 0.0,
              g_sensitivity: Vector | None = None) -> tuple[Iterate, Settled | None]:
