@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.errors import CoarseframeError
-from coarseframe.params import parse_assignments
+from coarseframe.errors import CoarseframeError, InputError
+from coarseframe.params import accepted_parameters, parse_assignments
 from coarseframe.plugins import Registry
+from coarseframe.results import plain
 
 EXIT_USAGE = 2
 
@@ -104,12 +105,9 @@ def cmd_step(args: argparse.Namespace, registry: Registry) -> int:
         step = phi(args.x, p)
         elapsed = time.perf_counter() - started
     if args.json:
-        print(json.dumps({
-            "model": args.model, "parameter": phi.model.parameter, "x": step.x.tolist(),
-            "p": step.p, "horizon": step.horizon, "realizations": step.realizations,
-            "mean": step.mean.tolist(), "stderr": step.stderr.tolist(),
-            "seed": {"entropy": step.seed.entropy, "spawn_key": list(step.seed.spawn_key)},
-            "seconds": elapsed}))
+        record = {key: value for key, value in plain(step).items() if key != "samples"}
+        _print_json({"model": args.model, "parameter": phi.model.parameter, **record,
+                     "realizations": step.realizations, "seconds": elapsed})
         return 0
     names = phi.model.coarse_names
     print(f"{args.model}: Phi_T at {_format_vector(names, step.x)}, "
@@ -120,25 +118,19 @@ def cmd_step(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
-def _estimate_payload(lin: Any, spec: Any) -> dict[str, Any]:
-    return {"x": lin.x.tolist(), "p": lin.p, "horizon": lin.horizon,
-            "A": lin.A.tolist(), "A_stderr": lin.A_stderr.tolist(),
-            "B": lin.B.reshape(-1).tolist(), "B_stderr": lin.B_stderr.reshape(-1).tolist(),
-            "eigenvalues": spec.eigenvalues.tolist(),
-            "eigenvalues_stderr": spec.eigenvalues_stderr.tolist(),
-            "rates": spec.rates.tolist(), "stable": spec.stable,
-            "coarse_steps": lin.steps}
+def _print_json(data: Any) -> None:
+    """Strict JSON on stdout (non-finite numbers were made None by :func:`plain`)."""
+    print(json.dumps(plain(data), allow_nan=False))
 
 
 def cmd_estimate(args: argparse.Namespace, registry: Registry) -> int:
-    from coarseframe.jacobian import linearize, spectrum
-
+    estimator = registry.create("estimator", "stability", points=args.points)
     with open_timestepper(args, registry) as phi:
-        lin = linearize(phi, args.x, point_parameter(args, phi), points=args.points)
-    spec = spectrum(lin)
+        spec = estimator.estimate(phi, args.x, point_parameter(args, phi))
+    lin = spec.linearization
     if args.json:
-        print(json.dumps({"model": args.model, "parameter": phi.model.parameter,
-                          **_estimate_payload(lin, spec)}))
+        _print_json({"model": args.model, "parameter": phi.model.parameter,
+                     **spec.to_dict()})
         return 0
     m = phi.dim
     print(f"{args.model} at {_format_vector(phi.model.coarse_names, lin.x)}, "
@@ -171,8 +163,9 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.progress import Progress
     from coarseframe.run import TraceConfig, run_trace
 
-    model = registry.create("timestepper", args.model, **parse_assignments(args.params))
-    config = TraceConfig(model=args.model, model_params=parse_assignments(args.params),
+    model_params = parse_assignments(args.params)
+    model = registry.create("timestepper", args.model, **model_params)
+    config = TraceConfig(model=args.model, model_params=model_params,
                          continuator=args.continuator,
                          continuator_params=_continuation_params(args, model),
                          executor=args.executor,
@@ -204,12 +197,16 @@ def write_branch_plot(branch: Any, model: Any, registry: Registry, path: str) ->
     """The bifurcation diagram, with the model's mean-field reference traced and overlaid."""
     from coarseframe import plot
 
+    if not branch.points:
+        raise InputError(f"--plot {path}: the branch has no points to plot")
     reference = None
     name = getattr(model, "reference_model", None)
     if name is not None:
         from coarseframe.run import TraceConfig, run_trace
 
-        params = {f: getattr(model, f) for f in ("alpha", "gamma", "T") if hasattr(model, f)}
+        accepted = accepted_parameters(registry.get("timestepper", name).factory)
+        params = {key: getattr(model, key) for key in accepted if hasattr(model, key)
+                  and key != model.parameter}
         reference = run_trace(TraceConfig(
             model=name, model_params=params, continuator="newton",
             continuator_params={"p_range": (min(branch.p), max(branch.p))}, seed=0),
@@ -219,7 +216,12 @@ def write_branch_plot(branch: Any, model: Any, registry: Registry, path: str) ->
 
 
 def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
-    from coarseframe.continuation import ContinuationConfig, describe_point, paper_step
+    from coarseframe.continuation import (
+        ContinuationConfig,
+        describe_point,
+        make_point,
+        paper_step,
+    )
     from coarseframe.correct import estimate_linear_model
     from coarseframe.design import PolePlacement
     from coarseframe.feedback import FeedbackCorrector
@@ -250,10 +252,9 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
               "transient": [{"k": it.k, "x": it.x.tolist(), "p": it.p, "q": it.q, "g": it.g}
                             for it in correction.history]}
     if correction.success:
-        z = correction.z
-        stderr = np.sqrt(np.clip(np.diag(correction.covariance), 0, None))
-        result.update(x=z[:-1].tolist(), x_stderr=stderr[:-1].tolist(), p=float(z[-1]),
-                      p_stderr=float(stderr[-1]))
+        point = make_point(correction, arc, lin, correction.coarse_steps)
+        result.update(x=point.x.tolist(), x_stderr=point.x_stderr.tolist(), p=point.p,
+                      p_stderr=point.p_stderr)
     if args.plot:
         from coarseframe import plot
 
@@ -262,7 +263,7 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
                                        coarse_names=phi.model.coarse_names, target=target),
                   args.plot)
     if args.json:
-        print(json.dumps(result))
+        _print_json(result)
         return 0 if correction.success else 1
     names = phi.model.coarse_names
     print(f"predictor estimates: A = {_matrix(lin.A, lin.A_stderr)}, "

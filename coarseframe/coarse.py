@@ -60,6 +60,17 @@ def _run_block(model: Timestepper, x: Vector, p: float, horizon: float, seed: Se
     return out
 
 
+def _is_integer(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def _count(name: str, value: Any) -> int:
+    """A positive integer, or an InputError naming ``name``."""
+    if not _is_integer(value) or value < 1:
+        raise InputError(f"{name} = {value!r} must be an integer of at least 1")
+    return int(value)
+
+
 class CoarseTimestepper:
     """Phi_T over an ensemble of ``realizations`` runs of a plugin timestepper.
 
@@ -80,18 +91,17 @@ class CoarseTimestepper:
                  observers: Iterable[Observer] = (), name: str | None = None) -> None:
         self.model = model
         self.name = name or type(model).__name__
-        self.realizations = int(model.realizations if realizations is None else realizations)
+        self.realizations = _count("realizations",
+                                   model.realizations if realizations is None else realizations)
         self.horizon = float(model.horizon if horizon is None else horizon)
-        if self.realizations < 1:
-            raise InputError(f"realizations = {self.realizations} must be at least 1")
         check_range("horizon T", self.horizon, 0.0, math.inf, lo_open=True, hi_open=True)
-        if seed is not None and (not isinstance(seed, (int, np.integer)) or seed < 0):
+        if seed is not None and (not _is_integer(seed) or seed < 0):
             raise InputError(f"seed = {seed!r} must be a non-negative integer")
         self.entropy = int(np.random.SeedSequence(seed).entropy)
         self.seeds_drawn = 0
         self.calls = 0
         self.observers = Broadcast(observers)
-        self.workers = workers or os.cpu_count() or 1
+        self.workers = (os.cpu_count() or 1) if workers is None else _count("workers", workers)
         self._executor, self._owns_executor = self._make_executor(executor)
 
     # -- executor management -------------------------------------------------------------
@@ -142,7 +152,11 @@ class CoarseTimestepper:
 
     def check_state(self, x: ArrayLike) -> Vector:
         """``x`` as a float vector of the model's dimension, inside the model's bounds."""
-        vector = np.asarray(x, dtype=np.float64)
+        try:
+            vector = np.asarray(x, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"x must be {self.dim} number(s) "
+                             f"({', '.join(self.model.coarse_names)}), got {x!r}") from None
         if vector.ndim == 0:
             vector = vector.reshape(1)
         if vector.shape != (self.dim,):

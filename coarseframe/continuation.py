@@ -65,7 +65,12 @@ class Stop:
 
 
 def _p_range(value: Any) -> tuple[float, float]:
-    lo, hi = (float(v) for v in value)
+    """Two numbers lo < hi, as a pair or a ``"lo,hi"`` string (the CLI's ``--option``)."""
+    items = value.split(",") if isinstance(value, str) else value
+    try:
+        lo, hi = (float(v) for v in items)
+    except (TypeError, ValueError):
+        raise InputError(f"p_range must be two numbers lo,hi; got {value!r}") from None
     if not lo < hi:
         raise InputError(f"p_range = ({lo}, {hi}) must have lo < hi")
     return lo, hi

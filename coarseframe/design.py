@@ -28,7 +28,7 @@ from coarseframe.errors import ControllabilityError, InputError, check_range
 from coarseframe.observe import Broadcast
 from coarseframe.params import bounded
 from coarseframe.protocols import Designer
-from coarseframe.results import array_field
+from coarseframe.results import array_field, as_pairs, from_pairs
 
 log = logging.getLogger(__name__)
 
@@ -81,18 +81,6 @@ def augment(A: ArrayLike, B: ArrayLike, a: ArrayLike,
     A_aug[m, m] = 1.0
     B_aug = np.vstack([B, [[float(beta)]]])
     return A_aug, B_aug
-
-
-def _as_pairs(values: ArrayLike) -> NDArray[np.float64]:
-    """Complex numbers as an (n, 2) float array of ``[real, imag]`` rows: JSON-safe."""
-    flat = np.asarray(values, dtype=np.complex128).reshape(-1)
-    return np.column_stack([flat.real, flat.imag]).reshape(-1, 2)
-
-
-def complex_poles(pairs: ArrayLike) -> NDArray[np.complex128]:
-    """The complex numbers stored as ``[real, imag]`` rows in :class:`Design` and friends."""
-    pairs = np.asarray(pairs, dtype=np.float64).reshape(-1, 2)
-    return pairs[:, 0] + 1j * pairs[:, 1]
 
 
 def _slowest_first(values: ArrayLike) -> NDArray[np.complex128]:
@@ -225,8 +213,8 @@ def controllability(A: ArrayLike, B: ArrayLike, *, rtol: float = DEFAULT_RTOL) -
         if margin < rtol:
             w = left[:, -1]
             cause = "parameter" if abs(w[-1]) <= math.sqrt(rtol) else "arclength"
-            modes.append(UncontrollableMode(_as_pairs(mu)[0], _as_pairs(w), margin, cause))
-    return Controllability(controllable=not modes, eigenvalues=_as_pairs(eigenvalues),
+            modes.append(UncontrollableMode(as_pairs(mu)[0], as_pairs(w), margin, cause))
+    return Controllability(controllable=not modes, eigenvalues=as_pairs(eigenvalues),
                            margins=np.array(margins), rtol=rtol, uncontrollable=tuple(modes))
 
 
@@ -287,14 +275,14 @@ class Design:
     @property
     def spectral_radius(self) -> float:
         """Largest closed-loop |mu|; below 1 the loop is locally stable."""
-        return float(np.max(np.abs(complex_poles(self.closed_loop_poles))))
+        return float(np.max(np.abs(from_pairs(self.closed_loop_poles))))
 
 
 def _make_design(A: NDArray[np.float64], B: NDArray[np.float64], K: NDArray[np.float64],
                  requested: ArrayLike, method: str, report: Controllability) -> Design:
     closed = _slowest_first(scipy.linalg.eigvals(A - B @ K))
-    design = Design(K=K, A=A, B=B, requested_poles=_as_pairs(requested),
-                    closed_loop_poles=_as_pairs(closed), open_loop_poles=report.eigenvalues,
+    design = Design(K=K, A=A, B=B, requested_poles=as_pairs(requested),
+                    closed_loop_poles=as_pairs(closed), open_loop_poles=report.eigenvalues,
                     method=method, controllability=report)
     log.debug("%s design: K = %s, closed-loop poles %s", method, K.tolist(),
               ", ".join(map(_format, closed)))
@@ -369,7 +357,7 @@ class PolePlacement:
         A, B = _single_input_pair(A, B)
         report = controllability(A, B, rtol=self.rtol)
         report.check()
-        target = self.target(complex_poles(report.eigenvalues))
+        target = self.target(from_pairs(report.eigenvalues))
         K, method = _place(A, B, target, report)
         return _make_design(A, B, K, target, method, report)
 

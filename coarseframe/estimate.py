@@ -18,27 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.observe import Broadcast
-from coarseframe.results import Seed, array_field
-
-
-def plain(value: Any) -> Any:
-    """``value`` in JSON types: records become dicts, arrays lists, NaN and inf ``None``."""
-    if attrs.has(type(value)):
-        return {field.name: plain(getattr(value, field.name)) for field in attrs.fields(type(value))}
-    if isinstance(value, np.ndarray):
-        return plain(value.tolist())
-    if isinstance(value, list | tuple):
-        return [plain(item) for item in value]
-    if isinstance(value, dict):
-        return {str(key): plain(item) for key, item in value.items()}
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        number = float(value)
-        return number if math.isfinite(number) else None
-    return value
+from coarseframe.results import Record, Seed, array_field, float_field, from_pairs
 
 
 def announce(observers: Broadcast | None, result: Any) -> Any:
@@ -48,38 +28,8 @@ def announce(observers: Broadcast | None, result: Any) -> Any:
     return result
 
 
-def as_pairs(values: Any) -> NDArray[np.float64]:
-    """Complex numbers as an ``(n, 2)`` float array of ``[real, imag]`` rows."""
-    flat = np.asarray(values, dtype=np.complex128).reshape(-1)
-    return np.column_stack([flat.real, flat.imag])
-
-
-def _same_float(a: float, b: float) -> bool:
-    return a == b or (math.isnan(a) and math.isnan(b))
-
-
-def float_field() -> Any:
-    """An attrs field holding a float, equal to another NaN when NaN (a record read back from a
-    log equals the live one)."""
-    return attrs.field(converter=float, eq=attrs.cmp_using(eq=_same_float))
-
-
-def _complex(pairs: NDArray[np.float64]) -> NDArray[np.complex128]:
-    return pairs[:, 0] + 1j * pairs[:, 1]
-
-
-class _Record:
-    """Adds ``to_dict()`` to a result record."""
-
-    __slots__ = ()
-
-    def to_dict(self) -> dict[str, Any]:
-        """Every field in plain JSON types."""
-        return plain(self)
-
-
 @attrs.frozen
-class SteadyState(_Record):
+class SteadyState(Record):
     """A coarse fixed point x = Phi_T(x, p) and how it was found.
 
     Attributes:
@@ -117,7 +67,7 @@ class SteadyState(_Record):
 
 
 @attrs.frozen
-class Linearization(_Record):
+class Linearization(Record):
     """A = dPhi_T/dx and B = dPhi_T/dp at (x, p), with their joint covariance.
 
     Attributes:
@@ -168,7 +118,7 @@ class Linearization(_Record):
 
 
 @attrs.frozen
-class Spectrum(_Record):
+class Spectrum(Record):
     """Eigenvalues mu of A with first-order error bars, and the stability verdict.
 
     Attributes:
@@ -197,9 +147,9 @@ class Spectrum(_Record):
     @property
     def multipliers(self) -> NDArray[np.complex128]:
         """The eigenvalues mu as complex numbers."""
-        return _complex(self.eigenvalues)
+        return from_pairs(self.eigenvalues)
 
     @property
     def continuous_rates(self) -> NDArray[np.complex128]:
         """log(mu)/T as complex numbers."""
-        return _complex(self.rates)
+        return from_pairs(self.rates)

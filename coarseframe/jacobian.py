@@ -39,7 +39,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.errors import InputError
-from coarseframe.estimate import Linearization, Spectrum, announce, as_pairs
+from coarseframe.estimate import Linearization, Spectrum, announce
+from coarseframe.results import as_pairs
 from coarseframe.observe import Broadcast
 from coarseframe.params import bounded
 from coarseframe.protocols import Vector

@@ -6,6 +6,7 @@ back from a log equals the live one.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import attrs
@@ -41,6 +42,75 @@ def matrix_field() -> Any:
                        factory=lambda: np.empty((0, 0)))
 
 
+def as_pairs(values: Any) -> NDArray[np.float64]:
+    """Complex numbers as an (n, 2) float array of (real, imag) rows: JSON-friendly and
+    comparable (an (n, 2) real array is taken as already converted)."""
+    array = np.asarray(values)
+    if array.ndim == 2 and array.shape[1] == 2 and not np.iscomplexobj(array):
+        return as_float_array(array)
+    array = np.asarray(array, dtype=np.complex128).reshape(-1)
+    return as_float_array(np.column_stack([array.real, array.imag]))
+
+
+def from_pairs(pairs: Any) -> NDArray[np.complex128]:
+    """The complex numbers of an (n, 2) array of (real, imag) rows."""
+    pairs = np.asarray(pairs, dtype=np.float64).reshape(-1, 2)
+    return pairs[:, 0] + 1j * pairs[:, 1]
+
+
+def pairs_field(**kwargs: Any) -> Any:
+    """An attrs field holding complex numbers as (real, imag) rows, compared by value."""
+    return attrs.field(converter=as_pairs, eq=attrs.cmp_using(eq=_array_eq), **kwargs)
+
+
+def _to_float(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def _same_float(a: float, b: float) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def float_field(**kwargs: Any) -> Any:
+    """An attrs field holding a float; NaN equals NaN (a record read back from a log equals the
+    live one) and None (NaN in plain JSON) reads back as NaN."""
+    return attrs.field(converter=_to_float, eq=attrs.cmp_using(eq=_same_float), **kwargs)
+
+
+def plain(value: Any) -> Any:
+    """``value`` in JSON types: records become dicts, arrays lists, NaN and inf ``None``."""
+    if attrs.has(type(value)):
+        return {field.name: plain(getattr(value, field.name))
+                for field in attrs.fields(type(value))}
+    if isinstance(value, np.ndarray):
+        return plain(value.tolist())
+    if isinstance(value, list | tuple):
+        return [plain(item) for item in value]
+    if isinstance(value, dict):
+        return {str(key): plain(item) for key, item in value.items()}
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        number = float(value)
+        return number if math.isfinite(number) else None
+    return value
+
+
+class Record:
+    """``to_dict()`` (plain JSON types, :func:`plain`) and ``from_dict()`` for result records."""
+
+    __slots__ = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return plain(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Any:
+        return cls(**data)
+
+
 @attrs.frozen
 class Seed:
     """Where a coarse step's random numbers come from.
@@ -70,8 +140,8 @@ class CoarseStep:
     """
 
     x: NDArray[np.float64] = array_field()
-    p: float = attrs.field(converter=float)
-    horizon: float = attrs.field(converter=float)
+    p: float = float_field()
+    horizon: float = float_field()
     mean: NDArray[np.float64] = array_field()
     stderr: NDArray[np.float64] = array_field()
     samples: NDArray[np.float64] = array_field()
@@ -82,37 +152,8 @@ class CoarseStep:
         return int(self.samples.shape[0])
 
 
-def _complex_pairs(values: Any) -> NDArray[np.float64]:
-    """Eigenvalues as an (n, 2) array of (real, imag): JSON-friendly and comparable."""
-    array = np.asarray(values)
-    if array.ndim == 2 and array.shape[1] == 2 and not np.iscomplexobj(array):
-        return as_float_array(array)
-    array = np.asarray(array, dtype=np.complex128).reshape(-1)
-    return as_float_array(np.column_stack([array.real, array.imag]))
-
-
-def _plain(value: Any) -> Any:
-    """JSON-ready form of a field value (arrays as nested lists)."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, tuple):
-        return [_plain(v) for v in value]
-    return value
-
-
-class _Plain:
-    """``to_dict``/``from_dict`` for flat attrs records whose fields are numbers and arrays."""
-
-    def to_dict(self) -> dict[str, Any]:
-        return {field.name: _plain(getattr(self, field.name)) for field in attrs.fields(type(self))}
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Any:
-        return cls(**data)
-
-
 @attrs.frozen
-class BranchPoint(_Plain):
+class BranchPoint(Record):
     """A converged coarse steady state on the branch.
 
     Attributes:
@@ -130,13 +171,12 @@ class BranchPoint(_Plain):
 
     x: NDArray[np.float64] = array_field()
     x_stderr: NDArray[np.float64] = array_field()
-    p: float = attrs.field(converter=float)
-    p_stderr: float = attrs.field(converter=float)
-    eigenvalues: NDArray[np.float64] = attrs.field(converter=_complex_pairs,
-                                                   eq=attrs.cmp_using(eq=_array_eq))
+    p: float = float_field()
+    p_stderr: float = float_field()
+    eigenvalues: NDArray[np.float64] = pairs_field()
     stable: bool = attrs.field(converter=bool)
     coarse_steps: int = attrs.field(converter=int)
-    step_size: float = attrs.field(converter=float, default=0.0)
+    step_size: float = float_field(default=0.0)
     A: NDArray[np.float64] = matrix_field()
     A_stderr: NDArray[np.float64] = matrix_field()
     B: NDArray[np.float64] = array_field(factory=lambda: np.empty(0))
@@ -144,16 +184,16 @@ class BranchPoint(_Plain):
 
     @property
     def multipliers(self) -> NDArray[np.complex128]:
-        return self.eigenvalues[:, 0] + 1j * self.eigenvalues[:, 1]
+        return from_pairs(self.eigenvalues)
 
 
 @attrs.frozen
-class Fold(_Plain):
+class Fold(Record):
     """A turning point located between branch points ``after`` and ``after + 1``."""
 
     x: NDArray[np.float64] = array_field()
-    p: float = attrs.field(converter=float)
-    p_stderr: float = attrs.field(converter=float)
+    p: float = float_field()
+    p_stderr: float = float_field()
     after: int = attrs.field(converter=int, default=-1)
 
 
@@ -180,12 +220,8 @@ class Branch:
         return np.array([pt.p for pt in self.points])
 
     def to_dict(self) -> dict[str, Any]:
-        return {"model": self.model, "parameter": self.parameter,
-                "continuator": self.continuator,
-                "points": [pt.to_dict() for pt in self.points],
-                "folds": [fold.to_dict() for fold in self.folds],
-                "stop_reason": self.stop_reason, "coarse_steps": self.coarse_steps,
-                "rejected_steps": self.rejected_steps}
+        """The branch in plain JSON types (the schema of ``coarseframe trace --json``)."""
+        return plain(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Branch:

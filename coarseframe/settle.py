@@ -27,7 +27,6 @@ from __future__ import annotations
 import attrs
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from coarseframe.results import array_field
 
@@ -101,6 +100,8 @@ class SettleRule:
         weights = 1.0 / variances
         centre = np.sum(noise_space * weights, axis=0) / np.sum(weights, axis=0)
         chi2 = float(np.sum((noise_space - centre) ** 2 * weights))
+        from scipy import stats  # here, not at import: scipy.stats costs half a second
+
         if chi2 > stats.chi2.ppf(1 - self.alpha, m * (self.window - 1)):
             return None
         if not any(it.noisy for it in recent):  # no noise: the tolerance floor is not an error bar

@@ -59,7 +59,7 @@ class Agreement:
 
     @property
     def z_scores(self) -> tuple[float, ...]:
-        return tuple(abs(m - r) / s if s > 0 else math.inf * abs(m - r)
+        return tuple(abs(m - r) / s if s > 0 else (0.0 if m == r else math.inf)
                      for m, s, r in zip(self.mean, self.stderr, self.reference, strict=True))
 
 
@@ -67,11 +67,11 @@ def _floats(values: ArrayLike) -> tuple[float, ...]:
     return tuple(float(v) for v in np.asarray(values).reshape(-1))
 
 
-def _reference_map(reference: Reference) -> Callable[[Vector, float], Vector]:
+def _reference_map(reference: Reference) -> Callable[[Vector, float, float], Vector]:
     if isinstance(reference, Timestepper):
         phi = CoarseTimestepper(reference, executor="serial")
-        return lambda x, p: phi(x, p).mean
-    return lambda x, p: np.asarray(reference(x, p), dtype=np.float64).reshape(-1)
+        return lambda x, p, horizon: phi(x, p, horizon=horizon).mean
+    return lambda x, p, horizon: np.asarray(reference(x, p), dtype=np.float64).reshape(-1)
 
 
 def assert_consistent_with(model: Timestepper, reference: Reference,
@@ -80,8 +80,8 @@ def assert_consistent_with(model: Timestepper, reference: Reference,
                            executor: str = "auto") -> list[Agreement]:
     """Phi_T of ``model`` lies within ``sigmas`` standard errors of ``reference`` at each state.
 
-    :param reference: a deterministic timestepper with the same horizon, or a function
-        ``(x, p) -> Phi_T(x, p)``.
+    :param reference: a deterministic timestepper (run at ``model``'s horizon), or a function
+        ``(x, p) -> Phi_T(x, p)`` at that horizon.
     :param states: ``(x, p)`` pairs to compare at.
     """
     reference_map = _reference_map(reference)
@@ -91,7 +91,8 @@ def assert_consistent_with(model: Timestepper, reference: Reference,
         for x, p in states:
             step = phi(x, p)
             report.append(Agreement(_floats(step.x), step.p, _floats(step.mean),
-                                    _floats(step.stderr), _floats(reference_map(step.x, step.p))))
+                                    _floats(step.stderr),
+                                    _floats(reference_map(step.x, step.p, step.horizon))))
     failures = [a for a in report if max(a.z_scores) > sigmas]
     assert not failures, "stochastic mean off the reference by more than " + (
         f"{sigmas} standard errors: " + "; ".join(

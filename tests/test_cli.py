@@ -31,6 +31,13 @@ def test_step_json_is_reproducible(capsys):
     assert outputs[0]["realizations"] == 10 and outputs[0]["stderr"][0] > 0
 
 
+def test_step_json_is_strict_even_with_unknown_stderr(capsys):
+    """One realization of a stochastic model: stderr unknown, null in the JSON (not NaN)."""
+    assert main(["step", "no-oxidation-kmc", "--x", "0.5", "--set", "sites=100", "--set",
+                 "realizations=1", "--seed", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stderr"] == [None]
+
+
 def test_step_human_output(capsys):
     assert main(["step", "no-oxidation-ode", "--x", "0.5", "--p", "3.96"]) == 0
     assert "theta = 0.5 ± 0" in capsys.readouterr().out
@@ -78,6 +85,7 @@ def test_trace_bad_options_are_one_line_errors(tmp_path, capsys):
     for args, message in [
         (["--p-range", "5", "1"], "p_range = (5.0, 1.0) must have lo < hi"),
         (["--option", "bogus=1"], "has no parameter 'bogus'"),
+        (["--option", "p_range=abc"], "p_range must be two numbers lo,hi; got 'abc'"),
         (["--continuator", "magic"], "no continuator named 'magic'"),
     ]:
         assert main(["trace", "no-oxidation-ode", "--out", str(tmp_path / "x.mcap"),
@@ -99,8 +107,10 @@ def test_estimate_prints_a_b_and_eigenvalues(capsys, ode):
     assert main(["estimate", "no-oxidation-ode", "--x", "0.5", "--p", "3.96", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     A, B = ode.linearization(0.5, 3.96)
-    assert result["A"][0][0] == pytest.approx(A, abs=1e-6)
-    assert result["B"][0] == pytest.approx(B, abs=1e-6)
+    assert result["linearization"]["A"][0][0] == pytest.approx(A, abs=1e-6)
+    assert result["linearization"]["B"][0][0] == pytest.approx(B, abs=1e-6)
     assert result["eigenvalues"] == [pytest.approx([A, 0.0], abs=1e-6)]
+    assert main(["estimate", "no-oxidation-ode", "--x", "0.5", "--points", "0"]) == 2
+    assert "points = 0 is outside the accepted range [1, 50]" in capsys.readouterr().err
     assert main(["estimate", "no-oxidation-ode", "--x", "0.5", "--p", "3.96"]) == 0
     assert "mu   =" in capsys.readouterr().out

@@ -98,7 +98,10 @@ def test_bad_state_or_parameter_is_named(x, p, message):
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
-    ({"realizations": 0}, "realizations = 0 must be at least 1"),
+    ({"realizations": 0}, "realizations = 0 must be an integer of at least 1"),
+    ({"realizations": 2.5}, "realizations = 2.5 must be an integer"),
+    ({"workers": 0}, "workers = 0 must be an integer of at least 1"),
+    ({"seed": True}, "seed = True must be a non-negative integer"),
     ({"horizon": 0.0}, r"horizon T = 0.0 is outside the accepted range \(0.0, inf\)"),
     ({"seed": -1}, "seed = -1 must be a non-negative integer"),
     ({"executor": "gpu"}, "executor = 'gpu'; accepted"),

@@ -15,12 +15,12 @@ from coarseframe.design import (
     DiscreteLQR,
     PolePlacement,
     augment,
-    complex_poles,
     controllability,
     design_feedback,
 )
 from coarseframe.errors import ControllabilityError, InputError
 from coarseframe.observe import Broadcast
+from coarseframe.results import from_pairs
 
 # GUIDE.md section 1 / paper section III: Euler-step estimates at (theta1, kr1) on the lower fold.
 PAPER = {"A": [[1.0405]], "B": [-0.063], "a": [1.0544], "beta": -0.9319}
@@ -52,7 +52,7 @@ def test_paper_gains() -> None:
     np.testing.assert_allclose(design.K, [[0.06617, -0.21963]], rtol=1e-4)
     assert (round(float(design.k1[0]), 4), round(design.k2, 4)) == (0.0662, -0.2196)
     assert design.method == "place"
-    assert worst_match(complex_poles(design.closed_loop_poles), np.array([0.93, 0.91])) < 1e-12
+    assert worst_match(from_pairs(design.closed_loop_poles), np.array([0.93, 0.91])) < 1e-12
     assert design.controllability.controllable
 
 
@@ -112,7 +112,7 @@ def test_closed_loop_poles_are_the_requested_ones(problem) -> None:
     design = PolePlacement(poles=tuple(poles)).design(A_aug, B_aug)
     achieved = scipy.linalg.eigvals(A_aug - B_aug @ design.K)
     assert worst_match(achieved, poles) < 1e-8
-    assert worst_match(complex_poles(design.closed_loop_poles), poles) < 1e-8
+    assert worst_match(from_pairs(design.closed_loop_poles), poles) < 1e-8
     assert design.K.shape == (1, A_aug.shape[0]) and design.k1.shape == (A_aug.shape[0] - 1,)
 
 
@@ -139,8 +139,8 @@ def test_fewer_poles_move_the_slow_modes_and_keep_the_fast_ones() -> None:
     A_aug, B_aug = augment(A, rng.normal(size=3), rng.normal(size=3), -0.9)
     design = PolePlacement(poles=(0.93, 0.91)).design(A_aug, B_aug)
     wanted = np.array([0.93, 0.91, 0.2, 0.1])
-    assert worst_match(complex_poles(design.closed_loop_poles), wanted) < 1e-8
-    np.testing.assert_allclose(complex_poles(design.requested_poles), wanted, atol=1e-12)
+    assert worst_match(from_pairs(design.closed_loop_poles), wanted) < 1e-8
+    np.testing.assert_allclose(from_pairs(design.requested_poles), wanted, atol=1e-12)
 
 
 # --- refusals: uncontrollable models --------------------------------------------------------
@@ -165,7 +165,7 @@ def test_mode_invisible_to_b_and_a_is_refused() -> None:
     # LQR needs only stabilizability: the stable mode stays where it is.
     design = DiscreteLQR().design(A_aug, B_aug)
     assert design.spectral_radius < 1
-    assert worst_match(complex_poles(design.closed_loop_poles)[[1]], np.array([0.5])) < 1e-12
+    assert worst_match(from_pairs(design.closed_loop_poles)[[1]], np.array([0.5])) < 1e-12
 
 
 def test_secant_blind_to_the_branch_is_refused() -> None:
@@ -262,7 +262,7 @@ def test_designers_come_from_the_registry() -> None:
     designer = registry.create("designer", "pole-placement", poles=(0.9, 0.8))
     assert isinstance(designer, coarseframe.Designer)
     design = designer.design(*paper_model())
-    assert worst_match(complex_poles(design.closed_loop_poles), np.array([0.9, 0.8])) < 1e-12
+    assert worst_match(from_pairs(design.closed_loop_poles), np.array([0.9, 0.8])) < 1e-12
     assert registry.create("designer", "dlqr").design(*paper_model()).spectral_radius < 1
     with pytest.raises(InputError, match="designer 'pole-placement'.*poles"):
         registry.create("designer", "pole-placement", poles=(1.5,))

@@ -36,8 +36,13 @@ def as_json(branch: Branch) -> object:
 
 
 def cut(source: Path, target: Path, fraction: float) -> Path:
+    """The first ``fraction`` of the log's data section (what a crash leaves: the summary
+    at the end of a finished file can be most of a small, compressed log)."""
     data = source.read_bytes()
-    target.write_bytes(data[:int(len(data) * fraction)])
+    # the file ends with the footer record (opcode, length, summary_start, ...) and the magic
+    footer = data[-37:]
+    summary_start = int.from_bytes(footer[9:17], "little")
+    target.write_bytes(data[:int(summary_start * fraction)])
     return target
 
 
