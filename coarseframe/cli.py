@@ -21,7 +21,8 @@ import numpy as np
 
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.errors import CoarseframeError, InputError
-from coarseframe.params import accepted_parameters, parse_assignments
+from coarseframe.params import parse_assignments
+from coarseframe.plot import png_argument
 from coarseframe.plugins import Registry
 from coarseframe.results import plain
 
@@ -176,7 +177,7 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     with Recorder(out) as recorder:
         branch = run_trace(config, registry=registry, observers=[recorder, *observers])
     print(f"{args.model}: {len(branch.points)} points, {len(branch.folds)} fold(s), stopped: "
-          f"{branch.stop_reason}; {branch.coarse_steps} coarse steps; log: {out}",
+          f"{branch.stop_reason}; {branch.coarse_steps} coarse steps after the start; log: {out}",
           file=sys.stderr)
     for fold in branch.folds:
         state = _format_vector(model.coarse_names, fold.x)
@@ -185,34 +186,14 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(branch.to_dict(), indent=1))
     if args.plot:
-        write_branch_plot(branch, model, registry, args.plot)
+        from coarseframe.run import plot_with_reference
+
+        plot_with_reference(branch, model, registry, args.plot)
     if args.plot_eigenvalues:
         from coarseframe import plot
 
         plot.save(plot.plot_eigenvalues(branch, horizon=model.horizon), args.plot_eigenvalues)
     return 0
-
-
-def write_branch_plot(branch: Any, model: Any, registry: Registry, path: str) -> None:
-    """The bifurcation diagram, with the model's mean-field reference traced and overlaid."""
-    from coarseframe import plot
-
-    if not branch.points:
-        raise InputError(f"--plot {path}: the branch has no points to plot")
-    reference = None
-    name = getattr(model, "reference_model", None)
-    if name is not None:
-        from coarseframe.run import TraceConfig, run_trace
-
-        accepted = accepted_parameters(registry.get("timestepper", name).factory)
-        params = {key: getattr(model, key) for key in accepted if hasattr(model, key)
-                  and key != model.parameter}
-        reference = run_trace(TraceConfig(
-            model=name, model_params=params, continuator="newton",
-            continuator_params={"p_range": (min(branch.p), max(branch.p))}, seed=0),
-            registry=registry)
-    plot.save(plot.plot_branch(branch, coarse_name=model.coarse_names[0],
-                               reference=reference), path)
 
 
 def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
@@ -266,8 +247,9 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
         _print_json(result)
         return 0 if correction.success else 1
     names = phi.model.coarse_names
+    a = ", ".join(f"{v:.4g}" for v in arc.a)
     print(f"predictor estimates: A = {_matrix(lin.A, lin.A_stderr)}, "
-          f"B = {_matrix(lin.B, lin.B_stderr)}; a = {arc.a.tolist()}, beta = {arc.beta:.4g}")
+          f"B = {_matrix(lin.B, lin.B_stderr)}; a = [{a}], beta = {arc.beta:.4g}")
     if design is not None:
         gains = ", ".join(f"{k:.4g}" for k in design.K.reshape(-1))
         print(f"poles {list(args.poles)} -> K = [{gains}] (u = -K z)")
@@ -332,8 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="continuator parameter, e.g. --option max_points=40 (repeatable)")
     trace.add_argument("--out", help="MCAP log (default: trace-MODEL-TIME.mcap)")
     trace.add_argument("--json", metavar="FILE", help="write the branch as JSON")
-    trace.add_argument("--plot", metavar="FILE.png", help="write the bifurcation diagram")
-    trace.add_argument("--plot-eigenvalues", metavar="FILE.png",
+    trace.add_argument("--plot", type=png_argument, metavar="FILE.png",
+                       help="write the bifurcation diagram")
+    trace.add_argument("--plot-eigenvalues", type=png_argument, metavar="FILE.png",
                        help="write the multipliers along the branch (paper Fig. 2)")
     trace.add_argument("--quiet", action="store_true", help="no progress lines")
     trace.set_defaults(run=cmd_trace)
@@ -349,7 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="closed-loop poles (default: the paper's 0.93,0.91)")
     point.add_argument("--max-iterations", type=int, default=400)
     point.add_argument("--json", action="store_true", help="machine-readable output")
-    point.add_argument("--plot", metavar="FILE.png", help="closed-loop transients (Figs. 3-4)")
+    point.add_argument("--plot", type=png_argument, metavar="FILE.png",
+                       help="closed-loop transients (Figs. 3-4)")
     point.set_defaults(run=cmd_point)
 
     from coarseframe.log.commands import register

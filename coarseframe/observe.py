@@ -46,12 +46,6 @@ class Broadcast:
     def attach(self, observer: Observer) -> None:
         self._observers.append(observer)
 
-    def detach(self, observer: Observer) -> None:
-        self._observers.remove(observer)
-
-    def __bool__(self) -> bool:
-        return bool(self._observers)
-
     def notify(self, topic: str, record: Any) -> None:
         if topic not in TOPICS:
             raise ValueError(f"unknown observer topic {topic!r}; known topics: {', '.join(TOPICS)}")

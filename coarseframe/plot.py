@@ -171,12 +171,28 @@ def _limits(values: Array, errors: Array, pad: float = 0.05) -> tuple[float, flo
     return lo - pad * span, hi + pad * span
 
 
-def save(fig: Figure, path: str | Path) -> Path:
-    """Write ``fig`` as a PNG (dpi 150, tight bounding box), creating parent directories, and
-    close it if pyplot manages it."""
+def png_path(path: str | Path) -> Path:
+    """``path`` as a Path if it names a PNG file (checked before a run, not after it)."""
     target = Path(path)
     if target.suffix.lower() != ".png":
         raise InputError(f"path = {str(path)!r} must end in .png")
+    return target
+
+
+def png_argument(text: str) -> str:
+    """argparse type for ``--plot FILE.png`` options: refused before the run, not after."""
+    import argparse
+
+    try:
+        return str(png_path(text))
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def save(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` as a PNG (dpi 150, tight bounding box), creating parent directories, and
+    close it if pyplot manages it."""
+    target = png_path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(target, dpi=DPI, bbox_inches="tight")
     if getattr(fig.canvas, "manager", None) is not None:

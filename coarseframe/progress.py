@@ -55,4 +55,4 @@ class Progress:
         elif topic == "stop":
             self._say(f"[{elapsed:6.1f} s] stopped ({record.reason}): {record.message}; "
                       f"{self.points} points, {self.rejected} rejected steps, "
-                      f"{self.steps} coarse steps", keep=True)
+                      f"{self.steps} coarse steps in all (the start included)", keep=True)

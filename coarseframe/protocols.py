@@ -35,6 +35,10 @@ class Timestepper(Protocol):
         horizon: default reporting horizon ``T`` of one coarse step.
         stochastic: whether ``evolve`` consumes random numbers (ensembles are averaged).
         realizations: default ensemble size ``N_run`` (1 for deterministic models).
+
+    Optional attributes, read where present: ``trace_range = (lo, hi)``, the parameter window
+    ``coarseframe trace`` follows by default; ``reference_model``, the registry name of a
+    deterministic timestepper (e.g. the mean-field limit) overlaid on figures.
     """
 
     coarse_names: tuple[str, ...]

@@ -18,8 +18,9 @@ import numpy as np
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.continuation import Stop
 from coarseframe.continuators import Start
-from coarseframe.errors import CoarseframeError
+from coarseframe.errors import CoarseframeError, InputError
 from coarseframe.observe import Broadcast, Observer
+from coarseframe.params import accepted_parameters
 from coarseframe.plugins import Registry
 from coarseframe.results import Branch
 
@@ -100,3 +101,30 @@ def run_trace(config: TraceConfig, *, registry: Registry | None = None,
     finally:
         if own:
             phi.close()
+
+
+def reference_branch(branch: Branch, model: Any, registry: Registry) -> Branch | None:
+    """The branch of ``model``'s mean-field reference (its optional ``reference_model``
+    attribute names a deterministic timestepper), traced by Newton over the branch's range
+    with every parameter the two models share; None without a reference."""
+    name = getattr(model, "reference_model", None)
+    if name is None or not branch.points:
+        return None
+    accepted = accepted_parameters(registry.get("timestepper", name).factory)
+    params = {key: getattr(model, key) for key in accepted
+              if hasattr(model, key) and key != model.parameter}
+    config = TraceConfig(model=name, model_params=params, continuator="newton",
+                         continuator_params={"p_range": (min(branch.p), max(branch.p))},
+                         seed=0)
+    return run_trace(config, registry=registry)
+
+
+def plot_with_reference(branch: Branch, model: Any, registry: Registry, path: str) -> None:
+    """Write the bifurcation diagram of ``branch`` with the model's reference overlaid."""
+    from coarseframe import plot
+
+    if not branch.points:
+        raise InputError(f"--plot {path}: the branch has no points to plot")
+    names = getattr(model, "coarse_names", None)
+    plot.save(plot.plot_branch(branch, coarse_name=names[0] if names else None,
+                               reference=reference_branch(branch, model, registry)), path)

@@ -26,7 +26,8 @@ from coarseframe.log.replay import ReplayReport, check_replay, resume
 from coarseframe.log.show import INTERRUPTED, branch_from_run_log, trace_config
 from coarseframe.plugins import Registry
 from coarseframe.results import Branch
-from coarseframe.run import TraceConfig
+from coarseframe.plot import png_argument
+from coarseframe.run import TraceConfig, plot_with_reference
 
 Command = Callable[[argparse.Namespace, Registry], int]
 
@@ -96,25 +97,13 @@ def _print_branch(branch: Branch, names: tuple[str, ...]) -> None:
               f"(between points {fold.after} and {fold.after + 1})")
 
 
-def _plot(branch: Branch, model: Any | None, registry: Registry, path: str) -> None:
-    from coarseframe import plot
-    from coarseframe.cli import write_branch_plot
-
-    if not branch.points:
-        raise InputError(f"--plot {path}: the log holds no branch points to plot")
-    if model is None:
-        plot.save(plot.plot_branch(branch), path)
-    else:
-        write_branch_plot(branch, model, registry, path)
-
-
 def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
     run_log = read_log(args.log)
     config = trace_config(run_log)
     branch = branch_from_run_log(run_log, registry=registry)
     model = _model(config, registry)
     if args.plot:
-        _plot(branch, model, registry, args.plot)
+        plot_with_reference(branch, model, registry, args.plot)
     if args.json:
         print(json.dumps(branch.to_dict(), indent=1))
         return 0
@@ -179,7 +168,8 @@ def register(commands: Any) -> None:
     show.add_argument("log", metavar="RUN.mcap", help="log written by `coarseframe trace`")
     show.add_argument("--json", action="store_true",
                       help="print the branch as JSON (the schema of `trace --json`)")
-    show.add_argument("--plot", metavar="FILE.png", help="write the bifurcation diagram")
+    show.add_argument("--plot", type=png_argument, metavar="FILE.png",
+                      help="write the bifurcation diagram")
     show.set_defaults(run=_quietly_warned(cmd_show))
 
     replay = commands.add_parser(
