@@ -206,15 +206,9 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.correct import estimate_linear_model
     from coarseframe.design import PolePlacement
     from coarseframe.feedback import FeedbackCorrector
-    from coarseframe.observe import Broadcast
+    from coarseframe.observe import Broadcast, Collect
 
-    designs: list[Any] = []
-
-    class KeepDesigns:
-        def notify(self, topic: str, record: Any) -> None:
-            if topic == "design":
-                designs.append(record)
-
+    collect = Collect()
     with open_timestepper(args, registry) as phi:
         first, second = (describe_point(phi, x[:-1], x[-1], estimate_linear_model,
                                         Broadcast())[0] for x in (args.start, args.end))
@@ -222,7 +216,8 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
         config = ContinuationConfig(max_iterations=args.max_iterations)
         correction, arc, lin = paper_step(phi, first, second, args.step, corrector,
                                           estimate_linear_model, config,
-                                          observers=[KeepDesigns()])
+                                          observers=[collect])
+    designs = collect.of("design")
     design = designs[-1] if designs else None
     result = {"model": args.model, "parameter": phi.model.parameter,
               "settled": correction.success, "message": correction.message,

@@ -54,3 +54,17 @@ class Broadcast:
                 observer.notify(topic, record)
             except Exception:  # an observer must never take the run down
                 log.exception("observer %r failed on topic %r", observer, topic)
+
+
+class Collect:
+    """An observer that keeps every ``(topic, record)`` it is told, in order."""
+
+    def __init__(self) -> None:
+        self.records: list[tuple[str, Any]] = []
+
+    def notify(self, topic: str, record: Any) -> None:
+        self.records.append((topic, record))
+
+    def of(self, topic: str) -> list[Any]:
+        """The records of one topic, in order."""
+        return [record for name, record in self.records if name == topic]

@@ -34,7 +34,7 @@ from coarseframe.log.format import LogError
 from coarseframe.log.reader import RunLog, read_log
 from coarseframe.log.recorder import Recorder
 from coarseframe.log.show import final_stop, trace_config
-from coarseframe.observe import TOPICS, Observer
+from coarseframe.observe import TOPICS, Collect, Observer
 from coarseframe.plugins import Registry
 from coarseframe.protocols import Designer, Timestepper, Vector
 from coarseframe.results import Branch, CoarseStep, Seed
@@ -185,14 +185,6 @@ class ReplayReport:
         return not self.mismatches
 
 
-class _Keep:
-    def __init__(self) -> None:
-        self.records: list[tuple[str, Any]] = []
-
-    def notify(self, topic: str, record: Any) -> None:
-        self.records.append((topic, record))
-
-
 def _comparable(record: Any) -> Any:
     """Package versions are provenance of the machine, not a decision: left out."""
     return attrs.evolve(record, versions={}) if isinstance(record, TraceConfig) else record
@@ -215,7 +207,7 @@ def check_replay(source: LogSource, *, registry: Registry | None = None) -> Repl
     :raises LogError: as :func:`replay`.
     """
     run_log = _read(source)
-    keep = _Keep()
+    keep = Collect()
     branch = replay(run_log, registry=registry, observers=[keep])
     recorded = {topic: [e.record for e in run_log.entries if e.topic == topic]
                 for topic in TOPICS}
