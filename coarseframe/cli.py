@@ -337,11 +337,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class OncePerMessage(logging.Filter):
+    """Lets the first record of each message template through and counts the repeats (a
+    trace may meet the same estimation warning at every point of a branch)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.repeats: dict[str, int] = {}
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        key = str(record.msg)
+        if key in self.repeats:
+            self.repeats[key] += 1
+            return False
+        self.repeats[key] = 0
+        return True
+
+    def summary(self) -> str | None:
+        hidden = sum(self.repeats.values())
+        return f"({hidden} repeated warning(s) not shown; -v shows all)" if hidden else None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING - 10 * args.verbose,
                         format="%(levelname)s %(name)s: %(message)s")
+    once = OncePerMessage()
+    if not args.verbose:
+        for handler in logging.getLogger().handlers:
+            handler.addFilter(once)
     run: Command = args.run
     try:
         return run(args, Registry())
@@ -354,5 +379,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head`: stop quietly (Python docs' recipe)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    finally:
+        for handler in logging.getLogger().handlers:
+            handler.removeFilter(once)
+        if once.summary():
+            print(once.summary(), file=sys.stderr)
 
 

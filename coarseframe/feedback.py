@@ -19,7 +19,7 @@ import numpy as np
 from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.correct import Correction, LinearModel, Tracker
-from coarseframe.design import PolePlacement, augment, design_feedback
+from coarseframe.design import Design, PolePlacement, augment, design_feedback
 from coarseframe.errors import ControllabilityError, InputError
 from coarseframe.observe import Broadcast
 from coarseframe.protocols import Designer
@@ -27,14 +27,19 @@ from coarseframe.settle import SettleRule
 
 log = logging.getLogger(__name__)
 
+NOISE_BUDGET = 0.25
+"""Gains may turn one coarse step's noise into parameter moves of at most this share of the
+arclength step."""
+
 
 @attrs.frozen
 class FeedbackCorrector:
     """Designs K on the augmented model at the predictor and runs the closed loop.
 
     With a pole-placement designer, only the critical modes are placed: the open-loop modes of
-    the augmented model with |mu| >= ``fast`` (the integrator's 1 always among them) get the
-    designer's poles, slowest first (if more modes are slow than poles were given, the
+    the augmented model with |mu| >= ``fast`` (the integrator's 1 always among them; stable
+    ones only while the gains stay within the noise budget) get the designer's poles, slowest
+    first (if more modes are slow than poles were given, the
     sequence continues by halving); faster modes keep their place, as the paper's separation
     of time scales allows, so the gains do not fight the simulator's own fast relaxation.
     """
@@ -42,22 +47,37 @@ class FeedbackCorrector:
     designer: Designer
     fast: float = 0.5
 
-    def _designer_for(self, A: np.ndarray, B: np.ndarray, arc: Arc) -> Designer:
+    def _designer_for(self, A: np.ndarray, B: np.ndarray, arc: Arc,
+                      floor: float) -> Designer:
+        """The designer placing the modes with |mu| >= floor (and no more poles than that)."""
         if not isinstance(self.designer, PolePlacement):
             return self.designer
         A_aug, _ = augment(A, B, arc.a, arc.beta)
-        critical = int(np.sum(np.abs(np.linalg.eigvals(A_aug)) >= self.fast))
+        critical = int(np.sum(np.abs(np.linalg.eigvals(A_aug)) >= floor))
         poles = list(self.designer.poles)
         while len(poles) < critical:  # continue the sequence geometrically (real poles)
             poles.append(0.5 * abs(poles[-1]))
         return attrs.evolve(self.designer, poles=tuple(poles[:critical]))
 
+    def _design(self, A: np.ndarray, B: np.ndarray, arc: Arc, noise: np.ndarray,
+                observers: Broadcast) -> Design:
+        """Gains for the slow modes, unless they would turn the state's noise into parameter
+        moves beyond NOISE_BUDGET of the step (weak authority: gains ~ 1/B); then only the
+        modes that must move (|mu| >= 1: unstable ones and the integrator) are placed."""
+        design = design_feedback(self._designer_for(A, B, arc, self.fast), A, B, arc.a,
+                                 arc.beta)
+        if float(np.linalg.norm(design.k1 * noise)) > NOISE_BUDGET * arc.step:
+            design = design_feedback(self._designer_for(A, B, arc, 1.0 - 1e-9), A, B,
+                                     arc.a, arc.beta)
+        observers.notify("design", design)
+        return design
+
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
         A, B = model.scaled(arc)
+        noise = model.base.stderr / arc.scaling.scales[:-1]
         try:
-            designer = self._designer_for(A, B, arc)
-            design = design_feedback(designer, A, B, arc.a, arc.beta, observers=observers)
+            design = self._design(A, B, arc, noise, observers)
         except (ControllabilityError, InputError) as exc:
             return Correction(False, f"design failed: {exc}", 0, 0)
         if design.spectral_radius >= 1:

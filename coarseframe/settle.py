@@ -106,5 +106,13 @@ class SettleRule:
             return None
         if not any(it.noisy for it in recent):  # no noise: the tolerance floor is not an error bar
             return Settled(estimates[-1], np.zeros_like(covariances[-1]))
-        return Settled(np.mean(estimates, axis=0),
-                       np.mean(covariances, axis=0) / self.window)
+        estimate = np.mean(estimates, axis=0)
+        covariance = np.mean(covariances, axis=0) / self.window
+        if J_stderr is not None:
+            # the model's own error dJ moves every estimate by J^-1 dJ (z_k - z*): the same
+            # dJ for the whole window, so it does not average down
+            offset = np.mean([it.z for it in recent], axis=0) - estimate
+            variance = np.zeros(m + 1)
+            variance[:m] = (J_stderr ** 2) @ (offset ** 2)
+            covariance = covariance + J_inv @ np.diag(variance) @ J_inv.T
+        return Settled(estimate, covariance)

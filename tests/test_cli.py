@@ -114,3 +114,14 @@ def test_estimate_prints_a_b_and_eigenvalues(capsys, ode):
     assert "points = 0 is outside the accepted range [1, 50]" in capsys.readouterr().err
     assert main(["estimate", "no-oxidation-ode", "--x", "0.5", "--p", "3.96"]) == 0
     assert "mu   =" in capsys.readouterr().out
+
+
+def test_repeated_warnings_are_shown_once(tmp_path):
+    """A small KMC on its upper branch: the rare-event warning for B comes at many points."""
+    result = subprocess.run(
+        [sys.executable, "-m", "coarseframe", "trace", "no-oxidation-kmc", "--set", "sites=2000",
+         "--set", "realizations=20", "--seed", "1", "--option", "max_points=6", "--quiet",
+         "--out", str(tmp_path / "run.mcap")], capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
+    assert len([line for line in result.stderr.splitlines() if "respond" in line]) == 1
+    assert "repeated warning(s) not shown; -v shows all" in result.stderr
