@@ -212,7 +212,8 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
     with open_timestepper(args, registry) as phi:
         first, second = (describe_point(phi, x[:-1], x[-1], estimate_linear_model,
                                         Broadcast())[0] for x in (args.start, args.end))
-        corrector = FeedbackCorrector(PolePlacement(poles=args.poles), fast=0.0)
+        corrector = FeedbackCorrector(PolePlacement(poles=args.poles), fast=0.0,
+                                      noise_budget=None)  # exactly the poles asked for
         config = ContinuationConfig(max_iterations=args.max_iterations)
         correction, arc, lin = paper_step(phi, first, second, args.step, corrector,
                                           estimate_linear_model, config,

@@ -11,8 +11,6 @@ predicted parameter, so its first coarse step is the linearization's base step.
 
 from __future__ import annotations
 
-import logging
-
 import attrs
 import numpy as np
 
@@ -24,12 +22,6 @@ from coarseframe.errors import ControllabilityError, InputError
 from coarseframe.observe import Broadcast
 from coarseframe.protocols import Designer
 from coarseframe.settle import SettleRule
-
-log = logging.getLogger(__name__)
-
-NOISE_BUDGET = 0.25
-"""Gains may turn one coarse step's noise into parameter moves of at most this share of the
-arclength step."""
 
 
 @attrs.frozen
@@ -46,6 +38,9 @@ class FeedbackCorrector:
 
     designer: Designer
     fast: float = 0.5
+    noise_budget: float | None = 0.25
+    """Largest share of the step that one coarse step's noise may move p through the gains
+    (None: place exactly the modes asked for, whatever the gains)."""
 
     def _designer_for(self, A: np.ndarray, B: np.ndarray, arc: Arc,
                       floor: float) -> Designer:
@@ -62,11 +57,12 @@ class FeedbackCorrector:
     def _design(self, A: np.ndarray, B: np.ndarray, arc: Arc, noise: np.ndarray,
                 observers: Broadcast) -> Design:
         """Gains for the slow modes, unless they would turn the state's noise into parameter
-        moves beyond NOISE_BUDGET of the step (weak authority: gains ~ 1/B); then only the
+        moves beyond ``noise_budget`` of the step (weak authority: gains ~ 1/B); then only the
         modes that must move (|mu| >= 1: unstable ones and the integrator) are placed."""
         design = design_feedback(self._designer_for(A, B, arc, self.fast), A, B, arc.a,
                                  arc.beta)
-        if float(np.linalg.norm(design.k1 * noise)) > NOISE_BUDGET * arc.step:
+        if (self.noise_budget is not None
+                and float(np.linalg.norm(design.k1 * noise)) > self.noise_budget * arc.step):
             design = design_feedback(self._designer_for(A, B, arc, 1.0 - 1e-9), A, B,
                                      arc.a, arc.beta)
         observers.notify("design", design)

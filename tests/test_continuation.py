@@ -147,7 +147,7 @@ def test_the_papers_fig3_step_on_the_ode(ode):
     phi = CoarseTimestepper(ode)
     first, second = (describe_point(phi, [x], p, estimate_linear_model, Broadcast())[0]
                      for x, p in ((0.4657, 3.985), (0.4920, 3.9617)))
-    corrector = FeedbackCorrector(PolePlacement(poles=(0.93, 0.91)), fast=0.0)
+    corrector = FeedbackCorrector(PolePlacement(poles=(0.93, 0.91)), fast=0.0, noise_budget=None)
     correction, arc, _ = paper_step(phi, first, second, 0.025, corrector,
                                     estimate_linear_model, ContinuationConfig(max_iterations=600))
     assert arc.a.tolist() == pytest.approx([1.052]) and arc.beta == pytest.approx(-0.932)
@@ -171,3 +171,23 @@ def test_bad_continuation_parameters_are_named():
         registry.create("continuator", "newton", max_turn=120)
     with pytest.raises(InputError, match="designer = 'magic'"):
         FeedbackContinuator(designer="magic")
+
+
+def test_weak_authority_design_keeps_stable_modes_in_place():
+    """The NO upper branch: A = 0.62 stable, B = -4.5e-5 barely resolved. Placing the state's
+    mode there needs gains ~ 1/B that turn noise into wild parameter moves; the designer
+    then places only the integrator and leaves the stable mode where it is."""
+    from coarseframe.arc import Arc, Scaling
+
+    scaling = Scaling(np.array([4e-4, 0.3]))
+    arc = Arc(np.array([0.99 / 4e-4, 2.3 / 0.3]), np.array([-0.2, 0.98]), 1.0, scaling)
+    A, B = np.array([[0.62]]), np.array([-4.5e-5 * 0.3 / 4e-4])
+    noise = np.array([1e-5 / 4e-4])
+    budgeted = FeedbackCorrector(PolePlacement(poles=(0.05, 0.02)))
+    design = budgeted._design(A, B, arc, noise, Broadcast())
+    assert np.abs(design.k1 * noise).max() <= 0.25
+    assert sorted(np.round(design.closed_loop_poles[:, 0], 6)) == [0.05, 0.62]
+    unbudgeted = FeedbackCorrector(PolePlacement(poles=(0.05, 0.02)), noise_budget=None)
+    forced = unbudgeted._design(A, B, arc, noise, Broadcast())
+    assert sorted(np.round(forced.closed_loop_poles[:, 0], 6)) == [0.02, 0.05]
+    assert np.abs(forced.k1 * noise).max() > 0.25
