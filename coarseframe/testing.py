@@ -29,12 +29,10 @@ Reference = Timestepper | Callable[[Vector, float], ArrayLike]
 def assert_timestepper_conforms(model: object, x: ArrayLike, p: float) -> None:
     """``model`` has every attribute of the Timestepper protocol and lift/evolve/restrict
     round-trip a coarse state of the declared dimension."""
+    members = (*Timestepper.__annotations__, "lift", "evolve", "restrict")
     assert isinstance(model, Timestepper), (
         f"{type(model).__name__} lacks Timestepper attributes: "
-        + ", ".join(name for name in ("coarse_names", "coarse_bounds", "parameter",
-                                      "parameter_bounds", "parameter_default", "horizon",
-                                      "stochastic", "realizations", "lift", "evolve", "restrict")
-                    if not hasattr(model, name)))
+        + ", ".join(name for name in members if not hasattr(model, name)))
     dim = len(model.coarse_names)
     assert len(model.coarse_bounds) == dim, "coarse_bounds needs one (lo, hi) per coarse name"
     rng = np.random.default_rng(0)
