@@ -159,6 +159,23 @@ def _continuation_params(args: argparse.Namespace, model: Any) -> dict[str, Any]
     return params
 
 
+def _start(args: argparse.Namespace) -> Any:
+    """The trace's start from --from/--to (two known points) or --p-start (simulate there)."""
+    from coarseframe.continuators import Start
+
+    if (args.start is None) != (args.end is None):
+        raise InputError("--from and --to go together: give both starting points, or neither")
+    if args.start is not None:
+        if args.p_start is not None:
+            raise InputError("--p-start cannot be combined with --from/--to")
+        return Start.from_points(args.start[:-1], args.start[-1], args.end[:-1], args.end[-1])
+    if args.p_start is not None:
+        return Start.at_parameter(args.p_start, direction=-1 if args.downward else 1)
+    if args.downward:
+        raise InputError("--downward needs --p-start (where to start going down in p)")
+    return None
+
+
 def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.log import Recorder
     from coarseframe.progress import Progress
@@ -169,7 +186,7 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     config = TraceConfig(model=args.model, model_params=model_params,
                          continuator=args.continuator,
                          continuator_params=_continuation_params(args, model),
-                         executor=args.executor,
+                         start=_start(args), executor=args.executor,
                          **({} if args.seed is None else {"seed": args.seed}))
     registry.create("continuator", config.continuator, **config.continuator_params)  # check
     out = args.out or f"trace-{args.model}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
@@ -305,6 +322,14 @@ def build_parser() -> argparse.ArgumentParser:
                        help="feedback (the paper's method) or newton (default: feedback)")
     trace.add_argument("--p-range", type=float, nargs=2, metavar=("LO", "HI"),
                        help="parameter range (default: the model's suggested range)")
+    trace.add_argument("--from", dest="start", type=_pair, metavar="X0,P0",
+                       help="start from two known points (with --to) instead of simulating")
+    trace.add_argument("--to", dest="end", type=_pair, metavar="X1,P1")
+    trace.add_argument("--p-start", type=float, metavar="P",
+                       help="simulate to a steady state at P and start there (default: the "
+                            "lower end of the range)")
+    trace.add_argument("--downward", action="store_true",
+                       help="with --p-start: trace towards decreasing p")
     trace.add_argument("--option", dest="options", action="append", default=[],
                        metavar="NAME=VALUE",
                        help="continuator parameter, e.g. --option max_points=40 (repeatable)")

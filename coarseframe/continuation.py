@@ -82,7 +82,7 @@ class ContinuationConfig:
 
     step: float = bounded(0.7, 0.0, math.inf, lo_open=True,
                           doc="initial arclength step (scaled units: about one recent spacing)")
-    step_min: float = bounded(0.05, 0.0, math.inf, lo_open=True, doc="smallest step tried")
+    step_min: float = bounded(0.01, 0.0, math.inf, lo_open=True, doc="smallest step tried")
     step_max: float = bounded(1.4, 0.0, math.inf, lo_open=True, doc="largest step")
     grow: float = bounded(1.4, 1.0, math.inf, doc="step growth after an easy point")
     shrink: float = bounded(0.5, 0.0, 1.0, lo_open=True, hi_open=True,

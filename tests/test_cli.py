@@ -125,3 +125,16 @@ def test_repeated_warnings_are_shown_once(tmp_path):
     assert result.returncode == 0, result.stderr
     assert len([line for line in result.stderr.splitlines() if "respond" in line]) == 1
     assert "repeated warning(s) not shown; -v shows all" in result.stderr
+
+
+def test_trace_start_options(tmp_path, capsys):
+    out = str(tmp_path / "run.mcap")
+    assert main(["trace", "no-oxidation-ode", "--from", "0.4657,3.985", "--to", "0.4920,3.9617",
+                 "--continuator", "newton", "--out", out, "--quiet"]) == 0
+    assert "2 fold(s)" in capsys.readouterr().err
+    for args, message in [(["--from", "0.4,4"], "--from and --to go together"),
+                          (["--downward"], "--downward needs --p-start"),
+                          (["--p-start", "3", "--from", "0.4,4", "--to", "0.5,4"],
+                           "--p-start cannot be combined")]:
+        assert main(["trace", "no-oxidation-ode", "--out", out, *args]) == 2
+        assert message in capsys.readouterr().err

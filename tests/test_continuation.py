@@ -58,6 +58,15 @@ def test_ode_whole_s_curve_both_folds(ode, continuator):
     assert all(pt.stable for pt, m in zip(branch.points, thetas) if m > 0.981 or m < 0.5)
 
 
+def test_ode_traced_the_other_way_round(ode):
+    """From the lower branch at kr = 10 downwards: lower fold, middle branch, and into the
+    upper fold from the unstable side, where the scales of the middle branch make it sharp."""
+    branch = FeedbackContinuator(p_range=(2.0, 30.0)).trace(
+        CoarseTimestepper(ode), Start.at_parameter(10.0, direction=-1))
+    assert branch.stop_reason == "p_range"
+    assert [f.p for f in branch.folds] == pytest.approx(FOLDS_KR[::-1], rel=1e-6)
+
+
 @pytest.mark.slow
 def test_kmc_reduced_size_feedback_traces_the_s_curve(ode, kmc_factory):
     """40,000 sites x 100 realizations: same S-curve, folds within 1% and covered by 4 sigma."""
