@@ -31,9 +31,9 @@ class FeedbackCorrector:
     With a pole-placement designer, only the critical modes are placed: the open-loop modes of
     the augmented model with |mu| >= ``fast`` (the integrator's 1 always among them; stable
     ones only while the gains stay within the noise budget) get the designer's poles, slowest
-    first (if more modes are slow than poles were given, the
-    sequence continues by halving); faster modes keep their place, as the paper's separation
-    of time scales allows, so the gains do not fight the simulator's own fast relaxation.
+    first (if more modes are slow than poles were given, the sequence continues by halving);
+    faster modes keep their place, as the paper's separation of time scales allows, so the
+    gains do not fight the simulator's own fast relaxation.
     """
 
     designer: Designer
