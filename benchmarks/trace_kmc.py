@@ -34,12 +34,13 @@ def trace(registry: Registry, model: str, params: dict, continuator: str, seed: 
 
 def off_the_ode_curve(ode, branch) -> float:
     """Largest distance of a point from the mean-field branch, in its own standard errors:
-    the residual of equation (7) at (theta, kr) over the error propagated from the point's."""
+    the residual of equation (7) at (theta, kr) over the error propagated from the point's
+    joint (theta, kr) covariance."""
     worst = 0.0
     for point in branch.points:
         theta, kr = point.x[0], point.p
-        error = np.hypot(float(ode.rate_dtheta(theta, kr)) * point.x_stderr[0],
-                         float(ode.rate_dkr(theta)) * point.p_stderr)
+        gradient = np.array([float(ode.rate_dtheta(theta, kr)), float(ode.rate_dkr(theta))])
+        error = float(np.sqrt(gradient @ point.z_covariance @ gradient))
         if error > 0:
             worst = max(worst, abs(float(ode.rate(theta, kr))) / error)
     return worst

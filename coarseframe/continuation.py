@@ -111,12 +111,15 @@ def make_point(correction: Correction, arc: Arc, model: LinearModel,
                coarse_steps: int) -> BranchPoint:
     """The branch point of a successful correction, in physical units."""
     z = arc.scaling.to_physical(correction.z)
-    stderr = arc.scaling.scales * np.sqrt(np.clip(np.diag(correction.covariance), 0, None))
+    scales = arc.scaling.scales
+    covariance = correction.covariance * np.outer(scales, scales)
+    stderr = np.sqrt(np.clip(np.diag(covariance), 0, None))
     mu = np.linalg.eigvals(model.A)
     return BranchPoint(x=z[:-1], x_stderr=stderr[:-1], p=z[-1], p_stderr=stderr[-1],
                        eigenvalues=mu, stable=bool(np.all(np.abs(mu) < 1)),
                        coarse_steps=coarse_steps, step_size=arc.step, A=model.A,
-                       A_stderr=model.A_stderr, B=model.B, B_stderr=model.B_stderr)
+                       A_stderr=model.A_stderr, B=model.B, B_stderr=model.B_stderr,
+                       covariance=covariance)
 
 
 def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], corrector: Corrector,

@@ -82,9 +82,11 @@ def _turn(points: Sequence[BranchPoint], scaling: Scaling) -> Vector | None:
 
 
 def _perturbed(point: BranchPoint, rng: np.random.Generator) -> BranchPoint:
-    """A draw of the point from its standard errors (state, parameter, A and B)."""
-    noisy = attrs.evolve(point, x=point.x + point.x_stderr * rng.standard_normal(point.x.shape),
-                         p=point.p + point.p_stderr * rng.standard_normal())
+    """A draw of the point from its errors: (x, p) jointly from their covariance, A and B
+    from their standard errors."""
+    z = rng.multivariate_normal(np.append(point.x, point.p), point.z_covariance,
+                                method="eigh")
+    noisy = attrs.evolve(point, x=z[:-1], p=z[-1])
     if point.A.size:
         noisy = attrs.evolve(
             noisy, A=point.A + point.A_stderr * rng.standard_normal(point.A.shape),

@@ -167,6 +167,7 @@ class BranchPoint(Record):
         A, A_stderr, B, B_stderr: the coarse linearization the eigenvalues and the branch
             tangent come from (estimated at the point for deterministic models, at its
             predictor for stochastic ones); empty when unknown.
+        covariance: joint covariance of (x, p), physical units; empty when unknown.
     """
 
     x: NDArray[np.float64] = array_field()
@@ -181,6 +182,16 @@ class BranchPoint(Record):
     A_stderr: NDArray[np.float64] = matrix_field()
     B: NDArray[np.float64] = array_field(factory=lambda: np.empty(0))
     B_stderr: NDArray[np.float64] = array_field(factory=lambda: np.empty(0))
+    covariance: NDArray[np.float64] = matrix_field()
+
+    @property
+    def z_covariance(self) -> NDArray[np.float64]:
+        """(m+1, m+1) covariance of (x, p): the errors of x and p are correlated (they lie
+        along one direction of the augmented model), so use this, not x_stderr and p_stderr
+        alone, to propagate them; diagonal from the stderrs where it was not recorded."""
+        if self.covariance.size:
+            return self.covariance
+        return np.diag(np.append(self.x_stderr, self.p_stderr) ** 2)
 
     @property
     def multipliers(self) -> NDArray[np.complex128]:

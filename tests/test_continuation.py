@@ -33,12 +33,13 @@ class Decisions:
 
 
 def assert_on_the_ode_curve(ode, branch, sigmas=4.0):
-    """Every point solves the mean-field steady-state equation within its error bars."""
+    """Every point solves the mean-field steady-state equation within its error bars (the
+    joint covariance of (x, p) propagated through the equation's gradient)."""
     for point in branch.points:
         theta, kr = point.x[0], point.p
         residual = float(ode.rate(theta, kr))
-        error = np.hypot(float(ode.rate_dtheta(theta, kr)) * point.x_stderr[0],
-                         float(ode.rate_dkr(theta)) * point.p_stderr)
+        gradient = np.array([float(ode.rate_dtheta(theta, kr)), float(ode.rate_dkr(theta))])
+        error = float(np.sqrt(gradient @ point.z_covariance @ gradient))
         assert abs(residual) <= sigmas * error, (theta, kr, residual, error)
 
 
