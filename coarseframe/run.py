@@ -67,9 +67,13 @@ class TraceConfig:
         names = [("timestepper", self.model), ("continuator", self.continuator)]
         return attrs.evolve(self, versions=_versions(registry, names))
 
+    def build_model(self, registry: Registry) -> Any:
+        """The plugin timestepper the config names, with its parameters."""
+        return registry.create("timestepper", self.model, **self.model_params)
+
     def timestepper(self, registry: Registry, observers: Sequence[Observer] = ()
                     ) -> CoarseTimestepper:
-        model = registry.create("timestepper", self.model, **self.model_params)
+        model = self.build_model(registry)
         return CoarseTimestepper(model, seed=self.seed, executor=self.executor,
                                  observers=observers, name=self.model)
 

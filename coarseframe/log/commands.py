@@ -54,7 +54,7 @@ def _quietly_warned(command: Command) -> Command:
 def _model(config: TraceConfig, registry: Registry) -> Any | None:
     """The run's plugin timestepper, for names and the reference curve (None: not installed)."""
     try:
-        return registry.create("timestepper", config.model, **config.model_params)
+        return config.build_model(registry)
     except CoarseframeError:
         return None
 

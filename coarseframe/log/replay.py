@@ -133,7 +133,7 @@ def replay_timestepper(run_log: RunLog, *, live: bool = False,
     """A :class:`ReplayTimestepper` for the trace a log recorded (the model is built from the
     log's configuration, for its metadata only)."""
     config = trace_config(run_log)
-    model = (registry or Registry()).create("timestepper", config.model, **config.model_params)
+    model = config.build_model(registry or Registry())
     return ReplayTimestepper(model, run_log.records("coarse_step"), live=live,
                              failure=_failure(run_log), interrupted=final_stop(run_log) is None,
                              seed=config.seed, executor=config.executor, observers=observers,

@@ -48,8 +48,7 @@ def final_stop(run_log: RunLog) -> Stop | None:
 def _parameter_name(config: TraceConfig, registry: Registry | None) -> str:
     """The model's parameter name (the log does not hold it; the plugin does)."""
     try:
-        return str((registry or Registry()).create("timestepper", config.model,
-                                                   **config.model_params).parameter)
+        return str(config.build_model(registry or Registry()).parameter)
     except CoarseframeError as exc:
         warnings.warn(f"cannot build model {config.model!r} to name its parameter ({exc}); "
                       "calling it 'p'", stacklevel=3)
