@@ -1,0 +1,50 @@
+"""Logs written by log format version 2 (``tests/data/format2-*.mcap``, checked in) still read,
+replay record for record and resume to their branch: every algorithm change since must be a
+recorded option whose format-2 value redoes what those runs did.
+
+The fixtures were written by coarseframe at log format 2 (see ``tests/data/README.md``) and
+are never regenerated.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from coarseframe.log import read_log
+from coarseframe.log.replay import check_replay, resume
+
+DATA = Path(__file__).parent / "data"
+FIXTURES = {"format2-ode.mcap": (16, "max_points"), "format2-kmc.mcap": (10, "step_underflow")}
+
+
+@pytest.fixture(params=sorted(FIXTURES))
+def old_log(request: pytest.FixtureRequest, tmp_path: Path) -> Path:
+    """A private copy, so no test can alter the checked-in file."""
+    return Path(shutil.copy(DATA / request.param, tmp_path / request.param))
+
+
+def test_the_fixture_is_a_format_2_log(old_log: Path) -> None:
+    run_log = read_log(old_log)
+    assert run_log.format["format_version"] == "2" and not run_log.truncated
+    branch = run_log.records("stop")[-1].branch
+    assert (len(branch.points), branch.stop_reason) == FIXTURES[old_log.name]
+
+
+def test_replay_matches_every_record(old_log: Path) -> None:
+    report = check_replay(old_log)
+    assert report.matched, report.mismatches
+    assert report.recorded == report.replayed
+
+
+def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
+    branch = read_log(old_log).records("stop")[-1].branch
+    data = old_log.read_bytes()
+    summary_start = int.from_bytes(data[-37:][9:17], "little")
+    half = tmp_path / "half.mcap"
+    half.write_bytes(data[:summary_start // 2])
+    with pytest.warns(UserWarning, match="truncated"):
+        cut = read_log(half)
+    assert resume(cut, tmp_path / "whole.mcap") == branch
