@@ -50,7 +50,7 @@ from numpy.typing import ArrayLike, NDArray
 from coarseframe.errors import InputError, SimulatorError, check_range, describe_failure
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.protocols import Timestepper, Vector
-from coarseframe.results import CoarseStep, Seed
+from coarseframe.results import CoarseStep, FailedStep, Seed
 
 ExecutorChoice = Executor | Literal["auto", "serial", "processes", "threads"]
 TimeoutChoice = float | None | Literal["auto"]
@@ -282,7 +282,8 @@ class CoarseTimestepper:
     :param executor: ``"auto"`` (processes for stochastic models, inline otherwise),
         ``"serial"``, ``"processes"``, ``"threads"`` or any ``concurrent.futures.Executor``.
     :param workers: pool size for ``"processes"``/``"threads"``; default: all CPU cores.
-    :param observers: notified of every call on topic ``"coarse_step"``.
+    :param observers: notified of every call on topic ``"coarse_step"``, and of every call
+        that fails on ``"failed_step"`` (:class:`~coarseframe.results.FailedStep`).
     :param name: the model's registry name, for messages and logs.
     :param timeout: seconds one call (the whole ensemble) may take before it raises
         :class:`SimulatorError`; None: no limit; ``"auto"``: the CLI's ``--timeout`` where
@@ -451,12 +452,17 @@ class CoarseTimestepper:
         check_range("horizon T", horizon, 0.0, math.inf, lo_open=True, hi_open=True)
         seed = self.next_seed() if seed is None else seed
         self.calls += 1
-        samples = self._run(x, p, horizon, seed)
-        if not np.all(np.isfinite(samples)):
-            bad = int(np.argwhere(~np.isfinite(samples))[0, 0])
-            raise SimulatorError(f"timestepper {self.name!r} returned a non-finite coarse state "
-                                 f"{samples[bad].tolist()} in realization {bad} at "
-                                 f"x={x.tolist()}, {self.model.parameter}={p}")
+        try:
+            samples = self._run(x, p, horizon, seed)
+            if not np.all(np.isfinite(samples)):
+                bad = int(np.argwhere(~np.isfinite(samples))[0, 0])
+                raise SimulatorError(f"timestepper {self.name!r} returned a non-finite coarse "
+                                     f"state {samples[bad].tolist()} in realization {bad} at "
+                                     f"x={x.tolist()}, {self.model.parameter}={p}")
+        except SimulatorError as exc:
+            self.observers.notify("failed_step", FailedStep(self.calls, x, p, horizon, seed,
+                                                            str(exc)))
+            raise
         step = CoarseStep(x=x, p=p, horizon=horizon, mean=samples.mean(axis=0),
                           stderr=self._stderr(samples), samples=samples, seed=seed)
         self.observers.notify("coarse_step", step)

@@ -7,8 +7,9 @@ corrector (the paper's feedback loop, or Newton) iterated on the coarse timestep
 noise-based rule says it has settled (:mod:`coarseframe.settle`). A point is accepted only if
 the corrector settled, the branch turned by less than ``max_turn`` degrees, and p stays in
 range; otherwise the step is halved and retried (a too-large step is never accepted on another
-branch). Easy steps grow. After each accepted point the detectors look for special points
-(:mod:`coarseframe.detect`).
+branch), as it is when the simulator fails on the way (``failure_retries`` times in a row at
+most: an overshoot past the unstable branch may blow a model up). Easy steps grow. After each
+accepted point the detectors look for special points (:mod:`coarseframe.detect`).
 """
 
 from __future__ import annotations
@@ -92,6 +93,10 @@ class ContinuationConfig:
                                doc="noise floor (relative) for deterministic models")
     scale_window: int = bounded(4, 2, math.inf, integer=True,
                                 doc="points over which coordinate scales are taken")
+    failure_retries: int = bounded(
+        3, 0, math.inf, integer=True,
+        doc="consecutive simulator failures met by halving the step before the trace stops "
+            "with simulator_error (an overshoot where the model blows up; 0: stop at once)")
     turn_from_tangent: bool = attrs.field(
         default=True, converter=bool,
         metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
@@ -202,7 +207,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                                                       np.append(point.x, point.p), point))
     special: list[SpecialPoint] = []
     step = config.step
-    rejected = 0
+    rejected = failures = 0
     calls_at_start = phi.calls
     reason, message = "max_points", STOP_REASONS["max_points"]
     lo, hi = config.p_range
@@ -216,9 +221,11 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             break
         predictor = scaling.to_physical(arc.predictor)
         before = phi.calls
+        iterations = 0
         try:
             model = driver.at_predictor(predictor)
             correction = driver.correct(arc, model)
+            iterations = correction.iterations
             noise = model.base.stderr
             verdict, turn = _judge(correction, arc, points[-1], config,
                                    tangent=config.turn_from_tangent and not phi.stochastic,
@@ -226,10 +233,14 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             if verdict is None and not phi.stochastic:  # exact eigenvalues, tangent at the point
                 model = driver.linearize(arc.scaling.to_physical(correction.z))
         except SimulatorError as exc:
-            broadcast.notify("error", Stop("simulator_error", str(exc)))
-            reason, message = "simulator_error", str(exc)
-            break
+            failures += 1
+            if failures > config.failure_retries:
+                broadcast.notify("error", Stop("simulator_error", str(exc)))
+                reason, message = "simulator_error", str(exc)
+                break
+            verdict = f"the simulator failed: {exc}"
         if verdict is None:
+            failures = 0
             point = make_point(correction, arc, model, phi.calls - before)
             points.append(point)
             broadcast.notify("branch_point", StepDecision(
@@ -246,7 +257,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
         spent = phi.calls - before
         rejected += 1
         broadcast.notify("branch_point", StepDecision(
-            False, verdict, step, len(points), predictor, None, correction.iterations, spent))
+            False, verdict, step, len(points), predictor, None, iterations, spent))
         log.info("step %.3g rejected: %s", step, verdict)
         step *= config.shrink
         if step < config.step_min:

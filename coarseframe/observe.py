@@ -20,6 +20,7 @@ log = logging.getLogger(__name__)
 TOPICS = (
     "config",
     "coarse_step",
+    "failed_step",
     "estimate",
     "design",
     "closed_loop",

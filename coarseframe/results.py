@@ -83,6 +83,25 @@ class CoarseStep:
 
 
 @attrs.frozen
+class FailedStep:
+    """A coarse step whose simulation failed: the ``failed_step`` topic. A trace may go on
+    after it (a smaller step is tried), so a replay must fail at the same call to redo it.
+
+    Attributes:
+        call: which call of the coarse timestepper it was (1 for the first).
+        x, p, horizon, seed: what was asked for.
+        message: what the simulator error said.
+    """
+
+    call: int = attrs.field(converter=int)
+    x: NDArray[np.float64] = array_field()
+    p: float = float_field()
+    horizon: float = float_field()
+    seed: Seed
+    message: str
+
+
+@attrs.frozen
 class SteadyState:
     """A coarse fixed point x = Phi_T(x, p) and how it was found.
 

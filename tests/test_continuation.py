@@ -15,6 +15,7 @@ from coarseframe import CoarseTimestepper, InputError, Registry
 from coarseframe.continuation import ContinuationConfig, Stages, describe_point, paper_step
 from coarseframe.continuators import FeedbackContinuator, NewtonContinuator, Start
 from coarseframe.jacobian import FiniteDifference
+from coarseframe.log.replay import ReplayTimestepper
 from coarseframe.design import DiscreteLQR, PolePlacement
 from coarseframe.feedback import FeedbackCorrector
 from coarseframe.observe import Broadcast, Collect
@@ -131,6 +132,41 @@ def test_a_failing_simulator_stops_the_trace_and_keeps_the_points(ode):
     assert len(branch.points) > 3
     for point in branch.points:
         assert abs(ode.time_T_map(point.x[0], point.p) - point.x[0]) <= 1e-9
+
+
+@attrs.frozen
+class FailingOnce(Failing):
+    """The ODE, failing once, at its coarse step ``after + 1`` (a transient crash)."""
+
+    def evolve(self, state, p, horizon, rng):
+        self.calls.append(1)
+        if len(self.calls) == self.after + 1:
+            raise RuntimeError("simulator crashed")
+        return self.inner.evolve(state, p, horizon, rng)
+
+
+@pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
+def test_a_failed_step_is_retried_smaller_and_replays(ode, continuator):
+    whole = continuator(p_range=(2.0, 30.0)).trace(CoarseTimestepper(ode))
+    collect = Collect()
+    phi = CoarseTimestepper(FailingOnce(ode, after=600), observers=[collect])
+    branch = continuator(p_range=(2.0, 30.0)).trace(phi, observers=[collect], name="ode")
+    assert branch.stop_reason == "p_range"
+    failed = collect.of("failed_step")
+    assert len(failed) == 1 and "simulator crashed" in failed[0].message
+    assert [pt.p for pt in branch.folds] == pytest.approx([pt.p for pt in whole.folds],
+                                                          rel=1e-8)
+    rejected = [d for d in collect.of("branch_point") if not d.accepted]
+    assert any(d.reason.startswith("the simulator failed") for d in rejected)
+    replay = ReplayTimestepper(ode, collect.of("coarse_step"), failed, seed=phi.entropy)
+    assert continuator(p_range=(2.0, 30.0)).trace(replay, name="ode") == branch
+    assert replay.served == len(collect.of("coarse_step"))
+
+
+def test_failure_retries_zero_stops_at_the_first_failure(ode):
+    phi = CoarseTimestepper(FailingOnce(ode, after=600))
+    branch = NewtonContinuator(p_range=(2.0, 30.0), failure_retries=0).trace(phi)
+    assert branch.stop_reason == "simulator_error"
 
 
 def test_branch_json_round_trip_and_schema(ode):

@@ -35,7 +35,15 @@ from coarseframe.log.show import final_stop, trace_config
 from coarseframe.observe import TOPICS, Collect, Observer
 from coarseframe.plugins import Registry
 from coarseframe.protocols import Designer, Timestepper, Vector
-from coarseframe.results import Branch, CoarseStep, Design, Seed, SpecialPoint, Stop
+from coarseframe.results import (
+    Branch,
+    CoarseStep,
+    Design,
+    FailedStep,
+    Seed,
+    SpecialPoint,
+    Stop,
+)
 from coarseframe.run import TraceConfig, run_trace
 
 LogSource = str | os.PathLike[str] | RunLog
@@ -46,8 +54,9 @@ def _read(source: LogSource) -> RunLog:
     return source if isinstance(source, RunLog) else read_log(source)
 
 
-def _differences(step: CoarseStep, x: Vector, p: float, horizon: float, seed: Seed) -> list[str]:
-    """What differs between a recorded step and a request, as 'name requested/recorded'."""
+def _differences(step: CoarseStep | FailedStep, x: Vector, p: float, horizon: float,
+                 seed: Seed) -> list[str]:
+    """What differs between a recorded call and a request, as 'name requested/recorded'."""
     wanted = {"x": x.tolist(), "p": p, "horizon": horizon,
               "seed": (seed.entropy, seed.spawn_key)}
     recorded = {"x": step.x.tolist(), "p": step.p, "horizon": step.horizon,
@@ -60,25 +69,31 @@ class ReplayTimestepper(CoarseTimestepper):
     """A coarse timestepper that serves recorded coarse steps instead of simulating.
 
     Call ``n`` must ask for exactly recorded step ``n`` (same x, p, horizon and seed), and gets
-    its recorded samples, from which mean and standard error are recomputed as live. The
-    model's lift, evolve and restrict are never called while recorded steps last; after that,
-    ``live=True`` simulates (resume), a recorded simulator ``failure`` is raised again (the
-    run ended on it), and otherwise the replay stops with :class:`LogError`.
+    its recorded samples, from which mean and standard error are recomputed as live; a call
+    recorded as failed (:class:`~coarseframe.results.FailedStep`) raises its
+    :class:`SimulatorError` again. The model's lift, evolve and restrict are never called
+    while recorded steps last; after that, ``live=True`` simulates (resume), a recorded
+    simulator ``failure`` is raised again (the run ended on it), and otherwise the replay
+    stops with :class:`LogError`.
 
     :param model: the run's plugin timestepper (its metadata: names, bounds, ensemble size).
     :param steps: the recorded coarse steps, in call order.
+    :param failed: the recorded failed calls.
     :param live: simulate once the recorded steps run out.
-    :param failure: the message of the simulator failure the recorded run ended on.
+    :param failure: the message of the simulator failure the recorded run ended on (logs
+        from before failed calls were recorded).
     :param interrupted: the log ends before its run did (said in the error when steps run out).
     :param kwargs: as for :class:`CoarseTimestepper`; the executor is only used when live.
     """
 
-    def __init__(self, model: Timestepper, steps: Sequence[CoarseStep], *, live: bool = False,
+    def __init__(self, model: Timestepper, steps: Sequence[CoarseStep],
+                 failed: Sequence[FailedStep] = (), *, live: bool = False,
                  failure: str | None = None, interrupted: bool = False, **kwargs: Any) -> None:
         if not live:
             kwargs["executor"] = "serial"
         super().__init__(model, **kwargs)
         self.recorded = tuple(steps)
+        self.failed = {f.call: f for f in failed}
         self.live = live
         self.failure = failure
         self.interrupted = interrupted
@@ -88,6 +103,13 @@ class ReplayTimestepper(CoarseTimestepper):
         """Steps simulated after the recorded ones ran out."""
 
     def _run(self, x: Vector, p: float, horizon: float, seed: Seed) -> NDArray[np.float64]:
+        if self.calls in self.failed:
+            failed = self.failed[self.calls]
+            problems = _differences(failed, x, p, horizon, seed)
+            if problems:
+                raise LogError(f"replay diverged at failed call {self.calls}: "
+                               + "; ".join(problems))
+            raise SimulatorError(failed.message)
         if self.served < len(self.recorded):
             step = self.recorded[self.served]
             problems = _differences(step, x, p, horizon, seed)
@@ -132,7 +154,8 @@ def replay_timestepper(run_log: RunLog, *, live: bool = False,
     log's configuration, for its metadata only)."""
     config = trace_config(run_log)
     model = config.build_model(registry or Registry())
-    return ReplayTimestepper(model, run_log.records("coarse_step"), live=live,
+    return ReplayTimestepper(model, run_log.records("coarse_step"),
+                             run_log.records("failed_step"), live=live,
                              failure=_failure(run_log), interrupted=final_stop(run_log) is None,
                              seed=config.seed, executor=config.executor, observers=observers,
                              name=config.model)

@@ -1,5 +1,8 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 3 recorded failed coarse steps (topic ``failed_step``) and options that change what a
+trace does (``failure_retries``); a format-2 config gets their format-2 values.
+
 Format 2 (coarseframe 0.2) moved every record class into :mod:`coarseframe.results`, renamed
 fields to one vocabulary (``x_stderr``, ``covariance``, ``coarse_steps``, B of shape (m,)) and
 replaced folds by special points (topic ``fold`` became ``special_point``). A format-1 message
@@ -39,6 +42,10 @@ _FORMAT_1_CLASSES: dict[str, tuple[str, dict[str, str]]] = {
 
 _FORMAT_1_TOPICS = {"fold": "special_point"}
 
+_ARCLENGTH = ("feedback", "newton")
+"""The shipped continuators whose options (:class:`~coarseframe.continuation.ContinuationConfig`)
+a translated config may set."""
+
 
 def topic(name: str, version: int) -> str:
     """Today's name of a topic written by format ``version``."""
@@ -47,7 +54,22 @@ def topic(name: str, version: int) -> str:
 
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
-    return _format_1(data) if version < 2 else data
+    if version < 2:
+        data = _format_1(data)
+    return _format_2(data) if version < 3 else data
+
+
+_FORMAT_2_CONTINUATION = {"failure_retries": 0}
+"""Continuation options added with format 3, at the values that redo what format 2 did."""
+
+
+def _format_2(data: Any) -> Any:
+    """Format 2 ended a trace at its first simulator failure: its configs say so explicitly."""
+    if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
+            and data.get("continuator") in _ARCLENGTH):
+        return data
+    params = dict(data.get("continuator_params") or {})
+    return {**data, "continuator_params": {**_FORMAT_2_CONTINUATION, **params}}
 
 
 def _format_1(data: Any) -> Any:
@@ -79,7 +101,7 @@ def _config(data: dict[str, Any]) -> dict[str, Any]:
     replay and resume redo what the run did."""
     if data.get("start") is None:
         data = {**data, "start": {TYPE_KEY: "coarseframe.continuators:Start", "transient": 0.0}}
-    if data.get("continuator") not in ("feedback", "newton"):
+    if data.get("continuator") not in _ARCLENGTH:
         return data
     params = dict(data.get("continuator_params") or {})
     refinements = params.pop("fold_refinements", 3)
