@@ -97,6 +97,10 @@ class ContinuationConfig:
         3, 0, math.inf, integer=True,
         doc="consecutive simulator failures met by halving the step before the trace stops "
             "with simulator_error (an overshoot where the model blows up; 0: stop at once)")
+    runaway: float = bounded(
+        10.0, 1.0, math.inf,
+        doc="a corrector gives up when its iterate gets this far from the predictor (scaled "
+            "units per unit of max(step, 1)): the parameter ran away from the arc")
     turn_from_tangent: bool = attrs.field(
         default=True, converter=bool,
         metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
@@ -123,7 +127,8 @@ class ContinuationConfig:
 
     @property
     def rule(self) -> SettleRule:
-        return SettleRule(window=self.settle_window, tolerance=self.tolerance)
+        return SettleRule(window=self.settle_window, tolerance=self.tolerance,
+                          runaway=self.runaway)
 
 
 def make_point(correction: Correction, arc: Arc, model: LinearModel,

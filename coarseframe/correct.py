@@ -169,11 +169,19 @@ class CorrectorRun:
         return Correction(False, message, len(self.loop), self.calls, history=tuple(self.loop))
 
     def out_of_range(self, z: Vector) -> str | None:
-        """Why the scaled point z cannot be evaluated, or None."""
+        """Why the scaled point z is not worth evaluating, or None: p outside its bounds, or
+        z so far from the predictor (the rule's ``runaway``) that the iteration has left the
+        arc (with an unbounded parameter it would otherwise run on while the state is
+        clipped)."""
         p = float(z[-1] * self.arc.scaling.scales[-1])
         lo, hi = self.phi.model.parameter_bounds
-        if np.isfinite(p) and lo <= p <= hi:
-            return None
-        return f"{self.phi.model.parameter} = {p:.4g} left its range [{lo}, {hi}]"
+        if not (np.isfinite(p) and lo <= p <= hi):
+            return f"{self.phi.model.parameter} = {p:.4g} left its range [{lo}, {hi}]"
+        distance = float(np.linalg.norm(z - self.arc.predictor))
+        if distance > self.rule.runaway * max(self.arc.step, 1.0):
+            return (f"{self.phi.model.parameter} = {p:.4g} ran away from the arc: the iterate "
+                    f"is {distance:.3g} scaled units from the predictor, for a step of "
+                    f"{self.arc.step:.3g}")
+        return None
 
 

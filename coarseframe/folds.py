@@ -1,6 +1,11 @@
 """Turning points: detected where dp/ds changes sign, located by Hermite interpolation, and
 refined by solving for points between (the ``fold`` detector).
 
+A real multiplier crossing 1 between two points (det(A - I) changes sign beyond the noise) is
+a fold too, even when the step went over it so that p seems not to turn: the bracket is then
+halved until p turns inside it. Where it never does, the crossing is reported as a
+``multiplier-crossing`` (a branch point) rather than skipped.
+
 Each branch point carries its coarse linearization, whose null vector [A - I, B] t = 0 is the
 branch tangent t. Between two successive points whose tangents' p components have opposite
 signs, the branch is interpolated by the cubic Hermite curve through both points with those
@@ -31,6 +36,9 @@ from coarseframe.results import BranchPoint, SpecialPoint
 
 DRAWS = 400
 KIND = "fold"
+Z_SIDE = 3.0
+"""Standard errors det(A - I) must be from 0 for a point's side of a multiplier crossing to
+count."""
 Vector = NDArray[np.float64]
 
 
@@ -127,23 +135,31 @@ def locate_fold(points: Sequence[BranchPoint], scaling: Scaling, seed: int = 0,
                         p_stderr=float(spread[-1]), after=len(points) - 2, detector=KIND)
 
 
-def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
-                draws: int = DRAWS) -> SpecialPoint:
-    """Shrink the bracket of the last two points around ``fold``: solve for the branch point
-    on the hyperplane through the interpolated fold (across the bracket's chord), keep the
-    half where p still turns, and interpolate again, up to ``refinements`` times or until
-    the location stops moving. The stderr combines the noise with the last change of the
-    location (the interpolation error)."""
+def _solve_across(context: DetectionContext, left: BranchPoint, right: BranchPoint,
+                  z: Vector) -> BranchPoint | None:
+    """The branch point on the hyperplane through the scaled point z across the chord from
+    ``left`` to ``right``."""
     scaling = context.scaling
-    left, right = context.points[-2:]
+    z_left = scaling.to_scaled(stacked(left))
+    chord = scaling.to_scaled(stacked(right)) - z_left
+    direction = chord / np.linalg.norm(chord)
+    return context.solve(Arc(z_left, direction, float(direction @ (z - z_left)), scaling))
+
+
+def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
+                draws: int = DRAWS,
+                bracket: tuple[BranchPoint, BranchPoint] | None = None) -> SpecialPoint:
+    """Shrink the ``bracket`` around ``fold`` (default: the last two points): solve for the
+    branch point on the hyperplane through the interpolated fold (across the bracket's
+    chord), keep the half where p still turns, and interpolate again, up to ``refinements``
+    times or until the location stops moving. The stderr combines the noise with the last
+    change of the location (the interpolation error)."""
+    scaling = context.scaling
+    left, right = bracket or context.points[-2:]
     after = fold.after
     change = math.inf
     for _ in range(refinements):
-        z_left = scaling.to_scaled(stacked(left))
-        chord = scaling.to_scaled(stacked(right)) - z_left
-        direction = chord / np.linalg.norm(chord)
-        offset = float(direction @ (scaling.to_scaled(np.append(fold.x, fold.p)) - z_left))
-        middle = context.solve(Arc(z_left, direction, offset, scaling))
+        middle = _solve_across(context, left, right, scaling.to_scaled(np.append(fold.x, fold.p)))
         if middle is None:
             break
         left, right = (left, middle) if turns_between([left, middle], scaling) else (middle, right)
@@ -156,6 +172,74 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
             break
     interpolation = 0.0 if change == math.inf else change
     return attrs.evolve(fold, p_stderr=math.hypot(fold.p_stderr, interpolation), after=after)
+
+
+def _side_of_one(point: BranchPoint) -> int:
+    """The sign of det(A - I) = prod(mu - 1) at the point, which flips where one real
+    multiplier crosses 1; 0 when the point's noise cannot tell it (within :data:`Z_SIDE`
+    standard errors, propagated from A's through d det = det tr((A - I)^-1 dA))."""
+    mu = point.multipliers
+    value = float(np.prod(mu - 1).real)
+    if point.A.size and np.any(point.A_stderr > 0):
+        try:
+            sensitivity = value * np.linalg.inv(point.A - np.eye(point.A.shape[0])).T
+        except np.linalg.LinAlgError:
+            return 0
+        if abs(value) <= Z_SIDE * float(np.linalg.norm(sensitivity * point.A_stderr)):
+            return 0
+    return int(np.sign(value))
+
+
+def crosses_one(first: BranchPoint, second: BranchPoint) -> bool:
+    """Whether a real multiplier crossed 1 between two points, beyond their noise: a fold (or
+    a branch point) lies between them even where the step went over it so that p seems not
+    to turn."""
+    sides = _side_of_one(first), _side_of_one(second)
+    return 0 not in sides and sides[0] != sides[1]
+
+
+def _half_step(context: DetectionContext, left: BranchPoint,
+               right: BranchPoint) -> BranchPoint | None:
+    """The branch point half a chord on from ``left`` along its own tangent (a continuation
+    step: the chord's middle may lie far off a branch that turns in between)."""
+    scaling = context.scaling
+    z_left = scaling.to_scaled(stacked(left))
+    chord = scaling.to_scaled(stacked(right)) - z_left
+    tangent = point_tangent(left, scaling, chord)
+    direction = chord / np.linalg.norm(chord) if tangent is None else tangent
+    return context.solve(Arc(z_left, direction, float(np.linalg.norm(chord)) / 2, scaling))
+
+
+def _close_in(context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint],
+              budget: int) -> tuple[tuple[BranchPoint, BranchPoint], int]:
+    """Halve a bracket a multiplier crosses 1 in (a half step on from its left end, keeping the
+    part the crossing is in) until p turns inside it; the bracket and the budget left."""
+    for used in range(budget):
+        left, right = bracket
+        if turns_between([left, right], context.scaling):
+            return bracket, budget - used
+        middle = _half_step(context, left, right)
+        if middle is None:
+            break
+        if crosses_one(left, middle):
+            bracket = (left, middle)
+        elif crosses_one(middle, right):
+            bracket = (middle, right)
+        else:
+            break
+    return bracket, 0
+
+
+def _crossing(bracket: tuple[BranchPoint, BranchPoint], after: int) -> SpecialPoint:
+    """Where det(A - I) vanishes on the chord of a bracket p does not turn in (a branch point,
+    not a fold), known to within the bracket: its stderr is half the bracket."""
+    left, right = bracket
+    values = [float(np.prod(pt.multipliers - 1).real) for pt in bracket]
+    weight = values[0] / (values[0] - values[1])
+    z = (1 - weight) * stacked(left) + weight * stacked(right)
+    half = np.abs(stacked(right) - stacked(left)) / 2
+    return SpecialPoint(kind="multiplier-crossing", x=z[:-1], x_stderr=half[:-1], p=z[-1],
+                        p_stderr=float(half[-1]), after=after, detector=KIND)
 
 
 @attrs.frozen
@@ -176,11 +260,20 @@ class FoldDetector:
                          doc="noise draws behind a fold's standard error")
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
-        if not turns_between(context.points, context.scaling):
+        points, scaling = context.points, context.scaling
+        exact = not _noisy(points[-3:])
+        budget = self.exact_refinements if exact and self.refinements else self.refinements
+        bracket = None
+        if turns_between(points, scaling):
+            fold = locate_fold(points, scaling, draws=self.draws)
+        elif len(points) >= 2 and crosses_one(points[-2], points[-1]):
+            bracket, budget = _close_in(context, (points[-2], points[-1]), max(budget, 1))
+            if not turns_between(list(bracket), scaling):
+                return [_crossing(bracket, len(points) - 2)]
+            fold = locate_fold(list(bracket), scaling, draws=self.draws)
+            fold = fold and attrs.evolve(fold, after=len(points) - 2)
+        else:
             return []
-        fold = locate_fold(context.points, context.scaling, draws=self.draws)
         if fold is None:
             return []
-        exact = not _noisy(context.points[-3:])
-        budget = self.exact_refinements if exact and self.refinements else self.refinements
-        return [refine_fold(context, fold, budget, self.draws) if budget else fold]
+        return [refine_fold(context, fold, budget, self.draws, bracket) if budget else fold]

@@ -263,3 +263,19 @@ def test_cubic_s_curves_are_traced_through_both_folds_with_defaults(registry, na
     assert branch.stop_reason == "p_range"
     found = sorted(fold.p for fold in branch.folds)
     assert found == pytest.approx(sorted(p for _, p in model.folds()), rel=1e-9)
+
+
+def test_an_iterate_far_from_its_arc_ends_the_correction(ode):
+    """A corrector whose iterate strays ``runaway`` (scaled) units from the predictor has left
+    the arc: with an unbounded parameter it would run on while the state is clipped."""
+    from coarseframe.arc import Arc, Scaling
+    from coarseframe.correct import CorrectorRun, linear_model
+
+    phi = CoarseTimestepper(ode)
+    model = linear_model(FiniteDifference(), phi, np.array([0.5]), 10.0, Broadcast())
+    arc = Arc(np.array([0.5, 10.0]), np.array([0.0, 1.0]), 0.5, Scaling(np.ones(2)))
+    rule = ContinuationConfig(runaway=10.0).rule
+    track = CorrectorRun(phi, arc, model, rule, Broadcast())
+    assert track.out_of_range(arc.predictor + np.array([0.0, 9.0])) is None
+    assert "ran away from the arc" in track.out_of_range(arc.predictor + np.array([0.0, 11.0]))
+    assert "left its range" in track.out_of_range(np.array([0.5, 2e4]))

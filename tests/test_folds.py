@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from coarseframe.arc import Scaling
-from coarseframe.folds import locate_fold, turns_between
+from coarseframe.folds import crosses_one, locate_fold, turns_between
 from coarseframe.results import BranchPoint
 
 X0, P0, C = 0.4, 3.0, 2.0
@@ -101,3 +101,12 @@ def test_noisy_fold_stderr_covers_the_true_fold() -> None:
     expected = 0.9545
     assert np.all(np.abs(covered - expected)
                   < 4.5 * math.sqrt(expected * (1 - expected) / seeds))
+
+
+def test_a_multiplier_crossing_one_is_seen_across_a_fold_and_not_through_noise() -> None:
+    """Points on either side of the fold's x (A - 1 changes sign) cross 1; points on one side
+    do not; noise that leaves det(A - I) within 3 standard errors of 0 says nothing."""
+    assert crosses_one(on_parabola(X0 - 0.1), on_parabola(X0 + 0.3))
+    assert not crosses_one(on_parabola(X0 + 0.1), on_parabola(X0 + 0.3))
+    near = on_parabola(X0 - 0.01, np.random.default_rng(0), sj=0.1)
+    assert not crosses_one(near, on_parabola(X0 + 0.3))

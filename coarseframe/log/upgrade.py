@@ -1,7 +1,7 @@
 """Logs of older format versions, read in today's record vocabulary.
 
 Format 3 recorded failed coarse steps (topic ``failed_step``) and options that change what a
-trace does (``failure_retries``); a format-2 config gets their format-2 values.
+trace does (``failure_retries``, ``runaway``); a format-2 config gets their format-2 values.
 
 Format 2 (coarseframe 0.2) moved every record class into :mod:`coarseframe.results`, renamed
 fields to one vocabulary (``x_stderr``, ``covariance``, ``coarse_steps``, B of shape (m,)) and
@@ -59,12 +59,13 @@ def record(data: Any, version: int) -> Any:
     return _format_2(data) if version < 3 else data
 
 
-_FORMAT_2_CONTINUATION = {"failure_retries": 0}
+_FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": {"__float__": "Infinity"}}
 """Continuation options added with format 3, at the values that redo what format 2 did."""
 
 
 def _format_2(data: Any) -> Any:
-    """Format 2 ended a trace at its first simulator failure: its configs say so explicitly."""
+    """Format 2 ended a trace at its first simulator failure and let a corrector's iterates
+    go anywhere within the parameter's bounds: its configs say so explicitly."""
     if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
             and data.get("continuator") in _ARCLENGTH):
         return data

@@ -120,3 +120,16 @@ def test_plugin_registers_its_timesteppers():
     assert {"cubic", "schlogl-ode", "schlogl-ssa"} <= set(registry.names("timestepper"))
     ssa = registry.create("timestepper", "schlogl-ssa", volume=50)
     assert ssa.volume == 50 and ssa.reference_model == "schlogl-ode"
+
+
+def test_a_fold_the_step_went_over_is_still_located():
+    """With max_turn = 60 the trace steps over the second fold (p seems not to turn between
+    the points either side of it, but their stability differs): the detector halves the
+    bracket until p turns and locates that fold as exactly as the first one."""
+    from coarseframe.continuators import FeedbackContinuator
+
+    model = CubicODE()
+    branch = FeedbackContinuator(max_turn=60, p_range=model.trace_range).trace(
+        CoarseTimestepper(model))
+    expected = sorted(p for _, p in model.folds())
+    assert sorted(f.p for f in branch.folds) == pytest.approx(expected, abs=1e-9)
