@@ -376,12 +376,16 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
                          **({} if args.seed is None else {"seed": args.seed}))
     # every name and option checked before anything runs
     _check_trace_options(args, model, config.continuation(registry))
+    from coarseframe.observable import Observable
+
+    observable = Observable.of_model(model, len(model.coarse_names), args.observable)
     out = args.out or f"trace-{args.model}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
     check_outputs([_output("--out", out, "log"), _output("--json", args.json, "json"),
                    _output("--plot", args.plot, "png"),
                    _output("--plot-eigenvalues", args.plot_eigenvalues, "png")],
                   force=args.force)  # all before the run: it may take an hour
-    observers = [] if args.quiet else [Progress(model.parameter, model.coarse_names)]
+    observers = [] if args.quiet else [Progress(model.parameter, model.coarse_names,
+                                                observable=observable)]
     recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True)
     branch = recorded_run(out, recorder, registry, lambda counting: run_trace(
         config, registry=registry, observers=[*counting, recorder, *observers]))
@@ -393,7 +397,7 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.progress import summarize_state
 
     for special in branch.special_points:
-        state = summarize_state(model.coarse_names, special.x)
+        state = summarize_state(model.coarse_names, special.x, observable)
         print(f"  {special.kind}: {branch.parameter} = {special.p:.6g} ± {special.p_stderr:.2g} "
               f"at {state}", file=sys.stderr)
     if args.json:
@@ -402,7 +406,7 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
         from coarseframe.run import plot_with_reference
 
         with writing("--plot", args.plot):
-            plot_with_reference(branch, model, registry, args.plot)
+            plot_with_reference(branch, model, registry, args.plot, args.observable)
     if args.plot_eigenvalues:
         from coarseframe import plot
 
@@ -604,6 +608,9 @@ def build_parser() -> argparse.ArgumentParser:
     trace.add_argument("--plot-eigenvalues", type=png_argument, metavar="FILE.png",
                        help="write the multipliers along the branch (paper Fig. 2)")
     trace.add_argument("--quiet", action="store_true", help="no progress lines")
+    from coarseframe.log.commands import add_observable_argument
+
+    add_observable_argument(trace)
     trace.set_defaults(run=cmd_trace)
 
     point = commands.add_parser(

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from coarseframe.errors import InputError, check_range
+from coarseframe.observable import Observable, default_names
 from coarseframe.results import Branch
 
 if TYPE_CHECKING:
@@ -84,18 +85,17 @@ class _BranchView(NamedTuple):
     folds: tuple[_FoldView, ...]
 
     @classmethod
-    def of(cls, branch: Branch, coarse_index: int) -> _BranchView:
-        if not branch.points:
-            raise InputError("branch has no points to plot")
-        m = len(branch.points[0].x)
-        check_range("coarse_index", coarse_index, 0, m - 1)
+    def of(cls, branch: Branch, observable: Observable) -> _BranchView:
         pts = branch.points
-        folds = tuple(_FoldView(f.p, float(f.x[coarse_index]), _finite(f.p_stderr), f.after)
+        m = len(pts[0].x)
+        folds = tuple(_FoldView(f.p, observable.value(f.x), _finite(f.p_stderr), f.after)
                       for f in branch.folds)
         return cls(p=np.array([pt.p for pt in pts]),
-                   x=np.array([pt.x[coarse_index] for pt in pts]),
+                   x=np.array([observable.value(pt.x) for pt in pts]),
                    p_err=np.array([_finite(pt.p_stderr) for pt in pts]),
-                   x_err=np.array([_finite(pt.x_stderr[coarse_index]) for pt in pts]),
+                   x_err=np.array([_finite(observable.stderr(pt.x, pt.x_stderr,
+                                                             pt.z_covariance[:m, :m]))
+                                   for pt in pts]),
                    stable=np.array([pt.stable for pt in pts]), folds=folds)
 
 
@@ -295,12 +295,12 @@ def _stability_runs(view: _BranchView) -> list[tuple[bool, Array]]:
     return runs
 
 
-def _reference_curve(reference: Reference | None, coarse_index: int) -> Array | None:
-    """The reference as an (n, 2) array of (p, x)."""
+def _reference_curve(reference: Reference | None, observable: Observable) -> Array | None:
+    """The reference as an (n, 2) array of (p, observable)."""
     if reference is None:
         return None
     if isinstance(reference, Branch):
-        return np.column_stack([reference.p, reference.x[:, coarse_index]])
+        return np.column_stack([reference.p, [observable.value(x) for x in reference.x]])
     p, x = (np.asarray(v, dtype=np.float64) for v in reference)
     if p.ndim != 1 or p.shape != x.shape:
         raise InputError(f"reference must be a Branch or two 1-D arrays (p, x) of equal length, "
@@ -376,11 +376,16 @@ def _draw_branch(ax: Axes, view: _BranchView, ref: Array | None) -> list[Array]:
     return curves
 
 
-def plot_branch(branch: Branch, *, coarse_index: int = 0, coarse_name: str | None = None,
-                reference: Reference | None = None, reference_label: str = "mean field (ODE)",
+def plot_branch(branch: Branch, *, observable: Observable | str | int = 0,
+                coarse_names: Sequence[str] | None = None, reference: Reference | None = None,
+                reference_label: str = "mean field (ODE)",
                 zoom: tuple[float, float] | Literal["auto"] | None = "auto",
                 ax: Axes | None = None) -> Figure:
-    """The bifurcation diagram (paper Fig. 1): x[coarse_index] against the parameter.
+    """The bifurcation diagram (paper Fig. 1): an observable of the state against the parameter.
+
+    ``observable`` is a variable (by name among ``coarse_names``, default ``x`` or ``x[i]``,
+    or by index) or a summary such as ``max`` or ``norm:x2`` (:mod:`coarseframe.observable`);
+    a reference Branch is drawn through the same observable.
 
     Stable points are filled markers on a solid line, unstable ones open markers on a dashed
     line; error bars show the points' standard errors; folds are black diamonds with their
@@ -392,8 +397,13 @@ def plot_branch(branch: Branch, *, coarse_index: int = 0, coarse_name: str | Non
     :data:`HAIRPIN`), such as the NO model's upper fold, where x moves by 0.01 while p moves by
     26. A zoom panel needs a figure of its own, so with a given ``ax`` "auto" means no zoom.
     """
-    view = _BranchView.of(branch, coarse_index)
-    ref = _reference_curve(reference, coarse_index)
+    if not branch.points:
+        raise InputError("branch has no points to plot")
+    m = len(branch.points[0].x)
+    chosen = observable if isinstance(observable, Observable) else Observable.parse(
+        observable, coarse_names or default_names(m))
+    view = _BranchView.of(branch, chosen)
+    ref = _reference_curve(reference, chosen)
     own_figure = ax is None
     window = _zoom_window(view, zoom, own_figure)
     if ax is None:
@@ -404,8 +414,7 @@ def plot_branch(branch: Branch, *, coarse_index: int = 0, coarse_name: str | Non
             ax, detail = fig.subplots(), None
     else:
         fig, detail = ax.figure, None
-    name = display_name(coarse_name or ("x" if len(branch.points[0].x) == 1
-                                        else f"x[{coarse_index}]"))
+    name = display_name(chosen.label)
     parameter = display_name(branch.parameter)
 
     panels = [(ax, _draw_branch(ax, view, ref))]

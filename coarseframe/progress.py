@@ -8,14 +8,21 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from coarseframe.observable import Observable
+
 
 SHOWN = 4
 """States with more coarse variables than this are summarized on progress lines."""
 
 
-def summarize_state(names: tuple[str, ...], values: np.ndarray) -> str:
-    """``theta=0.49`` for a few variables; for many (a discretized profile, say) the first
-    two and the last, then the largest magnitude and the count, so one line stays one line."""
+def summarize_state(names: tuple[str, ...], values: np.ndarray,
+                    observable: Observable | None = None) -> str:
+    """``theta=0.49`` for a few variables; for many (a discretized profile, say) the
+    ``observable`` when one was chosen, else the first two and the last, then the largest
+    magnitude and the count, so one line stays one line."""
+    if observable is not None:
+        more = f" ({len(values)} variables)" if len(values) > 1 else ""
+        return f"{observable.label}={observable.value(values):.5g}{more}"
     pairs = [f"{n}={v:.5g}" for n, v in zip(names, values, strict=False)]
     if len(pairs) <= SHOWN:
         return " ".join(pairs)
@@ -31,8 +38,8 @@ class Progress:
     """
 
     def __init__(self, parameter: str = "p", names: tuple[str, ...] = ("x",),
-                 stream: TextIO | None = None) -> None:
-        self.parameter, self.names = parameter, names
+                 stream: TextIO | None = None, observable: Observable | None = None) -> None:
+        self.parameter, self.names, self.observable = parameter, names, observable
         self.stream = stream or sys.stderr
         self.started = time.perf_counter()
         self.points = 0
@@ -55,7 +62,7 @@ class Progress:
         elif topic == "branch_point" and record.accepted:
             self.points += 1
             point = record.point
-            state = summarize_state(self.names, point.x)
+            state = summarize_state(self.names, point.x, self.observable)
             mu = np.max(np.abs(point.multipliers)) if point.eigenvalues.size else float("nan")
             self._say(f"[{elapsed:6.1f} s] point {self.points:3d}: {self.parameter}="
                       f"{point.p:.5g} {state} |mu|={mu:.3f} "

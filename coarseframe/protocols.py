@@ -43,6 +43,8 @@ class Timestepper(Protocol):
     Optional attributes, read where present: ``trace_range = (lo, hi)``, the parameter window
     ``coarseframe trace`` follows by default; ``reference_model``, the registry name of a
     deterministic timestepper (e.g. the mean-field limit) overlaid on figures;
+    ``observable``, what tables and figures show of a many-variable state (``"max:T"``, see
+    :mod:`coarseframe.observable`; the CLI's ``--observable`` overrides it);
     ``step_timeout``, seconds one coarse step (the whole ensemble) may take before it fails
     with :class:`~coarseframe.errors.SimulatorError` (None or absent: no limit, the default;
     the CLI's ``--timeout`` overrides it). Declare one when a step can hang or run away;

@@ -189,20 +189,25 @@ def reference_branch(branch: Branch, model: Any, registry: Registry) -> Branch |
     return run_trace(config, registry=registry)
 
 
-def plot_with_reference(branch: Branch, model: Any, registry: Registry, path: str) -> None:
+def plot_with_reference(branch: Branch, model: Any, registry: Registry, path: str,
+                        observable: str | None = None) -> None:
     """Write the bifurcation diagram of ``branch`` with the model's reference overlaid, as far
     as the reference could be traced: the figure of the branch the run traced matters more
     than its decoration, so a reference that fails or stops early gives a warning (logged),
     not an error, and the figure is written without it or with the part that was traced.
 
-    :raises InputError: the branch has no points to plot.
+    :param observable: what of the state to plot (:mod:`coarseframe.observable`; default: the
+        model's own ``observable``, else its first variable).
+    :raises InputError: the branch has no points to plot, or no such observable.
     """
     import logging
 
     from coarseframe import plot
+    from coarseframe.observable import Observable
 
     if not branch.points:
         raise InputError(f"--plot {path}: the branch has no points to plot")
+    chosen = Observable.of_model(model, len(branch.points[0].x), observable) or 0
     log = logging.getLogger(__name__)
     name = getattr(model, "reference_model", None)
     try:
@@ -219,6 +224,6 @@ def plot_with_reference(branch: Branch, model: Any, registry: Registry, path: st
                     reference.stop_reason, len(reference.points), covered, branch.parameter,
                     min(branch.p), max(branch.p))
     names = getattr(model, "coarse_names", None)
-    plot.save(plot.plot_branch(branch, coarse_name=names[0] if names else None,
+    plot.save(plot.plot_branch(branch, observable=chosen, coarse_names=names,
                                reference=reference if reference and reference.points else None),
               path)

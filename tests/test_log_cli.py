@@ -63,6 +63,17 @@ def test_show_prints_the_branch_as_text_json_and_a_figure(
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_show_an_observable_of_the_state(trace_log: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    branch = recorded_branch(trace_log)
+    assert main(["show", str(trace_log), "--observable", "norm"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[:3] == ["#", "kr", "norm"]
+    assert lines[2].split()[4] == f"{abs(branch.points[0].x[0]):.6g}"  # "#  kr ± e  norm ± e"
+    assert main(["show", str(trace_log), "--observable", "phi"]) == 2
+    assert "observable 'phi': give a variable (variables: theta)" in capsys.readouterr().err
+
+
 def test_replay_says_the_decisions_match(trace_log: Path,
                                          capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["replay", str(trace_log)]) == 0

@@ -74,7 +74,7 @@ def assert_png(path):
 
 
 def test_branch_png_runs_and_folds(s_branch, tmp_path):
-    fig = plot_branch(s_branch, coarse_name="theta")
+    fig = plot_branch(s_branch, coarse_names=("theta",))
     ax = fig.axes[0]
     stable, unstable = lines_by_gid(ax, "stable"), lines_by_gid(ax, "unstable")
     # S-curve: stable lower, unstable middle, stable upper
@@ -98,7 +98,7 @@ def test_branch_png_runs_and_folds(s_branch, tmp_path):
 
 
 def test_fold_labels_stay_inside_and_apart(noisy_branch):
-    fig = plot_branch(noisy_branch, coarse_name="theta", zoom=None)
+    fig = plot_branch(noisy_branch, coarse_names=("theta",), zoom=None)
     ax = fig.axes[0]
     fig.draw_without_rendering()
     boxes = [text.get_window_extent() for text in ax.texts]
@@ -118,7 +118,7 @@ def test_error_bars_only_with_errors(s_branch, noisy_branch):
 
 
 def test_hairpin_zoom(s_branch):
-    fig = plot_branch(s_branch, coarse_name="theta")
+    fig = plot_branch(s_branch, coarse_names=("theta",))
     assert len(fig.axes) == 2
     lo, hi = fig.axes[1].get_ylim()
     fold_theta = max(f.x[0] for f in s_branch.folds)
@@ -159,7 +159,7 @@ def test_single_stability_class():
 
 def test_two_coarse_variables():
     branch = analytic_branch(s_curve_theta(), extra=True)
-    fig = plot_branch(branch, coarse_index=1)
+    fig = plot_branch(branch, observable=1)
     ax = fig.axes[0]
     assert ax.get_ylabel() == "x[1]"
     drawn = np.vstack([line.get_xydata() for line in lines_by_gid(ax, "stable points")
@@ -167,8 +167,13 @@ def test_two_coarse_variables():
     np.testing.assert_allclose(np.sort(drawn[:, 1]), np.sort(branch.x[:, 1]))
     np.testing.assert_allclose(lines_by_gid(ax, "fold")[0].get_xydata()[:, 1],
                                [f.x[1] for f in branch.folds])
-    with pytest.raises(InputError, match="coarse_index"):
-        plot_branch(branch, coarse_index=2)
+    with pytest.raises(InputError, match="observable 2"):
+        plot_branch(branch, observable=2)
+    fig = plot_branch(branch, observable="max")
+    drawn = np.vstack([line.get_xydata() for line in lines_by_gid(fig.axes[0], "stable points")
+                       + lines_by_gid(fig.axes[0], "unstable points")])
+    np.testing.assert_allclose(np.sort(drawn[:, 1]), np.sort(branch.x.max(axis=1)))
+    assert fig.axes[0].get_ylabel() == "max"
     assert len(plot_eigenvalues(branch).axes) == 1
 
 

@@ -29,9 +29,11 @@ from coarseframe.log.reader import read_log
 from coarseframe.log.recorder import Recorder
 from coarseframe.log.replay import ReplayReport, check_replay, resume
 from coarseframe.log.show import INTERRUPTED, branch_from_run_log, rebuild_branch, trace_config
+from coarseframe.observable import Observable, default_names
 from coarseframe.observe import Observer
 from coarseframe.plugins import Registry
-from coarseframe.results import STOP_REASONS, Branch
+from coarseframe.progress import SHOWN, summarize_state
+from coarseframe.results import STOP_REASONS, Branch, BranchPoint
 from coarseframe.plot import png_argument
 from coarseframe.run import TraceConfig, plot_with_reference
 
@@ -57,6 +59,15 @@ def _quietly_warned(command: Command) -> Command:
     return run
 
 
+def add_observable_argument(parser: argparse.ArgumentParser) -> None:
+    """``--observable``: what of a many-variable state tables, progress lines and figures show."""
+    parser.add_argument("--observable", metavar="WHAT",
+                        help="what of the state to show and plot: a variable's name or index, "
+                             "or max, min, mean or norm, optionally of the variables whose "
+                             "names start with a prefix (max:T); default: the model's own "
+                             "choice, else every variable (the first on figures)")
+
+
 def _model(config: TraceConfig, registry: Registry) -> Any | None:
     """The run's plugin timestepper, for names and the reference curve (None: not installed)."""
     try:
@@ -68,7 +79,7 @@ def _model(config: TraceConfig, registry: Registry) -> Any | None:
 def _coarse_names(model: Any | None, dim: int) -> tuple[str, ...]:
     if model is not None and len(model.coarse_names) == dim:
         return tuple(model.coarse_names)
-    return ("x",) if dim == 1 else tuple(f"x[{i}]" for i in range(dim))
+    return default_names(dim)
 
 
 def _plural(n: int, word: str) -> str:
@@ -86,11 +97,25 @@ def _summary(branch: Branch) -> str:
             f"{_plural(branch.rejected_steps, 'rejected step')}")
 
 
-def _print_branch(branch: Branch, names: tuple[str, ...]) -> None:
-    header = ["#", branch.parameter, *names, "stable", "max|mu|"]
+def _state_cells(point: BranchPoint, observable: Observable | None) -> list[str]:
+    if observable is None:
+        return [f"{v:.6g} ± {e:.2g}" for v, e in zip(point.x, point.x_stderr, strict=True)]
+    m = len(point.x)
+    error = observable.stderr(point.x, point.x_stderr, point.z_covariance[:m, :m])
+    return [f"{observable.value(point.x):.6g} ± {error:.2g}"]
+
+
+def _print_branch(branch: Branch, names: tuple[str, ...],
+                  observable: Observable | None = None) -> None:
+    """The points as a table: every variable, or the ``observable`` alone (by default for
+    states of more than :data:`~coarseframe.progress.SHOWN` variables: their maximum)."""
+    if observable is None and len(names) > SHOWN:
+        observable = Observable.parse("max", names)
+    header = ["#", branch.parameter, *([observable.label] if observable else names),
+              "stable", "max|mu|"]
     rows = []
     for index, point in enumerate(branch.points):
-        state = [f"{v:.6g} ± {e:.2g}" for v, e in zip(point.x, point.x_stderr, strict=True)]
+        state = _state_cells(point, observable)
         mu = np.max(np.abs(point.multipliers)) if point.eigenvalues.size else float("nan")
         rows.append([str(index), f"{point.p:.6g} ± {point.p_stderr:.2g}", *state,
                      "yes" if point.stable else "no", f"{mu:.4f}"])
@@ -98,7 +123,7 @@ def _print_branch(branch: Branch, names: tuple[str, ...]) -> None:
     for row in [header, *rows]:
         print("  " + "  ".join(cell.rjust(width) for cell, width in zip(row, widths, strict=True)))
     for special in branch.special_points:
-        state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, special.x, strict=True))
+        state = summarize_state(names, special.x, observable)
         print(f"  {special.kind}: {branch.parameter} = {special.p:.6g} ± {special.p_stderr:.2g} "
               f"at {state} (between points {special.after} and {special.after + 1})")
 
@@ -160,15 +185,16 @@ def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
     config = trace_config(run_log)
     branch = branch_from_run_log(run_log, registry=registry)
     model = _model(config, registry)
+    dim = len(branch.points[0].x) if branch.points else 1
+    observable = Observable.of_model(model, dim, args.observable)
     if args.plot:
         with writing("--plot", args.plot):
-            plot_with_reference(branch, model, registry, args.plot)
+            plot_with_reference(branch, model, registry, args.plot, args.observable)
     if args.json:
         print(json.dumps(serialize.to_plain(branch), indent=1))
         return 0
     print(f"{args.log}: {_summary(branch)}")
-    dim = len(branch.points[0].x) if branch.points else 1
-    _print_branch(branch, _coarse_names(model, dim))
+    _print_branch(branch, _coarse_names(model, dim), observable)
     return 0
 
 
@@ -233,6 +259,7 @@ def register(commands: Any) -> None:
                       help="print the branch as JSON (the schema of `trace --json`)")
     show.add_argument("--plot", type=png_argument, metavar="FILE.png",
                       help="write the bifurcation diagram")
+    add_observable_argument(show)
     show.set_defaults(run=_quietly_warned(cmd_show))
 
     replay = commands.add_parser(

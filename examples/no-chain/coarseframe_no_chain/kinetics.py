@@ -62,6 +62,9 @@ class ChainKinetics:
     def horizon(self) -> float:
         return self.T
 
+    observable = "mean"
+    """Tables and figures show the chain's mean coverage."""
+
     @property
     def coarse_names(self) -> tuple[str, ...]:
         return tuple(f"theta[{i}]" for i in range(1, self.compartments + 1))

@@ -199,6 +199,8 @@ class TubularReactor(ReactorParameters):
     parameter_bounds = (0.0, 10.0)
     stochastic = False
     realizations = 1
+    observable = "max:x2"
+    """Tables and figures show the hottest point of the profile (the classical S-curve)."""
 
     @property
     def trace_range(self) -> tuple[float, float]:
