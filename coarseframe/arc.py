@@ -28,6 +28,9 @@ BRANCH_FLOOR = 1e-3
 """A scale is at least this fraction of the coordinate's spread along the whole branch."""
 ABSOLUTE_FLOOR = 1e-9
 """A scale is at least this times (1 + |value|), for exact (deterministic) data."""
+STILL = 1e-3
+"""A coordinate the branch has moved by at most this fraction of its floor ``widths`` has not
+moved at all (see :meth:`Scaling.from_points`)."""
 
 
 def stacked(point: BranchPoint) -> Vector:
@@ -43,18 +46,25 @@ class Scaling:
 
     @classmethod
     def from_points(cls, points: Sequence[BranchPoint], window: int,
-                    noise: Vector | None = None) -> Scaling:
+                    noise: Vector | None = None, widths: Vector | None = None) -> Scaling:
         """Scales from the last ``window`` points; ``noise`` is the standard error of one
-        coarse step of the timestepper (x part), which floors the x scales too."""
+        coarse step of the timestepper (x part), which floors the x scales too; ``widths``
+        (per coordinate, x then p; 0 for none) floor the coordinates the branch has not moved
+        (a symmetric state's zero, say), which would otherwise get a vanishing scale and make
+        the scaled linear model singular."""
         values = np.array([stacked(pt) for pt in points])
         errors = np.array([np.append(pt.x_stderr, pt.p_stderr) for pt in points])
         recent = values[-window:]
         spread = recent.max(axis=0) - recent.min(axis=0)
         step_noise = np.zeros(values.shape[1]) if noise is None else np.append(noise, 0.0)
+        travelled = values.max(axis=0) - values.min(axis=0)
+        still = np.zeros(values.shape[1]) if widths is None else np.where(
+            travelled <= STILL * widths, widths, 0.0)
         floors = np.maximum.reduce([
             NOISE_FLOOR * np.maximum(errors[-window:].max(axis=0), step_noise),
-            BRANCH_FLOOR * (values.max(axis=0) - values.min(axis=0)),
+            BRANCH_FLOOR * travelled,
             ABSOLUTE_FLOOR * (1.0 + np.abs(values[-1])),
+            still,
         ])
         return cls(np.maximum(spread, floors))
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from coarseframe.continuators import FeedbackContinuator, NewtonContinuator
 from coarseframe.design import DiscreteLQR, PolePlacement
 from coarseframe.folds import FoldDetector
+from coarseframe.hopf import HopfDetector
 from coarseframe.hookspecs import hookimpl
 from coarseframe.jacobian import FiniteDifference, Regression, Stability
 from coarseframe.steady import Newton, Simulation
@@ -26,8 +27,9 @@ def coarseframe_estimators() -> dict[str, type]:
 
 @hookimpl
 def coarseframe_detectors() -> dict[str, type]:
-    """Turning points in the parameter ("fold")."""
-    return {"fold": FoldDetector}
+    """Turning points in the parameter ("fold") and complex pairs of multipliers crossing the
+    unit circle ("hopf")."""
+    return {"fold": FoldDetector, "hopf": HopfDetector}
 
 
 @hookimpl

@@ -97,10 +97,14 @@ class ContinuationConfig:
         3, 0, math.inf, integer=True,
         doc="consecutive simulator failures met by halving the step before the trace stops "
             "with simulator_error (an overshoot where the model blows up; 0: stop at once)")
+    bounds_floor: float = bounded(
+        1e-3, 0.0, 1.0,
+        doc="a coordinate the branch has not moved (by a millionth of its declared bounds' "
+            "width) is scaled by this fraction of that width, not by a vanishing spread")
     runaway: float = bounded(
-        10.0, 1.0, math.inf,
+        10.0, 0.0, math.inf,
         doc="a corrector gives up when its iterate gets this far from the predictor (scaled "
-            "units per unit of max(step, 1)): the parameter ran away from the arc")
+            "units per unit of max(step, 1)): the parameter ran away from the arc (0: never)")
     turn_from_tangent: bool = attrs.field(
         default=True, converter=bool,
         metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
@@ -152,6 +156,14 @@ class _Driver:
                  broadcast: Broadcast) -> None:
         self.phi, self.stages, self.config, self.broadcast = phi, stages, config, broadcast
 
+    def scaling(self, points: Sequence[BranchPoint], noise: np.ndarray | None) -> Scaling:
+        """Coordinate scales from the recent points (see :class:`Scaling`)."""
+        model = self.phi.model
+        bounds = np.array([*model.coarse_bounds, model.parameter_bounds], dtype=np.float64)
+        widths = bounds[:, 1] - bounds[:, 0]
+        floors = np.where(np.isfinite(widths), self.config.bounds_floor * widths, 0.0)
+        return Scaling.from_points(points, self.config.scale_window, noise, floors)
+
     def linearize(self, z: np.ndarray) -> LinearModel:
         """The linear model at the physical point z = (x, p)."""
         return linear_model(self.stages.linearizer, self.phi, z[:-1], float(z[-1]),
@@ -185,7 +197,7 @@ class _Driver:
         """What the detectors find after the newest point, and a simulator failure that
         ended one of their solves."""
         context = DetectionContext(self.phi, tuple(points),
-                                   Scaling.from_points(points, self.config.scale_window, noise),
+                                   self.scaling(points, noise),
                                    self.config.tolerance, self.solve)
         found = []
         for detector in self.stages.detectors:
@@ -218,7 +230,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
     while len(points) < config.max_points:
-        scaling = Scaling.from_points(points, config.scale_window, noise)
+        scaling = driver.scaling(points, noise)
         arc = _limit_to_range(Arc.through(points, step, scaling), points[-1].p, config.p_range)
         if arc is None:
             reason, message = "p_range", (f"{phi.model.parameter} reached the end of p_range "

@@ -29,6 +29,7 @@ from coarseframe.design import PolePlacement, _check_poles, _to_poles
 from coarseframe.errors import InputError
 from coarseframe.feedback import FeedbackCorrector
 from coarseframe.folds import FoldDetector
+from coarseframe.hopf import HopfDetector
 from coarseframe.jacobian import FiniteDifference
 from coarseframe.newton import NewtonCorrector
 from coarseframe.observe import Broadcast, Observer
@@ -148,7 +149,7 @@ class ArclengthContinuator(ContinuationConfig):
         doc="linearizing estimator of A and B at each predictor",
         accepted="an estimator with linearize() (registry name or object)")
     detectors: tuple[Detector, ...] = component_field(
-        "detector", lambda: (FoldDetector(),), many=True,
+        "detector", lambda: (FoldDetector(), HopfDetector()), many=True,
         doc="detectors of special points, run after every accepted point",
         accepted="detectors (registry names, comma-separated, or objects)")
 

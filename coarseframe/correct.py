@@ -178,7 +178,7 @@ class CorrectorRun:
         if not (np.isfinite(p) and lo <= p <= hi):
             return f"{self.phi.model.parameter} = {p:.4g} left its range [{lo}, {hi}]"
         distance = float(np.linalg.norm(z - self.arc.predictor))
-        if distance > self.rule.runaway * max(self.arc.step, 1.0):
+        if self.rule.runaway and distance > self.rule.runaway * max(self.arc.step, 1.0):
             return (f"{self.phi.model.parameter} = {p:.4g} ran away from the arc: the iterate "
                     f"is {distance:.3g} scaled units from the predictor, for a step of "
                     f"{self.arc.step:.3g}")

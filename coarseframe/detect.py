@@ -13,8 +13,9 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import attrs
+import numpy as np
 
-from coarseframe.arc import Arc, Scaling
+from coarseframe.arc import Arc, Scaling, point_tangent, stacked
 from coarseframe.errors import SimulatorError
 from coarseframe.results import BranchPoint
 
@@ -43,6 +44,18 @@ class DetectionContext:
     tolerance: float
     solver: Callable[[Arc], BranchPoint | None]
     failure: SimulatorError | None = None
+
+    def solve_between(self, left: BranchPoint, right: BranchPoint,
+                      fraction: float) -> BranchPoint | None:
+        """The branch point ``fraction`` of the chord's length on from ``left`` along
+        ``left``'s own tangent (a continuation step, which stays on a branch that turns
+        between the two, as the chord's inner points may not); None as for :meth:`solve`."""
+        z_left = self.scaling.to_scaled(stacked(left))
+        chord = self.scaling.to_scaled(stacked(right)) - z_left
+        length = float(np.linalg.norm(chord))
+        tangent = point_tangent(left, self.scaling, chord)
+        direction = chord / length if tangent is None else tangent
+        return self.solve(Arc(z_left, direction, fraction * length, self.scaling))
 
     def solve(self, arc: Arc) -> BranchPoint | None:
         """The branch point on ``arc`` (linearized at its predictor, corrected, and with the

@@ -198,18 +198,6 @@ def crosses_one(first: BranchPoint, second: BranchPoint) -> bool:
     return 0 not in sides and sides[0] != sides[1]
 
 
-def _half_step(context: DetectionContext, left: BranchPoint,
-               right: BranchPoint) -> BranchPoint | None:
-    """The branch point half a chord on from ``left`` along its own tangent (a continuation
-    step: the chord's middle may lie far off a branch that turns in between)."""
-    scaling = context.scaling
-    z_left = scaling.to_scaled(stacked(left))
-    chord = scaling.to_scaled(stacked(right)) - z_left
-    tangent = point_tangent(left, scaling, chord)
-    direction = chord / np.linalg.norm(chord) if tangent is None else tangent
-    return context.solve(Arc(z_left, direction, float(np.linalg.norm(chord)) / 2, scaling))
-
-
 def _close_in(context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint],
               budget: int) -> tuple[tuple[BranchPoint, BranchPoint], int]:
     """Halve a bracket a multiplier crosses 1 in (a half step on from its left end, keeping the
@@ -218,7 +206,7 @@ def _close_in(context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint
         left, right = bracket
         if turns_between([left, right], context.scaling):
             return bracket, budget - used
-        middle = _half_step(context, left, right)
+        middle = context.solve_between(left, right, 0.5)
         if middle is None:
             break
         if crosses_one(left, middle):

@@ -11,6 +11,7 @@ reads them (logs and ``--json`` alike).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -413,6 +414,8 @@ class SpecialPoint:
         x, x_stderr, p, p_stderr: its location and standard errors (zero for an exact model).
         after: index of the branch point before it (-1 when unknown).
         detector: registry name of the detector that found it.
+        frequency, frequency_stderr: angular frequency (per unit time) of the oscillation a
+            Hopf point gives birth to, and its standard error (NaN for other kinds).
     """
 
     kind: str
@@ -422,6 +425,8 @@ class SpecialPoint:
     x_stderr: NDArray[np.float64] = array_field(factory=lambda: np.empty(0))
     after: int = attrs.field(converter=int, default=-1)
     detector: str = ""
+    frequency: float = float_field(default=math.nan)
+    frequency_stderr: float = float_field(default=math.nan)
 
 
 STOP_REASONS: Mapping[str, str] = {

@@ -24,8 +24,6 @@ independent (fresh random numbers at every coarse step).
 
 from __future__ import annotations
 
-import math
-
 import attrs
 import numpy as np
 from numpy.typing import NDArray
@@ -63,10 +61,10 @@ class SettleRule:
     z_crit: float = 4.0
     alpha: float = 0.01
     tolerance: float = 1e-12
-    runaway: float = math.inf
+    runaway: float = 0.0
     """How far (scaled units, per unit of max(step, 1)) an iterate may get from its arc's
     predictor before the corrector gives up (a correction that converges moves by about a
-    step, noise by about one scaled unit)."""
+    step, noise by about one scaled unit); 0: no limit."""
 
     def settled(self, history: list[Iterate], J: NDArray[np.float64],
                 J_stderr: NDArray[np.float64] | None = None) -> Settled | None:

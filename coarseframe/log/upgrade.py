@@ -1,7 +1,8 @@
 """Logs of older format versions, read in today's record vocabulary.
 
 Format 3 recorded failed coarse steps (topic ``failed_step``) and options that change what a
-trace does (``failure_retries``, ``runaway``); a format-2 config gets their format-2 values.
+trace does (``failure_retries``, ``runaway``, ``bounds_floor``, the ``hopf`` detector among
+the defaults); a format-2 config gets their format-2 values.
 
 Format 2 (coarseframe 0.2) moved every record class into :mod:`coarseframe.results`, renamed
 fields to one vocabulary (``x_stderr``, ``covariance``, ``coarse_steps``, B of shape (m,)) and
@@ -59,18 +60,23 @@ def record(data: Any, version: int) -> Any:
     return _format_2(data) if version < 3 else data
 
 
-_FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": {"__float__": "Infinity"}}
+_FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0}
 """Continuation options added with format 3, at the values that redo what format 2 did."""
 
 
 def _format_2(data: Any) -> Any:
-    """Format 2 ended a trace at its first simulator failure and let a corrector's iterates
-    go anywhere within the parameter's bounds: its configs say so explicitly."""
+    """Format 2 ended a trace at its first simulator failure, let a corrector's iterates go
+    anywhere within the parameter's bounds, scaled coordinates without regard to their
+    bounds and detected folds only: its configs say so explicitly."""
     if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
             and data.get("continuator") in _ARCLENGTH):
         return data
     params = dict(data.get("continuator_params") or {})
-    return {**data, "continuator_params": {**_FORMAT_2_CONTINUATION, **params}}
+    detectors = data.get("detectors")
+    if detectors is None:
+        detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold", "params": {}}]
+    return {**data, "continuator_params": {**_FORMAT_2_CONTINUATION, **params},
+            "detectors": detectors}
 
 
 def _format_1(data: Any) -> Any:
