@@ -416,6 +416,44 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
+    """Trace the branch (Newton, the model's trace range), take its fold nearest --near and
+    continue it in --second through its cusp."""
+    from coarseframe.codim2 import trace_fold_curve
+    from coarseframe.continuators import NewtonContinuator
+    from coarseframe.log.outputs import check_outputs, write_text, writing
+    from coarseframe.progress import summarize_state
+
+    check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
+    model = registry.create("timestepper", args.model, **parse_assignments(args.params))
+    window = tuple(getattr(model, "trace_range", model.parameter_bounds))
+    with CoarseTimestepper(model, executor="serial", name=args.model) as phi:
+        branch = NewtonContinuator(p_range=window).trace(phi)
+    if not branch.folds:
+        raise InputError(f"the {args.model} branch over {model.parameter} in "
+                         f"[{window[0]:g}, {window[1]:g}] has no fold to continue")
+    near = branch.folds[0].p if args.near is None else args.near
+    fold = min(branch.folds, key=lambda f: abs(f.p - near))
+    curve = trace_fold_curve(model, fold, args.second,
+                             p_range=tuple(args.p_range) if args.p_range else None)
+    names = (*model.coarse_names, model.parameter)
+    print(f"{args.model}: the fold at {model.parameter} = {fold.p:.8g} continued in "
+          f"{args.second}: {len(curve.points)} points, stopped: {curve.stop_reason}; "
+          f"{curve.coarse_steps} coarse steps", file=sys.stderr)
+    for special in curve.special_points:
+        print(f"  {special.kind}: {args.second} = {special.p:.8g} ± {special.p_stderr:.2g} at "
+              f"{summarize_state(names, special.x)}", file=sys.stderr)
+    if args.json:
+        write_text("--json", args.json, json.dumps(serialize.to_plain(curve), indent=1))
+    if args.plot:
+        from coarseframe import plot
+
+        with writing("--plot", args.plot):
+            plot.save(plot.plot_branch(curve, observable=model.parameter, coarse_names=names),
+                      args.plot)
+    return 0
+
+
 def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.continuation import (
         ContinuationConfig,
@@ -612,6 +650,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_observable_argument(trace)
     trace.set_defaults(run=cmd_trace)
+
+    curve = commands.add_parser(
+        "fold-curve", help="a fold continued in a second parameter, through its cusp "
+                           "(deterministic models)")
+    add_model_arguments(curve)
+    curve.add_argument("--second", required=True, metavar="NAME",
+                       help="the model option to continue the fold in (`coarseframe plugins "
+                            "--options MODEL` lists them)")
+    curve.add_argument("--near", type=_finite, metavar="P",
+                       help="continue the fold nearest this value of the bifurcation "
+                            "parameter (default: the first one the branch meets)")
+    curve.add_argument("--p-range", type=_finite, nargs=2, metavar=("LO", "HI"),
+                       help="window of the second parameter (default: its accepted range)")
+    curve.add_argument("--json", metavar="FILE", help="write the fold curve as JSON")
+    curve.add_argument("--plot", type=png_argument, metavar="FILE.png",
+                       help="write the fold curve: the bifurcation parameter against the "
+                            "second")
+    curve.set_defaults(run=cmd_fold_curve)
 
     point = commands.add_parser(
         "point", help="one feedback step from two given points (the paper's Fig. 3)")
