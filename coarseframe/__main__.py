@@ -4,4 +4,5 @@ import sys
 
 from coarseframe.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # not in a worker process that re-imports it (spawn: Dask)
+    sys.exit(main())

@@ -91,15 +91,37 @@ def add_timeout_argument(parser: argparse.ArgumentParser) -> None:
                              "limit; default: the model's step_timeout, if it declares one)")
 
 
+def add_executor_arguments(parser: argparse.ArgumentParser, *, default: str | None,
+                           default_help: str) -> None:
+    """--executor and --scheduler: where realizations run (it never changes a result)."""
+    parser.add_argument("--executor", default=default,
+                        choices=("auto", "serial", "processes", "threads", "dask"),
+                        help="how realizations run; 'dask': a LocalCluster on this machine, "
+                             f"started and closed by the command (default: {default_help})")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="run realizations on the running Dask cluster whose scheduler is "
+                             "at ADDRESS, e.g. tcp://scheduler-host:8786 (docs/dask.md)")
+
+
+def executor_choice(args: argparse.Namespace) -> str | None:
+    """The executor ``--executor`` and ``--scheduler`` ask for (``"dask"`` for a scheduler)."""
+    if args.scheduler is None:
+        return args.executor
+    if args.executor not in (None, "auto", "dask"):
+        raise InputError(f"--scheduler runs the realizations on a Dask cluster; it cannot be "
+                         f"combined with --executor {args.executor}")
+    return "dask"
+
+
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """MODEL, --set, --seed and --executor: shared by every command that runs a simulator."""
+    """MODEL, --set, --seed, --executor and --scheduler: shared by every command that runs a
+    simulator."""
     parser.add_argument("model", metavar="MODEL", help="timestepper name (see `coarseframe plugins`)")
     parser.add_argument("--set", dest="params", action="append", default=[], metavar="NAME=VALUE",
                         help="model parameter, e.g. --set sites=800x800 (repeatable)")
     parser.add_argument("--seed", type=int, default=None, help="root random seed (default: fresh)")
-    parser.add_argument("--executor", default="auto",
-                        choices=("auto", "serial", "processes", "threads"),
-                        help="how realizations run (default: processes for stochastic models)")
+    add_executor_arguments(parser, default="auto",
+                           default_help="processes for stochastic models")
     add_timeout_argument(parser)
 
 
@@ -114,7 +136,8 @@ def add_point_arguments(parser: argparse.ArgumentParser) -> None:
 def open_timestepper(args: argparse.Namespace, registry: Registry) -> CoarseTimestepper:
     """Build the coarse timestepper described by the model arguments."""
     model = registry.create("timestepper", args.model, **parse_assignments(args.params))
-    return CoarseTimestepper(model, seed=args.seed, executor=args.executor, name=args.model)
+    return CoarseTimestepper(model, seed=args.seed, executor=executor_choice(args),
+                             scheduler=args.scheduler, name=args.model)
 
 
 def point_parameter(args: argparse.Namespace, phi: CoarseTimestepper) -> float:
@@ -372,7 +395,7 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     config = TraceConfig(model=args.model, model_params=model_params,
                          continuator=args.continuator,
                          continuator_params=_continuation_params(args, model, options),
-                         start=_start(args), executor=args.executor, **components,
+                         start=_start(args), executor=executor_choice(args), **components,
                          **({} if args.seed is None else {"seed": args.seed}))
     # every name and option checked before anything runs
     _check_trace_options(args, model, config.continuation(registry))
@@ -384,7 +407,8 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     observers = [] if args.quiet else [Progress(model.parameter, model.coarse_names)]
     recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True)
     branch = recorded_run(out, recorder, registry, lambda counting: run_trace(
-        config, registry=registry, observers=[*counting, recorder, *observers]))
+        config, registry=registry, observers=[*counting, recorder, *observers],
+        scheduler=args.scheduler))
     others = len(branch.special_points) - len(branch.folds)
     print(f"{args.model}: {len(branch.points)} points, {len(branch.folds)} fold(s)"
           f"{f', {others} other special point(s)' if others else ''}, stopped: "
@@ -626,6 +650,8 @@ def build_parser() -> argparse.ArgumentParser:
     register(commands)  # show, replay, resume
     for name in ("resume", "show"):  # they simulate too (the resumed run, the --plot reference)
         add_timeout_argument(commands.choices[name])
+    add_executor_arguments(commands.choices["resume"], default=None,
+                           default_help="the one the log's run used")
     return parser
 
 

@@ -3,8 +3,15 @@
 Realization ``i`` of a call always draws its random numbers from the same child of the call's
 :class:`~coarseframe.results.Seed`, so results are bit-identical whichever executor runs the
 realizations and however they are batched. Stochastic models spread their realizations over
-the CPU cores by default; any :class:`concurrent.futures.Executor` can be supplied instead (a
-thread pool for nogil kernels, a Dask ``client.get_executor()`` for a cluster).
+the CPU cores by default; a Dask cluster (``executor="dask"``: a LocalCluster on this machine;
+``scheduler=``: a running one, see :mod:`coarseframe.cluster`) or any
+:class:`concurrent.futures.Executor` can run them instead.
+
+Each call is split into blocks of realizations, one task each (:func:`block_count`): as many as
+the executor has worker threads (a Dask cluster's are counted again at every call, so one that
+grows or shrinks is re-split), fewer when the tasks would be shorter than
+:data:`SHORTEST_TASK`, and a multiple of them when longer than :data:`LONGEST_TASK`, judged
+from the simulation time the previous call measured.
 
 A coarse step may have a timeout (the model's optional ``step_timeout``, the CLI's
 ``--timeout``; none by default). How each executor enforces it, and Ctrl-C:
@@ -18,6 +25,10 @@ A coarse step may have a timeout (the model's optional ``step_timeout``, the CLI
 - ``"threads"``: a running thread cannot be stopped. On timeout or Ctrl-C the call raises at
   once and the thread is abandoned (it runs on until the simulator returns); the pool's
   threads are daemons, so an abandoned one never keeps the program from exiting.
+- ``"dask"``: a LocalCluster this object started is closed (its worker processes with it)
+  and a new one started for the next call; on a cluster it connected to (``scheduler=``) the
+  tasks are cancelled, but a task already running finishes on its worker (Dask cannot stop
+  one), and the next call connects again.
 - any other ``Executor``: ``future.result(timeout)``, then the unfinished futures are
   cancelled; what a running task does then is up to the executor.
 
@@ -42,22 +53,36 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import (FIRST_EXCEPTION, BrokenExecutor, Executor, Future,
                                 ProcessPoolExecutor, wait)
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coarseframe.cluster import DaskCluster, WorkerLost, check_installed
 from coarseframe.errors import InputError, SimulatorError, check_range, describe_failure
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.protocols import Timestepper, Vector
 from coarseframe.results import CoarseStep, Seed
 
-ExecutorChoice = Executor | Literal["auto", "serial", "processes", "threads"]
+if TYPE_CHECKING:
+    import distributed
+
+ExecutorChoice = Executor | Literal["auto", "serial", "processes", "threads", "dask"]
 TimeoutChoice = float | None | Literal["auto"]
 
 BOUNDS_TOLERANCE = 1e-9
 """restrict() may overshoot a declared coarse bound by this fraction of the bound's span
 (rounding); the value is then moved onto the bound."""
+
+SHORTEST_TASK = 0.05
+"""Seconds of simulation below which a task is not worth sending: a pool or a Dask cluster
+spends about a millisecond per task, so cheap ensembles go in fewer tasks than there are
+threads."""
+
+LONGEST_TASK = 10.0
+"""Seconds of simulation above which a thread's share is split in several tasks: what a lost
+worker costs again, and the grain at which Dask can move queued work to an idle or a new
+worker."""
 
 _TIMEOUT_OVERRIDE: contextvars.ContextVar[tuple[float | None] | None] = contextvars.ContextVar(
     "coarseframe_step_timeout", default=None)
@@ -212,11 +237,14 @@ def _inside_bounds(name: str, model: Timestepper, out: NDArray[np.float64],
 
 
 def _run_block(model: Timestepper, name: str, x: Vector, p: float, horizon: float, seed: Seed,
-               indices: Sequence[int]) -> NDArray[np.float64]:
+               indices: Sequence[int]) -> tuple[NDArray[np.float64], float]:
     """Run the realizations ``indices`` one after another; module-level so it pickles.
+    Returns their coarse states and the seconds it took (what the next call's split is
+    judged from).
 
     Any failure of the plugin's code (an exception, ``sys.exit``) becomes a SimulatorError
     naming the stage (lift, evolve, restrict); only KeyboardInterrupt passes through."""
+    started = time.perf_counter()
     out = np.empty((len(indices), len(model.coarse_names)))
     for row, index in enumerate(indices):
         rng = np.random.default_rng(seed.realization(index))
@@ -235,7 +263,23 @@ def _run_block(model: Timestepper, name: str, x: Vector, p: float, horizon: floa
                                  f"{_where(model, index, x, p)}: "
                                  f"{describe_failure(exc)}") from None
         out[row] = _coarse_vector(name, model, measured, index, x, p)
-    return _inside_bounds(name, model, out, indices, x, p)
+    return _inside_bounds(name, model, out, indices, x, p), time.perf_counter() - started
+
+
+def block_count(realizations: int, threads: int, seconds: float | None) -> int:
+    """Into how many tasks a call's ``realizations`` go, given the executor's worker
+    ``threads`` and the call's expected simulation ``seconds`` (None: not yet known).
+
+    One task per thread, unless that makes tasks shorter than :data:`SHORTEST_TASK` (then
+    fewer, each about that long) or longer than :data:`LONGEST_TASK` (then a whole number of
+    tasks per thread, each at most that long); never more tasks than realizations."""
+    if seconds is None:
+        count = threads
+    elif seconds < SHORTEST_TASK * threads:
+        count = max(1, math.floor(seconds / SHORTEST_TASK))
+    else:
+        count = threads * math.ceil(seconds / threads / LONGEST_TASK)
+    return max(1, min(count, realizations))
 
 
 def _is_integer(value: Any) -> bool:
@@ -280,8 +324,15 @@ class CoarseTimestepper:
     :param horizon: reporting horizon T; default ``model.horizon``.
     :param seed: root seed; ``None`` draws fresh entropy (recorded in :attr:`entropy`).
     :param executor: ``"auto"`` (processes for stochastic models, inline otherwise),
-        ``"serial"``, ``"processes"``, ``"threads"`` or any ``concurrent.futures.Executor``.
-    :param workers: pool size for ``"processes"``/``"threads"``; default: all CPU cores.
+        ``"serial"``, ``"processes"``, ``"threads"``, ``"dask"`` (a LocalCluster of
+        ``workers`` processes, started at the first call, closed with this object) or any
+        ``concurrent.futures.Executor``.
+    :param scheduler: run on a Dask cluster that is already running: its scheduler's address
+        (``"tcp://host:8786"``; connected at the first call, within Dask's
+        ``distributed.comm.timeouts.connect``) or a ``distributed.Client`` (left open).
+        ``executor`` must then be ``"auto"`` or ``"dask"``.
+    :param workers: pool size for ``"processes"``/``"threads"``/``"dask"``; default: all CPU
+        cores. A cluster given by ``scheduler`` has the workers it has.
     :param observers: notified of every call on topic ``"coarse_step"``.
     :param name: the model's registry name, for messages and logs.
     :param timeout: seconds one call (the whole ensemble) may take before it raises
@@ -292,9 +343,10 @@ class CoarseTimestepper:
 
     def __init__(self, model: Timestepper, *, realizations: int | None = None,
                  horizon: float | None = None, seed: int | None = None,
-                 executor: ExecutorChoice = "auto", workers: int | None = None,
-                 observers: Iterable[Observer] = (), name: str | None = None,
-                 timeout: TimeoutChoice = "auto") -> None:
+                 executor: ExecutorChoice = "auto",
+                 scheduler: str | distributed.Client | None = None,
+                 workers: int | None = None, observers: Iterable[Observer] = (),
+                 name: str | None = None, timeout: TimeoutChoice = "auto") -> None:
         self.model = model
         self.name = name or type(model).__name__
         _check_model(model, self.name)
@@ -310,10 +362,17 @@ class CoarseTimestepper:
         self.observers = Broadcast(observers)
         self.workers = (os.cpu_count() or 1) if workers is None else _count("workers", workers)
         self.timeout = self._resolve_timeout(timeout)
-        self._kind, self._custom = self._choose_executor(executor)
+        self._scheduler: str | None = None
+        """The address of the Dask scheduler to connect to (executor ``"dask"``)."""
+        self._kind, self._custom = self._choose_executor(executor, scheduler)
         self._pool: Executor | None = None
         """The executor this object owns (created when first needed, recreated after it had
         to be stopped)."""
+        self._pace: float | None = None
+        """Seconds of simulation per realization and unit of horizon, as last measured (how
+        the next call is split)."""
+        self.blocks = 0
+        """Tasks the last call was split into (0: it ran inline)."""
 
     # -- executor management -------------------------------------------------------------
     def _resolve_timeout(self, timeout: TimeoutChoice) -> float | None:
@@ -328,16 +387,29 @@ class CoarseTimestepper:
         except InputError as exc:
             raise SimulatorError(f"timestepper {self.name!r} declares {exc}") from None
 
-    def _choose_executor(self, choice: ExecutorChoice) -> tuple[str, Executor | None]:
+    def _choose_executor(self, choice: ExecutorChoice,
+                         scheduler: str | distributed.Client | None
+                         ) -> tuple[str, Executor | None]:
+        if scheduler is not None:
+            if isinstance(choice, Executor) or choice not in ("auto", "dask"):
+                raise InputError(f"scheduler = {scheduler!r} runs the realizations on a Dask "
+                                 f"cluster; it contradicts executor = {choice!r} (give one)")
+            if not isinstance(scheduler, str):
+                return "custom", DaskCluster.attach(scheduler)
+            check_installed(f"scheduler = {scheduler!r}")
+            self._scheduler = scheduler
+            return "dask", None
         if isinstance(choice, Executor):
             return "custom", choice
         if choice == "auto":
             parallel = self.model.stochastic and self.realizations > 1 and self.workers > 1
             choice = "processes" if parallel else "serial"
-        if choice in ("serial", "processes", "threads"):
+        if choice == "dask":
+            check_installed("executor = 'dask'")
+        if choice in ("serial", "processes", "threads", "dask"):
             return choice, None
         raise InputError(f"executor = {choice!r}; accepted: 'auto', 'serial', 'processes', "
-                         "'threads' or a concurrent.futures.Executor")
+                         "'threads', 'dask' or a concurrent.futures.Executor")
 
     def _executor(self) -> Executor | None:
         """Where this call's blocks run (None: inline, in this thread)."""
@@ -349,6 +421,9 @@ class CoarseTimestepper:
                                                  initializer=_worker_init)
             elif self._kind == "threads":
                 self._pool = DaemonThreadPool(self.workers)
+            elif self._kind == "dask":
+                self._pool = (DaskCluster.start(self.workers) if self._scheduler is None
+                              else DaskCluster.connect(self._scheduler))
             elif self.timeout is not None:  # serial, isolated so that it can be stopped
                 self._pool = ProcessPoolExecutor(max_workers=1, initializer=_worker_init)
         return self._pool
@@ -361,6 +436,12 @@ class CoarseTimestepper:
         if isinstance(pool, ProcessPoolExecutor):
             _terminate_workers(pool)
             return "its worker process(es) were terminated"
+        if isinstance(pool, DaskCluster):
+            pool.shutdown()
+            if self._scheduler is None:
+                return f"{pool.description} was closed; a new one takes the next call"
+            return (f"its tasks on {pool.description} were cancelled (one already running "
+                    "finishes on its worker: Dask cannot stop it)")
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
             return "its threads were abandoned (they run on until the simulator returns)"
@@ -371,9 +452,10 @@ class CoarseTimestepper:
         crash, ``os._exit`` or a kill inside the simulator breaks the whole pool)."""
         if not isinstance(exc, BrokenExecutor):
             return exc
+        detail = f"; {exc}" if isinstance(exc, WorkerLost) else ""
         return SimulatorError(f"timestepper {self.name!r}: a worker died during a coarse step "
                               f"at x={x.tolist()}, {self.model.parameter}={p} (the simulator "
-                              f"crashed, exited or was killed; {fate})")
+                              f"crashed, exited or was killed{detail}; {fate})")
 
     def close(self) -> None:
         """Shut down the executor if this object created it (a closed timestepper still
@@ -470,13 +552,22 @@ class CoarseTimestepper:
             return np.full(samples.shape[1], np.nan)
         return samples.std(axis=0, ddof=1) / math.sqrt(n)
 
+    def _threads(self, executor: Executor) -> int:
+        """Worker threads of ``executor`` now (a Dask cluster is asked at every call)."""
+        if isinstance(executor, DaskCluster):
+            return executor.threads()
+        return 1 if self._kind == "serial" else self.workers
+
     def _run(self, x: Vector, p: float, horizon: float, seed: Seed) -> NDArray[np.float64]:
         indices = range(self.realizations)
         executor = self._executor()
         if executor is None:
-            return _run_block(self.model, self.name, x, p, horizon, seed, indices)
-        count = min(self.workers if self._kind != "serial" else 1, len(indices))
+            self.blocks = 0
+            return _run_block(self.model, self.name, x, p, horizon, seed, indices)[0]
+        expected = None if self._pace is None else self._pace * len(indices) * horizon
+        count = block_count(len(indices), self._threads(executor), expected)
         blocks = [indices[i::count] for i in range(count)]
+        self.blocks = count
         futures: list[Future] = []
         try:
             for block in blocks:
@@ -507,6 +598,9 @@ class CoarseTimestepper:
             self._stop(futures)
             raise
         samples = np.empty((self.realizations, self.dim))
+        seconds = 0.0
         for block, future in zip(blocks, futures, strict=True):
-            samples[list(block)] = future.result()
+            samples[list(block)], spent = future.result()
+            seconds += spent
+        self._pace = seconds / (len(indices) * horizon)
         return samples

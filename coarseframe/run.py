@@ -68,7 +68,10 @@ class TraceConfig:
             continuator as the parameter of that name.
         seed: root random seed (the run's entropy: always set, so the run can be redone).
         start: where the trace begins (None: the continuator's default).
-        executor: how realizations run ("auto", "serial", "processes", "threads").
+        executor: how realizations run ("auto", "serial", "processes", "threads", "dask"). A
+            Dask scheduler's address is not part of the config (it is given to
+            :func:`run_trace`): where the realizations ran never changes a result, and a log
+            resumes on any executor.
         versions: package versions (provenance; not used to rebuild the run).
     """
 
@@ -105,11 +108,11 @@ class TraceConfig:
         """The plugin timestepper the config names, with its parameters."""
         return registry.create("timestepper", self.model, **self.model_params)
 
-    def timestepper(self, registry: Registry, observers: Sequence[Observer] = ()
-                    ) -> CoarseTimestepper:
+    def timestepper(self, registry: Registry, observers: Sequence[Observer] = (),
+                    scheduler: str | None = None) -> CoarseTimestepper:
         model = self.build_model(registry)
         return CoarseTimestepper(model, seed=self.seed, executor=self.executor,
-                                 observers=observers, name=self.model)
+                                 scheduler=scheduler, observers=observers, name=self.model)
 
     def continuation(self, registry: Registry) -> Any:
         """The continuator, with the chosen components built through ``registry``."""
@@ -136,17 +139,19 @@ class TraceConfig:
 
 def run_trace(config: TraceConfig, *, registry: Registry | None = None,
               observers: Sequence[Observer] = (),
-              phi: CoarseTimestepper | None = None) -> Branch:
+              phi: CoarseTimestepper | None = None, scheduler: str | None = None) -> Branch:
     """Build and run the trace ``config`` describes; observers see every record.
 
     :param phi: a coarse timestepper to use instead of the one the config describes (a
         replay serving recorded steps, for instance); it must match the config.
+    :param scheduler: the address of a running Dask scheduler to run the realizations on
+        (the config's executor is then ``"dask"``).
     """
     registry = registry or Registry()
     config = config.with_versions(registry)
     continuator = config.continuation(registry)
     own = phi is None
-    phi = config.timestepper(registry, observers) if own else phi
+    phi = config.timestepper(registry, observers, scheduler) if own else phi
     broadcast = Broadcast(observers)
     try:
         broadcast.notify("config", config)

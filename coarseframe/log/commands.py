@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from coarseframe import serialize
+from coarseframe.cli import executor_choice
 from coarseframe.errors import CoarseframeError, InputError
 from coarseframe.log.format import LogWriteFailed
 from coarseframe.log.outputs import Output, OutputError, check_outputs, writing
@@ -212,7 +213,8 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
     observers = [] if model is None else [Progress(model.parameter, model.coarse_names)]
     recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True)
     branch = recorded_run(out, recorder, registry, lambda counting: resume(
-        run_log, recorder, registry=registry, observers=[*counting, *observers]))
+        run_log, recorder, registry=registry, observers=[*counting, *observers],
+        executor=executor_choice(args), scheduler=args.scheduler))
     recorded = len(run_log.records("coarse_step"))
     simulated = read_log(out).counts().get("coarse_step", 0) - recorded
     print(f"{args.log}: replayed {_plural(recorded, 'recorded coarse step')}, simulated "

@@ -77,6 +77,7 @@ class ReplayTimestepper(CoarseTimestepper):
                  failure: str | None = None, interrupted: bool = False, **kwargs: Any) -> None:
         if not live:
             kwargs["executor"] = "serial"
+            kwargs.pop("scheduler", None)
         super().__init__(model, **kwargs)
         self.recorded = tuple(steps)
         self.live = live
@@ -126,15 +127,18 @@ def _failure(run_log: RunLog) -> str | None:
 
 
 def replay_timestepper(run_log: RunLog, *, live: bool = False,
-                       registry: Registry | None = None,
-                       observers: Sequence[Observer] = ()) -> ReplayTimestepper:
+                       registry: Registry | None = None, observers: Sequence[Observer] = (),
+                       executor: str | None = None,
+                       scheduler: str | None = None) -> ReplayTimestepper:
     """A :class:`ReplayTimestepper` for the trace a log recorded (the model is built from the
-    log's configuration, for its metadata only)."""
+    log's configuration, for its metadata only); when live, its realizations run on
+    ``executor`` (None: the log's) or the Dask cluster at ``scheduler``."""
     config = trace_config(run_log)
     model = config.build_model(registry or Registry())
     return ReplayTimestepper(model, run_log.records("coarse_step"), live=live,
                              failure=_failure(run_log), interrupted=final_stop(run_log) is None,
-                             seed=config.seed, executor=config.executor, observers=observers,
+                             seed=config.seed, executor=executor or config.executor,
+                             scheduler=scheduler, observers=observers,
                              name=config.model)
 
 
@@ -238,7 +242,8 @@ def _same_file(a: Path, b: Path) -> bool:
 
 
 def resume(source: LogSource, out: str | os.PathLike[str] | Recorder, *,
-           registry: Registry | None = None, observers: Sequence[Observer] = ()) -> Branch:
+           registry: Registry | None = None, observers: Sequence[Observer] = (),
+           executor: str | None = None, scheduler: str | None = None) -> Branch:
     """Continue an interrupted trace from its log, writing the whole run to the log ``out``
     (a path, or a :class:`Recorder` made with the options wanted; it is closed at the end).
 
@@ -247,6 +252,9 @@ def resume(source: LogSource, out: str | os.PathLike[str] | Recorder, *,
     finished run's log resumes to its branch without simulating. ``out`` holds every record
     of the resumed run (the replayed ones and the new ones), as a log of an uninterrupted
     run would.
+
+    The simulated part runs on ``executor`` (None: the one the log's run used) or on the
+    Dask cluster at ``scheduler``; neither changes a result.
 
     :raises LogError: the log is unreadable or not a trace's, the replay diverged from it,
         or ``out`` is the log itself.
@@ -258,7 +266,8 @@ def resume(source: LogSource, out: str | os.PathLike[str] | Recorder, *,
                        "run to another file")
     registry = registry or Registry()
     live = final_stop(run_log) is None
-    with (replay_timestepper(run_log, live=live, registry=registry) as phi,
+    with (replay_timestepper(run_log, live=live, registry=registry, executor=executor,
+                             scheduler=scheduler) as phi,
           out if isinstance(out, Recorder) else Recorder(out) as recorder):
         everyone = [*observers, recorder]  # observers first: they see what the log failed on
         for observer in everyone:
