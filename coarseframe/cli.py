@@ -231,18 +231,19 @@ def cmd_step(args: argparse.Namespace, registry: Registry) -> int:
         started = time.perf_counter()
         step = phi(args.x, p)
         elapsed = time.perf_counter() - started
+    tasks = max(phi.blocks, 1)
     if args.json:
         record = {key: value for key, value in serialize.to_plain(step).items()
                   if key != "samples"}
         _print_json({"model": args.model, "parameter": phi.model.parameter, **record,
-                     "realizations": step.realizations, "seconds": elapsed})
+                     "realizations": step.realizations, "seconds": elapsed, "tasks": tasks})
         return 0
     names = phi.model.coarse_names
     print(f"{args.model}: Phi_T at {_format_vector(names, step.x)}, "
           f"{phi.model.parameter} = {step.p:g}, T = {step.horizon:g}, "
           f"{step.realizations} realization(s)")
     print(f"  mean: {_format_vector(names, step.mean, step.stderr)} (± one standard error)")
-    print(f"  {elapsed:.2f} s, seed entropy {step.seed.entropy}")
+    print(f"  {elapsed:.2f} s in {tasks} task(s), seed entropy {step.seed.entropy}")
     return 0
 
 

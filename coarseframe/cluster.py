@@ -21,7 +21,7 @@ from collections.abc import Callable
 from concurrent.futures import BrokenExecutor, Executor, Future
 from typing import TYPE_CHECKING, Any
 
-from coarseframe.errors import InputError
+from coarseframe.errors import InputError, SimulatorError
 
 if TYPE_CHECKING:
     import distributed
@@ -58,26 +58,38 @@ class DaskCluster(Executor):
     """
 
     def __init__(self, client: distributed.Client, description: str, *,
-                 owned: bool) -> None:
+                 owned: bool, log_level: int | None = None) -> None:
         self.client = client
         self.description = description
         """What the cluster is, for messages ("a LocalCluster of 2 workers")."""
         self.owned = owned
         """Whether :meth:`shutdown` closes the client (and the cluster it started)."""
+        self._log_level = log_level
+        """The ``distributed`` logger's level before :meth:`start` quietened it."""
 
     @classmethod
     def start(cls, workers: int) -> DaskCluster:
         """A quiet ``LocalCluster`` of ``workers`` single-threaded worker processes (no
         dashboard; closed with this object). Processes, because a plugin's Python code holds
-        the GIL; one thread each, so that the cluster's threads are the machine's cores."""
-        check_installed("the 'dask' executor")
+        the GIL; one thread each, so that the cluster's threads are the machine's cores.
+        Until it is closed, the scheduler and nannies it runs in this process log errors only
+        (their INFO lines on starting and closing are not the run's business)."""
+        check_installed("executor = 'dask'")
         import distributed
 
-        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
-                                           processes=True, dashboard_address=None,
-                                           silence_logs=logging.ERROR)
-        return cls(distributed.Client(cluster, set_as_default=False),
-                   f"a LocalCluster of {workers} worker(s)", owned=True)
+        logger = logging.getLogger("distributed")
+        level = logger.level
+        logger.setLevel(logging.ERROR)
+        try:
+            cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
+                                               processes=True, dashboard_address=None,
+                                               silence_logs=logging.ERROR)
+            client = distributed.Client(cluster, set_as_default=False)
+        except BaseException:
+            logger.setLevel(level)
+            raise
+        return cls(client, f"a LocalCluster of {workers} worker(s)", owned=True,
+                   log_level=level)
 
     @classmethod
     def connect(cls, address: str) -> DaskCluster:
@@ -99,10 +111,19 @@ class DaskCluster(Executor):
         """The caller's client, left open by :meth:`shutdown`."""
         return cls(client, f"the Dask cluster of {client!r}", owned=False)
 
-    def threads(self) -> int:
-        """Worker threads in the cluster now (at least 1: an adaptive cluster that has
-        scaled to nothing gets one task, which waits for a worker)."""
-        return max(1, sum(self.client.nthreads().values()))
+    def threads(self, timeout: float | None = None) -> int:
+        """Worker threads in the cluster now. A cluster without workers (an adaptive one
+        scaled to nothing, jobs still queued) is waited for until one joins, so that the
+        step is split by a real count; a SimulatorError if none does within ``timeout``."""
+        threads = sum(self.client.nthreads().values())
+        if threads:
+            return threads
+        try:
+            self.client.wait_for_workers(1, timeout=timeout)
+        except TimeoutError:
+            raise SimulatorError(f"no worker joined {self.description} within the timeout "
+                                 f"of {timeout:g} s") from None
+        return sum(self.client.nthreads().values())
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
         task = self.client.submit(fn, *args, pure=False, **kwargs)
@@ -138,4 +159,7 @@ class DaskCluster(Executor):
             self.client.close()
             if cluster is not None:
                 cluster.close()
+        if self._log_level is not None:
+            logging.getLogger("distributed").setLevel(self._log_level)
+            self._log_level = None
 

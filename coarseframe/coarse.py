@@ -369,8 +369,8 @@ class CoarseTimestepper:
         """The executor this object owns (created when first needed, recreated after it had
         to be stopped)."""
         self._pace: float | None = None
-        """Seconds of simulation per realization and unit of horizon, as last measured (how
-        the next call is split)."""
+        """Seconds of simulation per realization, as last measured (how the next call is
+        split)."""
         self.blocks = 0
         """Tasks the last call was split into (0: it ran inline)."""
 
@@ -555,7 +555,7 @@ class CoarseTimestepper:
     def _threads(self, executor: Executor) -> int:
         """Worker threads of ``executor`` now (a Dask cluster is asked at every call)."""
         if isinstance(executor, DaskCluster):
-            return executor.threads()
+            return executor.threads(self.timeout)
         return 1 if self._kind == "serial" else self.workers
 
     def _run(self, x: Vector, p: float, horizon: float, seed: Seed) -> NDArray[np.float64]:
@@ -564,7 +564,7 @@ class CoarseTimestepper:
         if executor is None:
             self.blocks = 0
             return _run_block(self.model, self.name, x, p, horizon, seed, indices)[0]
-        expected = None if self._pace is None else self._pace * len(indices) * horizon
+        expected = None if self._pace is None else self._pace * len(indices)
         count = block_count(len(indices), self._threads(executor), expected)
         blocks = [indices[i::count] for i in range(count)]
         self.blocks = count
@@ -602,5 +602,5 @@ class CoarseTimestepper:
         for block, future in zip(blocks, futures, strict=True):
             samples[list(block)], spent = future.result()
             seconds += spent
-        self._pace = seconds / (len(indices) * horizon)
+        self._pace = seconds / len(indices)
         return samples
