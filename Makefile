@@ -29,6 +29,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/kmc_step.py
+	$(BIN)/python benchmarks/parallel.py
 	$(BIN)/python benchmarks/trace_kmc.py
 	$(BIN)/python benchmarks/seed_study.py
 

@@ -29,6 +29,12 @@ if TYPE_CHECKING:
 INSTALL_HINT = "pip install 'coarseframe[dask]'"
 
 
+THROUGHPUT = {"distributed.worker.profile.enabled": False}
+"""Dask settings of the LocalCluster a run starts (its nannies keep them for the workers they
+restart). Each worker's statistical profiler samples every thread's stack every 10 ms: CPU
+taken from the simulation when the workers fill the cores, as they do here."""
+
+
 class WorkerLost(BrokenExecutor):
     """A task's worker died more often than Dask allows, or the scheduler dropped the task."""
 
@@ -75,15 +81,18 @@ class DaskCluster(Executor):
         Until it is closed, the scheduler and nannies it runs in this process log errors only
         (their INFO lines on starting and closing are not the run's business)."""
         check_installed("executor = 'dask'")
+        import dask
         import distributed
 
         logger = logging.getLogger("distributed")
         level = logger.level
         logger.setLevel(logging.ERROR)
         try:
-            cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
-                                               processes=True, dashboard_address=None,
-                                               silence_logs=logging.ERROR)
+            with dask.config.set(THROUGHPUT):
+                cluster = distributed.LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None, silence_logs=logging.ERROR,
+                    scheduler_kwargs={"dashboard_address": ":0"})  # no warning if 8787 is taken
             client = distributed.Client(cluster, set_as_default=False)
         except BaseException:
             logger.setLevel(level)

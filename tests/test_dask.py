@@ -9,13 +9,13 @@ import time
 from pathlib import Path
 
 import attrs
-import numpy as np
 import pytest
 
 from coarseframe import CoarseTimestepper, InputError, SimulatorError
 from coarseframe.cli import main
 from coarseframe.coarse import LONGEST_TASK, SHORTEST_TASK, block_count
 from coarseframe.log import read_log
+from test_coarse import NoisyShift
 from test_log_cli import cut
 
 distributed = pytest.importorskip("distributed")
@@ -29,7 +29,8 @@ TRACE = ["trace", "no-oxidation-kmc", "--set", "sites=20000", "--set", "realizat
 def cluster():
     """An in-process LocalCluster (threads: starts in a fraction of a second)."""
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as local:
+                                  dashboard_address=None,
+                                  scheduler_kwargs={"dashboard_address": ":0"}) as local:
         yield local
 
 
@@ -38,25 +39,15 @@ EVOLVED: list[float] = []
 
 
 @attrs.frozen
-class Sleepy:
-    """x -> x + p + N(0, 1), ``seconds`` of wall time per realization; realization
-    ``fail_at`` raises, and ``die_once`` (a file path) kills its worker process the first
-    time (the file says it happened)."""
+class Sleepy(NoisyShift):
+    """NoisyShift's x -> x + p + N(0, 1), ``seconds`` of wall time per realization;
+    realization ``fail_at`` raises, and ``die_once`` (a file path) kills its worker process
+    the first time (the file says it happened)."""
 
     seconds: float = 0.0
-    fail_at: int | None = None
+    fail_at: float | None = None
     die_once: str | None = None
-    coarse_names = ("a",)
-    coarse_bounds = ((-100.0, 100.0),)
-    parameter = "p"
-    parameter_bounds = (-5.0, 5.0)
-    parameter_default = 0.0
-    horizon = 1.0
-    stochastic = True
     realizations = 12
-
-    def lift(self, x, p, rng):
-        return np.array(x)
 
     def evolve(self, state, p, horizon, rng):
         EVOLVED.append(state[0])
@@ -66,10 +57,7 @@ class Sleepy:
         if self.die_once is not None and not os.path.exists(self.die_once):
             Path(self.die_once).touch()
             os._exit(1)
-        return state + p + rng.standard_normal(1)
-
-    def restrict(self, state):
-        return state
+        return super().evolve(state, p, horizon, rng)
 
 
 @pytest.mark.parametrize(("threads", "seconds", "count"), [
@@ -108,14 +96,14 @@ def test_a_trace_through_a_scheduler_is_the_serial_trace(cluster, tmp_path, caps
 def test_the_split_follows_the_cluster_and_never_changes_a_result(cluster):
     model = Sleepy(seconds=0.02)  # 0.24 s a call: one task per thread for up to 4 threads
     with CoarseTimestepper(model, seed=3, executor="serial") as serial:
-        reference = [serial([0.0], 0.1) for _ in range(3)]
+        reference = [serial([0.0, 0.0], 0.1) for _ in range(3)]
     with CoarseTimestepper(model, seed=3, scheduler=cluster.scheduler_address) as phi:
-        steps, blocks = [phi([0.0], 0.1)], [phi.blocks]
+        steps, blocks = [phi([0.0, 0.0], 0.1)], [phi.blocks]
         for workers in (3, 2):  # the cluster grows, then shrinks, while the run goes on
             cluster.scale(workers)
             while len(cluster.scheduler.workers) != workers:
                 time.sleep(0.02)
-            steps.append(phi([0.0], 0.1))
+            steps.append(phi([0.0, 0.0], 0.1))
             blocks.append(phi.blocks)
     assert blocks == [1, 3, 2]
     assert steps == reference
@@ -125,28 +113,28 @@ def test_a_simulator_exception_is_reported_once_not_retried(cluster):
     with CoarseTimestepper(Sleepy(fail_at=1), scheduler=cluster.scheduler_address) as phi:
         EVOLVED.clear()
         with pytest.raises(SimulatorError, match=r"evolve\(\) \(given a ndarray\) failed in "
-                                                 r"realization 0 at x=\[1.0\], p=0.5: "
+                                                 r"realization 0 at x=\[1.0, 1.0\], p=0.5: "
                                                  "ValueError: the simulator gave up"):
-            phi([1.0], 0.5)
+            phi([1.0, 1.0], 0.5)
         assert EVOLVED == [1.0]  # one task, stopped at its first realization, run once
-        assert phi([0.0], 0.5).realizations == 12  # the cluster takes the next call
+        assert phi([0.0, 0.0], 0.5).realizations == 12  # the cluster takes the next call
 
 
 def test_a_timeout_cancels_the_tasks_on_the_cluster(cluster):
     with CoarseTimestepper(Sleepy(seconds=0.1), scheduler=cluster.scheduler_address,
                            timeout=0.3) as phi:
         with pytest.raises(SimulatorError, match="within the timeout of 0.3 s .* were cancelled"):
-            phi([0.0], 0.0)
+            phi([0.0, 0.0], 0.0)
 
 
 def test_a_killed_worker_is_retried_without_changing_the_result(tmp_path):
     """executor='dask': the LocalCluster the timestepper starts (worker processes) and closes;
     the worker that dies is restarted by its nanny and its task rerun."""
     with CoarseTimestepper(Sleepy(), seed=5, executor="serial") as serial:
-        reference = serial([0.0], 0.2)
+        reference = serial([0.0, 0.0], 0.2)
     model = Sleepy(die_once=str(tmp_path / "died"))
     with CoarseTimestepper(model, seed=5, executor="dask", workers=1) as phi:
-        assert phi([0.0], 0.2) == reference
+        assert phi([0.0, 0.0], 0.2) == reference
         client = phi._pool.client
     assert (tmp_path / "died").exists()
     assert client.status == "closed"
@@ -157,7 +145,7 @@ def test_an_unreachable_scheduler_is_an_input_error_after_the_connect_timeout(ca
         with CoarseTimestepper(Sleepy(), scheduler="tcp://127.0.0.1:9") as phi:
             with pytest.raises(InputError, match=r"scheduler = 'tcp://127.0.0.1:9': could not "
                                                  r"connect to a Dask scheduler within 1 s"):
-                phi([0.0], 0.0)
+                phi([0.0, 0.0], 0.0)
         assert main(["step", "no-oxidation-kmc", "--x", "0.4", "--set", "sites=100",
                      "--scheduler", "tcp://127.0.0.1:9"]) == 2
     err = capsys.readouterr().err
