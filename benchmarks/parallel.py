@@ -14,6 +14,7 @@ shared machine hits every row alike; the best time counts.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -35,6 +36,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
 
+    load_before = os.getloadavg()[0]
     model = Registry().create("timestepper", "no-oxidation-kmc")  # shipped defaults
     rows = {"one core (serial)": dict(executor="serial"),
             "2 processes (default executor)": dict(executor="processes", workers=2),
@@ -60,7 +62,9 @@ def main() -> None:
 
     best = {name: min(t) for name, t in times.items()}
     print(f"paper-scale KMC coarse step: {model.sites} sites x {model.realizations} "
-          f"realizations, T = {model.T}; best of {args.repeats} (median in brackets)\n")
+          f"realizations, T = {model.T}; best of {args.repeats} (median in brackets); "
+          f"load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after "
+          f"on {os.cpu_count()} cores\n")
     print("| executor | tasks per step | best (median) | ratio |")
     print("|---|---|---|---|")
     for name in rows:
