@@ -2,11 +2,15 @@
 sites, 100 realizations, T = 0.5), one table from one run.
 
 Rows: one core (the baseline), the default executor (a process per core), and Dask
-LocalClusters of 1 and 2 single-threaded worker processes (``executor="dask"``), each ratio
-against the row it scales from, measured in the same run. Every timestepper is warmed up
-first (pool and cluster start-up, the numba cache loaded in every worker) and then timed
-``--repeats`` times, interleaved round by round so that a burst of load from elsewhere on a
-shared machine hits every row alike; the best time counts.
+LocalClusters of 1 and 2 single-threaded worker processes, started as ``--executor dask``
+starts them (:meth:`coarseframe.cluster.DaskCluster.start`), each ratio against the row it
+scales from, measured in the same run. Every timestepper is warmed up first (pool and cluster
+start-up, the numba cache loaded in every worker), checked to give the serial numbers, and
+then timed ``--repeats`` times, interleaved round by round so that a burst of load from
+elsewhere on a shared machine hits every row alike; the best time counts. The last column is
+what a call costs on that executor besides simulating: the same ensemble with a horizon of
+1e-9 (no KMC event), through a second timestepper on the same pool or cluster (so that the
+first one's split is not disturbed), minus the same on one core.
 
     python benchmarks/parallel.py [--repeats 7]
 """
@@ -17,17 +21,18 @@ import argparse
 import os
 import statistics
 import time
-
-import numpy as np
+from collections.abc import Callable
 
 from coarseframe import CoarseTimestepper, Registry
+from coarseframe.cluster import DaskCluster
 
 THETA, KR = 0.4920, 3.9617
+NO_EVENT = 1e-9
 
 
-def timed(phi: CoarseTimestepper) -> float:
+def timed(call: Callable[[], object]) -> float:
     started = time.perf_counter()
-    phi([THETA], KR)
+    call()
     return time.perf_counter() - started
 
 
@@ -38,44 +43,56 @@ def main() -> None:
 
     load_before = os.getloadavg()[0]
     model = Registry().create("timestepper", "no-oxidation-kmc")  # shipped defaults
-    rows = {"one core (serial)": dict(executor="serial"),
-            "2 processes (default executor)": dict(executor="processes", workers=2),
-            "LocalCluster, 1 worker": dict(executor="dask", workers=1),
-            "LocalCluster, 2 workers": dict(executor="dask", workers=2)}
-    scales_from = {"2 processes (default executor)": "one core (serial)",
-                   "LocalCluster, 1 worker": "one core (serial)",
-                   "LocalCluster, 2 workers": "LocalCluster, 1 worker"}
-    phis = {name: CoarseTimestepper(model, seed=1, **options) for name, options in rows.items()}
+    clusters = {1: DaskCluster.start(1), 2: DaskCluster.start(2)}
+    rows = {"one core (serial)": ("one core (serial)", dict(executor="serial")),
+            "2 processes (default executor)": ("one core (serial)",
+                                               dict(executor="processes", workers=2)),
+            "LocalCluster, 1 worker": ("one core (serial)", dict(scheduler=clusters[1].client)),
+            "LocalCluster, 2 workers": ("LocalCluster, 1 worker",
+                                        dict(scheduler=clusters[2].client))}
+    phis = {name: CoarseTimestepper(model, seed=1, **options)
+            for name, (_, options) in rows.items()}
+    # the fixed cost: a second timestepper per pool (the processes row shares none: its own)
+    idle = {name: CoarseTimestepper(model, seed=2, **options)
+            for name, (_, options) in rows.items()}
     try:
         reference = phis["one core (serial)"]([THETA], KR)
         for phi in phis.values():
             phi.calls = phi.seeds_drawn = 0  # every row simulates the same steps
             assert phi([THETA], KR) == reference, "an executor changed the result"
+        for phi in idle.values():
+            phi([THETA], KR, horizon=NO_EVENT)
         times: dict[str, list[float]] = {name: [] for name in rows}
+        fixed: dict[str, list[float]] = {name: [] for name in rows}
         for _ in range(args.repeats):
-            for name, phi in phis.items():
-                times[name].append(timed(phi))
-        blocks = {name: phi.blocks for name, phi in phis.items()}
+            for name in rows:
+                times[name].append(timed(lambda: phis[name]([THETA], KR)))
+                fixed[name].append(timed(lambda: idle[name]([THETA], KR, horizon=NO_EVENT)))
+        tasks = {name: max(phi.blocks, 1) for name, phi in phis.items()}
     finally:
-        for phi in phis.values():
+        for phi in [*phis.values(), *idle.values()]:
             phi.close()
+        for cluster in clusters.values():
+            cluster.shutdown()
 
     best = {name: min(t) for name, t in times.items()}
+    inline = min(fixed["one core (serial)"])
     print(f"paper-scale KMC coarse step: {model.sites} sites x {model.realizations} "
           f"realizations, T = {model.T}; best of {args.repeats} (median in brackets); "
           f"load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after "
           f"on {os.cpu_count()} cores\n")
-    print("| executor | tasks per step | best (median) | ratio |")
-    print("|---|---|---|---|")
-    for name in rows:
-        base = scales_from.get(name)
-        ratio = f"{best[base] / best[name]:.2f}x {base}" if base else "1 (baseline)"
-        print(f"| {name} | {blocks[name] or 1} | {best[name]:.3f} s "
-              f"({statistics.median(times[name]):.3f} s) | {ratio} |")
+    print("| executor | tasks per step | best (median) | ratio | cost of a call besides "
+          "simulating |")
+    print("|---|---|---|---|---|")
+    for name, (base, _) in rows.items():
+        ratio = f"{best[base] / best[name]:.2f}x {base}" if base != name else "1 (baseline)"
+        print(f"| {name} | {tasks[name]} | {best[name]:.3f} s "
+              f"({statistics.median(times[name]):.3f} s) | {ratio} | "
+              f"{1e3 * (min(fixed[name]) - inline):.1f} ms |")
     target = best["LocalCluster, 1 worker"] / best["LocalCluster, 2 workers"]
-    print(f"\ntarget LocalCluster 2 workers >= 1.8x 1 worker: {'met' if target >= 1.8 else 'NOT met'}"
-          f" ({target:.2f}x)")
-    print(f"theta {THETA} -> {np.round(reference.mean[0], 4)} (identical on every executor)")
+    print(f"\ntarget LocalCluster 2 workers >= 1.8x 1 worker: "
+          f"{'met' if target >= 1.8 else 'NOT met'} ({target:.2f}x); every row gave the "
+          f"serial numbers (theta {THETA} -> {reference.mean[0]:.5f})")
 
 
 if __name__ == "__main__":  # the LocalCluster's worker processes import this module again

@@ -35,6 +35,31 @@ restart). Each worker's statistical profiler samples every thread's stack every 
 taken from the simulation when the workers fill the cores, as they do here."""
 
 
+class _Quiet:
+    """The ``distributed`` logger held at ERROR while any LocalCluster of ours is open (each
+    LocalCluster's own ``silence_logs`` restores the level when it closes, even while another
+    is still open), and given back its level when the last one closes."""
+
+    def __init__(self) -> None:
+        self.open = 0
+        self.level = logging.NOTSET
+
+    def enter(self) -> None:
+        logger = logging.getLogger("distributed")
+        if not self.open:
+            self.level = logger.level
+        self.open += 1
+        logger.setLevel(logging.ERROR)
+
+    def leave(self) -> None:
+        self.open -= 1
+        logging.getLogger("distributed").setLevel(self.level if not self.open
+                                                  else logging.ERROR)
+
+
+_quiet = _Quiet()
+
+
 class WorkerLost(BrokenExecutor):
     """A task's worker died more often than Dask allows, or the scheduler dropped the task."""
 
@@ -64,29 +89,25 @@ class DaskCluster(Executor):
     """
 
     def __init__(self, client: distributed.Client, description: str, *,
-                 owned: bool, log_level: int | None = None) -> None:
+                 owned: bool) -> None:
         self.client = client
         self.description = description
         """What the cluster is, for messages ("a LocalCluster of 2 workers")."""
         self.owned = owned
         """Whether :meth:`shutdown` closes the client (and the cluster it started)."""
-        self._log_level = log_level
-        """The ``distributed`` logger's level before :meth:`start` quietened it."""
 
     @classmethod
     def start(cls, workers: int) -> DaskCluster:
         """A quiet ``LocalCluster`` of ``workers`` single-threaded worker processes (no
         dashboard; closed with this object). Processes, because a plugin's Python code holds
         the GIL; one thread each, so that the cluster's threads are the machine's cores.
-        Until it is closed, the scheduler and nannies it runs in this process log errors only
+        While any is open, the scheduler and nannies it runs in this process log errors only
         (their INFO lines on starting and closing are not the run's business)."""
         check_installed("executor = 'dask'")
         import dask
         import distributed
 
-        logger = logging.getLogger("distributed")
-        level = logger.level
-        logger.setLevel(logging.ERROR)
+        _quiet.enter()
         try:
             with dask.config.set(THROUGHPUT):
                 cluster = distributed.LocalCluster(
@@ -95,10 +116,9 @@ class DaskCluster(Executor):
                     scheduler_kwargs={"dashboard_address": ":0"})  # no warning if 8787 is taken
             client = distributed.Client(cluster, set_as_default=False)
         except BaseException:
-            logger.setLevel(level)
+            _quiet.leave()
             raise
-        return cls(client, f"a LocalCluster of {workers} worker(s)", owned=True,
-                   log_level=level)
+        return cls(client, f"a LocalCluster of {workers} worker(s)", owned=True)
 
     @classmethod
     def connect(cls, address: str) -> DaskCluster:
@@ -164,11 +184,10 @@ class DaskCluster(Executor):
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         """Close the client (and the LocalCluster it started) if this object opened it."""
         if self.owned:
+            self.owned = False
             cluster = self.client.cluster
             self.client.close()
             if cluster is not None:
                 cluster.close()
-        if self._log_level is not None:
-            logging.getLogger("distributed").setLevel(self._log_level)
-            self._log_level = None
+                _quiet.leave()
 
