@@ -15,9 +15,12 @@ reported, not retried. A task lost that way, or cancelled by the scheduler, fail
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import logging
-from collections.abc import Callable
+import signal
+import threading
+from collections.abc import Callable, Iterator
 from concurrent.futures import BrokenExecutor, Executor, Future
 from typing import TYPE_CHECKING, Any
 
@@ -58,6 +61,19 @@ class _Quiet:
 
 
 _quiet = _Quiet()
+
+
+@contextlib.contextmanager
+def _interrupts_ignored() -> Iterator[None]:
+    """SIGINT ignored within the block, in the main thread (elsewhere it cannot be set)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 class WorkerLost(BrokenExecutor):
@@ -102,14 +118,19 @@ class DaskCluster(Executor):
         dashboard; closed with this object). Processes, because a plugin's Python code holds
         the GIL; one thread each, so that the cluster's threads are the machine's cores.
         While any is open, the scheduler and nannies it runs in this process log errors only
-        (their INFO lines on starting and closing are not the run's business)."""
+        (their INFO lines on starting and closing are not the run's business).
+
+        The workers ignore SIGINT: a terminal's Ctrl-C goes to the whole process group, and
+        this process, which closes the cluster, should be the only one to react (no worker
+        tracebacks). They inherit that from this process, which ignores SIGINT while they
+        are spawned (a worker a nanny restarts later does not)."""
         check_installed("executor = 'dask'")
         import dask
         import distributed
 
         _quiet.enter()
         try:
-            with dask.config.set(THROUGHPUT):
+            with dask.config.set(THROUGHPUT), _interrupts_ignored():
                 cluster = distributed.LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
                     dashboard_address=None, silence_logs=logging.ERROR,
