@@ -109,6 +109,14 @@ def test_the_split_follows_the_cluster_and_never_changes_a_result(cluster):
     assert steps == reference
 
 
+def test_step_says_how_many_tasks_it_sent(cluster, capsys):
+    cluster.scale(2)
+    cluster.wait_for_workers(2)
+    assert main(["step", "no-oxidation-kmc", "--x", "0.4", "--set", "sites=2000", "--set",
+                 "realizations=10", "--scheduler", cluster.scheduler_address, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["tasks"] == 2  # one per thread at first
+
+
 def test_a_simulator_exception_is_reported_once_not_retried(cluster):
     with CoarseTimestepper(Sleepy(fail_at=1), scheduler=cluster.scheduler_address) as phi:
         EVOLVED.clear()
