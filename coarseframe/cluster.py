@@ -29,9 +29,6 @@ from coarseframe.errors import InputError, SimulatorError
 if TYPE_CHECKING:
     import distributed
 
-INSTALL_HINT = "pip install 'coarseframe[dask]'"
-
-
 THROUGHPUT = {"distributed.worker.profile.enabled": False}
 """Dask settings of the LocalCluster a run starts (its nannies keep them for the workers they
 restart). Each worker's statistical profiler samples every thread's stack every 10 ms: CPU
@@ -84,7 +81,7 @@ def check_installed(what: str) -> None:
     """An InputError naming ``what`` unless ``distributed`` can be imported."""
     if importlib.util.find_spec("distributed") is None:
         raise InputError(f"{what} needs Dask's distributed package, which is not installed "
-                         f"({INSTALL_HINT})")
+                         "(pip install 'coarseframe[dask]')")
 
 
 def _connect_timeout() -> float:
@@ -186,17 +183,22 @@ class DaskCluster(Executor):
         def settle(task: distributed.Future) -> None:
             if not future.set_running_or_notify_cancel():
                 return  # cancelled here: the task was cancelled with it
-            if task.status == "finished":
-                future.set_result(task.result())
-            elif task.status == "cancelled":
+            if task.status == "cancelled":
                 future.set_exception(WorkerLost(f"{self.description} cancelled the task "
                                                 "(its scheduler or workers went away)"))
-            else:
-                exc = task.exception()
-                if type(exc).__name__ == "KilledWorker":
-                    exc = WorkerLost(f"Dask gave up on the task after its worker died "
+                return
+            try:
+                outcome = task.result() if task.status == "finished" else task.exception()
+            except Exception as exc:  # the result was lost on its way here
+                outcome = WorkerLost(f"the task's result was lost on {self.description} "
+                                     f"({type(exc).__name__}: {exc})")
+            if type(outcome).__name__ == "KilledWorker":
+                outcome = WorkerLost(f"Dask gave up on the task after its worker died "
                                      f"repeatedly on {self.description}")
-                future.set_exception(exc)
+            if isinstance(outcome, BaseException):
+                future.set_exception(outcome)
+            else:
+                future.set_result(outcome)
 
         future.add_done_callback(cancel_task)
         task.add_done_callback(settle)
