@@ -7,10 +7,11 @@ Every run is ``coarseframe trace MODEL [--set ...] --continuator C --seed 1 --ou
 --json RUN.json``. Coarse steps per point: the run's own count after its start
 over its accepted points when it finishes; for a killed run every coarse step in its log (the
 start's included). A run that overruns the cap is killed (its process group) and its branch is
-read back from the MCAP log (flushed after every point): only the branch_point, fold and stop
-records are decoded, since ``coarseframe show`` decodes every estimate record, whose m^2 x m^2
-covariance makes it take minutes at m = 100. Folds are matched to the model's independent reference (closed form for the
-cubic models, the extended-system solve for the tubular reactor): relative error in p of the
+read back from the MCAP log (flushed after every point): only the branch_point,
+special_point and stop records are decoded, since ``coarseframe show`` decodes every estimate
+record, whose m^2 x m^2 covariance makes it take minutes at m = 100. Folds (special points of
+kind ``fold``) are matched to the model's independent reference (closed form for the cubic
+models, the extended-system solve for the tubular reactor): relative error in p of the
 nearest found fold, or "missed".
 """
 
@@ -126,10 +127,10 @@ def _limit_memory(gigabytes: float) -> Callable[[], None]:
 
 def read_log(path: Path) -> dict:
     """Accepted points, folds and stop reason of a (possibly killed) run's log: one pass of
-    MCAP's stream reader, decoding only the branch_point, fold and stop messages."""
+    MCAP's stream reader, decoding only the branch_point, special_point and stop messages."""
     from mcap.records import Channel, Message
     from mcap.stream_reader import StreamReader
-    points, folds, stop, coarse_steps = [], [], None, 0
+    points, special, stop, coarse_steps = [], [], None, 0
     topics: dict[int, str] = {}
     try:
         with open(path, "rb") as stream:
@@ -142,17 +143,18 @@ def read_log(path: Path) -> dict:
                 topic = topics.get(record.channel_id)
                 if topic == "coarse_step":
                     coarse_steps += 1
-                elif topic in ("branch_point", "fold", "stop"):
+                elif topic in ("branch_point", "special_point", "stop"):
                     data = json.loads(record.data)
                     if topic == "branch_point" and data.get("accepted"):
                         points.append({"p": data["point"]["p"]})
-                    elif topic == "fold":
-                        folds.append({"p": data["p"]})
+                    elif topic == "special_point":
+                        special.append({"kind": data["kind"], "p": data["p"]})
                     elif topic == "stop":
                         stop = data.get("reason")
     except Exception as exc:  # the kill cut the file inside a record: keep what was read
         stop = stop or f"log cut ({type(exc).__name__})"
-    return {"points": points, "folds": folds, "stop_reason": stop, "coarse_steps": coarse_steps}
+    return {"points": points, "special_points": special, "stop_reason": stop,
+            "coarse_steps": coarse_steps}
 
 
 def run(case: Case, continuator: str, cap: float, workdir: Path, memory_gb: float) -> dict:
@@ -197,7 +199,8 @@ def run(case: Case, continuator: str, cap: float, workdir: Path, memory_gb: floa
         stop += f" ({last_error[-1][:160]})"
     result.update(points=len(points), coarse_steps=steps,
                   steps_per_point=round(steps / len(points), 1) if points else None,
-                  stop=stop, folds=[f["p"] for f in branch.get("folds", [])])
+                  stop=stop, folds=[sp["p"] for sp in branch.get("special_points", [])
+                                    if sp["kind"] == "fold"])
     return result
 
 
