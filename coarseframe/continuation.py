@@ -92,6 +92,19 @@ class ContinuationConfig:
                                doc="noise floor (relative) for deterministic models")
     scale_window: int = bounded(4, 2, math.inf, integer=True,
                                 doc="points over which coordinate scales are taken")
+    chord: bool = attrs.field(
+        default=True, converter=bool,
+        metadata={"doc": "deterministic models: each arc's corrector starts from the "
+                         "linearization at the last point, Broyden-updated by its iterates, "
+                         "instead of a fresh estimate at the predictor (after a rejected step "
+                         "it gets one), and the point's linearization reuses the corrector's "
+                         "last coarse step",
+                  "accepted": "true or false"})
+    settle_once: bool = attrs.field(
+        default=True, converter=bool,
+        metadata={"doc": "deterministic models: settled at the first iterate inside the "
+                         "noise floor after a contraction, not settle_window of them",
+                  "accepted": "true or false"})
     turn_from_tangent: bool = attrs.field(
         default=True, converter=bool,
         metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
@@ -118,7 +131,8 @@ class ContinuationConfig:
 
     @property
     def rule(self) -> SettleRule:
-        return SettleRule(window=self.settle_window, tolerance=self.tolerance)
+        return SettleRule(window=self.settle_window, tolerance=self.tolerance,
+                          once=self.settle_once)
 
 
 def make_point(correction: Correction, arc: Arc, model: LinearModel,
@@ -136,21 +150,50 @@ def make_point(correction: Correction, arc: Arc, model: LinearModel,
 
 
 class _Driver:
-    """One trace: the stages, the configuration and what has been spent so far."""
+    """One trace: the stages, the configuration and what has been spent so far.
+
+    ``chord`` is the linear model of the last accepted point when the next arcs may start
+    from it (deterministic models with the ``chord`` option), else None.
+    """
 
     def __init__(self, phi: CoarseTimestepper, stages: Stages, config: ContinuationConfig,
                  broadcast: Broadcast) -> None:
         self.phi, self.stages, self.config, self.broadcast = phi, stages, config, broadcast
+        self.chord: LinearModel | None = None
 
     def linearize(self, z: np.ndarray) -> LinearModel:
         """The linear model at the physical point z = (x, p)."""
         return linear_model(self.stages.linearizer, self.phi, z[:-1], float(z[-1]),
                             self.broadcast)
 
-    def at_predictor(self, predictor: np.ndarray) -> LinearModel:
-        """The linear model at an arc's physical predictor, its state moved into the coarse
-        bounds (an extrapolated predictor may leave them)."""
-        return self.linearize(np.append(self.phi.clip(predictor[:-1]), predictor[-1]))
+    def corrected(self, arc: Arc, predictor: np.ndarray) -> tuple[LinearModel, Correction]:
+        """The corrector's outcome on ``arc`` and the model it steered by, at an arc's
+        physical predictor, its state moved into the coarse bounds (an extrapolated predictor
+        may leave them). The model is the chord if there is one, from a coarse step at the
+        predictor; where it fails (near a fold the last point's model may be poor), a fresh
+        estimate there, on the same base step, gets its own try."""
+        z = np.append(self.phi.clip(predictor[:-1]), predictor[-1])
+        if self.chord is None:
+            model = self.linearize(z)
+            return model, self.correct(arc, model)
+        carried = self.chord.carried_to(self.phi(z[:-1], float(z[-1])))
+        correction = self.correct(arc, carried)
+        if correction.success:
+            return carried, correction
+        base = carried.base
+        model = linear_model(self.stages.linearizer, self.phi, base.x, base.p, self.broadcast,
+                             base=base)
+        return model, self.correct(arc, model)
+
+    def at_point(self, correction: Correction, arc: Arc) -> LinearModel:
+        """The linear model at a corrected point: for exact models, from the corrector's last
+        coarse step on, with the ``chord`` option (its iterate is within the noise floor of
+        the point), else at the point itself."""
+        step = correction.last_step
+        if not self.config.chord or self.phi.stochastic or step is None:
+            return self.linearize(arc.scaling.to_physical(correction.z))
+        return linear_model(self.stages.linearizer, self.phi, step.x, step.p, self.broadcast,
+                            base=step)
 
     def correct(self, arc: Arc, model: LinearModel) -> Correction:
         return self.stages.corrector.correct(self.phi, arc, model, self.config.rule,
@@ -164,10 +207,10 @@ class _Driver:
         lo, hi = self.phi.model.parameter_bounds
         if not lo <= predictor[-1] <= hi:  # an arc of a detector's choosing may leave them
             return None
-        correction = self.correct(arc, self.at_predictor(predictor))
+        _, correction = self.corrected(arc, predictor)
         if not correction.success:
             return None
-        model = self.linearize(arc.scaling.to_physical(correction.z))
+        model = self.at_point(correction, arc)
         return make_point(correction, arc, model, self.phi.calls - before)
 
     def detect(self, points: Sequence[BranchPoint], noise: np.ndarray | None
@@ -217,14 +260,13 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
         predictor = scaling.to_physical(arc.predictor)
         before = phi.calls
         try:
-            model = driver.at_predictor(predictor)
-            correction = driver.correct(arc, model)
+            model, correction = driver.corrected(arc, predictor)
             noise = model.base.stderr
             verdict, turn = _judge(correction, arc, points[-1], config,
                                    tangent=config.turn_from_tangent and not phi.stochastic,
                                    bounds=phi.model.parameter_bounds)
             if verdict is None and not phi.stochastic:  # exact eigenvalues, tangent at the point
-                model = driver.linearize(arc.scaling.to_physical(correction.z))
+                model = driver.at_point(correction, arc)
         except SimulatorError as exc:
             broadcast.notify("error", Stop("simulator_error", str(exc)))
             reason, message = "simulator_error", str(exc)
@@ -232,6 +274,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
         if verdict is None:
             point = make_point(correction, arc, model, phi.calls - before)
             points.append(point)
+            driver.chord = model if config.chord and not phi.stochastic else None
             broadcast.notify("branch_point", StepDecision(
                 True, "accepted", step, len(points) - 1, predictor, point,
                 correction.iterations, point.coarse_steps))
@@ -244,6 +287,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             step = _next_step(step, turn, config)
             continue
         spent = phi.calls - before
+        driver.chord = None  # the model may be what failed: a fresh estimate next time
         rejected += 1
         broadcast.notify("branch_point", StepDecision(
             False, verdict, step, len(points), predictor, None, correction.iterations, spent))

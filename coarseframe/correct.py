@@ -30,10 +30,19 @@ Vector = NDArray[np.float64]
 
 @attrs.frozen
 class LinearModel:
-    """A and B = dPhi_T/dx, dPhi_T/dp at the predictor, physical units, and its base step."""
+    """A and B = dPhi_T/dx, dPhi_T/dp at the predictor, physical units, and its base step.
+
+    ``update``: the model was estimated elsewhere (at the last branch point: a chord), so the
+    corrector's own iterates update it (Broyden's rule) as they move.
+    """
 
     linearization: Linearization
     base: CoarseStep
+    update: bool = False
+
+    def carried_to(self, base: CoarseStep) -> LinearModel:
+        """This model used as a chord from ``base``'s point on, updated along the way."""
+        return attrs.evolve(self, base=base, update=True)
 
     @property
     def A(self) -> NDArray[np.float64]:
@@ -75,10 +84,11 @@ class LinearModel:
 
 
 def linear_model(linearizer: Linearizer, phi: CoarseTimestepper, x: Vector, p: float,
-                 observers: Broadcast) -> LinearModel:
+                 observers: Broadcast, base: CoarseStep | None = None) -> LinearModel:
     """A and B at (x, p) from the linearizing estimator, announced on the ``estimate`` topic;
-    the base step is computed here and kept, so the corrector's first iteration reuses it."""
-    base = phi(x, p)
+    the base step (``base`` if already computed there) is kept, so the corrector's first
+    iteration reuses it."""
+    base = phi(x, p) if base is None else base
     estimate = linearizer.linearize(phi, x, p, base=base)
     m = phi.dim
     if not (isinstance(estimate, Linearization) and estimate.A.shape == (m, m)
@@ -105,6 +115,8 @@ class Correction:
     covariance: NDArray[np.float64] | None = attrs.field(default=None,
                                                         eq=attrs.cmp_using(eq=_same_array))
     history: tuple[LoopIteration, ...] = ()
+    last_step: CoarseStep | None = None
+    """The coarse step of the last iteration (a base for the linearization at the point)."""
 
 
 class Corrector(Protocol):
@@ -116,7 +128,12 @@ class Corrector(Protocol):
 
 class CorrectorRun:
     """Runs a corrector's iterations: evaluates Phi at scaled points (reusing the
-    linearization's base step), announces each iteration and applies the settling rule."""
+    linearization's base step), announces each iteration and applies the settling rule.
+
+    ``J`` is the augmented Jacobian the corrector steers by; a carried model (``update``) has
+    its [A - I, B] rows corrected after every iteration by Broyden's rank-one rule, so that
+    they match the last move's change of the residual (the arclength row is exact).
+    """
 
     def __init__(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
                  observers: Broadcast) -> None:
@@ -127,6 +144,7 @@ class CorrectorRun:
         self.calls = 0
         self.history: list[Iterate] = []
         self.loop: list[LoopIteration] = []
+        self.last_step: CoarseStep | None = None
 
     def physical(self, z: Vector) -> tuple[Vector, float]:
         full = self.arc.scaling.to_physical(z)
@@ -153,7 +171,10 @@ class CorrectorRun:
             g_noise = max(g_noise, float(np.linalg.norm(g_sensitivity * noise_in_x)))
         iterate = Iterate(z=z, y=step.mean / s_x, y_stderr=stderr, g=self.arc.residual(z),
                           g_noise=g_noise, noisy=bool(np.any(step.stderr > 0)))
+        if self.model.update and self.history and np.array_equal(step.x, self.physical(z)[0]):
+            self._broyden(self.history[-1], iterate)
         self.history.append(iterate)
+        self.last_step = step
         x, p = self.physical(z)
         record = LoopIteration(k=len(self.loop), x=x, p=p, q=q, g=iterate.g, mean=step.mean,
                                stderr=step.stderr)
@@ -161,12 +182,34 @@ class CorrectorRun:
         self.observers.notify("closed_loop", record)
         return iterate, self.rule.settled(self.history, self.J, self.J_stderr)
 
+    def stalled(self) -> bool:
+        """Whether a carried model steers an exact iteration too slowly to be worth going on
+        with: its residuals (in floor units) shrank by less than half per iteration over the
+        last two iterations."""
+        if not self.model.update or len(self.history) < 3 or self.history[-1].noisy:
+            return False
+        sizes = [float(np.linalg.norm(np.append((it.y - it.z[:-1]) / it.y_stderr,
+                                                it.g / it.g_noise)))
+                 for it in self.history[-3:]]
+        return sizes[2] > 0.25 * sizes[0]
+
+    def _broyden(self, before: Iterate, now: Iterate) -> None:
+        """Broyden's update of J's [A - I, B] rows from the move ``before`` -> ``now``."""
+        move = now.z - before.z
+        size = float(move @ move)
+        if size == 0.0:
+            return
+        m = move.size - 1
+        change = (now.y - now.z[:-1]) - (before.y - before.z[:-1])
+        self.J[:m] += np.outer(change - self.J[:m] @ move, move) / size
+
     def success(self, settled: Settled) -> Correction:
         return Correction(True, "settled", len(self.loop), self.calls, settled.z,
-                          settled.covariance, tuple(self.loop))
+                          settled.covariance, tuple(self.loop), self.last_step)
 
     def failure(self, message: str) -> Correction:
-        return Correction(False, message, len(self.loop), self.calls, history=tuple(self.loop))
+        return Correction(False, message, len(self.loop), self.calls, history=tuple(self.loop),
+                          last_step=self.last_step)
 
     def out_of_range(self, z: Vector) -> str | None:
         """Why the scaled point z cannot be evaluated, or None."""

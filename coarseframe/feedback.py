@@ -7,6 +7,11 @@ With the arclength condition integrated as the extra state q and u = p - p1 = -K
 settles (for a stabilizing K) where x = Phi_T(x, p) and g = 0: the branch point on the arc,
 stable or not. The loop starts at the predictor, with q(0) chosen so that p(0) is the
 predicted parameter, so its first coarse step is the linearization's base step.
+
+A model carried from the last point (a chord, exact models) is corrected by every iteration
+(:class:`~coarseframe.correct.CorrectorRun`), and the gains are designed anew on it after
+each one, q reset so that p does not jump (bumpless transfer): with fixed gains a poor model
+leaves the loop contracting slowly however fast its poles.
 """
 
 from __future__ import annotations
@@ -68,6 +73,17 @@ class FeedbackCorrector:
         observers.notify("design", design)
         return design
 
+    def _redesigned(self, track: CorrectorRun, arc: Arc, noise: np.ndarray, design: Design,
+                    observers: Broadcast) -> Design:
+        """Gains designed on the corrector's updated model, or ``design`` if that fails."""
+        m = arc.a.size
+        A, B = track.J[:m, :m] + np.eye(m), track.J[:m, m]
+        try:
+            new = self._design(A, B, arc, noise, observers)
+        except (ControllabilityError, InputError):
+            return design
+        return new if new.spectral_radius < 1 and new.k2 != 0 else design
+
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
         A, B = model.scaled(arc)
@@ -89,6 +105,12 @@ class FeedbackCorrector:
             iterate, settled = track.step(z, q, g_sensitivity)
             if settled is not None:
                 return track.success(settled)
+            if track.stalled():
+                return track.failure("the carried model converges too slowly")
+            if model.update:
+                design = self._redesigned(track, arc, noise, design, observers)
+                k1, k2 = design.k1, design.k2
+                q = -(z[-1] - p1 + k1 @ (z[:-1] - x1)) / k2
             q += iterate.g
             p_next = p1 - float(k1 @ (iterate.y - x1) + k2 * q)
             z = np.append(iterate.y, p_next)

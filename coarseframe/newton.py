@@ -1,7 +1,8 @@
 """Classical coarse pseudo-arclength correction: Newton on F(z) = (Phi_T(x, p) - x, g(x, p)).
 
 The Jacobian J = [[A - I, B], [a, beta]] is the one estimated at the predictor (a chord
-method: one coarse step per iteration, as the feedback loop). Iterates stop by the same
+method: one coarse step per iteration, as the feedback loop), or one carried from the last
+point and updated by Broyden's rule as the iterates move (:class:`~coarseframe.correct.CorrectorRun`). Iterates stop by the same
 noise-based settling rule as the feedback corrector, so the two are compared on equal terms.
 """
 
@@ -32,7 +33,9 @@ class NewtonCorrector:
             iterate, settled = track.step(z)
             if settled is not None:
                 return track.success(settled)
-            z = z - np.linalg.solve(J, np.append(iterate.y - z[:-1], iterate.g))
+            if track.stalled():
+                return track.failure("the carried model converges too slowly")
+            z = z - np.linalg.solve(track.J, np.append(iterate.y - z[:-1], iterate.g))
             problem = track.out_of_range(z)
             if problem:
                 return track.failure(f"Newton diverged: {problem}")

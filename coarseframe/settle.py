@@ -16,7 +16,9 @@ The iteration has settled when, over the last ``window`` iterations,
 
 For deterministic models the noise is replaced by a floor of ``tolerance`` relative to the
 values (physical units: an integrator's rounding does not shrink when a coordinate is scaled
-up), applied by the caller when it builds the iterates. The settled point is the mean of
+up), applied by the caller when it builds the iterates. There is no scatter to average over
+then: with ``once``, an exact iteration has settled at the first iterate inside the floor
+whose residual is no larger than the one before (a contraction, not a passing crossing). The settled point is the mean of
 the window's estimates (the last one for deterministic models); its covariance is the mean of
 J^-1 diag(s_k^2, 0) J^-T divided by the window length, the estimates' errors being
 independent (fresh random numbers at every coarse step).
@@ -61,6 +63,7 @@ class SettleRule:
     z_crit: float = 4.0
     alpha: float = 0.01
     tolerance: float = 1e-12
+    once: bool = False
 
     def settled(self, history: list[Iterate], J: NDArray[np.float64],
                 J_stderr: NDArray[np.float64] | None = None) -> Settled | None:
@@ -70,17 +73,16 @@ class SettleRule:
             iterates move, an error in the model shows up as scatter of the one-step
             estimates, which the chi-square test then allows for.
         """
+        if self.once and history and not history[-1].noisy:
+            return self._settled_once(history, J)
         if len(history) < self.window:
             return None
         recent = history[-self.window:]
         previous = history[-self.window - 1: -1] if len(history) > self.window else \
             [history[0], *history[-self.window:-1]]
-        for now, before in zip(recent, previous, strict=True):
-            scale = np.hypot(now.y_stderr, before.y_stderr)
-            if np.any(np.abs(now.y - now.z[:-1]) > self.z_crit * scale):
-                return None
-            if abs(now.g) > self.z_crit * now.g_noise:
-                return None
+        if not all(self._inside(now, before) for now, before in zip(recent, previous,
+                                                                    strict=True)):
+            return None
         m = J.shape[0] - 1
         J_inv = np.linalg.inv(J)
         estimates = []
@@ -116,3 +118,25 @@ class SettleRule:
             variance[:m] = (J_stderr ** 2) @ (offset ** 2)
             covariance = covariance + J_inv @ np.diag(variance) @ J_inv.T
         return Settled(estimate, covariance)
+
+    def _inside(self, now: Iterate, before: Iterate) -> bool:
+        """Whether the residuals of ``now`` are within ``z_crit`` of their noise (``before``:
+        the iterate whose mean ``now`` started from)."""
+        scale = np.hypot(now.y_stderr, before.y_stderr)
+        return bool(np.all(np.abs(now.y - now.z[:-1]) <= self.z_crit * scale)
+                    and abs(now.g) <= self.z_crit * now.g_noise)
+
+    def _settled_once(self, history: list[Iterate], J: NDArray[np.float64]) -> Settled | None:
+        """An exact iteration: the last iterate inside the floor, its residual (in floor
+        units) no larger than the previous one's; the point is its one-step estimate."""
+        if len(history) < 2:
+            return None
+        before, now = history[-2], history[-1]
+        if not self._inside(now, before):
+            return None
+        residuals = [np.append((it.y - it.z[:-1]) / it.y_stderr, it.g / it.g_noise)
+                     for it in (before, now)]
+        if np.linalg.norm(residuals[1]) > np.linalg.norm(residuals[0]):
+            return None
+        F = np.append(now.y - now.z[:-1], now.g)
+        return Settled(now.z - np.linalg.solve(J, F), np.zeros((now.z.size, now.z.size)))

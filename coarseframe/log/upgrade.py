@@ -74,16 +74,17 @@ def _format_1(data: Any) -> Any:
 
 def _config(data: dict[str, Any]) -> dict[str, Any]:
     """Format 1 set the fold refinements as a continuator option (today the fold detector has
-    them, with more for exact models), judged steps by their turn from the secant alone, and
-    its default start simulated without a transient phase: its configs say so explicitly, so
-    replay and resume redo what the run did."""
+    them, with more for exact models), judged steps by their turn from the secant alone,
+    estimated a fresh linear model at every predictor and settled exact iterations over
+    settle_window iterates, and its default start simulated without a transient phase: its
+    configs say so explicitly, so replay and resume redo what the run did."""
     if data.get("start") is None:
         data = {**data, "start": {TYPE_KEY: "coarseframe.continuators:Start", "transient": 0.0}}
     if data.get("continuator") not in ("feedback", "newton"):
         return data
     params = dict(data.get("continuator_params") or {})
     refinements = params.pop("fold_refinements", 3)
-    params["turn_from_tangent"] = False
+    params.update(turn_from_tangent=False, chord=False, settle_once=False)
     fold = {TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
             "params": {"refinements": refinements, "exact_refinements": refinements}}
     return {**data, "continuator_params": params, "detectors": [fold]}
