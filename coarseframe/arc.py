@@ -7,10 +7,17 @@ never measured in units smaller than the fluctuations) and by a small fraction o
 coordinate's spread along the whole branch. On the NO model's upper branch, where theta moves
 by 0.01 while kr moves by 24, theta is measured in hundredths and kr in units; past the fold
 the scales follow the branch.
+
+With ``per_coordinate`` the scales also grow with the number of coordinates, by
+sqrt((m + 1) / 2), so that a scaled distance is a root-mean-square over the coordinates (m = 1
+is unchanged): a chord along which every coordinate moves by its recent spread then has the
+same scaled length, and a step of one scaled unit the same number of point spacings, whether
+the state has one variable or a hundred (in the Euclidean norm it would grow as sqrt(m + 1)).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import attrs
@@ -43,9 +50,11 @@ class Scaling:
 
     @classmethod
     def from_points(cls, points: Sequence[BranchPoint], window: int,
-                    noise: Vector | None = None) -> Scaling:
+                    noise: Vector | None = None, per_coordinate: bool = False) -> Scaling:
         """Scales from the last ``window`` points; ``noise`` is the standard error of one
-        coarse step of the timestepper (x part), which floors the x scales too."""
+        coarse step of the timestepper (x part), which floors the x scales too;
+        ``per_coordinate``: distances are root-mean-square over the coordinates (module
+        docstring)."""
         values = np.array([stacked(pt) for pt in points])
         errors = np.array([np.append(pt.x_stderr, pt.p_stderr) for pt in points])
         recent = values[-window:]
@@ -56,7 +65,8 @@ class Scaling:
             BRANCH_FLOOR * (values.max(axis=0) - values.min(axis=0)),
             ABSOLUTE_FLOOR * (1.0 + np.abs(values[-1])),
         ])
-        return cls(np.maximum(spread, floors))
+        size = math.sqrt(values.shape[1] / 2) if per_coordinate else 1.0
+        return cls(np.maximum(spread, floors) * size)
 
     def to_scaled(self, z: Vector) -> Vector:
         return np.asarray(z, dtype=np.float64) / self.scales

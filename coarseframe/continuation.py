@@ -105,6 +105,13 @@ class ContinuationConfig:
         metadata={"doc": "deterministic models: settled at the first iterate inside the "
                          "noise floor after a contraction, not settle_window of them",
                   "accepted": "true or false"})
+    rms_distance: bool = attrs.field(
+        default=True, converter=bool,
+        metadata={"doc": "arclength distances are root-mean-square over the coordinates "
+                         "(m = 1 unchanged), so that a step means the same number of point "
+                         "spacings whatever the number of variables (false: Euclidean, "
+                         "which shrinks the steps of a many-variable state)",
+                  "accepted": "true or false"})
     turn_from_tangent: bool = attrs.field(
         default=True, converter=bool,
         metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
@@ -128,6 +135,10 @@ class ContinuationConfig:
                              ("step", "step_max"), ("settle_window", "max_iterations")):
             if getattr(self, small) > getattr(self, large):
                 raise InputError(f"{shown(small)} must not exceed {shown(large)}")
+
+    def scaling(self, points: Sequence[BranchPoint], noise: np.ndarray | None) -> Scaling:
+        """The coordinate scales for the next step from ``points`` (see :class:`Scaling`)."""
+        return Scaling.from_points(points, self.scale_window, noise, self.rms_distance)
 
     @property
     def rule(self) -> SettleRule:
@@ -218,7 +229,7 @@ class _Driver:
         """What the detectors find after the newest point, and a simulator failure that
         ended one of their solves."""
         context = DetectionContext(self.phi, tuple(points),
-                                   Scaling.from_points(points, self.config.scale_window, noise),
+                                   self.config.scaling(points, noise),
                                    self.config.tolerance, self.solve)
         found = []
         for detector in self.stages.detectors:
@@ -251,7 +262,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
     while len(points) < config.max_points:
-        scaling = Scaling.from_points(points, config.scale_window, noise)
+        scaling = config.scaling(points, noise)
         arc = _limit_to_range(Arc.through(points, step, scaling), points[-1].p, config.p_range)
         if arc is None:
             reason, message = "p_range", (f"{phi.model.parameter} reached the end of p_range "

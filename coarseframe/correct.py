@@ -171,8 +171,6 @@ class CorrectorRun:
             g_noise = max(g_noise, float(np.linalg.norm(g_sensitivity * noise_in_x)))
         iterate = Iterate(z=z, y=step.mean / s_x, y_stderr=stderr, g=self.arc.residual(z),
                           g_noise=g_noise, noisy=bool(np.any(step.stderr > 0)))
-        if self.model.update and self.history and np.array_equal(step.x, self.physical(z)[0]):
-            self._broyden(self.history[-1], iterate)
         self.history.append(iterate)
         self.last_step = step
         x, p = self.physical(z)
@@ -180,7 +178,10 @@ class CorrectorRun:
                                stderr=step.stderr)
         self.loop.append(record)
         self.observers.notify("closed_loop", record)
-        return iterate, self.rule.settled(self.history, self.J, self.J_stderr)
+        settled = self.rule.settled(self.history, self.J, self.J_stderr)  # the model that moved
+        if self.model.update and len(self.history) > 1 and np.array_equal(step.x, x):
+            self._broyden(self.history[-2], iterate)
+        return iterate, settled
 
     def stalled(self) -> bool:
         """Whether a carried model steers an exact iteration too slowly to be worth going on

@@ -17,8 +17,10 @@ The iteration has settled when, over the last ``window`` iterations,
 For deterministic models the noise is replaced by a floor of ``tolerance`` relative to the
 values (physical units: an integrator's rounding does not shrink when a coordinate is scaled
 up), applied by the caller when it builds the iterates. There is no scatter to average over
-then: with ``once``, an exact iteration has settled at the first iterate inside the floor
-whose residual is no larger than the one before (a contraction, not a passing crossing). The settled point is the mean of
+then: with ``once``, an exact iteration has settled at the first iterate whose residuals
+contract and either would be inside the floor at the next iterate at that rate, or were
+predicted by the model to within the floor over the last move (:meth:`SettleRule.settled`);
+its one-step estimate is the point. Otherwise the settled point is the mean of
 the window's estimates (the last one for deterministic models); its covariance is the mean of
 J^-1 diag(s_k^2, 0) J^-T divided by the window length, the estimates' errors being
 independent (fresh random numbers at every coarse step).
@@ -80,9 +82,12 @@ class SettleRule:
         recent = history[-self.window:]
         previous = history[-self.window - 1: -1] if len(history) > self.window else \
             [history[0], *history[-self.window:-1]]
-        if not all(self._inside(now, before) for now, before in zip(recent, previous,
-                                                                    strict=True)):
-            return None
+        for now, before in zip(recent, previous, strict=True):
+            scale = np.hypot(now.y_stderr, before.y_stderr)
+            if np.any(np.abs(now.y - now.z[:-1]) > self.z_crit * scale):
+                return None
+            if abs(now.g) > self.z_crit * now.g_noise:
+                return None
         m = J.shape[0] - 1
         J_inv = np.linalg.inv(J)
         estimates = []
@@ -119,24 +124,29 @@ class SettleRule:
             covariance = covariance + J_inv @ np.diag(variance) @ J_inv.T
         return Settled(estimate, covariance)
 
-    def _inside(self, now: Iterate, before: Iterate) -> bool:
-        """Whether the residuals of ``now`` are within ``z_crit`` of their noise (``before``:
-        the iterate whose mean ``now`` started from)."""
-        scale = np.hypot(now.y_stderr, before.y_stderr)
-        return bool(np.all(np.abs(now.y - now.z[:-1]) <= self.z_crit * scale)
-                    and abs(now.g) <= self.z_crit * now.g_noise)
-
     def _settled_once(self, history: list[Iterate], J: NDArray[np.float64]) -> Settled | None:
-        """An exact iteration: the last iterate inside the floor, its residual (in floor
-        units) no larger than the previous one's; the point is its one-step estimate."""
+        """An exact iteration whose residuals contract (in floor units, by rho <= 1 from the
+        previous iterate), settled at the one-step estimate of its last iterate when either
+        its residuals would be inside the floor at the next iterate at that rate (rho r
+        within z_crit), or the model J explained the last move's change of the residuals to
+        within the floor and the estimate lies no farther than that move (a loop that
+        contracts slowly along modes it leaves in place, with a model that is right)."""
         if len(history) < 2:
             return None
-        before, now = history[-2], history[-1]
-        if not self._inside(now, before):
-            return None
+        before, now = history[-2:]
         residuals = [np.append((it.y - it.z[:-1]) / it.y_stderr, it.g / it.g_noise)
                      for it in (before, now)]
-        if np.linalg.norm(residuals[1]) > np.linalg.norm(residuals[0]):
+        sizes = [float(np.linalg.norm(r)) for r in residuals]
+        if sizes[1] > sizes[0]:
             return None
         F = np.append(now.y - now.z[:-1], now.g)
-        return Settled(now.z - np.linalg.solve(J, F), np.zeros((now.z.size, now.z.size)))
+        correction = np.linalg.solve(J, F)
+        rate = sizes[1] / sizes[0] if sizes[0] > 0 else 0.0
+        if np.any(np.abs(residuals[1]) * rate > self.z_crit):
+            m = now.y.size
+            move = now.z - before.z
+            mismatch = F[:m] - (before.y - before.z[:-1]) - J[:m] @ move
+            if (np.any(np.abs(mismatch) > self.z_crit * now.y_stderr)
+                    or np.linalg.norm(correction) > np.linalg.norm(move)):
+                return None
+        return Settled(now.z - correction, np.zeros((now.z.size, now.z.size)))

@@ -75,8 +75,8 @@ def _format_1(data: Any) -> Any:
 def _config(data: dict[str, Any]) -> dict[str, Any]:
     """Format 1 set the fold refinements as a continuator option (today the fold detector has
     them, with more for exact models), judged steps by their turn from the secant alone,
-    estimated a fresh linear model at every predictor and settled exact iterations over
-    settle_window iterates, and its default start simulated without a transient phase: its
+    estimated a fresh linear model at every predictor, settled exact iterations over
+    settle_window iterates and measured arclength in the Euclidean norm, and its default start simulated without a transient phase: its
     configs say so explicitly, so replay and resume redo what the run did."""
     if data.get("start") is None:
         data = {**data, "start": {TYPE_KEY: "coarseframe.continuators:Start", "transient": 0.0}}
@@ -84,7 +84,8 @@ def _config(data: dict[str, Any]) -> dict[str, Any]:
         return data
     params = dict(data.get("continuator_params") or {})
     refinements = params.pop("fold_refinements", 3)
-    params.update(turn_from_tangent=False, chord=False, settle_once=False)
+    params.update(turn_from_tangent=False, chord=False, settle_once=False,
+                  rms_distance=False)
     fold = {TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
             "params": {"refinements": refinements, "exact_refinements": refinements}}
     return {**data, "continuator_params": params, "detectors": [fold]}
