@@ -27,6 +27,7 @@ from coarseframe.coarse import CoarseTimestepper
 from coarseframe.correct import Correction, Corrector, LinearModel, linear_model
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
+from coarseframe.jacobian import FiniteDifference
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded
 from coarseframe.protocols import Detector, Linearizer
@@ -112,6 +113,13 @@ class ContinuationConfig:
                          "spacings whatever the number of variables (false: Euclidean, "
                          "which shrinks the steps of a many-variable state)",
                   "accepted": "true or false"})
+    forward_points: bool = attrs.field(
+        default=True, converter=bool,
+        metadata={"doc": "deterministic models with chord: a branch point's linearization "
+                         "is by forward differences against the corrector's last coarse step "
+                         "(m + 1 coarse steps, accuracy sqrt(eps)); the detectors' extra "
+                         "points, which locate folds, keep the estimator's",
+                  "accepted": "true or false"})
     turn_from_tangent: bool = attrs.field(
         default=True, converter=bool,
         metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
@@ -196,15 +204,19 @@ class _Driver:
                              base=base)
         return model, self.correct(arc, model)
 
-    def at_point(self, correction: Correction, arc: Arc) -> LinearModel:
-        """The linear model at a corrected point: for exact models, from the corrector's last
-        coarse step on, with the ``chord`` option (its iterate is within the noise floor of
-        the point), else at the point itself."""
+    def at_point(self, correction: Correction, arc: Arc, *, forward: bool = False
+                 ) -> LinearModel:
+        """The linear model at a corrected point: for exact models with the ``chord`` option,
+        at the corrector's last iterate (within its last, contracting, correction of the
+        point), on its coarse step; by forward differences against that step with
+        ``forward`` and the ``forward_points`` option, else by the estimator. Otherwise a
+        fresh estimate at the point itself."""
         step = correction.last_step
         if not self.config.chord or self.phi.stochastic or step is None:
             return self.linearize(arc.scaling.to_physical(correction.z))
-        return linear_model(self.stages.linearizer, self.phi, step.x, step.p, self.broadcast,
-                            base=step)
+        linearizer = (FiniteDifference(one_sided=True) if forward and self.config.forward_points
+                      else self.stages.linearizer)
+        return linear_model(linearizer, self.phi, step.x, step.p, self.broadcast, base=step)
 
     def correct(self, arc: Arc, model: LinearModel) -> Correction:
         return self.stages.corrector.correct(self.phi, arc, model, self.config.rule,
@@ -277,7 +289,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                                    tangent=config.turn_from_tangent and not phi.stochastic,
                                    bounds=phi.model.parameter_bounds)
             if verdict is None and not phi.stochastic:  # exact eigenvalues, tangent at the point
-                model = driver.at_point(correction, arc)
+                model = driver.at_point(correction, arc, forward=True)
         except SimulatorError as exc:
             broadcast.notify("error", Stop("simulator_error", str(exc)))
             reason, message = "simulator_error", str(exc)

@@ -128,25 +128,36 @@ def locate_fold(points: Sequence[BranchPoint], scaling: Scaling, seed: int = 0,
 
 
 def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
-                draws: int = DRAWS) -> SpecialPoint:
+                draws: int = DRAWS, two_sided: bool = False) -> SpecialPoint:
     """Shrink the bracket of the last two points around ``fold``: solve for the branch point
     on the hyperplane through the interpolated fold (across the bracket's chord), keep the
     half where p still turns, and interpolate again, up to ``refinements`` times or until
     the location stops moving. The stderr combines the noise with the last change of the
-    location (the interpolation error)."""
+    location (the interpolation error).
+
+    With ``two_sided``, after the same end of the bracket has been replaced twice in a row
+    (the far end stays, and the interpolation converges only linearly towards it), the next
+    hyperplane is put as far beyond the fold as the moving end lies before it, so that the
+    new point lands on the far side and the bracket closes from both."""
     scaling = context.scaling
     left, right = context.points[-2:]
     after = fold.after
     change = math.inf
+    moved: list[bool] = []  # per refinement: whether the right end was replaced
     for _ in range(refinements):
         z_left = scaling.to_scaled(stacked(left))
         chord = scaling.to_scaled(stacked(right)) - z_left
-        direction = chord / np.linalg.norm(chord)
+        length = float(np.linalg.norm(chord))
+        direction = chord / length
         offset = float(direction @ (scaling.to_scaled(np.append(fold.x, fold.p)) - z_left))
+        if two_sided and len(moved) >= 2 and moved[-1] == moved[-2]:
+            offset = 2 * offset - length if moved[-1] else 2 * offset
+            offset = min(max(offset, 0.0), length)
         middle = context.solve(Arc(z_left, direction, offset, scaling))
         if middle is None:
             break
-        left, right = (left, middle) if turns_between([left, middle], scaling) else (middle, right)
+        moved.append(turns_between([left, middle], scaling))
+        left, right = (left, middle) if moved[-1] else (middle, right)
         refined = locate_fold([left, right], scaling, draws=draws)
         if refined is None:
             break
@@ -174,6 +185,12 @@ class FoldDetector:
                                      doc="deterministic models: most extra points per fold")
     draws: int = bounded(DRAWS, 2, 100_000, integer=True,
                          doc="noise draws behind a fold's standard error")
+    two_sided: bool = attrs.field(
+        default=True, converter=bool,
+        metadata={"doc": "after the same end of the bracket was replaced twice, aim the next "
+                         "extra point beyond the fold, so that the bracket closes from both "
+                         "sides (false: always at the interpolated fold)",
+                  "accepted": "true or false"})
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         if not turns_between(context.points, context.scaling):
@@ -183,4 +200,5 @@ class FoldDetector:
             return []
         exact = not _noisy(context.points[-3:])
         budget = self.exact_refinements if exact and self.refinements else self.refinements
-        return [refine_fold(context, fold, budget, self.draws) if budget else fold]
+        return [refine_fold(context, fold, budget, self.draws, self.two_sided) if budget
+                else fold]

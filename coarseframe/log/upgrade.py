@@ -85,7 +85,8 @@ def _config(data: dict[str, Any]) -> dict[str, Any]:
     params = dict(data.get("continuator_params") or {})
     refinements = params.pop("fold_refinements", 3)
     params.update(turn_from_tangent=False, chord=False, settle_once=False,
-                  rms_distance=False)
+                  forward_points=False, rms_distance=False)
     fold = {TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
-            "params": {"refinements": refinements, "exact_refinements": refinements}}
+            "params": {"refinements": refinements, "exact_refinements": refinements,
+                       "two_sided": False}}
     return {**data, "continuator_params": params, "detectors": [fold]}
