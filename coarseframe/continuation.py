@@ -2,9 +2,11 @@
 continuator shares, assembled from swappable stages (:class:`Stages`).
 
 Each step: from the two last points, the secant and the arclength condition in scaled units
-(:mod:`coarseframe.arc`); A and B estimated at the predictor by the linearizing estimator; a
-corrector (the paper's feedback loop, or Newton) iterated on the coarse timestepper until the
-noise-based rule says it has settled (:mod:`coarseframe.settle`). A point is accepted only if
+(:mod:`coarseframe.arc`); A and B estimated at the predictor by the linearizing estimator (for
+deterministic models, by default, those of the last point, a chord that the corrector updates
+by Broyden's rule as it goes, with a fresh estimate only where that fails); a corrector (the
+paper's feedback loop, or Newton) iterated on the coarse timestepper until the noise-based
+rule says it has settled (:mod:`coarseframe.settle`). A point is accepted only if
 the corrector settled, the branch turned by less than ``max_turn`` degrees, and p stays in
 range; otherwise the step is halved and retried (a too-large step is never accepted on another
 branch). Easy steps grow. After each accepted point the detectors look for special points
@@ -103,8 +105,10 @@ class ContinuationConfig:
                   "accepted": "true or false"})
     settle_once: bool = attrs.field(
         default=True, converter=bool,
-        metadata={"doc": "deterministic models: settled at the first iterate inside the "
-                         "noise floor after a contraction, not settle_window of them",
+        metadata={"doc": "deterministic models: settled at the one-step estimate of the "
+                         "first iterate whose residuals contract and would be inside the "
+                         "noise floor at the next one (or that the model predicted to within "
+                         "it), not after settle_window iterates inside it",
                   "accepted": "true or false"})
     rms_distance: bool = attrs.field(
         default=True, converter=bool,

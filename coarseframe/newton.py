@@ -2,8 +2,9 @@
 
 The Jacobian J = [[A - I, B], [a, beta]] is the one estimated at the predictor (a chord
 method: one coarse step per iteration, as the feedback loop), or one carried from the last
-point and updated by Broyden's rule as the iterates move (:class:`~coarseframe.correct.CorrectorRun`). Iterates stop by the same
-noise-based settling rule as the feedback corrector, so the two are compared on equal terms.
+point and updated by Broyden's rule as the iterates move
+(:class:`~coarseframe.correct.CorrectorRun`). Iterates stop by the same noise-based settling
+rule as the feedback corrector, so the two are compared on equal terms.
 """
 
 from __future__ import annotations

@@ -74,10 +74,11 @@ def _format_1(data: Any) -> Any:
 
 def _config(data: dict[str, Any]) -> dict[str, Any]:
     """Format 1 set the fold refinements as a continuator option (today the fold detector has
-    them, with more for exact models), judged steps by their turn from the secant alone,
-    estimated a fresh linear model at every predictor, settled exact iterations over
-    settle_window iterates and measured arclength in the Euclidean norm, and its default start simulated without a transient phase: its
-    configs say so explicitly, so replay and resume redo what the run did."""
+    them, with more for exact models, closing the bracket from both sides), judged steps by
+    their turn from the secant alone, estimated a fresh linear model by the estimator at every
+    predictor and point, settled exact iterations over settle_window iterates, measured
+    arclength in the Euclidean norm, and its default start simulated without a transient
+    phase: its configs say so explicitly, so replay and resume redo what the run did."""
     if data.get("start") is None:
         data = {**data, "start": {TYPE_KEY: "coarseframe.continuators:Start", "transient": 0.0}}
     if data.get("continuator") not in ("feedback", "newton"):

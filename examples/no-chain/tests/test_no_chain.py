@@ -8,7 +8,7 @@ from coarseframe_no_chain.model import NoChainODE, NoChainSSA
 from coarseframe_no_chain.reference import FOLDS, ChainSteady, branch, folds, steady_state
 from scipy.integrate import solve_ivp
 
-from coarseframe import Registry, make_plugin_manager
+from coarseframe import CoarseTimestepper, Registry, make_plugin_manager
 from coarseframe.errors import InputError
 from coarseframe.testing import (
     assert_consistent_with,
@@ -108,3 +108,15 @@ def test_plugin_registers_its_timesteppers():
     ssa = registry.create("timestepper", "no-chain-ssa", sites=100)
     assert ssa.sites == 100 and ssa.reference_model == "no-chain-ode"
     assert registry.create("timestepper", "no-chain-ode", compartments=32).compartments == 32
+
+
+@pytest.mark.slow
+def test_mean_field_s_curve_is_traced_through_both_folds_with_defaults():
+    """``coarseframe trace no-chain-ode`` with default options (newton: the feedback
+    designer still fails to place the 16-variable loop's poles near the upper fold)."""
+    registry = Registry()
+    model = registry.create("timestepper", "no-chain-ode")
+    branch = registry.create("continuator", "newton", p_range=model.trace_range).trace(
+        CoarseTimestepper(model))
+    assert branch.stop_reason == "p_range"
+    assert [f.p for f in branch.folds] == pytest.approx(FOLDS, rel=1e-6)
