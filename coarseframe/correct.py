@@ -183,16 +183,17 @@ class CorrectorRun:
             self._broyden(self.history[-2], iterate)
         return iterate, settled
 
-    def stalled(self) -> bool:
+    def stalled(self, expected: float = 0.0) -> bool:
         """Whether a carried model steers an exact iteration too slowly to be worth going on
-        with: its residuals (in floor units) shrank by less than half per iteration over the
-        last two iterations."""
+        with: its residuals (in floor units) shrank over the last two iterations by less than
+        a factor 4, and by less than the iteration's ``expected`` contraction per iteration
+        promises (a feedback loop leaves fast modes to decay at their own rate)."""
         if not self.model.update or len(self.history) < 3 or self.history[-1].noisy:
             return False
         sizes = [float(np.linalg.norm(np.append((it.y - it.z[:-1]) / it.y_stderr,
                                                 it.g / it.g_noise)))
                  for it in self.history[-3:]]
-        return sizes[2] > 0.25 * sizes[0]
+        return sizes[2] > max(0.25, expected) * sizes[0]
 
     def _broyden(self, before: Iterate, now: Iterate) -> None:
         """Broyden's update of J's [A - I, B] rows from the move ``before`` -> ``now``."""

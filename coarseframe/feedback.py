@@ -105,7 +105,7 @@ class FeedbackCorrector:
             iterate, settled = track.step(z, q, g_sensitivity)
             if settled is not None:
                 return track.success(settled)
-            if track.stalled():
+            if track.stalled(design.spectral_radius):
                 return track.failure("the carried model converges too slowly")
             if model.update:
                 design = self._redesigned(track, arc, noise, design, observers)
