@@ -31,7 +31,7 @@ from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.jacobian import FiniteDifference
 from coarseframe.observe import Broadcast, Observer
-from coarseframe.params import bounded
+from coarseframe.params import bounded, switch
 from coarseframe.protocols import Detector, Linearizer
 from coarseframe.results import (
     STOP_REASONS,
@@ -95,41 +95,31 @@ class ContinuationConfig:
                                doc="noise floor (relative) for deterministic models")
     scale_window: int = bounded(4, 2, math.inf, integer=True,
                                 doc="points over which coordinate scales are taken")
-    chord: bool = attrs.field(
-        default=True, converter=bool,
-        metadata={"doc": "deterministic models: each arc's corrector starts from the "
-                         "linearization at the last point, Broyden-updated by its iterates, "
-                         "instead of a fresh estimate at the predictor (after a rejected step "
-                         "it gets one), and the point's linearization reuses the corrector's "
-                         "last coarse step",
-                  "accepted": "true or false"})
-    settle_once: bool = attrs.field(
-        default=True, converter=bool,
-        metadata={"doc": "deterministic models: settled at the one-step estimate of the "
-                         "first iterate whose residuals contract and would be inside the "
-                         "noise floor at the next one (or that the model predicted to within "
-                         "it), not after settle_window iterates inside it",
-                  "accepted": "true or false"})
-    rms_distance: bool = attrs.field(
-        default=True, converter=bool,
-        metadata={"doc": "arclength distances are root-mean-square over the coordinates "
-                         "(m = 1 unchanged), so that a step means the same number of point "
-                         "spacings whatever the number of variables (false: Euclidean, "
-                         "which shrinks the steps of a many-variable state)",
-                  "accepted": "true or false"})
-    forward_points: bool = attrs.field(
-        default=True, converter=bool,
-        metadata={"doc": "deterministic models with chord: a branch point's linearization "
-                         "is by forward differences against the corrector's last coarse step "
-                         "(m + 1 coarse steps, accuracy sqrt(eps)); the detectors' extra "
-                         "points, which locate folds, keep the estimator's",
-                  "accepted": "true or false"})
-    turn_from_tangent: bool = attrs.field(
-        default=True, converter=bool,
-        metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
-                         "the secant and from the last point's tangent (a step that crossed "
-                         "a fold leaves a secant that cuts across it)",
-                  "accepted": "true or false"})
+    chord: bool = switch(True, doc=(
+        "deterministic models: each arc's corrector starts from the linearization at "
+        "the last point, Broyden-updated by its iterates, instead of a fresh estimate "
+        "at the predictor (after a rejected step it gets one), and the point's "
+        "linearization reuses the corrector's last coarse step"))
+    settle_once: bool = switch(True, doc=(
+        "deterministic models: settled at the one-step estimate of the first iterate "
+        "whose residuals contract and would be inside the noise floor at the next one "
+        "(or that the model predicted to within it), not after settle_window iterates "
+        "inside it"))
+    rms_distance: bool = switch(True, doc=(
+        "arclength distances are root-mean-square over the coordinates (m = 1 "
+        "unchanged), so that a step means the same number of point spacings whatever "
+        "the number of variables (false: Euclidean, which shrinks the steps of a "
+        "many-variable state)"))
+    forward_points: bool = switch(True, doc=(
+        "deterministic models with chord: a branch point's linearization is by "
+        "forward differences against the corrector's last coarse step (m + 1 coarse "
+        "steps, accuracy sqrt(eps)) when the estimator is finite-difference with "
+        "one_sided auto; the detectors' extra points, which locate folds, keep "
+        "central ones"))
+    turn_from_tangent: bool = switch(True, doc=(
+        "deterministic models: judge a step by the smaller of its turns from the "
+        "secant and from the last point's tangent (a step that crossed a fold leaves "
+        "a secant that cuts across it)"))
 
     @settle_window.validator
     def _no_contradictions(self, attribute: attrs.Attribute, value: int) -> None:
@@ -212,14 +202,17 @@ class _Driver:
                  ) -> LinearModel:
         """The linear model at a corrected point: for exact models with the ``chord`` option,
         at the corrector's last iterate (within its last, contracting, correction of the
-        point), on its coarse step; by forward differences against that step with
-        ``forward`` and the ``forward_points`` option, else by the estimator. Otherwise a
-        fresh estimate at the point itself."""
+        point), on its coarse step, by the estimator; with ``forward`` and the
+        ``forward_points`` option, a finite-difference estimator left to choose its sides
+        (``one_sided`` auto) takes forward differences against that step. Otherwise a fresh
+        estimate at the point itself."""
         step = correction.last_step
         if not self.config.chord or self.phi.stochastic or step is None:
             return self.linearize(arc.scaling.to_physical(correction.z))
-        linearizer = (FiniteDifference(one_sided=True) if forward and self.config.forward_points
-                      else self.stages.linearizer)
+        linearizer = self.stages.linearizer
+        if (forward and self.config.forward_points and isinstance(linearizer, FiniteDifference)
+                and linearizer.one_sided is None):
+            linearizer = attrs.evolve(linearizer, one_sided=True)
         return linear_model(linearizer, self.phi, step.x, step.p, self.broadcast, base=step)
 
     def correct(self, arc: Arc, model: LinearModel) -> Correction:

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from coarseframe.arc import Arc, Scaling, point_tangent, stacked
 from coarseframe.detect import DetectionContext
-from coarseframe.params import bounded
+from coarseframe.params import bounded, switch
 from coarseframe.results import BranchPoint, SpecialPoint
 
 DRAWS = 400
@@ -185,12 +185,10 @@ class FoldDetector:
                                      doc="deterministic models: most extra points per fold")
     draws: int = bounded(DRAWS, 2, 100_000, integer=True,
                          doc="noise draws behind a fold's standard error")
-    two_sided: bool = attrs.field(
-        default=True, converter=bool,
-        metadata={"doc": "after the same end of the bracket was replaced twice, aim the next "
-                         "extra point beyond the fold, so that the bracket closes from both "
-                         "sides (false: always at the interpolated fold)",
-                  "accepted": "true or false"})
+    two_sided: bool = switch(True, doc=(
+        "after the same end of the bracket was replaced twice, aim the next extra "
+        "point beyond the fold, so that the bracket closes from both sides (false: "
+        "always at the interpolated fold)"))
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         if not turns_between(context.points, context.scaling):

@@ -80,6 +80,12 @@ def bounded(default: float, lo: float = -math.inf, hi: float = math.inf, *,
                        metadata={"doc": doc, "range": (lo, hi, lo_open, hi_open)})
 
 
+def switch(default: bool, *, doc: str = "") -> Any:
+    """An attrs field for an on/off option (``accepted``: true or false)."""
+    return attrs.field(default=default, converter=bool,
+                       metadata={"doc": doc, "accepted": "true or false"})
+
+
 def accepted_parameters(factory: Any) -> dict[str, inspect.Parameter]:
     """Keyword parameters a factory accepts (the fields of an attrs class)."""
     signature = inspect.signature(factory)

@@ -45,7 +45,9 @@ def test_default_trace_names_its_components_and_finds_both_folds(tmp_path):
     config = run_log.records("config")[0]
     assert config.estimator is config.designer is config.detectors is None  # the defaults
     methods = {r.method for r in run_log.records("estimate") if isinstance(r, Linearization)}
-    assert methods == {"finite-difference"}  # central differences: the ODE is deterministic
+    # the ODE is deterministic: central differences, forward ones at the branch points
+    # (forward_points), whose base step the corrector has already taken
+    assert methods == {"finite-difference", "forward-difference"}
 
 
 def test_detector_none_finds_no_special_points_and_estimator_regression_is_used(tmp_path):
