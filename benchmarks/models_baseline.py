@@ -36,6 +36,7 @@ BIN = Path(sys.executable).parent
 
 
 def _cubic_folds(factory: Callable[[], object]) -> Callable[[], list[float]]:
+    """The p of each fold of a model with a closed-form ``folds()`` [(x, p), ...]."""
     return lambda: [p for _, p in factory().folds()]
 
 
@@ -96,7 +97,10 @@ def step_seconds(case: Case, repeats: int = 5) -> float:
 
 def cases() -> list[Case]:
     from coarseframe_cubic import CubicODE, SchloglODE
+    from coarseframe_no_oxidation_ode import NoOxidationODE
     found = [
+        Case("no-oxidation-ode", "no-oxidation-ode", (), 1, _cubic_folds(NoOxidationODE),
+             (lambda m: [0.5], 3.96)),
         Case("cubic", "cubic", (), 1, _cubic_folds(CubicODE), (lambda m: [0.0], 0.0)),
         Case("schlogl-ode", "schlogl-ode", (), 1, _cubic_folds(SchloglODE),
              (lambda m: [247.6], 200.0)),

@@ -186,9 +186,9 @@ class FoldDetector:
     draws: int = bounded(DRAWS, 2, 100_000, integer=True,
                          doc="noise draws behind a fold's standard error")
     two_sided: bool = switch(True, doc=(
-        "after the same end of the bracket was replaced twice, aim the next extra "
-        "point beyond the fold, so that the bracket closes from both sides (false: "
-        "always at the interpolated fold)"))
+        "deterministic models: after the same end of the bracket was replaced twice, "
+        "aim the next extra point beyond the fold, so that the bracket closes from "
+        "both sides (false: always at the interpolated fold)"))
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         if not turns_between(context.points, context.scaling):
@@ -198,5 +198,5 @@ class FoldDetector:
             return []
         exact = not _noisy(context.points[-3:])
         budget = self.exact_refinements if exact and self.refinements else self.refinements
-        return [refine_fold(context, fold, budget, self.draws, self.two_sided) if budget
-                else fold]
+        return [refine_fold(context, fold, budget, self.draws, self.two_sided and exact)
+                if budget else fold]
