@@ -94,7 +94,9 @@ def test_stop_reasons(ode):
     phi = CoarseTimestepper(ode)
     assert NewtonContinuator(max_points=5).trace(phi, Start.at_parameter(2.0)).stop_reason \
         == "max_points"
-    stuck = NewtonContinuator(max_iterations=3, step_min=0.3)  # too few to settle on the ODE
+    # three iterations are too few for the windowed rule to settle on the ODE (the exact
+    # rule, settle_once, often needs no more)
+    stuck = NewtonContinuator(max_iterations=3, step_min=0.3, settle_once=False)
     branch = stuck.trace(phi, Start.at_parameter(2.0))
     assert branch.stop_reason == "step_underflow" and len(branch.points) == 2
     assert branch.rejected_steps >= 1
