@@ -82,7 +82,9 @@ def test_estimator_richardson_changes_the_estimates(default, tmp_path_factory):
     estimates, base_estimates = log.records("estimate"), base_log.records("estimate")
     linearizations = [e for e in estimates if hasattr(e, "A")]
     assert {e.method for e in linearizations} == {"richardson"}
-    assert {e.method for e in base_estimates if hasattr(e, "A")} == {"finite-difference"}
+    # the default estimator: central differences, forward ones at the branch points
+    assert {e.method for e in base_estimates if hasattr(e, "A")} == {"finite-difference",
+                                                                    "forward-difference"}
     assert {e.coarse_steps for e in linearizations} == {8}  # 4 per direction vs 2 central
     # the same first point (the simulated start at kr = 2), a different estimate of A there
     first, base_first = linearizations[0], [e for e in base_estimates if hasattr(e, "A")][0]

@@ -477,8 +477,8 @@ def test_a_plugin_topic_is_logged_and_readers_without_its_class_still_read_the_l
     from coarseframe.run import TraceConfig, run_trace
 
     path = tmp_path / "plugin.mcap"
-    config = TraceConfig(model="no-oxidation-ode", continuator_params={"max_points": 10},
-                         seed=1)
+    config = TraceConfig(model="no-oxidation-ode", continuator_params={"max_points": 20},
+                         seed=1)  # enough coarse steps for several stats records (one per 50)
     with Recorder(path) as recorder:
         branch = run_trace(config, observers=[recorder, StatsObserver(recorder)])
     with open(path, "rb") as stream:
