@@ -2,9 +2,11 @@
 continuator shares, assembled from swappable stages (:class:`Stages`).
 
 Each step: from the two last points, the secant and the arclength condition in scaled units
-(:mod:`coarseframe.arc`); A and B estimated at the predictor by the linearizing estimator; a
-corrector (the paper's feedback loop, or Newton) iterated on the coarse timestepper until the
-noise-based rule says it has settled (:mod:`coarseframe.settle`). A point is accepted only if
+(:mod:`coarseframe.arc`); A and B estimated at the predictor by the linearizing estimator (for
+deterministic models, by default, those of the last point, a chord that the corrector updates
+by Broyden's rule as it goes, with a fresh estimate only where that fails); a corrector (the
+paper's feedback loop, or Newton) iterated on the coarse timestepper until the noise-based
+rule says it has settled (:mod:`coarseframe.settle`). A point is accepted only if
 the corrector settled, the branch turned by less than ``max_turn`` degrees, and p stays in
 range; otherwise the step is halved and retried (a too-large step is never accepted on another
 branch), as it is when the simulator fails on the way (``failure_retries`` times in a row at
@@ -28,8 +30,9 @@ from coarseframe.coarse import CoarseTimestepper
 from coarseframe.correct import Correction, Corrector, LinearModel, linear_model
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
+from coarseframe.jacobian import FiniteDifference
 from coarseframe.observe import Broadcast, Observer
-from coarseframe.params import bounded
+from coarseframe.params import bounded, switch
 from coarseframe.protocols import Detector, Linearizer
 from coarseframe.results import (
     STOP_REASONS,
@@ -105,12 +108,31 @@ class ContinuationConfig:
         10.0, 0.0, math.inf,
         doc="a corrector gives up when its iterate gets this far from the predictor (scaled "
             "units per unit of max(step, 1)): the parameter ran away from the arc (0: never)")
-    turn_from_tangent: bool = attrs.field(
-        default=True, converter=bool,
-        metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
-                         "the secant and from the last point's tangent (a step that crossed "
-                         "a fold leaves a secant that cuts across it)",
-                  "accepted": "true or false"})
+    chord: bool = switch(True, doc=(
+        "deterministic models: each arc's corrector starts from the linearization at "
+        "the last point, Broyden-updated by its iterates, instead of a fresh estimate "
+        "at the predictor (after a rejected step it gets one), and the point's "
+        "linearization reuses the corrector's last coarse step"))
+    settle_once: bool = switch(True, doc=(
+        "deterministic models: settled at the one-step estimate of the first iterate "
+        "whose residuals contract and would be inside the noise floor at the next one "
+        "(or that the model predicted to within it), not after settle_window iterates "
+        "inside it"))
+    rms_distance: bool = switch(True, doc=(
+        "arclength distances are root-mean-square over the coordinates (m = 1 "
+        "unchanged), so that a step means the same number of point spacings whatever "
+        "the number of variables (false: Euclidean, which shrinks the steps of a "
+        "many-variable state)"))
+    forward_points: bool = switch(True, doc=(
+        "deterministic models with chord: a branch point's linearization is by "
+        "forward differences against the corrector's last coarse step (m + 1 coarse "
+        "steps, accuracy sqrt(eps)) when the estimator is finite-difference with "
+        "one_sided auto; the detectors' extra points, which locate folds, keep "
+        "central ones"))
+    turn_from_tangent: bool = switch(True, doc=(
+        "deterministic models: judge a step by the smaller of its turns from the "
+        "secant and from the last point's tangent (a step that crossed a fold leaves "
+        "a secant that cuts across it)"))
 
     @settle_window.validator
     def _no_contradictions(self, attribute: attrs.Attribute, value: int) -> None:
@@ -132,7 +154,7 @@ class ContinuationConfig:
     @property
     def rule(self) -> SettleRule:
         return SettleRule(window=self.settle_window, tolerance=self.tolerance,
-                          runaway=self.runaway)
+                          runaway=self.runaway, once=self.settle_once)
 
 
 def make_point(correction: Correction, arc: Arc, model: LinearModel,
@@ -150,11 +172,16 @@ def make_point(correction: Correction, arc: Arc, model: LinearModel,
 
 
 class _Driver:
-    """One trace: the stages, the configuration and what has been spent so far."""
+    """One trace: the stages, the configuration and what has been spent so far.
+
+    ``chord`` is the linear model of the last accepted point when the next arcs may start
+    from it (deterministic models with the ``chord`` option), else None.
+    """
 
     def __init__(self, phi: CoarseTimestepper, stages: Stages, config: ContinuationConfig,
                  broadcast: Broadcast) -> None:
         self.phi, self.stages, self.config, self.broadcast = phi, stages, config, broadcast
+        self.chord: LinearModel | None = None
 
     def scaling(self, points: Sequence[BranchPoint], noise: np.ndarray | None) -> Scaling:
         """Coordinate scales from the recent points (see :class:`Scaling`)."""
@@ -162,17 +189,49 @@ class _Driver:
         bounds = np.array([*model.coarse_bounds, model.parameter_bounds], dtype=np.float64)
         widths = bounds[:, 1] - bounds[:, 0]
         floors = np.where(np.isfinite(widths), self.config.bounds_floor * widths, 0.0)
-        return Scaling.from_points(points, self.config.scale_window, noise, floors)
+        return Scaling.from_points(points, self.config.scale_window, noise, floors,
+                                   self.config.rms_distance)
 
     def linearize(self, z: np.ndarray) -> LinearModel:
         """The linear model at the physical point z = (x, p)."""
         return linear_model(self.stages.linearizer, self.phi, z[:-1], float(z[-1]),
                             self.broadcast)
 
-    def at_predictor(self, predictor: np.ndarray) -> LinearModel:
-        """The linear model at an arc's physical predictor, its state moved into the coarse
-        bounds (an extrapolated predictor may leave them)."""
-        return self.linearize(np.append(self.phi.clip(predictor[:-1]), predictor[-1]))
+    def corrected(self, arc: Arc, predictor: np.ndarray) -> tuple[LinearModel, Correction]:
+        """The corrector's outcome on ``arc`` and the model it steered by, at an arc's
+        physical predictor, its state moved into the coarse bounds (an extrapolated predictor
+        may leave them). The model is the chord if there is one, from a coarse step at the
+        predictor; where it fails (near a fold the last point's model may be poor), a fresh
+        estimate there, on the same base step, gets its own try."""
+        z = np.append(self.phi.clip(predictor[:-1]), predictor[-1])
+        if self.chord is None:
+            model = self.linearize(z)
+            return model, self.correct(arc, model)
+        carried = self.chord.carried_to(self.phi(z[:-1], float(z[-1])))
+        correction = self.correct(arc, carried)
+        if correction.success:
+            return carried, correction
+        base = carried.base
+        model = linear_model(self.stages.linearizer, self.phi, base.x, base.p, self.broadcast,
+                             base=base)
+        return model, self.correct(arc, model)
+
+    def at_point(self, correction: Correction, arc: Arc, *, forward: bool = False
+                 ) -> LinearModel:
+        """The linear model at a corrected point: for exact models with the ``chord`` option,
+        at the corrector's last iterate (within its last, contracting, correction of the
+        point), on its coarse step, by the estimator; with ``forward`` and the
+        ``forward_points`` option, a finite-difference estimator left to choose its sides
+        (``one_sided`` auto) takes forward differences against that step. Otherwise a fresh
+        estimate at the point itself."""
+        step = correction.last_step
+        if not self.config.chord or self.phi.stochastic or step is None:
+            return self.linearize(arc.scaling.to_physical(correction.z))
+        linearizer = self.stages.linearizer
+        if (forward and self.config.forward_points and isinstance(linearizer, FiniteDifference)
+                and linearizer.one_sided is None):
+            linearizer = attrs.evolve(linearizer, one_sided=True)
+        return linear_model(linearizer, self.phi, step.x, step.p, self.broadcast, base=step)
 
     def correct(self, arc: Arc, model: LinearModel) -> Correction:
         return self.stages.corrector.correct(self.phi, arc, model, self.config.rule,
@@ -186,10 +245,10 @@ class _Driver:
         lo, hi = self.phi.model.parameter_bounds
         if not lo <= predictor[-1] <= hi:  # an arc of a detector's choosing may leave them
             return None
-        correction = self.correct(arc, self.at_predictor(predictor))
+        _, correction = self.corrected(arc, predictor)
         if not correction.success:
             return None
-        model = self.linearize(arc.scaling.to_physical(correction.z))
+        model = self.at_point(correction, arc)
         return make_point(correction, arc, model, self.phi.calls - before)
 
     def detect(self, points: Sequence[BranchPoint], noise: np.ndarray | None
@@ -240,15 +299,14 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
         before = phi.calls
         iterations = 0
         try:
-            model = driver.at_predictor(predictor)
-            correction = driver.correct(arc, model)
+            model, correction = driver.corrected(arc, predictor)
             iterations = correction.iterations
             noise = model.base.stderr
             verdict, turn = _judge(correction, arc, points[-1], config,
                                    tangent=config.turn_from_tangent and not phi.stochastic,
                                    bounds=phi.model.parameter_bounds)
             if verdict is None and not phi.stochastic:  # exact eigenvalues, tangent at the point
-                model = driver.linearize(arc.scaling.to_physical(correction.z))
+                model = driver.at_point(correction, arc, forward=True)
         except SimulatorError as exc:
             failures += 1
             if failures > config.failure_retries:
@@ -260,6 +318,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             failures = 0
             point = make_point(correction, arc, model, phi.calls - before)
             points.append(point)
+            driver.chord = model if config.chord and not phi.stochastic else None
             broadcast.notify("branch_point", StepDecision(
                 True, "accepted", step, len(points) - 1, predictor, point,
                 correction.iterations, point.coarse_steps))
@@ -272,6 +331,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             step = _next_step(step, turn, config)
             continue
         spent = phi.calls - before
+        driver.chord = None  # the model may be what failed: a fresh estimate next time
         rejected += 1
         broadcast.notify("branch_point", StepDecision(
             False, verdict, step, len(points), predictor, None, iterations, spent))

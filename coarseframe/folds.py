@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from coarseframe.arc import Arc, Scaling, point_tangent, stacked
 from coarseframe.detect import DetectionContext
-from coarseframe.params import bounded
+from coarseframe.params import bounded, switch
 from coarseframe.results import BranchPoint, SpecialPoint
 
 DRAWS = 400
@@ -135,34 +135,38 @@ def locate_fold(points: Sequence[BranchPoint], scaling: Scaling, seed: int = 0,
                         p_stderr=float(spread[-1]), after=len(points) - 2, detector=KIND)
 
 
-def _solve_across(context: DetectionContext, left: BranchPoint, right: BranchPoint,
-                  z: Vector) -> BranchPoint | None:
-    """The branch point on the hyperplane through the scaled point z across the chord from
-    ``left`` to ``right``."""
-    scaling = context.scaling
-    z_left = scaling.to_scaled(stacked(left))
-    chord = scaling.to_scaled(stacked(right)) - z_left
-    direction = chord / np.linalg.norm(chord)
-    return context.solve(Arc(z_left, direction, float(direction @ (z - z_left)), scaling))
-
-
 def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
-                draws: int = DRAWS,
+                draws: int = DRAWS, two_sided: bool = False,
                 bracket: tuple[BranchPoint, BranchPoint] | None = None) -> SpecialPoint:
     """Shrink the ``bracket`` around ``fold`` (default: the last two points): solve for the
     branch point on the hyperplane through the interpolated fold (across the bracket's
     chord), keep the half where p still turns, and interpolate again, up to ``refinements``
     times or until the location stops moving. The stderr combines the noise with the last
-    change of the location (the interpolation error)."""
+    change of the location (the interpolation error).
+
+    With ``two_sided``, after the same end of the bracket has been replaced twice in a row
+    (the far end stays, and the interpolation converges only linearly towards it), the next
+    hyperplane is put as far beyond the fold as the moving end lies before it, so that the
+    new point lands on the far side and the bracket closes from both."""
     scaling = context.scaling
     left, right = bracket or context.points[-2:]
     after = fold.after
     change = math.inf
+    moved: list[bool] = []  # per refinement: whether the right end was replaced
     for _ in range(refinements):
-        middle = _solve_across(context, left, right, scaling.to_scaled(np.append(fold.x, fold.p)))
+        z_left = scaling.to_scaled(stacked(left))
+        chord = scaling.to_scaled(stacked(right)) - z_left
+        length = float(np.linalg.norm(chord))
+        direction = chord / length
+        offset = float(direction @ (scaling.to_scaled(np.append(fold.x, fold.p)) - z_left))
+        if two_sided and len(moved) >= 2 and moved[-1] == moved[-2]:
+            offset = 2 * offset - length if moved[-1] else 2 * offset
+            offset = min(max(offset, 0.0), length)
+        middle = context.solve(Arc(z_left, direction, offset, scaling))
         if middle is None:
             break
-        left, right = (left, middle) if turns_between([left, middle], scaling) else (middle, right)
+        moved.append(turns_between([left, middle], scaling))
+        left, right = (left, middle) if moved[-1] else (middle, right)
         refined = locate_fold([left, right], scaling, draws=draws)
         if refined is None:
             break
@@ -246,6 +250,10 @@ class FoldDetector:
                                      doc="deterministic models: most extra points per fold")
     draws: int = bounded(DRAWS, 2, 100_000, integer=True,
                          doc="noise draws behind a fold's standard error")
+    two_sided: bool = switch(True, doc=(
+        "deterministic models: after the same end of the bracket was replaced twice, "
+        "aim the next extra point beyond the fold, so that the bracket closes from "
+        "both sides (false: always at the interpolated fold)"))
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points, scaling = context.points, context.scaling
@@ -264,4 +272,5 @@ class FoldDetector:
             return []
         if fold is None:
             return []
-        return [refine_fold(context, fold, budget, self.draws, bracket) if budget else fold]
+        return [refine_fold(context, fold, budget, self.draws, self.two_sided and exact,
+                            bracket) if budget else fold]

@@ -16,7 +16,11 @@ The iteration has settled when, over the last ``window`` iterations,
 
 For deterministic models the noise is replaced by a floor of ``tolerance`` relative to the
 values (physical units: an integrator's rounding does not shrink when a coordinate is scaled
-up), applied by the caller when it builds the iterates. The settled point is the mean of
+up), applied by the caller when it builds the iterates. There is no scatter to average over
+then: with ``once``, an exact iteration has settled at the first iterate whose residuals
+contract and either would be inside the floor at the next iterate at that rate, or were
+predicted by the model to within the floor over the last move (:meth:`SettleRule.settled`);
+its one-step estimate is the point. Otherwise the settled point is the mean of
 the window's estimates (the last one for deterministic models); its covariance is the mean of
 J^-1 diag(s_k^2, 0) J^-T divided by the window length, the estimates' errors being
 independent (fresh random numbers at every coarse step).
@@ -65,6 +69,7 @@ class SettleRule:
     """How far (scaled units, per unit of max(step, 1)) an iterate may get from its arc's
     predictor before the corrector gives up (a correction that converges moves by about a
     step, noise by about one scaled unit); 0: no limit."""
+    once: bool = False
 
     def settled(self, history: list[Iterate], J: NDArray[np.float64],
                 J_stderr: NDArray[np.float64] | None = None) -> Settled | None:
@@ -74,6 +79,8 @@ class SettleRule:
             iterates move, an error in the model shows up as scatter of the one-step
             estimates, which the chi-square test then allows for.
         """
+        if self.once and history and not history[-1].noisy:
+            return self._settled_once(history, J)
         if len(history) < self.window:
             return None
         recent = history[-self.window:]
@@ -120,3 +127,30 @@ class SettleRule:
             variance[:m] = (J_stderr ** 2) @ (offset ** 2)
             covariance = covariance + J_inv @ np.diag(variance) @ J_inv.T
         return Settled(estimate, covariance)
+
+    def _settled_once(self, history: list[Iterate], J: NDArray[np.float64]) -> Settled | None:
+        """An exact iteration whose residuals contract (in floor units, by rho <= 1 from the
+        previous iterate), settled at the one-step estimate of its last iterate when either
+        its residuals would be inside the floor at the next iterate at that rate (rho r
+        within z_crit), or the model J explained the last move's change of the residuals to
+        within the floor and the estimate lies no farther than that move (a loop that
+        contracts slowly along modes it leaves in place, with a model that is right)."""
+        if len(history) < 2:
+            return None
+        before, now = history[-2:]
+        residuals = [np.append((it.y - it.z[:-1]) / it.y_stderr, it.g / it.g_noise)
+                     for it in (before, now)]
+        sizes = [float(np.linalg.norm(r)) for r in residuals]
+        if sizes[1] > sizes[0]:
+            return None
+        F = np.append(now.y - now.z[:-1], now.g)
+        correction = np.linalg.solve(J, F)
+        rate = sizes[1] / sizes[0] if sizes[0] > 0 else 0.0
+        if np.any(np.abs(residuals[1]) * rate > self.z_crit):
+            m = now.y.size
+            move = now.z - before.z
+            mismatch = F[:m] - (before.y - before.z[:-1]) - J[:m] @ move
+            if (np.any(np.abs(mismatch) > self.z_crit * now.y_stderr)
+                    or np.linalg.norm(correction) > np.linalg.norm(move)):
+                return None
+        return Settled(now.z - correction, np.zeros((now.z.size, now.z.size)))

@@ -1,8 +1,9 @@
 """Logs of older format versions, read in today's record vocabulary.
 
 Format 3 recorded failed coarse steps (topic ``failed_step``) and options that change what a
-trace does (``failure_retries``, ``runaway``, ``bounds_floor``, the ``hopf`` detector among
-the defaults); a format-2 config gets their format-2 values.
+trace does (``failure_retries``, ``runaway``, ``bounds_floor``, ``chord``, ``settle_once``,
+``forward_points``, ``rms_distance``, the fold detector's ``two_sided``, the ``hopf`` detector
+among the defaults); a format-2 config gets their format-2 values.
 
 Format 2 (coarseframe 0.2) moved every record class into :mod:`coarseframe.results`, renamed
 fields to one vocabulary (``x_stderr``, ``covariance``, ``coarse_steps``, B of shape (m,)) and
@@ -60,14 +61,21 @@ def record(data: Any, version: int) -> Any:
     return _format_2(data) if version < 3 else data
 
 
-_FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0}
+_FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0,
+                          "chord": False, "settle_once": False, "forward_points": False,
+                          "rms_distance": False}
 """Continuation options added with format 3, at the values that redo what format 2 did."""
+
+_FORMAT_2_FOLD = {"two_sided": False}
+"""Fold detector options added with format 3, likewise."""
 
 
 def _format_2(data: Any) -> Any:
     """Format 2 ended a trace at its first simulator failure, let a corrector's iterates go
     anywhere within the parameter's bounds, scaled coordinates without regard to their
-    bounds and detected folds only: its configs say so explicitly."""
+    bounds, detected folds only (refined from one side), and took exact points as format 1
+    did (a fresh estimate at every predictor and point, settling over a window, Euclidean
+    arclength): its configs say so explicitly."""
     if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
             and data.get("continuator") in _ARCLENGTH):
         return data
@@ -75,6 +83,8 @@ def _format_2(data: Any) -> Any:
     detectors = data.get("detectors")
     if detectors is None:
         detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold", "params": {}}]
+    detectors = [{**d, "params": {**_FORMAT_2_FOLD, **(d.get("params") or {})}}
+                 if isinstance(d, dict) and d.get("name") == "fold" else d for d in detectors]
     return {**data, "continuator_params": {**_FORMAT_2_CONTINUATION, **params},
             "detectors": detectors}
 
@@ -103,16 +113,20 @@ def _format_1(data: Any) -> Any:
 
 def _config(data: dict[str, Any]) -> dict[str, Any]:
     """Format 1 set the fold refinements as a continuator option (today the fold detector has
-    them, with more for exact models), judged steps by their turn from the secant alone, and
-    its default start simulated without a transient phase: its configs say so explicitly, so
-    replay and resume redo what the run did."""
+    them, with more for exact models, closing the bracket from both sides), judged steps by
+    their turn from the secant alone, estimated a fresh linear model by the estimator at every
+    predictor and point, settled exact iterations over settle_window iterates, measured
+    arclength in the Euclidean norm, and its default start simulated without a transient
+    phase: its configs say so explicitly, so replay and resume redo what the run did."""
     if data.get("start") is None:
         data = {**data, "start": {TYPE_KEY: "coarseframe.continuators:Start", "transient": 0.0}}
     if data.get("continuator") not in _ARCLENGTH:
         return data
     params = dict(data.get("continuator_params") or {})
     refinements = params.pop("fold_refinements", 3)
-    params["turn_from_tangent"] = False
+    params.update(turn_from_tangent=False, chord=False, settle_once=False,
+                  forward_points=False, rms_distance=False)
     fold = {TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
-            "params": {"refinements": refinements, "exact_refinements": refinements}}
+            "params": {"refinements": refinements, "exact_refinements": refinements,
+                       "two_sided": False}}
     return {**data, "continuator_params": params, "detectors": [fold]}
