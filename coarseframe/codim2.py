@@ -201,15 +201,17 @@ def trace_fold_curve(model: Timestepper, fold: SpecialPoint, second: str, *,
     curve = FoldCurve.at(model, second, fold.x, fold.p)
     p2 = curve.parameter_default
     with CoarseTimestepper(curve, executor="serial") as phi:
-        z0 = np.append(fold.x, fold.p)
         p2_next = p2 + first_step * max(1.0, abs(p2))
-        following = coarse_newton(phi, z0, p2_next, ftol=NESTED_TOLERANCE,
-                                  xtol=NESTED_TOLERANCE)
-        if not following.success:
-            raise InputError(f"the fold at {model.parameter} = {fold.p:.6g} could not be "
-                             f"followed to {second} = {p2_next:.6g}: {following.message}")
+        ends = []
+        for value in (p2, p2_next):  # the fold as located, solved again on the curve's map
+            solved = coarse_newton(phi, np.append(fold.x, fold.p) if not ends else ends[-1],
+                                   value, ftol=NESTED_TOLERANCE, xtol=NESTED_TOLERANCE)
+            if not solved.success:
+                raise InputError(f"the fold at {model.parameter} = {fold.p:.6g} could not be "
+                                 f"followed to {second} = {value:.6g}: {solved.message}")
+            ends.append(solved.x)
         options.setdefault("tolerance", NESTED_TOLERANCE)
         continuator = NewtonContinuator(p_range=p_range or curve.parameter_bounds, **options)
-        branch = continuator.trace(phi, Start.from_points(z0, p2, following.x, p2_next),
+        branch = continuator.trace(phi, Start.from_points(ends[0], p2, ends[1], p2_next),
                                    observers=observers, name=f"folds of {type(model).__name__}")
     return _relabel_cusps(curve, branch)

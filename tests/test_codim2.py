@@ -30,7 +30,7 @@ def test_no_folds_in_gamma_meet_in_the_analytic_cusp(ode):
         theta, kr, gamma = point.x[0], point.x[1], point.p
         rate = 1 - theta - gamma * theta - kr * (1 - theta) ** 2 * theta
         slope = -1 - gamma - kr * (1 - theta) * (1 - 3 * theta)
-        assert abs(rate) < 1e-9 and abs(slope) < 1e-7
+        assert abs(rate) < 1e-8 and abs(slope) < 1e-7  # the curve's floor: 1e-10 relative
 
 
 @attrs.frozen

@@ -149,9 +149,10 @@ class FailingOnce(Failing):
 
 @pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
 def test_a_failed_step_is_retried_smaller_and_replays(ode, continuator):
-    whole = continuator(p_range=(2.0, 30.0)).trace(CoarseTimestepper(ode))
+    clean = CoarseTimestepper(ode)
+    whole = continuator(p_range=(2.0, 30.0)).trace(clean)
     collect = Collect()
-    phi = CoarseTimestepper(FailingOnce(ode, after=600), observers=[collect])
+    phi = CoarseTimestepper(FailingOnce(ode, after=clean.calls // 2), observers=[collect])
     branch = continuator(p_range=(2.0, 30.0)).trace(phi, observers=[collect], name="ode")
     assert branch.stop_reason == "p_range"
     failed = collect.of("failed_step")
@@ -166,7 +167,7 @@ def test_a_failed_step_is_retried_smaller_and_replays(ode, continuator):
 
 
 def test_failure_retries_zero_stops_at_the_first_failure(ode):
-    phi = CoarseTimestepper(FailingOnce(ode, after=600))
+    phi = CoarseTimestepper(FailingOnce(ode, after=200))
     branch = NewtonContinuator(p_range=(2.0, 30.0), failure_retries=0).trace(phi)
     assert branch.stop_reason == "simulator_error"
 
