@@ -25,6 +25,17 @@ the same relative amount, h = rel * max(1, |v|):
 The runs go to +-h k/K, k = 1..K (K = ``points``); the per-realization slope is the least-squares
 slope over them (K = 1: the central difference). Near a bound the stencil is moved inward until
 it fits, which makes the estimate refer to the moved centre.
+
+Why not forward differences for stochastic models. A forward difference against the base run
+saves one coarse step per direction, but its truncation bias Phi'' h / 2 is O(h) = O(sigma),
+not O(sigma^2). The common-random-number noise of a slope over h falls only like
+1/sqrt(N h R) (for a jump process the paired runs drift apart like a random walk), so with
+h = ``factor`` sigma the bias in standard errors grows like Phi'' factor^(3/2) sqrt(R)
+(T/N)^(1/4): on the NO-oxidation KMC's unstable steady state at kr = 10 (N = 10,000 sites,
+R = 50) it is -4.5 standard errors, and the 2-sigma intervals of A covered the exact value 66%
+of the time (``benchmarks/coverage.md``). A smaller forward step trades that bias for noise
+(for the same noise a central difference at the same h needs the same number of runs, and has
+no O(h) bias at all). So :class:`FiniteDifference` takes central differences by default.
 """
 
 from __future__ import annotations
@@ -219,8 +230,9 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
 
     :param points: perturbations per side, K (1: central differences, more: regression).
     :param one_sided: forward differences against the base run instead (one coarse step per
-        direction rather than two; truncation error O(h) instead of O(h^2)): what a
-        continuation wants when every coarse step counts and the base run is shared.
+        direction rather than two, but a truncation error O(h) instead of O(h^2): for a
+        stochastic model, with the perturbation rule above, a bias of several standard errors
+        where Phi is curved; see the module docstring).
     :param factor, min_quanta: the stochastic perturbation rule (module docstring).
     :param parameter: also estimate B; without it B and its covariance are NaN.
     :param base: Phi_T(x, p) already computed; its seed is reused for every run (otherwise a
@@ -344,14 +356,16 @@ def _one_sided(value: Any) -> bool | None:
 
 @attrs.frozen
 class FiniteDifference(_Perturbations):
-    """A and B by finite differences with common random numbers: forward ones for stochastic
-    models by default (one coarse step per direction, the base run shared), central ones
-    otherwise."""
+    """A and B by finite differences with common random numbers: central ones by default (two
+    coarse steps per direction), whose 2-sigma intervals cover the truth for stochastic models
+    too; forward ones against the shared base run on request (one step per direction, biased
+    where Phi is curved: module docstring)."""
 
     one_sided: bool | None = attrs.field(
-        default=None, converter=_one_sided,
+        default=False, converter=_one_sided,
         metadata={"doc": "forward differences (true) or central ones (false); auto: forward "
-                         "for stochastic models, central for deterministic ones",
+                         "for stochastic models, central for deterministic ones (the default "
+                         "of logs before format 3, which replay with it)",
                   "accepted": "true, false or auto"})
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,

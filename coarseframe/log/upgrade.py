@@ -7,6 +7,11 @@ is translated at the JSON level, before decoding, so the records of an old log e
 run of today's code announces: replay and resume of old logs go on working. Nothing that a
 format-1 log did not record is invented: a fold's ``x_stderr`` (not recorded then) reads back
 as NaN.
+
+Format 3 changed the default of the ``finite-difference`` estimator, which both built-in
+continuators linearize with, from forward differences for stochastic models to central ones
+(the forward ones were biased by several standard errors where Phi_T is curved). A format-1 or
+format-2 configuration is made to name the estimator it ran with.
 """
 
 from __future__ import annotations
@@ -47,7 +52,9 @@ def topic(name: str, version: int) -> str:
 
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
-    return _format_1(data) if version < 2 else data
+    if version < 2:
+        data = _format_1(data)
+    return _format_2(data) if version < 3 else data
 
 
 def _format_1(data: Any) -> Any:
@@ -87,3 +94,24 @@ def _config(data: dict[str, Any]) -> dict[str, Any]:
     fold = {TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
             "params": {"refinements": refinements, "exact_refinements": refinements}}
     return {**data, "continuator_params": params, "detectors": [fold]}
+
+
+_OLD_ESTIMATOR = {"one_sided": "auto"}
+"""The ``finite-difference`` option that redoes what formats 1 and 2 did by default: forward
+differences for stochastic models, central ones for deterministic models."""
+
+
+def _format_2(data: Any) -> Any:
+    """A configuration of format 2 or older names its built-in continuator's estimator with the
+    old default (a chosen ``finite-difference`` estimator gets it too, unless it set it)."""
+    if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
+            and data.get("continuator") in ("feedback", "newton")):
+        return data
+    estimator = data.get("estimator")
+    if estimator is None:
+        estimator = {TYPE_KEY: "coarseframe.run:Choice", "name": "finite-difference",
+                     "params": {}}
+    if estimator.get("name") != "finite-difference":
+        return data
+    params = {**_OLD_ESTIMATOR, **(estimator.get("params") or {})}
+    return {**data, "estimator": {**estimator, "params": params}}
