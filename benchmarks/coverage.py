@@ -21,8 +21,13 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+
+# this file's name shadows the `coverage` package, which numba imports if it can
+if sys.path and os.path.abspath(sys.path[0]) == os.path.dirname(os.path.abspath(__file__)):
+    del sys.path[0]
 
 import attrs
 import numpy as np
@@ -45,11 +50,13 @@ before format 3 and with smaller steps, and central ones with a smaller step."""
 
 
 def finite_size_shift(model, states, exact, realizations: int, pool) -> None:
-    """The KMC's own A and B from one large ensemble (central differences), against the ODE."""
+    """The KMC's own A and B from one large ensemble, against the ODE: central differences with
+    a quarter of the default step, whose O(h^2) bias is then 16 times smaller than the
+    default's (at the middle state the default's is +0.005, measured so)."""
     big = attrs.evolve(model, realizations=realizations)
     with CoarseTimestepper(big, seed=1, executor=pool) as phi:
         for theta, (A, B) in zip(states, exact, strict=True):
-            lin = FiniteDifference(one_sided=False).linearize(phi, [theta], KR)
+            lin = FiniteDifference(one_sided=False, factor=1.0).linearize(phi, [theta], KR)
             print(f"  theta = {theta:.5f}: KMC A = {lin.A[0, 0]:.5f} ± {lin.A_stderr[0, 0]:.5f} "
                   f"(ODE {A:.5f}), B = {lin.B[0]:.6f} ± {lin.B_stderr[0]:.6f} (ODE {B:.6f})",
                   flush=True)
@@ -79,7 +86,7 @@ def main() -> None:
         name: [] for name in estimators}
     with ProcessPoolExecutor(os.cpu_count()) as pool:
         if args.truth_realizations:
-            print(f"finite-size shift ({args.truth_realizations} realizations, central):")
+            print(f"finite-size shift ({args.truth_realizations} realizations, central, factor 1):")
             finite_size_shift(model, states, exact, args.truth_realizations, pool)
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             with CoarseTimestepper(model, seed=seed, executor=pool) as phi:

@@ -12,7 +12,7 @@ import pytest
 
 from coarseframe import CoarseTimestepper, InputError, serialize
 from coarseframe.results import Linearization, SteadyState, Spectrum
-from coarseframe.jacobian import lattice_quantum, linearize, spectrum
+from coarseframe.jacobian import FiniteDifference, lattice_quantum, linearize, spectrum
 from coarseframe.observe import Broadcast, Collect
 from coarseframe.results import Seed
 from coarseframe.steady import coarse_newton, drift, relax
@@ -263,6 +263,65 @@ def test_first_order_eigenvalue_errors_match_monte_carlo():
     assert np.std(rates.real) == pytest.approx(stability.rates_stderr[0, 0], rel=0.05)
     assert stability.continuous_rates[0] == pytest.approx(np.log(top) / 0.5)
     assert stability.stable and 0.5 < stability.confidence <= 1
+
+
+# -- a lattice model with a curved response: the default estimate has no O(h) bias -------------
+
+@attrs.frozen
+class SurvivingSites:
+    """``sites`` lattice sites, n = round(x N) occupied; each occupied site i survives a step
+    when its uniform u_i < q = exp(-p x), so Phi_T(x, p) = x exp(-p x) exactly on the lattice.
+
+    The uniforms are the realization's common random numbers: a perturbed run differs from the
+    base run by the sites added and by those whose u_i falls between the two q (a jump
+    process, like the KMC). At p = 6, x = 0.1 Phi is curved (Phi'' = -4.6 against A = 0.22).
+    """
+
+    sites: int = 1000
+    realizations: int = 100
+    coarse_names = ("x",)
+    coarse_bounds = ((0.0, 1.0),)
+    parameter = "p"
+    parameter_bounds = (0.0, 20.0)
+    parameter_default = 6.0
+    horizon = 1.0
+    stochastic = True
+
+    def lift(self, x, p, rng):
+        return int(round(float(x[0]) * self.sites))
+
+    def evolve(self, n, p, horizon, rng):
+        uniforms = rng.random(self.sites)
+        return int(np.count_nonzero(uniforms[:n] < math.exp(-p * n / self.sites)))
+
+    def restrict(self, n):
+        return np.array([n / self.sites])
+
+
+def test_default_estimate_of_a_curved_lattice_response_is_unbiased():
+    """Over 20 seeds the mean error of the default A and B is within 4.5 of its standard errors
+    of 0; forward differences with the same perturbation rule, as the default was before
+    format 3, miss A by several standard errors per estimate (Phi'' h / 2)."""
+    model, x, p = SurvivingSites(), 0.1, 6.0
+    exact_A, exact_B = (1 - p * x) * math.exp(-p * x), -x * x * math.exp(-p * x)
+    estimates: dict[str, list[Linearization]] = {"default": [], "forward": []}
+    for seed in range(20):
+        with CoarseTimestepper(model, seed=seed, executor="serial") as phi:
+            base = phi([x], p)
+            for name, one_sided in (("default", None), ("forward", True)):
+                options = {} if one_sided is None else {"one_sided": one_sided}
+                estimates[name].append(
+                    FiniteDifference(**options).linearize(phi, [x], p, base=base))
+
+    def mean_z(lins: list[Linearization], field: str, exact: float) -> float:
+        values = np.array([getattr(lin, field).ravel()[0] for lin in lins])
+        stderr = np.array([getattr(lin, f"{field}_stderr").ravel()[0] for lin in lins])
+        return float(np.mean(values - exact) / (np.sqrt(np.mean(stderr**2)) / math.sqrt(20)))
+
+    assert abs(mean_z(estimates["default"], "A", exact_A)) < 4.5
+    assert abs(mean_z(estimates["default"], "B", exact_B)) < 4.5
+    per_estimate = mean_z(estimates["forward"], "A", exact_A) / math.sqrt(20)
+    assert per_estimate < -1.5, per_estimate
 
 
 # -- building blocks --------------------------------------------------------------------------
