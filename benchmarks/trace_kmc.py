@@ -6,6 +6,10 @@ units of one paper-scale coarse step measured in the same run, and feedback agai
 Also times the ODE trace (target: under a second on one core).
 
     python benchmarks/trace_kmc.py [--sites 640000] [--seed 1] [--json results.json]
+        [--estimator-option one_sided=auto]
+
+``--estimator-option`` sets an option of the ``finite-difference`` estimator of the KMC
+traces, e.g. ``one_sided=auto``: forward differences, the default before log format 3.
 """
 
 from __future__ import annotations
@@ -17,16 +21,17 @@ import time
 import numpy as np
 
 from coarseframe import CoarseTimestepper, Registry
-from coarseframe.run import TraceConfig, run_trace
+from coarseframe.params import parse_assignments
+from coarseframe.run import Choice, TraceConfig, run_trace
 
 FOLDS_KR = (26.020412504, 3.959587496)
 
 
 def trace(registry: Registry, model: str, params: dict, continuator: str, seed: int,
-          executor: str = "auto") -> tuple[float, object]:
+          executor: str = "auto", estimator: Choice | None = None) -> tuple[float, object]:
     config = TraceConfig(model=model, model_params=params, continuator=continuator,
                          continuator_params={"p_range": (2.0, 30.0)}, seed=seed,
-                         executor=executor)
+                         executor=executor, estimator=estimator)
     started = time.perf_counter()
     branch = run_trace(config, registry=registry)
     return time.perf_counter() - started, branch
@@ -71,7 +76,11 @@ def main() -> None:
     parser.add_argument("--sites", type=int, default=640_000)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--json", help="write the figures to this file")
+    parser.add_argument("--estimator-option", action="append", default=[],
+                        metavar="NAME=VALUE", help="finite-difference option (KMC traces)")
     args = parser.parse_args()
+    options = parse_assignments(args.estimator_option, flag="--estimator-option")
+    estimator = Choice("finite-difference", options) if options else None
     registry = Registry()
     ode = registry.create("timestepper", "no-oxidation-ode")
     results: dict = {}
@@ -93,7 +102,7 @@ def main() -> None:
           f"step at (0.492, 3.9617) takes {step_seconds:.3f} s:")
     for name in ("feedback", "newton"):
         seconds, branch = trace(registry, "no-oxidation-kmc", {"sites": args.sites}, name,
-                                args.seed)
+                                args.seed, estimator=estimator)
         results[f"kmc_{name}"] = summary(name, seconds, branch, step_seconds, ode)
     ratio = results["kmc_feedback"]["seconds"] / results["kmc_newton"]["seconds"]
     print(f"  feedback / newton wall time: {ratio:.2f}")

@@ -8,11 +8,13 @@ estimators are compared on the same random numbers. The truth is the mean-field 
 A and B (variational equations); the KMC's own A and B differ from them by O(1/N), measured
 here with one large ensemble (``--truth-realizations``) and shown against the standard error
 at the study's ensemble size, so that an estimator is not blamed for a finite-size shift.
+(Not called ``coverage.py``: that name would shadow the ``coverage`` package, which numba
+imports, for every script in this directory.)
 
 For honest 2-sigma intervals about 95% cover (90-99% for 300 intervals), and the z-scores
 (estimate - truth) / stderr have mean near 0 and standard deviation near 1.
 
-    python benchmarks/coverage.py [--seeds 100] [--first-seed 200] [--sites 10000]
+    python benchmarks/coverage_study.py [--seeds 100] [--first-seed 200] [--sites 10000]
         [--realizations 50] [--truth-realizations 20000]
 """
 
@@ -21,13 +23,8 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-
-# this file's name shadows the `coverage` package, which numba imports if it can
-if sys.path and os.path.abspath(sys.path[0]) == os.path.dirname(os.path.abspath(__file__)):
-    del sys.path[0]
 
 import attrs
 import numpy as np
