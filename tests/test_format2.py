@@ -48,3 +48,11 @@ def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> 
     with pytest.warns(UserWarning, match="truncated"):
         cut = read_log(half)
     assert resume(cut, tmp_path / "whole.mcap") == branch
+
+
+def test_the_configuration_names_the_estimator_default_of_format_2(old_log: Path) -> None:
+    """Format 3 made central differences the default for stochastic models; a format-2 run
+    used forward ones there (``one_sided = auto``), and its configuration says so."""
+    config = read_log(old_log).records("config")[0]
+    assert config.estimator is not None and config.estimator.name == "finite-difference"
+    assert config.estimator.params == {"one_sided": "auto"}
