@@ -32,8 +32,8 @@ not O(sigma^2). The common-random-number noise of a slope over h falls only like
 1/sqrt(N h R) (for a jump process the paired runs drift apart like a random walk), so with
 h = ``factor`` sigma the bias in standard errors grows like Phi'' factor^(3/2) sqrt(R)
 (T/N)^(1/4): on the NO-oxidation KMC's unstable steady state at kr = 10 (N = 10,000 sites,
-R = 50) it is -4.5 standard errors, and the 2-sigma intervals of A covered the exact value 66%
-of the time (``benchmarks/coverage.md``). A smaller forward step trades that bias for noise
+R = 50) it is -4.7 standard errors, and over the three steady states the 2-sigma intervals of A
+covered the exact value 65% of the time, central ones 95% (``benchmarks/coverage.md``). A smaller forward step trades that bias for noise
 (for the same noise a central difference at the same h needs the same number of runs, and has
 no O(h) bias at all). So :class:`FiniteDifference` takes central differences by default.
 """
