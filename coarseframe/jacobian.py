@@ -68,7 +68,7 @@ DEFAULT_MIN_QUANTA = 4
 
 MIN_RESPONSE = 0.75
 """Share of realizations that must respond to a perturbation (a different outcome on its two
-sides). A difference made of a few discrete events (a parameter that barely matters where the
+sides; judged by one side against the base run, the share expected over both). A difference made of a few discrete events (a parameter that barely matters where the
 reaction rarely fires) is mostly zero, and the spread of such samples understates its error;
 at 75% the responses average 1.4 or more events (Poisson)."""
 
@@ -190,42 +190,57 @@ def _stencil(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: flo
 
 
 def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: float,
-            points: int, one_sided: bool = False) -> tuple[NDArray[np.float64], float, int]:
+            points: int, one_sided: bool = False,
+            grow_one_side: bool = False) -> tuple[NDArray[np.float64], float, int]:
     """Per-realization slopes (R, m) along one coordinate (j < m: x_j; j = m: p), with the
     offset unit finally used and the coarse steps spent.
 
     A stochastic perturbation that fewer than :data:`MIN_RESPONSE` of the realizations respond
     to is grown and run again (at most :data:`MAX_GROWTH_ROUNDS` times, never beyond
-    :data:`MAX_RELATIVE_STEP`).
+    :data:`MAX_RELATIVE_STEP`). With ``grow_one_side`` a central difference (points = 1) is
+    judged by its first side, -unit, against the base run, and its second side is run only
+    once the unit is final: a round costs one coarse step instead of two.
     """
     name, value, bounds = _coordinate(phi, base, direction)
+    by_one_side = grow_one_side and phi.stochastic and points == 1 and not one_sided
     steps = rounds = 0
     while True:
         if one_sided:
             slopes, responded = _forward(phi, base, direction, unit)
             steps += 1
+        elif by_one_side:
+            centre = _centre(name, value, unit, bounds)
+            low = _perturbed(phi, base, direction, centre - unit)
+            # the events behind a response add up over the stencil's two halves (Poisson)
+            responded = 1 - (1 - float(np.mean(np.any(low != base.samples, axis=1)))) ** 2
+            steps += 1
         else:
             slopes, responded = _stencil(phi, base, direction, unit, points)
             steps += 2 * points
-        if not phi.stochastic or responded >= MIN_RESPONSE:
-            return slopes, unit, steps
-        events = -math.log1p(-responded)  # mean number of events behind a response (Poisson)
-        growth = 10 if events == 0 else min(10, max(2, math.ceil(3 / events)))
-        reach = growth * unit * points
-        if (rounds == MAX_GROWTH_ROUNDS or reach > MAX_RELATIVE_STEP * max(1.0, abs(value))
-                or bounds[1] - bounds[0] < 2 * reach):
+        if phi.stochastic and responded < MIN_RESPONSE:
+            events = -math.log1p(-responded)  # mean number of events behind a response
+            growth = 10 if events == 0 else min(10, max(2, math.ceil(3 / events)))
+            reach = growth * unit * points
+            if not (rounds == MAX_GROWTH_ROUNDS
+                    or reach > MAX_RELATIVE_STEP * max(1.0, abs(value))
+                    or bounds[1] - bounds[0] < 2 * reach):
+                unit *= growth
+                rounds += 1
+                continue
             log.warning("only %.0f%% of the realizations respond to a perturbation of +-%.3g "
                         "in %s; its standard error may be too small",
                         100 * responded, unit * points, name)
-            return slopes, unit, steps
-        unit *= growth
-        rounds += 1
+        if by_one_side:
+            high = _perturbed(phi, base, direction, centre + unit)
+            slopes = (unit * high - unit * low) / (2 * unit**2)  # as _stencil, to the last bit
+            steps += 1
+        return slopes, unit, steps
 
 
 def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1,
               factor: float = DEFAULT_FACTOR, min_quanta: int = DEFAULT_MIN_QUANTA,
               parameter: bool = True, base: CoarseStep | None = None,
-              one_sided: bool = False) -> Linearization:
+              one_sided: bool = False, grow_one_side: bool = False) -> Linearization:
     """A (and, with ``parameter``, B) at (x, p) with per-realization error bars.
 
     :param points: perturbations per side, K (1: central differences, more: regression).
@@ -233,6 +248,8 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
         direction rather than two, but a truncation error O(h) instead of O(h^2): for a
         stochastic model, with the perturbation rule above, a bias of several standard errors
         where Phi is curved; see the module docstring).
+    :param grow_one_side: a stochastic central difference whose perturbation is too small to
+        respond to is grown on its first side alone (one coarse step per round, not two).
     :param factor, min_quanta: the stochastic perturbation rule (module docstring).
     :param parameter: also estimate B; without it B and its covariance are NaN.
     :param base: Phi_T(x, p) already computed; its seed is reused for every run (otherwise a
@@ -256,7 +273,7 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
     for direction in range(m + 1 if parameter else m):
         unit = unit_x[direction] if direction < m else unit_p
         slopes[:, :, direction], used, spent = _slopes(phi, base, direction, unit, points,
-                                                       one_sided)
+                                                       one_sided, grow_one_side)
         steps += spent
         if direction < m:
             unit_x[direction] = used
@@ -367,12 +384,19 @@ class FiniteDifference(_Perturbations):
                          "for stochastic models, central for deterministic ones (the default "
                          "of logs before format 3, which replay with it)",
                   "accepted": "true, false or auto"})
+    grow_one_side: bool = attrs.field(
+        default=True, converter=bool,
+        metadata={"doc": "stochastic central differences: judge whether the realizations "
+                         "respond to a perturbation by its first side against the base run, "
+                         "so that growing one too small costs a coarse step per round, not two "
+                         "(false: both sides every round, as before format 3)",
+                  "accepted": "true or false"})
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,
                   base: CoarseStep | None = None) -> Linearization:
         sided = phi.stochastic if self.one_sided is None else self.one_sided
         return linearize(phi, x, p, base=base, factor=self.factor, min_quanta=self.min_quanta,
-                         one_sided=sided)
+                         one_sided=sided, grow_one_side=self.grow_one_side)
 
 
 @attrs.frozen

@@ -324,6 +324,24 @@ def test_default_estimate_of_a_curved_lattice_response_is_unbiased():
     assert per_estimate < -1.5, per_estimate
 
 
+def test_a_perturbation_too_small_to_respond_is_grown_on_one_side():
+    """p barely matters at the toy's base point (half the realizations respond to the first
+    kr step): the default grows it judging by one side (a coarse step per round), the former
+    rule ran both sides every round; x needs no growth, and both give the same A from the same
+    runs."""
+    model, x, p = SurvivingSites(), 0.1, 6.0
+    with CoarseTimestepper(model, seed=0, executor="serial") as phi:
+        base = phi([x], p)
+        one = FiniteDifference().linearize(phi, [x], p, base=base)
+        both = FiniteDifference(grow_one_side=False).linearize(phi, [x], p, base=base)
+    assert np.array_equal(one.A, both.A) and np.array_equal(one.h_x, both.h_x)
+    first_p_step = one.h_x[0] * p  # the same relative step as x (< 1, on whole lattice quanta)
+    assert one.h_p >= 2 * first_p_step and both.h_p >= 2 * first_p_step  # grown
+    assert one.coarse_steps < both.coarse_steps
+    exact_B = -x * x * math.exp(-p * x)
+    assert abs(one.B[0] - exact_B) < 4.5 * one.B_stderr[0]
+
+
 # -- building blocks --------------------------------------------------------------------------
 
 def test_lattice_quantum():

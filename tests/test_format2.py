@@ -55,4 +55,4 @@ def test_the_configuration_names_the_estimator_default_of_format_2(old_log: Path
     used forward ones there (``one_sided = auto``), and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert config.estimator is not None and config.estimator.name == "finite-difference"
-    assert config.estimator.params == {"one_sided": "auto"}
+    assert config.estimator.params == {"one_sided": "auto", "grow_one_side": False}

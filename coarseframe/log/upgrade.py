@@ -96,9 +96,10 @@ def _config(data: dict[str, Any]) -> dict[str, Any]:
     return {**data, "continuator_params": params, "detectors": [fold]}
 
 
-_OLD_ESTIMATOR = {"one_sided": "auto"}
-"""The ``finite-difference`` option that redoes what formats 1 and 2 did by default: forward
-differences for stochastic models, central ones for deterministic models."""
+_OLD_ESTIMATOR = {"one_sided": "auto", "grow_one_side": False}
+"""The ``finite-difference`` options that redo what formats 1 and 2 did by default: forward
+differences for stochastic models, central ones for deterministic models, and a stochastic
+central difference grown on both sides every round."""
 
 
 def _format_2(data: Any) -> Any:
