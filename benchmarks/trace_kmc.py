@@ -9,7 +9,7 @@ Also times the ODE trace (target: under a second on one core).
         [--estimator-option one_sided=auto]
 
 ``--estimator-option`` sets an option of the ``finite-difference`` estimator of the KMC
-traces, e.g. ``one_sided=auto``: forward differences, the default before log format 3.
+traces, e.g. ``one_sided=auto``: forward differences, the default before log format 4.
 """
 
 from __future__ import annotations

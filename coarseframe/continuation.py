@@ -7,8 +7,9 @@ corrector (the paper's feedback loop, or Newton) iterated on the coarse timestep
 noise-based rule says it has settled (:mod:`coarseframe.settle`). A point is accepted only if
 the corrector settled, the branch turned by less than ``max_turn`` degrees, and p stays in
 range; otherwise the step is halved and retried (a too-large step is never accepted on another
-branch). Easy steps grow. After each accepted point the detectors look for special points
-(:mod:`coarseframe.detect`).
+branch), as it is when the simulator fails on the way (``failure_retries`` times in a row at
+most: an overshoot past the unstable branch may blow a model up). Easy steps grow. After each
+accepted point the detectors look for special points (:mod:`coarseframe.detect`).
 """
 
 from __future__ import annotations
@@ -92,6 +93,18 @@ class ContinuationConfig:
                                doc="noise floor (relative) for deterministic models")
     scale_window: int = bounded(4, 2, math.inf, integer=True,
                                 doc="points over which coordinate scales are taken")
+    failure_retries: int = bounded(
+        3, 0, math.inf, integer=True,
+        doc="consecutive simulator failures met by halving the step before the trace stops "
+            "with simulator_error (an overshoot where the model blows up; 0: stop at once)")
+    bounds_floor: float = bounded(
+        1e-3, 0.0, 1.0,
+        doc="a coordinate the branch has not moved (by a millionth of its declared bounds' "
+            "width) is scaled by this fraction of that width, not by a vanishing spread")
+    runaway: float = bounded(
+        10.0, 0.0, math.inf,
+        doc="a corrector gives up when its iterate gets this far from the predictor (scaled "
+            "units per unit of max(step, 1)): the parameter ran away from the arc (0: never)")
     turn_from_tangent: bool = attrs.field(
         default=True, converter=bool,
         metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
@@ -118,7 +131,8 @@ class ContinuationConfig:
 
     @property
     def rule(self) -> SettleRule:
-        return SettleRule(window=self.settle_window, tolerance=self.tolerance)
+        return SettleRule(window=self.settle_window, tolerance=self.tolerance,
+                          runaway=self.runaway)
 
 
 def make_point(correction: Correction, arc: Arc, model: LinearModel,
@@ -141,6 +155,14 @@ class _Driver:
     def __init__(self, phi: CoarseTimestepper, stages: Stages, config: ContinuationConfig,
                  broadcast: Broadcast) -> None:
         self.phi, self.stages, self.config, self.broadcast = phi, stages, config, broadcast
+
+    def scaling(self, points: Sequence[BranchPoint], noise: np.ndarray | None) -> Scaling:
+        """Coordinate scales from the recent points (see :class:`Scaling`)."""
+        model = self.phi.model
+        bounds = np.array([*model.coarse_bounds, model.parameter_bounds], dtype=np.float64)
+        widths = bounds[:, 1] - bounds[:, 0]
+        floors = np.where(np.isfinite(widths), self.config.bounds_floor * widths, 0.0)
+        return Scaling.from_points(points, self.config.scale_window, noise, floors)
 
     def linearize(self, z: np.ndarray) -> LinearModel:
         """The linear model at the physical point z = (x, p)."""
@@ -175,7 +197,7 @@ class _Driver:
         """What the detectors find after the newest point, and a simulator failure that
         ended one of their solves."""
         context = DetectionContext(self.phi, tuple(points),
-                                   Scaling.from_points(points, self.config.scale_window, noise),
+                                   self.scaling(points, noise),
                                    self.config.tolerance, self.solve)
         found = []
         for detector in self.stages.detectors:
@@ -202,13 +224,13 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                                                       np.append(point.x, point.p), point))
     special: list[SpecialPoint] = []
     step = config.step
-    rejected = 0
+    rejected = failures = 0
     calls_at_start = phi.calls
     reason, message = "max_points", STOP_REASONS["max_points"]
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
     while len(points) < config.max_points:
-        scaling = Scaling.from_points(points, config.scale_window, noise)
+        scaling = driver.scaling(points, noise)
         arc = _limit_to_range(Arc.through(points, step, scaling), points[-1].p, config.p_range)
         if arc is None:
             reason, message = "p_range", (f"{phi.model.parameter} reached the end of p_range "
@@ -216,9 +238,11 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             break
         predictor = scaling.to_physical(arc.predictor)
         before = phi.calls
+        iterations = 0
         try:
             model = driver.at_predictor(predictor)
             correction = driver.correct(arc, model)
+            iterations = correction.iterations
             noise = model.base.stderr
             verdict, turn = _judge(correction, arc, points[-1], config,
                                    tangent=config.turn_from_tangent and not phi.stochastic,
@@ -226,10 +250,14 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             if verdict is None and not phi.stochastic:  # exact eigenvalues, tangent at the point
                 model = driver.linearize(arc.scaling.to_physical(correction.z))
         except SimulatorError as exc:
-            broadcast.notify("error", Stop("simulator_error", str(exc)))
-            reason, message = "simulator_error", str(exc)
-            break
+            failures += 1
+            if failures > config.failure_retries:
+                broadcast.notify("error", Stop("simulator_error", str(exc)))
+                reason, message = "simulator_error", str(exc)
+                break
+            verdict = f"the simulator failed: {exc}"
         if verdict is None:
+            failures = 0
             point = make_point(correction, arc, model, phi.calls - before)
             points.append(point)
             broadcast.notify("branch_point", StepDecision(
@@ -246,7 +274,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
         spent = phi.calls - before
         rejected += 1
         broadcast.notify("branch_point", StepDecision(
-            False, verdict, step, len(points), predictor, None, correction.iterations, spent))
+            False, verdict, step, len(points), predictor, None, iterations, spent))
         log.info("step %.3g rejected: %s", step, verdict)
         step *= config.shrink
         if step < config.step_min:

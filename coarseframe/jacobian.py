@@ -382,14 +382,14 @@ class FiniteDifference(_Perturbations):
         default=False, converter=_one_sided,
         metadata={"doc": "forward differences (true) or central ones (false); auto: forward "
                          "for stochastic models, central for deterministic ones (the default "
-                         "of logs before format 3, which replay with it)",
+                         "of logs before format 4, which replay with it)",
                   "accepted": "true, false or auto"})
     grow_one_side: bool = attrs.field(
         default=True, converter=bool,
         metadata={"doc": "stochastic central differences: judge whether the realizations "
                          "respond to a perturbation by its first side against the base run, "
                          "so that growing one too small costs a coarse step per round, not two "
-                         "(false: both sides every round, as before format 3)",
+                         "(false: both sides every round, as before format 4)",
                   "accepted": "true or false"})
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,

@@ -11,6 +11,7 @@ reads them (logs and ``--json`` alike).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -80,6 +81,25 @@ class CoarseStep:
     @property
     def realizations(self) -> int:
         return int(self.samples.shape[0])
+
+
+@attrs.frozen
+class FailedStep:
+    """A coarse step whose simulation failed: the ``failed_step`` topic. A trace may go on
+    after it (a smaller step is tried), so a replay must fail at the same call to redo it.
+
+    Attributes:
+        call: which call of the coarse timestepper it was (1 for the first).
+        x, p, horizon, seed: what was asked for.
+        message: what the simulator error said.
+    """
+
+    call: int = attrs.field(converter=int)
+    x: NDArray[np.float64] = array_field()
+    p: float = float_field()
+    horizon: float = float_field()
+    seed: Seed
+    message: str
 
 
 @attrs.frozen
@@ -394,6 +414,8 @@ class SpecialPoint:
         x, x_stderr, p, p_stderr: its location and standard errors (zero for an exact model).
         after: index of the branch point before it (-1 when unknown).
         detector: registry name of the detector that found it.
+        frequency, frequency_stderr: angular frequency (per unit time) of the oscillation a
+            Hopf point gives birth to, and its standard error (NaN for other kinds).
     """
 
     kind: str
@@ -403,6 +425,8 @@ class SpecialPoint:
     x_stderr: NDArray[np.float64] = array_field(factory=lambda: np.empty(0))
     after: int = attrs.field(converter=int, default=-1)
     detector: str = ""
+    frequency: float = float_field(default=math.nan)
+    frequency_stderr: float = float_field(default=math.nan)
 
 
 STOP_REASONS: Mapping[str, str] = {

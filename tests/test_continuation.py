@@ -15,6 +15,7 @@ from coarseframe import CoarseTimestepper, InputError, Registry
 from coarseframe.continuation import ContinuationConfig, Stages, describe_point, paper_step
 from coarseframe.continuators import FeedbackContinuator, NewtonContinuator, Start
 from coarseframe.jacobian import FiniteDifference
+from coarseframe.log.replay import ReplayTimestepper
 from coarseframe.design import DiscreteLQR, PolePlacement
 from coarseframe.feedback import FeedbackCorrector
 from coarseframe.observe import Broadcast, Collect
@@ -133,6 +134,41 @@ def test_a_failing_simulator_stops_the_trace_and_keeps_the_points(ode):
         assert abs(ode.time_T_map(point.x[0], point.p) - point.x[0]) <= 1e-9
 
 
+@attrs.frozen
+class FailingOnce(Failing):
+    """The ODE, failing once, at its coarse step ``after + 1`` (a transient crash)."""
+
+    def evolve(self, state, p, horizon, rng):
+        self.calls.append(1)
+        if len(self.calls) == self.after + 1:
+            raise RuntimeError("simulator crashed")
+        return self.inner.evolve(state, p, horizon, rng)
+
+
+@pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
+def test_a_failed_step_is_retried_smaller_and_replays(ode, continuator):
+    whole = continuator(p_range=(2.0, 30.0)).trace(CoarseTimestepper(ode))
+    collect = Collect()
+    phi = CoarseTimestepper(FailingOnce(ode, after=600), observers=[collect])
+    branch = continuator(p_range=(2.0, 30.0)).trace(phi, observers=[collect], name="ode")
+    assert branch.stop_reason == "p_range"
+    failed = collect.of("failed_step")
+    assert len(failed) == 1 and "simulator crashed" in failed[0].message
+    assert [pt.p for pt in branch.folds] == pytest.approx([pt.p for pt in whole.folds],
+                                                          rel=1e-8)
+    rejected = [d for d in collect.of("branch_point") if not d.accepted]
+    assert any(d.reason.startswith("the simulator failed") for d in rejected)
+    replay = ReplayTimestepper(ode, collect.of("coarse_step"), failed, seed=phi.entropy)
+    assert continuator(p_range=(2.0, 30.0)).trace(replay, name="ode") == branch
+    assert replay.served == len(collect.of("coarse_step"))
+
+
+def test_failure_retries_zero_stops_at_the_first_failure(ode):
+    phi = CoarseTimestepper(FailingOnce(ode, after=600))
+    branch = NewtonContinuator(p_range=(2.0, 30.0), failure_retries=0).trace(phi)
+    assert branch.stop_reason == "simulator_error"
+
+
 def test_branch_json_round_trip_and_schema(ode):
     branch = NewtonContinuator(max_points=8).trace(CoarseTimestepper(ode), Start.at_parameter(3.0))
     data = json.loads(json.dumps(serialize.to_plain(branch)))
@@ -227,3 +263,19 @@ def test_cubic_s_curves_are_traced_through_both_folds_with_defaults(registry, na
     assert branch.stop_reason == "p_range"
     found = sorted(fold.p for fold in branch.folds)
     assert found == pytest.approx(sorted(p for _, p in model.folds()), rel=1e-9)
+
+
+def test_an_iterate_far_from_its_arc_ends_the_correction(ode):
+    """A corrector whose iterate strays ``runaway`` (scaled) units from the predictor has left
+    the arc: with an unbounded parameter it would run on while the state is clipped."""
+    from coarseframe.arc import Arc, Scaling
+    from coarseframe.correct import CorrectorRun, linear_model
+
+    phi = CoarseTimestepper(ode)
+    model = linear_model(FiniteDifference(), phi, np.array([0.5]), 10.0, Broadcast())
+    arc = Arc(np.array([0.5, 10.0]), np.array([0.0, 1.0]), 0.5, Scaling(np.ones(2)))
+    rule = ContinuationConfig(runaway=10.0).rule
+    track = CorrectorRun(phi, arc, model, rule, Broadcast())
+    assert track.out_of_range(arc.predictor + np.array([0.0, 9.0])) is None
+    assert "ran away from the arc" in track.out_of_range(arc.predictor + np.array([0.0, 11.0]))
+    assert "left its range" in track.out_of_range(np.array([0.5, 2e4]))

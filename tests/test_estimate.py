@@ -301,7 +301,7 @@ class SurvivingSites:
 def test_default_estimate_of_a_curved_lattice_response_is_unbiased():
     """Over 20 seeds the mean error of the default A and B is within 4.5 of its standard errors
     of 0; forward differences with the same perturbation rule, as the default was before
-    format 3, miss A by several standard errors per estimate (Phi'' h / 2)."""
+    format 4, miss A by several standard errors per estimate (Phi'' h / 2)."""
     model, x, p = SurvivingSites(), 0.1, 6.0
     exact_A, exact_B = (1 - p * x) * math.exp(-p * x), -x * x * math.exp(-p * x)
     estimates: dict[str, list[Linearization]] = {"default": [], "forward": []}

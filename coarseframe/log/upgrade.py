@@ -1,5 +1,14 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
+continuators linearize with, from forward differences for stochastic models to central ones
+(the forward ones were biased by several standard errors where Phi_T is curved), grown on one
+side when too small to respond to; an older config names the estimator with its old options.
+
+Format 3 recorded failed coarse steps (topic ``failed_step``) and options that change what a
+trace does (``failure_retries``, ``runaway``, ``bounds_floor``, the ``hopf`` detector among
+the defaults); a format-2 config gets their format-2 values.
+
 Format 2 (coarseframe 0.2) moved every record class into :mod:`coarseframe.results`, renamed
 fields to one vocabulary (``x_stderr``, ``covariance``, ``coarse_steps``, B of shape (m,)) and
 replaced folds by special points (topic ``fold`` became ``special_point``). A format-1 message
@@ -7,11 +16,6 @@ is translated at the JSON level, before decoding, so the records of an old log e
 run of today's code announces: replay and resume of old logs go on working. Nothing that a
 format-1 log did not record is invented: a fold's ``x_stderr`` (not recorded then) reads back
 as NaN.
-
-Format 3 changed the default of the ``finite-difference`` estimator, which both built-in
-continuators linearize with, from forward differences for stochastic models to central ones
-(the forward ones were biased by several standard errors where Phi_T is curved). A format-1 or
-format-2 configuration is made to name the estimator it ran with.
 """
 
 from __future__ import annotations
@@ -44,6 +48,10 @@ _FORMAT_1_CLASSES: dict[str, tuple[str, dict[str, str]]] = {
 
 _FORMAT_1_TOPICS = {"fold": "special_point"}
 
+_ARCLENGTH = ("feedback", "newton")
+"""The shipped continuators whose options (:class:`~coarseframe.continuation.ContinuationConfig`)
+a translated config may set."""
+
 
 def topic(name: str, version: int) -> str:
     """Today's name of a topic written by format ``version``."""
@@ -54,7 +62,28 @@ def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
         data = _format_1(data)
-    return _format_2(data) if version < 3 else data
+    if version < 3:
+        data = _format_2(data)
+    return _format_3(data) if version < 4 else data
+
+
+_FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0}
+"""Continuation options added with format 3, at the values that redo what format 2 did."""
+
+
+def _format_2(data: Any) -> Any:
+    """Format 2 ended a trace at its first simulator failure, let a corrector's iterates go
+    anywhere within the parameter's bounds, scaled coordinates without regard to their
+    bounds and detected folds only: its configs say so explicitly."""
+    if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
+            and data.get("continuator") in _ARCLENGTH):
+        return data
+    params = dict(data.get("continuator_params") or {})
+    detectors = data.get("detectors")
+    if detectors is None:
+        detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold", "params": {}}]
+    return {**data, "continuator_params": {**_FORMAT_2_CONTINUATION, **params},
+            "detectors": detectors}
 
 
 def _format_1(data: Any) -> Any:
@@ -86,7 +115,7 @@ def _config(data: dict[str, Any]) -> dict[str, Any]:
     replay and resume redo what the run did."""
     if data.get("start") is None:
         data = {**data, "start": {TYPE_KEY: "coarseframe.continuators:Start", "transient": 0.0}}
-    if data.get("continuator") not in ("feedback", "newton"):
+    if data.get("continuator") not in _ARCLENGTH:
         return data
     params = dict(data.get("continuator_params") or {})
     refinements = params.pop("fold_refinements", 3)
@@ -96,17 +125,17 @@ def _config(data: dict[str, Any]) -> dict[str, Any]:
     return {**data, "continuator_params": params, "detectors": [fold]}
 
 
-_OLD_ESTIMATOR = {"one_sided": "auto", "grow_one_side": False}
-"""The ``finite-difference`` options that redo what formats 1 and 2 did by default: forward
+_FORMAT_3_ESTIMATOR = {"one_sided": "auto", "grow_one_side": False}
+"""The ``finite-difference`` options that redo what formats 1 to 3 did by default: forward
 differences for stochastic models, central ones for deterministic models, and a stochastic
 central difference grown on both sides every round."""
 
 
-def _format_2(data: Any) -> Any:
-    """A configuration of format 2 or older names its built-in continuator's estimator with the
-    old default (a chosen ``finite-difference`` estimator gets it too, unless it set it)."""
+def _format_3(data: Any) -> Any:
+    """A config of format 3 or older names its built-in continuator's estimator with the old
+    options (a chosen ``finite-difference`` estimator gets them too, unless it set them)."""
     if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
-            and data.get("continuator") in ("feedback", "newton")):
+            and data.get("continuator") in _ARCLENGTH):
         return data
     estimator = data.get("estimator")
     if estimator is None:
@@ -114,5 +143,5 @@ def _format_2(data: Any) -> Any:
                      "params": {}}
     if estimator.get("name") != "finite-difference":
         return data
-    params = {**_OLD_ESTIMATOR, **(estimator.get("params") or {})}
+    params = {**_FORMAT_3_ESTIMATOR, **(estimator.get("params") or {})}
     return {**data, "estimator": {**estimator, "params": params}}
