@@ -53,6 +53,12 @@ _ARCLENGTH = ("feedback", "newton")
 a translated config may set."""
 
 
+def _arclength_config(data: Any) -> bool:
+    """Whether ``data`` is the encoded config of a trace by a shipped continuator."""
+    return (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
+            and data.get("continuator") in _ARCLENGTH)
+
+
 def topic(name: str, version: int) -> str:
     """Today's name of a topic written by format ``version``."""
     return _FORMAT_1_TOPICS.get(name, name) if version < 2 else name
@@ -75,8 +81,7 @@ def _format_2(data: Any) -> Any:
     """Format 2 ended a trace at its first simulator failure, let a corrector's iterates go
     anywhere within the parameter's bounds, scaled coordinates without regard to their
     bounds and detected folds only: its configs say so explicitly."""
-    if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
-            and data.get("continuator") in _ARCLENGTH):
+    if not _arclength_config(data):
         return data
     params = dict(data.get("continuator_params") or {})
     detectors = data.get("detectors")
@@ -134,8 +139,7 @@ central difference grown on both sides every round."""
 def _format_3(data: Any) -> Any:
     """A config of format 3 or older names its built-in continuator's estimator with the old
     options (a chosen ``finite-difference`` estimator gets them too, unless it set them)."""
-    if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
-            and data.get("continuator") in _ARCLENGTH):
+    if not _arclength_config(data):
         return data
     estimator = data.get("estimator")
     if estimator is None:
