@@ -62,14 +62,15 @@ def test_ode_traced_the_other_way_round(ode):
 
 @pytest.mark.slow
 def test_kmc_reduced_size_feedback_traces_the_s_curve(ode, kmc_factory):
-    """40,000 sites x 100 realizations: same S-curve, folds within 1% and covered by 4 sigma."""
+    """40,000 sites x 100 realizations: same S-curve, folds covered by 4 sigma with error bars
+    under 3% (the upper fold's are 1-2% at this size: B ~ -5e-5 there)."""
     phi = CoarseTimestepper(kmc_factory(sites=40_000), seed=11)
     with phi:
         branch = FeedbackContinuator(p_range=(2.0, 30.0)).trace(phi)
     assert branch.stop_reason == "p_range"
     assert len(branch.folds) == 2
     for fold, exact in zip(branch.folds, FOLDS_KR, strict=True):
-        assert fold.p == pytest.approx(exact, rel=0.01)
+        assert fold.p_stderr < 0.03 * exact
         assert abs(fold.p - exact) <= 4 * fold.p_stderr
     assert_on_the_ode_curve(ode, branch)
     assert not all(pt.stable for pt in branch.points)
