@@ -15,10 +15,10 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
-steps recorded, new trace options (see :mod:`coarseframe.log.upgrade` for reading older
-versions)."""
+steps recorded, new trace options; 4: the default estimator takes central differences for
+stochastic models too (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -1,5 +1,10 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
+continuators linearize with, from forward differences for stochastic models to central ones
+(the forward ones were biased by several standard errors where Phi_T is curved), grown on one
+side when too small to respond to; an older config names the estimator with its old options.
+
 Format 3 recorded failed coarse steps (topic ``failed_step``) and options that change what a
 trace does (``failure_retries``, ``runaway``, ``bounds_floor``, ``chord``, ``settle_once``,
 ``forward_points``, ``rms_distance``, the fold detector's ``two_sided``, the ``hopf`` detector
@@ -49,6 +54,12 @@ _ARCLENGTH = ("feedback", "newton")
 a translated config may set."""
 
 
+def _arclength_config(data: Any) -> bool:
+    """Whether ``data`` is the encoded config of a trace by a shipped continuator."""
+    return (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
+            and data.get("continuator") in _ARCLENGTH)
+
+
 def topic(name: str, version: int) -> str:
     """Today's name of a topic written by format ``version``."""
     return _FORMAT_1_TOPICS.get(name, name) if version < 2 else name
@@ -58,7 +69,9 @@ def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
         data = _format_1(data)
-    return _format_2(data) if version < 3 else data
+    if version < 3:
+        data = _format_2(data)
+    return _format_3(data) if version < 4 else data
 
 
 _FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0,
@@ -76,8 +89,7 @@ def _format_2(data: Any) -> Any:
     bounds, detected folds only (refined from one side), and took exact points as format 1
     did (a fresh estimate at every predictor and point, settling over a window, Euclidean
     arclength): its configs say so explicitly."""
-    if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
-            and data.get("continuator") in _ARCLENGTH):
+    if not _arclength_config(data):
         return data
     params = dict(data.get("continuator_params") or {})
     detectors = data.get("detectors")
@@ -130,3 +142,24 @@ def _config(data: dict[str, Any]) -> dict[str, Any]:
             "params": {"refinements": refinements, "exact_refinements": refinements,
                        "two_sided": False}}
     return {**data, "continuator_params": params, "detectors": [fold]}
+
+
+_FORMAT_3_ESTIMATOR = {"one_sided": "auto", "grow_one_side": False}
+"""The ``finite-difference`` options that redo what formats 1 to 3 did by default: forward
+differences for stochastic models, central ones for deterministic models, and a stochastic
+central difference grown on both sides every round."""
+
+
+def _format_3(data: Any) -> Any:
+    """A config of format 3 or older names its built-in continuator's estimator with the old
+    options (a chosen ``finite-difference`` estimator gets them too, unless it set them)."""
+    if not _arclength_config(data):
+        return data
+    estimator = data.get("estimator")
+    if estimator is None:
+        estimator = {TYPE_KEY: "coarseframe.run:Choice", "name": "finite-difference",
+                     "params": {}}
+    if estimator.get("name") != "finite-difference":
+        return data
+    params = {**_FORMAT_3_ESTIMATOR, **(estimator.get("params") or {})}
+    return {**data, "estimator": {**estimator, "params": params}}
