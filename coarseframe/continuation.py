@@ -126,9 +126,8 @@ class ContinuationConfig:
     forward_points: bool = switch(True, doc=(
         "deterministic models with chord: a branch point's linearization is by "
         "forward differences against the corrector's last coarse step (m + 1 coarse "
-        "steps, accuracy sqrt(eps)) when the estimator is finite-difference with "
-        "one_sided auto; the detectors' extra points, which locate folds, keep "
-        "central ones"))
+        "steps, accuracy sqrt(eps)) when the estimator is finite-difference; the "
+        "detectors' extra points, which locate folds, keep central ones"))
     turn_from_tangent: bool = switch(True, doc=(
         "deterministic models: judge a step by the smaller of its turns from the "
         "secant and from the last point's tangent (a step that crossed a fold leaves "
@@ -221,15 +220,13 @@ class _Driver:
         """The linear model at a corrected point: for exact models with the ``chord`` option,
         at the corrector's last iterate (within its last, contracting, correction of the
         point), on its coarse step, by the estimator; with ``forward`` and the
-        ``forward_points`` option, a finite-difference estimator left to choose its sides
-        (``one_sided`` auto) takes forward differences against that step. Otherwise a fresh
-        estimate at the point itself."""
+        ``forward_points`` option, a finite-difference estimator takes forward differences
+        against that step. Otherwise a fresh estimate at the point itself."""
         step = correction.last_step
         if not self.config.chord or self.phi.stochastic or step is None:
             return self.linearize(arc.scaling.to_physical(correction.z))
         linearizer = self.stages.linearizer
-        if (forward and self.config.forward_points and isinstance(linearizer, FiniteDifference)
-                and linearizer.one_sided is None):
+        if forward and self.config.forward_points and isinstance(linearizer, FiniteDifference):
             linearizer = attrs.evolve(linearizer, one_sided=True)
         return linear_model(linearizer, self.phi, step.x, step.p, self.broadcast, base=step)
 
