@@ -7,11 +7,13 @@ STAMP   = $(VENV)/.installed
 .PHONY: install trace test bench clean
 
 $(STAMP): pyproject.toml plugins/no-oxidation-ode/pyproject.toml plugins/no-oxidation-kmc/pyproject.toml \
+		plugins/reaction-network/pyproject.toml \
 		examples/cubic-plugin/pyproject.toml examples/tubular-reactor/pyproject.toml \
 		examples/no-chain/pyproject.toml examples/components-plugin/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e ".[test,dask]" -e plugins/no-oxidation-ode -e plugins/no-oxidation-kmc \
+		-e plugins/reaction-network \
 		-e examples/cubic-plugin -e examples/tubular-reactor \
 		-e examples/no-chain -e examples/components-plugin
 	touch $(STAMP)
