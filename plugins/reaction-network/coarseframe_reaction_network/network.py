@@ -21,6 +21,7 @@ import hashlib
 import importlib.util
 import math
 import os
+import sys
 import tempfile
 from pathlib import Path
 from types import ModuleType
@@ -149,6 +150,7 @@ def _import(source: str, name: str) -> ModuleType:
         os.replace(temporary, path)
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # numba's cache rebuilds a kernel's globals by module name
     spec.loader.exec_module(module)
     return module
 

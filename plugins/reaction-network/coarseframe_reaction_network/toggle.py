@@ -6,7 +6,7 @@ degraded at rate one,
 
 in concentrations u = U / vol, v = V / vol (their equation 1, time in units of the
 degradation time). With a2 = 4 and b = g = 2 it is bistable for a1 between its two folds
-(about 1.67 and 3.58), the bifurcation parameter a1 being the model's first parameter.
+(about 3.229 and 5.796), the bifurcation parameter a1 being the model's first parameter.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ VOLUME = 40.0
 repressor), so that the SSA's finite-size shifts of the folds are measurable but small."""
 
 
-def toggle_switch(a1: float = 2.5, a2: float = 4.0, b: float = 2.0, g: float = 2.0,
+def toggle_switch(a1: float = 4.5, a2: float = 4.0, b: float = 2.0, g: float = 2.0,
                   volume: float = VOLUME) -> gillespy2.Model:
     """The toggle switch; production is a custom (Hill) propensity, decay mass action."""
     model = gillespy2.Model(name="toggle_switch", volume=volume)

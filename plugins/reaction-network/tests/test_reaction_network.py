@@ -1,0 +1,194 @@
+"""The reaction-network timesteppers: the compiled SSA against an independent direct method on
+GillesPy2's own propensity strings (KS tests), the rate equations against hand-written ones and
+a scipy root solve, the toggle switch's mean field traced through both folds against an
+extended-system solve, and the errors a user meets."""
+
+import math
+from pathlib import Path
+
+import gillespy2
+import numpy as np
+import pytest
+from coarseframe_reaction_network import ReactionNetworkODE, ReactionNetworkSSA
+from coarseframe_reaction_network.toggle import toggle_switch
+from scipy.optimize import fsolve
+from scipy.stats import ks_2samp
+
+import coarseframe_reaction_network
+from coarseframe import CoarseTimestepper, Registry
+from coarseframe.errors import InputError
+from coarseframe.testing import assert_timestepper_conforms
+
+SBML = str(Path(coarseframe_reaction_network.__file__).with_name("toggle_switch.xml"))
+
+
+def dimerization() -> gillespy2.Model:
+    """Mass action of every order GillesPy2 has: 0 -> A, 2A -> B, A + B -> C, C -> 0."""
+    model = gillespy2.Model(name="dimerization", volume=20.0)
+    model.add_parameter([gillespy2.Parameter(name=n, expression=v)
+                         for n, v in (("k0", 8.0), ("k1", 0.5), ("k2", 0.3), ("k3", 1.0))])
+    a, b, c = (gillespy2.Species(name=n, initial_value=v) for n, v in (("A", 30), ("B", 10),
+                                                                          ("C", 5)))
+    model.add_species([a, b, c])
+    model.add_reaction([
+        gillespy2.Reaction(name="inflow", products={a: 1}, rate="k0"),
+        gillespy2.Reaction(name="dimer", reactants={a: 2}, products={b: 1}, rate="k1"),
+        gillespy2.Reaction(name="bind", reactants={a: 1, b: 1}, products={c: 1}, rate="k2"),
+        gillespy2.Reaction(name="decay", reactants={c: 1}, rate="k3")])
+    return model
+
+
+def direct_method(model: gillespy2.Model, counts: dict, horizon: float,
+                  rng: np.random.Generator) -> dict:
+    """Textbook Gillespie direct method, evaluating GillesPy2's propensity strings in Python."""
+    values = {name: float(p.value) for name, p in model.listOfParameters.items()}
+    names = list(model.listOfReactions)
+    n, t = dict(counts), 0.0
+    while True:
+        scope = {**values, **n, "vol": model.volume, "pow": math.pow}
+        a = np.array([eval(model.listOfReactions[r].propensity_function, scope)
+                      for r in names])
+        total = a.sum()
+        if total <= 0:
+            return n
+        t += rng.exponential(1 / total)
+        if t > horizon:
+            return n
+        reaction = model.listOfReactions[names[rng.choice(len(a), p=a / total)]]
+        for s, o in reaction.reactants.items():
+            n[getattr(s, "name", s)] -= o
+        for s, o in reaction.products.items():
+            n[getattr(s, "name", s)] += o
+
+
+def builder(name: str) -> str:
+    return f"{__name__}:{name}"
+
+
+@pytest.mark.parametrize("model, x, p", [(ReactionNetworkSSA(realizations=2), [1.0, 2.0], 4.5),
+                                         (ReactionNetworkODE(), [1.0, 2.0], 4.5)])
+def test_conforms(model, x, p):
+    assert_timestepper_conforms(model, x, p)
+
+
+@pytest.mark.parametrize("source, x, p, horizon", [
+    ("toggle", [1.0, 2.5], 4.5, 0.5), ("toggle", [4.0, 0.2], 3.0, 1.0),
+    ("dimerization", [1.5, 0.5, 0.25], 0.5, 0.3)])
+def test_kernel_agrees_in_distribution_with_a_direct_method(source, x, p, horizon):
+    """Counts after one horizon from the same lifted state: KS on every species (a discrete
+    distribution makes KS conservative), 400 samples each, fixed seeds."""
+    factory = toggle_switch if source == "toggle" else dimerization
+    gmodel = factory()
+    species = "U,V" if source == "toggle" else "A,B,C"
+    model = ReactionNetworkSSA(model=builder(factory.__name__), species=species, T=horizon)
+    gmodel.listOfParameters[model.parameter].expression = str(p)
+    gmodel._resolve_all_parameters()
+    rng = np.random.default_rng(11)
+    lifted = model.lift(np.array(x), p, rng)
+    ours = np.array([model.evolve(lifted, p, horizon, rng) for _ in range(400)])
+    start = dict(zip(model.network.species, (int(c) for c in lifted), strict=True))
+    theirs = [direct_method(gmodel, start, horizon, rng) for _ in range(400)]
+    for i, name in enumerate(model.network.species):
+        other = [sample[name] for sample in theirs]
+        assert ks_2samp(ours[:, i], other).pvalue > 1e-3, name
+        spread = math.sqrt((ours[:, i].var() + np.var(other)) / 400)
+        assert abs(ours[:, i].mean() - np.mean(other)) <= 4.5 * spread, name
+
+
+def toggle_rate(u, v, a1, a2=4.0, b=2.0, g=2.0):
+    return np.array([a1 / (1 + v ** b) - u, a2 / (1 + u ** g) - v])
+
+
+def test_rate_equations_are_the_toggle_switch():
+    model = ReactionNetworkODE()
+    for u, v, a1 in [(0.3, 2.0, 4.5), (3.0, 0.1, 2.0), (1.0, 1.0, 6.0)]:
+        np.testing.assert_allclose(model.rate(np.array([u, v]), a1), toggle_rate(u, v, a1),
+                                   rtol=1e-14)
+
+
+def test_mass_action_mean_field_is_the_macroscopic_limit():
+    """dA/dt = k0 - 2 k1 a^2 - k2 a b, dB/dt = k1 a^2 - k2 a b, dC/dt = k2 a b - k3 c."""
+    model = ReactionNetworkODE(model=builder("dimerization"))
+    a, b, c = 1.2, 0.7, 0.3
+    expected = [8.0 - 2 * 0.5 * a * a - 0.3 * a * b, 0.5 * a * a - 0.3 * a * b,
+                0.3 * a * b - c]
+    np.testing.assert_allclose(model.rate(np.array([a, b, c]), 8.0), expected, rtol=1e-14)
+
+
+def test_steady_states_match_a_root_solve():
+    """The three steady states at a1 = 4.5 (scipy's fsolve on the hand-written equations) are
+    fixed points of Phi_T to the integrator's tolerance."""
+    model = ReactionNetworkODE()
+    roots = {tuple(np.round(fsolve(lambda z: toggle_rate(*z, 4.5), guess, xtol=1e-13), 9))
+             for guess in [(4.0, 0.1), (0.2, 3.5), (1.2, 1.5)]}
+    assert len(roots) == 3
+    with CoarseTimestepper(model) as phi:
+        for root in roots:
+            assert np.abs(phi(np.array(root), 4.5).mean - root).max() < 1e-8
+
+
+def extended_system_folds():
+    """Folds of the toggle switch in a1: F = 0 and det dF/dx = 0, solved by scipy."""
+    def system(z):
+        u, v, a1 = z
+        jacobian = [[-1, -a1 * 2 * v / (1 + v * v) ** 2], [-4.0 * 2 * u / (1 + u * u) ** 2, -1]]
+        return [*toggle_rate(u, v, a1), np.linalg.det(jacobian)]
+
+    return sorted(fsolve(system, guess, xtol=1e-12)[2] for guess in [(2.5, 0.6, 3.5),
+                                                                       (0.6, 2.9, 5.8)])
+
+
+@pytest.mark.parametrize("continuator", ["feedback", "newton"])
+def test_mean_field_is_traced_through_both_folds(continuator):
+    registry = Registry()
+    model = registry.create("timestepper", "reaction-network-ode", x_max=10)
+    branch = registry.create("continuator", continuator, p_range=(2.0, 8.0)).trace(
+        CoarseTimestepper(model))
+    assert branch.stop_reason == "p_range"
+    assert sorted(f.p for f in branch.folds) == pytest.approx(extended_system_folds(), rel=1e-7)
+
+
+def test_sbml_file_gives_the_same_network():
+    python, sbml = ReactionNetworkODE(), ReactionNetworkODE(model=SBML)
+    assert sbml.network.species == python.network.species and sbml.volume == 40.0
+    x = np.array([0.7, 2.2])
+    np.testing.assert_allclose(sbml.rate(x, 4.0), python.rate(x, 4.0), rtol=1e-14)
+
+
+def test_options_resolve_and_are_shared_with_the_reference():
+    model = Registry().create("timestepper", "reaction-network", species="V", volume=100)
+    assert (model.coarse_names, model.parameter, model.volume) == (("V",), "a1", 100.0)
+    from coarseframe.testing import reference_for
+
+    reference = reference_for(Registry(), model)
+    assert (reference.coarse_names, reference.parameter, reference.volume) == (("V",), "a1",
+                                                                              100.0)
+
+
+def test_errors_name_what_was_given_and_list_what_the_model_has():
+    with pytest.raises(InputError, match=r"species 'W' is not in model 'toggle_switch'; "
+                                         r"it has: U, V"):
+        ReactionNetworkSSA(species="U,W")
+    with pytest.raises(InputError, match=r"parameter 'k' is not in model 'toggle_switch'; "
+                                         r"it has: a1, a2, b, g, mu"):
+        ReactionNetworkODE(parameter="k")
+    with pytest.raises(InputError, match="no such SBML file"):
+        ReactionNetworkODE(model="missing.xml")
+    with pytest.raises(InputError, match="volume = -1"):
+        ReactionNetworkODE(volume=-1)
+
+
+def uncompilable() -> gillespy2.Model:
+    model = gillespy2.Model(name="odd")
+    model.add_parameter(gillespy2.Parameter(name="k", expression=1.0))
+    x = gillespy2.Species(name="X", initial_value=1)
+    model.add_species(x)
+    model.add_reaction(gillespy2.Reaction(name="wobble", reactants={x: 1},
+                                          propensity_function="k * sin(X)"))
+    return model
+
+
+def test_a_rate_law_it_cannot_compile_names_the_reaction():
+    with pytest.raises(InputError, match=r"reaction 'wobble': cannot compile its rate law "
+                                         r"\('sin\(X\)'"):
+        ReactionNetworkSSA(model=builder("uncompilable"))
