@@ -43,11 +43,11 @@ def direct_method(model: gillespy2.Model, counts: dict, horizon: float,
     """Textbook Gillespie direct method, evaluating GillesPy2's propensity strings in Python."""
     values = {name: float(p.value) for name, p in model.listOfParameters.items()}
     names = list(model.listOfReactions)
+    laws = [compile(model.listOfReactions[r].propensity_function, r, "eval") for r in names]
     n, t = dict(counts), 0.0
     while True:
         scope = {**values, **n, "vol": model.volume, "pow": math.pow}
-        a = np.array([eval(model.listOfReactions[r].propensity_function, scope)
-                      for r in names])
+        a = np.array([eval(law, scope) for law in laws])
         total = a.sum()
         if total <= 0:
             return n
@@ -76,11 +76,14 @@ def test_conforms(model, x, p):
     ("dimerization", [1.5, 0.5, 0.25], 0.5, 0.3)])
 def test_kernel_agrees_in_distribution_with_a_direct_method(source, x, p, horizon):
     """Counts after one horizon from the same lifted state: KS on every species (a discrete
-    distribution makes KS conservative), 400 samples each, fixed seeds."""
+    distribution makes KS conservative), 400 samples each, fixed seeds; the toggle at volume
+    10 (tens of molecules) to keep the Python direct method fast."""
     factory = toggle_switch if source == "toggle" else dimerization
     gmodel = factory()
+    gmodel.volume = 10.0 if source == "toggle" else gmodel.volume
     species = "U,V" if source == "toggle" else "A,B,C"
-    model = ReactionNetworkSSA(model=builder(factory.__name__), species=species, T=horizon)
+    model = ReactionNetworkSSA(model=builder(factory.__name__), species=species, T=horizon,
+                               volume=gmodel.volume)
     gmodel.listOfParameters[model.parameter].expression = str(p)
     gmodel._resolve_all_parameters()
     rng = np.random.default_rng(11)
