@@ -38,7 +38,7 @@ def _optional_number(value: Any) -> Any:
 
 
 def optional_positive(doc: str, accepted: str) -> Any:
-    """A positive number, or None for the model's own value."""
+    """A positive number, or None for the model's own."""
     return attrs.field(default=None, converter=_optional_number, validator=_optional_positive,
                        metadata={"doc": doc, "accepted": accepted})
 
@@ -60,9 +60,9 @@ class NetworkModel:
     volume: float | None = optional_positive(
         "system volume (counts = concentration x volume; default: the model's volume)",
         "a positive number, or none")
-    x_max: float | None = optional_positive(
-        "upper bound of every coarse concentration (default: none)",
-        "a positive number, or none")
+    x_max: float = bounded(10.0, 0.0, math.inf, lo_open=True,
+                           doc="upper bound of every coarse concentration (a state beyond it "
+                               "is refused: raise it for a model with larger ones)")
     T: float = bounded(0.5, 0.0, math.inf, lo_open=True, doc="horizon of one coarse step")
 
     network: Network = attrs.field(init=False, repr=False, eq=False)
@@ -87,7 +87,7 @@ class NetworkModel:
 
     @property
     def coarse_bounds(self) -> tuple[tuple[float, float], ...]:
-        return ((0.0, math.inf if self.x_max is None else self.x_max),) * len(self.chosen)
+        return ((0.0, self.x_max),) * len(self.chosen)
 
     @property
     def parameter_default(self) -> float:

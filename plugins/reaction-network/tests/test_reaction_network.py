@@ -144,7 +144,7 @@ def extended_system_folds():
 @pytest.mark.parametrize("continuator", ["feedback", "newton"])
 def test_mean_field_is_traced_through_both_folds(continuator):
     registry = Registry()
-    model = registry.create("timestepper", "reaction-network-ode", x_max=10)
+    model = registry.create("timestepper", "reaction-network-ode")
     branch = registry.create("continuator", continuator, p_range=(2.0, 8.0)).trace(
         CoarseTimestepper(model))
     assert branch.stop_reason == "p_range"
