@@ -121,10 +121,10 @@ class Network:
 
     def kernels(self) -> ModuleType:
         """The compiled module of this network (generated once per machine, then cached)."""
-        digest = hashlib.sha256(self.source.encode()).hexdigest()[:20]
-        module = _LOADED.get(digest)
+        module = _LOADED.get(self.source)  # a str caches its hash: cheap once per step
         if module is None:
-            module = _LOADED[digest] = _import(self.source, f"network_{digest}")
+            digest = hashlib.sha256(self.source.encode()).hexdigest()[:20]
+            module = _LOADED[self.source] = _import(self.source, f"network_{digest}")
         return module
 
 
