@@ -195,3 +195,42 @@ def test_a_rate_law_it_cannot_compile_names_the_reaction():
     with pytest.raises(InputError, match=r"reaction 'wobble': cannot compile its rate law "
                                          r"\('sin\(X\)'"):
         ReactionNetworkSSA(model=builder("uncompilable"))
+
+
+def annihilation() -> gillespy2.Model:
+    """0 -> A (k0), 2A -> 0 (k1): propensities k0 vol and k1 n (n - 1) / vol."""
+    model = gillespy2.Model(name="annihilation", volume=4.0)
+    model.add_parameter([gillespy2.Parameter(name="k0", expression=3.0),
+                         gillespy2.Parameter(name="k1", expression=0.8)])
+    a = gillespy2.Species(name="A", initial_value=0)
+    model.add_species(a)
+    model.add_reaction([gillespy2.Reaction(name="make", products={a: 1}, rate="k0"),
+                        gillespy2.Reaction(name="annihilate", reactants={a: 2}, rate="k1")])
+    return model
+
+
+def test_kernel_matches_the_master_equation():
+    """The counts after T = 0.7 from n = 12 against the master equation's solution
+    (truncated at 80 molecules, probability mass beyond ~1e-30), chi-square on 4000 samples."""
+    from scipy.linalg import expm
+    from scipy.stats import chisquare
+
+    model = ReactionNetworkSSA(model=builder("annihilation"), T=0.7, x_max=20)
+    top, volume, k0, k1 = 80, 4.0, 3.0, 0.8
+    generator = np.zeros((top + 1, top + 1))
+    for n in range(top + 1):
+        if n < top:
+            generator[n, n + 1] = k0 * volume
+        if n >= 2:
+            generator[n, n - 2] = k1 * n * (n - 1) / volume
+        generator[n, n] = -generator[n].sum()
+    exact = expm(generator * 0.7)[12]
+    rng = np.random.default_rng(5)
+    lifted = model.lift(np.array([3.0]), k0, rng)
+    counts = np.bincount([model.evolve(lifted, k0, 0.7, rng)[0] for _ in range(4000)],
+                         minlength=top + 1)[:top + 1]
+    expected = 4000 * exact
+    keep = expected >= 5
+    observed = np.append(counts[keep], counts[~keep].sum())
+    expected = np.append(expected[keep], expected[~keep].sum())
+    assert chisquare(observed, expected * observed.sum() / expected.sum()).pvalue > 1e-3
