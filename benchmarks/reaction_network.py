@@ -30,8 +30,9 @@ def ours(volume: float, realizations: int, repeats: int) -> tuple[float, list[fl
     """(start-up, step times, mean events per step)."""
     start = time.perf_counter()
     model = ReactionNetworkSSA(volume=volume, T=T, realizations=realizations)
-    model.network.kernels().ssa(model.lift(X, P, None), model.rate_constants(P), volume, 1e-9,
-                                model.network.stoichiometry, np.random.default_rng(0))
+    kernels = model.network.kernels(model.parameter_index)
+    kernels.ssa(model.lift(X, P, None), model.rate_constants(P), volume, 1e-9,
+                model.network.stoichiometry, np.random.default_rng(0))
     startup = time.perf_counter() - start
     steps, events = [], []
     with CoarseTimestepper(model, seed=1, executor="serial") as phi:
@@ -42,8 +43,8 @@ def ours(volume: float, realizations: int, repeats: int) -> tuple[float, list[fl
     rng = np.random.default_rng(2)
     for _ in range(realizations):
         n = model.lift(X, P, rng)
-        events.append(model.network.kernels().ssa(n, model.rate_constants(P), volume, T,
-                                                  model.network.stoichiometry, rng))
+        events.append(kernels.ssa(n, model.rate_constants(P), volume, T,
+                                  model.network.stoichiometry, rng))
     return startup, steps, float(np.sum(events))
 
 

@@ -73,6 +73,7 @@ class NetworkModel:
         network = from_gillespy2(load_model(self.model), self.volume)
         chosen = network.check_species(self.species)
         index = network.check_parameter(self.parameter)
+        network.source(index)  # a rate law that cannot be compiled is refused here, by name
         resolved = {"network": network, "chosen": chosen, "parameter_index": index,
                     "species": ",".join(network.species[i] for i in chosen),
                     "parameter": network.parameters[index], "volume": network.volume}
@@ -126,8 +127,9 @@ class ReactionNetworkSSA(NetworkModel):
     def evolve(self, state: NDArray[np.int64], p: float, horizon: float,
                rng: np.random.Generator) -> NDArray[np.int64]:
         n = state.copy()
-        self.network.kernels().ssa(n, self.rate_constants(p), self.network.volume, horizon,
-                                   self.network.stoichiometry, rng)
+        self.network.kernels(self.parameter_index).ssa(
+            n, self.rate_constants(p), self.network.volume, horizon, self.network.stoichiometry,
+            rng)
         return n
 
     def restrict(self, state: NDArray[np.int64]) -> Vector:
@@ -146,8 +148,8 @@ class ReactionNetworkODE(NetworkModel):
     def rate(self, x: Vector, p: float) -> Vector:
         """dx/dt: the stoichiometry times the reaction rates."""
         r = np.empty(len(self.network.reactions))
-        self.network.kernels().rates(np.asarray(x, dtype=np.float64), self.rate_constants(p),
-                                     self.network.volume, r)
+        self.network.kernels(self.parameter_index).rates(
+            np.asarray(x, dtype=np.float64), self.rate_constants(p), self.network.volume, r)
         return self.network.stoichiometry.T @ r
 
     def lift(self, x: Vector, p: float, rng: np.random.Generator) -> Vector:
