@@ -127,7 +127,7 @@ class Network:
         names = {name: f"k[{j}]" if j == parameter else repr(value)
                  for j, (name, value) in enumerate(zip(self.parameters, self.values,
                                                        strict=True))}
-        return _compile(self.name, self.species, names, self.laws)
+        return _compile(self.name, self.species, names, self.laws, self.stoichiometry)
 
     def kernels(self, parameter: int) -> ModuleType:
         """The compiled module with ``parameter`` left variable (generated once per machine,
@@ -180,15 +180,21 @@ def propensities(n, k, vol, a):
 
 
 @numba.njit(nogil=True, cache=True)
+def update(j, n, k, vol, a):
+    """Recompute the propensities that reaction j changes (those reading a species it moves)."""
+{updates}
+
+
+@numba.njit(nogil=True, cache=True)
 def ssa(n, k, vol, horizon, nu, rng):
     """Exact SSA (Gillespie's direct method) from counts n over horizon; returns the number of
     events. n is updated in place."""
     reactions, species = nu.shape
     a = np.empty(reactions)
+    propensities(n, k, vol, a)
     t = 0.0
     events = 0
     while True:
-        propensities(n, k, vol, a)
         total = 0.0
         for j in range(reactions):
             total += a[j]
@@ -205,6 +211,7 @@ def ssa(n, k, vol, horizon, nu, rng):
             cumulative += a[j]
         for i in range(species):
             n[i] += nu[j, i]
+        update(j, n, k, vol, a)
         events += 1
     return events
 
@@ -222,14 +229,18 @@ def _falling(count: str, order: int) -> str:
 
 
 def _compile(name: str, species: tuple[str, ...], parameters: dict[str, str],
-             reactions: tuple[tuple[str, tuple[tuple[str, int], ...], str, bool], ...]
-             ) -> str:
-    """The generated module: one line per reaction in ``propensities`` and ``rates``."""
+             reactions: tuple[tuple[str, tuple[tuple[str, int], ...], str, bool], ...],
+             stoichiometry: NDArray[np.int64]) -> str:
+    """The generated module: one line per reaction in ``propensities`` and ``rates``, and
+    in ``update`` the lines each reaction's firing makes stale (a dependency graph)."""
     counts = {s: f"float(n[{i}])" for i, s in enumerate(species)}
     amounts = {s: f"(x[{i}] * vol)" for i, s in enumerate(species)}
     concentrations = {s: f"x[{i}]" for i, s in enumerate(species)}
-    stochastic, deterministic = [], []
+    stochastic, deterministic, reads = [], [], []
     for j, (label, reactants, law, mass_action) in enumerate(reactions):
+        reads.append({s for s, _ in reactants} if mass_action else
+                     {node.id for node in ast.walk(ast.parse(law.replace("^", "**")))
+                      if isinstance(node, ast.Name) and node.id in counts})
         if mass_action:
             rate = _Translator(label, {}, parameters)(law)
             order = sum(o for _, o in reactants)
@@ -243,8 +254,15 @@ def _compile(name: str, species: tuple[str, ...], parameters: dict[str, str],
             mean = f"{_Translator(label, amounts, parameters)(law)} / vol"
         stochastic.append(f"    a[{j}] = max({propensity}, 0.0)  # {label}")
         deterministic.append(f"    r[{j}] = {mean}  # {label}")
+    updates = []
+    for j, change in enumerate(stoichiometry):
+        moved = {species[i] for i in np.flatnonzero(change)}
+        stale = [f"    {line}" for line, needs in zip(stochastic, reads, strict=True)
+                 if needs & moved]
+        updates += [f"    {'if' if j == 0 else 'elif'} j == {j}:", *(stale or ["        pass"])]
     return KERNEL_TEMPLATE.format(name=name, propensities="\n".join(stochastic) or "    pass",
-                                  rates="\n".join(deterministic) or "    pass")
+                                  rates="\n".join(deterministic) or "    pass",
+                                  updates="\n".join(updates) or "    pass")
 
 
 def from_gillespy2(model: Any, volume: float | None = None) -> Network:
