@@ -385,7 +385,7 @@ def _output(option: str, path: str | None, kind: str) -> Any:
 def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.log import Recorder
     from coarseframe.log.commands import recorded_run
-    from coarseframe.log.outputs import check_outputs, write_text, writing
+    from coarseframe.log.outputs import check_outputs, writing
     from coarseframe.progress import Progress
     from coarseframe.run import TraceConfig, run_trace
 
@@ -419,14 +419,7 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
           f"{f', {others} other special point(s)' if others else ''}, stopped: "
           f"{branch.stop_reason}; {branch.coarse_steps} coarse steps after the start; log: {out}",
           file=sys.stderr)
-    from coarseframe.progress import summarize_state
-
-    for special in branch.special_points:
-        state = summarize_state(model.coarse_names, special.x, observable)
-        print(f"  {special.kind}: {branch.parameter} = {special.p:.6g} ± {special.p_stderr:.2g} "
-              f"at {state}", file=sys.stderr)
-    if args.json:
-        write_text("--json", args.json, json.dumps(serialize.to_plain(branch), indent=1))
+    _report(branch, model.coarse_names, args.json, observable)
     if args.plot:
         from coarseframe.run import plot_with_reference
 
@@ -441,13 +434,26 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def _report(branch: Any, names: Sequence[str], json_path: str | None,
+            observable: Any = None) -> None:
+    """A traced branch's special points, one line each, and its JSON to ``json_path``."""
+    from coarseframe.log.outputs import write_text
+    from coarseframe.progress import summarize_state
+
+    for special in branch.special_points:
+        state = summarize_state(tuple(names), special.x, observable)
+        print(f"  {special.kind}: {branch.parameter} = {special.p:.6g} ± {special.p_stderr:.2g} "
+              f"at {state}", file=sys.stderr)
+    if json_path:
+        write_text("--json", json_path, json.dumps(serialize.to_plain(branch), indent=1))
+
+
 def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
     """Trace the branch (Newton, the model's trace range), take its fold nearest --near and
     continue it in --second through its cusp."""
     from coarseframe.codim2 import trace_fold_curve
     from coarseframe.continuators import NewtonContinuator
-    from coarseframe.log.outputs import check_outputs, write_text, writing
-    from coarseframe.progress import summarize_state
+    from coarseframe.log.outputs import check_outputs, writing
 
     check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
     model = registry.create("timestepper", args.model, **parse_assignments(args.params))
@@ -465,11 +471,7 @@ def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
     print(f"{args.model}: the fold at {model.parameter} = {fold.p:.8g} continued in "
           f"{args.second}: {len(curve.points)} points, stopped: {curve.stop_reason}; "
           f"{curve.coarse_steps} coarse steps", file=sys.stderr)
-    for special in curve.special_points:
-        print(f"  {special.kind}: {args.second} = {special.p:.8g} ± {special.p_stderr:.2g} at "
-              f"{summarize_state(names, special.x)}", file=sys.stderr)
-    if args.json:
-        write_text("--json", args.json, json.dumps(serialize.to_plain(curve), indent=1))
+    _report(curve, names, args.json)
     if args.plot:
         from coarseframe import plot
 
