@@ -55,8 +55,8 @@ class CuspNormalForm:
         adaptive integrator's step choices are not); its map has exactly the equilibria and
         folds of the flow (its stability function is 1 only where f'(x) = 0)."""
         rate = lambda x: p + self.b * x - x**3  # noqa: E731
-        x, h = np.array(state, dtype=float), horizon / 100
-        for _ in range(100):
+        x, h = np.array(state, dtype=float), horizon / 20
+        for _ in range(20):
             k1 = rate(x)
             k2 = rate(x + h / 2 * k1)
             k3 = rate(x + h / 2 * k2)
