@@ -11,6 +11,7 @@ the scales follow the branch.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import attrs
@@ -43,9 +44,12 @@ class Scaling:
 
     @classmethod
     def from_points(cls, points: Sequence[BranchPoint], window: int,
-                    noise: Vector | None = None) -> Scaling:
+                    noise: Vector | None = None, rms: bool = False) -> Scaling:
         """Scales from the last ``window`` points; ``noise`` is the standard error of one
-        coarse step of the timestepper (x part), which floors the x scales too."""
+        coarse step of the timestepper (x part), which floors the x scales too. With
+        ``rms`` every scale is multiplied by sqrt(n / 2) (n = m + 1 coordinates): distances
+        become root-mean-square ones (times sqrt 2, so a one-variable model's are unchanged),
+        and a step of one recent spacing has the same length whatever m."""
         values = np.array([stacked(pt) for pt in points])
         errors = np.array([np.append(pt.x_stderr, pt.p_stderr) for pt in points])
         recent = values[-window:]
@@ -56,7 +60,8 @@ class Scaling:
             BRANCH_FLOOR * (values.max(axis=0) - values.min(axis=0)),
             ABSOLUTE_FLOOR * (1.0 + np.abs(values[-1])),
         ])
-        return cls(np.maximum(spread, floors))
+        scales = np.maximum(spread, floors)
+        return cls(scales * math.sqrt(scales.size / 2) if rms else scales)
 
     def to_scaled(self, z: Vector) -> Vector:
         return np.asarray(z, dtype=np.float64) / self.scales
@@ -135,9 +140,13 @@ def tangent(A: NDArray[np.float64], B: NDArray[np.float64]) -> Vector:
 
 
 def point_tangent(point: BranchPoint, scaling: Scaling, along: Vector) -> Vector | None:
-    """The point's branch tangent in scaled units, oriented like ``along``; None if unknown."""
-    if point.A.size == 0:
+    """The point's branch tangent in scaled units, oriented like ``along``; None if unknown
+    (the point's own ``tangent`` where it carries one, else from its A and B)."""
+    if point.tangent.size:
+        direction = scaling.to_scaled(point.tangent)
+    elif point.A.size:
+        direction = scaling.to_scaled(tangent(point.A, point.B))
+    else:
         return None
-    direction = scaling.to_scaled(tangent(point.A, point.B))
     direction /= np.linalg.norm(direction)
     return direction if direction @ along >= 0 else -direction

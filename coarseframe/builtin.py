@@ -8,6 +8,7 @@ from coarseframe.folds import FoldDetector
 from coarseframe.hookspecs import hookimpl
 from coarseframe.jacobian import FiniteDifference, Regression, Stability
 from coarseframe.steady import Newton, Simulation
+from coarseframe.subspace import SlowSubspace
 
 
 @hookimpl
@@ -18,10 +19,11 @@ def coarseframe_designers() -> dict[str, type]:
 
 @hookimpl
 def coarseframe_estimators() -> dict[str, type]:
-    """Steady states ("simulation", "newton"), A and B ("finite-difference", "regression") and
-    the eigenvalues of A with the stability verdict ("stability")."""
+    """Steady states ("simulation", "newton"), A and B ("finite-difference", "regression"), the
+    eigenvalues of A with the stability verdict ("stability"), and the matrix-free slow
+    subspace of a many-variable model ("slow-subspace", the continuators' default)."""
     return {"simulation": Simulation, "newton": Newton, "finite-difference": FiniteDifference,
-            "regression": Regression, "stability": Stability}
+            "regression": Regression, "stability": Stability, "slow-subspace": SlowSubspace}
 
 
 @hookimpl

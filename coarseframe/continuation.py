@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike
 
 from coarseframe.arc import Arc, Scaling, point_tangent, stacked
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.correct import Correction, Corrector, LinearModel, linear_model
+from coarseframe.correct import Correction, Corrector, LinearModel, Model, linear_model
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.observe import Broadcast, Observer
@@ -92,6 +92,13 @@ class ContinuationConfig:
                                doc="noise floor (relative) for deterministic models")
     scale_window: int = bounded(4, 2, math.inf, integer=True,
                                 doc="points over which coordinate scales are taken")
+    rms_steps: bool = attrs.field(
+        default=True, converter=bool,
+        metadata={"doc": "measure steps by the root-mean-square of the scaled coordinates "
+                         "(times sqrt 2: one-variable models are unchanged), so a step is "
+                         "about one recent spacing whatever m; false: the Euclidean norm, "
+                         "whose steps shrink like 1/sqrt(m)",
+                  "accepted": "true or false"})
     turn_from_tangent: bool = attrs.field(
         default=True, converter=bool,
         metadata={"doc": "deterministic models: judge a step by the smaller of its turns from "
@@ -121,18 +128,20 @@ class ContinuationConfig:
         return SettleRule(window=self.settle_window, tolerance=self.tolerance)
 
 
-def make_point(correction: Correction, arc: Arc, model: LinearModel,
+def make_point(correction: Correction, arc: Arc, model: Model,
                coarse_steps: int) -> BranchPoint:
-    """The branch point of a successful correction, in physical units."""
+    """The branch point of a successful correction, in physical units (a slow-subspace
+    model's point carries no (m + 1)^2 covariance, only the standard errors)."""
     z = arc.scaling.to_physical(correction.z)
     scales = arc.scaling.scales
     covariance = correction.covariance * np.outer(scales, scales)
     stderr = np.sqrt(np.clip(np.diag(covariance), 0, None))
-    mu = np.linalg.eigvals(model.A)
+    fields = model.point_fields()
+    if isinstance(model, LinearModel):
+        fields["covariance"] = covariance
     return BranchPoint(x=z[:-1], x_stderr=stderr[:-1], p=z[-1], p_stderr=stderr[-1],
-                       eigenvalues=mu, stable=is_stable(mu), coarse_steps=coarse_steps,
-                       step_size=arc.step, A=model.A, A_stderr=model.A_stderr, B=model.B,
-                       B_stderr=model.B_stderr, covariance=covariance)
+                       stable=is_stable(fields["eigenvalues"]), coarse_steps=coarse_steps,
+                       step_size=arc.step, **fields)
 
 
 class _Driver:
@@ -141,18 +150,22 @@ class _Driver:
     def __init__(self, phi: CoarseTimestepper, stages: Stages, config: ContinuationConfig,
                  broadcast: Broadcast) -> None:
         self.phi, self.stages, self.config, self.broadcast = phi, stages, config, broadcast
+        self.previous: Model | None = None
+        """The last linear model made, a warm start for the next (slow-subspace basis)."""
 
-    def linearize(self, z: np.ndarray) -> LinearModel:
+    def linearize(self, z: np.ndarray) -> Model:
         """The linear model at the physical point z = (x, p)."""
-        return linear_model(self.stages.linearizer, self.phi, z[:-1], float(z[-1]),
-                            self.broadcast)
+        previous = None if self.previous is None else self.previous.linearization
+        self.previous = linear_model(self.stages.linearizer, self.phi, z[:-1], float(z[-1]),
+                                     self.broadcast, previous)
+        return self.previous
 
-    def at_predictor(self, predictor: np.ndarray) -> LinearModel:
+    def at_predictor(self, predictor: np.ndarray) -> Model:
         """The linear model at an arc's physical predictor, its state moved into the coarse
         bounds (an extrapolated predictor may leave them)."""
         return self.linearize(np.append(self.phi.clip(predictor[:-1]), predictor[-1]))
 
-    def correct(self, arc: Arc, model: LinearModel) -> Correction:
+    def correct(self, arc: Arc, model: Model) -> Correction:
         return self.stages.corrector.correct(self.phi, arc, model, self.config.rule,
                                              self.config.max_iterations, self.broadcast)
 
@@ -175,7 +188,8 @@ class _Driver:
         """What the detectors find after the newest point, and a simulator failure that
         ended one of their solves."""
         context = DetectionContext(self.phi, tuple(points),
-                                   Scaling.from_points(points, self.config.scale_window, noise),
+                                   Scaling.from_points(points, self.config.scale_window, noise,
+                                                      self.config.rms_steps),
                                    self.config.tolerance, self.solve)
         found = []
         for detector in self.stages.detectors:
@@ -208,7 +222,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
     while len(points) < config.max_points:
-        scaling = Scaling.from_points(points, config.scale_window, noise)
+        scaling = Scaling.from_points(points, config.scale_window, noise, config.rms_steps)
         arc = _limit_to_range(Arc.through(points, step, scaling), points[-1].p, config.p_range)
         if arc is None:
             reason, message = "p_range", (f"{phi.model.parameter} reached the end of p_range "
@@ -330,16 +344,16 @@ def describe_point(phi: CoarseTimestepper, x: ArrayLike, p: float, linearizer: L
     x = phi.check_state(x)
     before = phi.calls
     model = linear_model(linearizer, phi, x, phi.check_parameter(p), broadcast)
-    mu = np.linalg.eigvals(model.A)
-    point = BranchPoint(x=x, x_stderr=np.zeros_like(x), p=p, p_stderr=0.0, eigenvalues=mu,
-                        stable=is_stable(mu), coarse_steps=phi.calls - before, A=model.A,
-                        A_stderr=model.A_stderr, B=model.B, B_stderr=model.B_stderr)
+    fields = model.point_fields()
+    point = BranchPoint(x=x, x_stderr=np.zeros_like(x), p=p, p_stderr=0.0,
+                        stable=is_stable(fields["eigenvalues"]),
+                        coarse_steps=phi.calls - before, **fields)
     return point, model.base.stderr
 
 
 def paper_step(phi: CoarseTimestepper, first: BranchPoint, second: BranchPoint, step: float,
                stages: Stages, config: ContinuationConfig, *,
-               observers: Sequence[Observer] = ()) -> tuple[Correction, Arc, LinearModel]:
+               observers: Sequence[Observer] = ()) -> tuple[Correction, Arc, Model]:
     """One step exactly as the paper formulates it: natural units, a = (x1 - x0)/dS,
     beta = (p1 - p0)/dS (not normalized), predictor (x1, p1) + dS (a, beta)."""
     driver = _Driver(phi, stages, config, Broadcast(observers))

@@ -29,13 +29,13 @@ from coarseframe.design import PolePlacement, _check_poles, _to_poles
 from coarseframe.errors import InputError
 from coarseframe.feedback import FeedbackCorrector
 from coarseframe.folds import FoldDetector
-from coarseframe.jacobian import FiniteDifference
 from coarseframe.newton import NewtonCorrector
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, component_field
 from coarseframe.protocols import Designer, Detector, Linearizer
 from coarseframe.results import Branch, BranchPoint, SteadyState
 from coarseframe.steady import approach, relax
+from coarseframe.subspace import SlowSubspace
 
 
 def _optional_vector(value: Any) -> tuple[float, ...] | None:
@@ -144,8 +144,9 @@ class ArclengthContinuator(ContinuationConfig):
     """
 
     estimator: Linearizer = component_field(
-        "estimator", FiniteDifference,
-        doc="linearizing estimator of A and B at each predictor",
+        "estimator", SlowSubspace,
+        doc="linearizing estimator of A and B at each predictor (default slow-subspace: "
+            "finite differences up to m = 16, the matrix-free slow subspace above)",
         accepted="an estimator with linearize() (registry name or object)")
     detectors: tuple[Detector, ...] = component_field(
         "detector", lambda: (FoldDetector(),), many=True,

@@ -9,6 +9,7 @@ corrector solves the same equations directly.
 
 from __future__ import annotations
 
+import inspect
 from typing import TYPE_CHECKING, Protocol
 
 import attrs
@@ -19,8 +20,9 @@ from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.errors import InputError
 from coarseframe.observe import Broadcast
-from coarseframe.results import CoarseStep, Linearization, LoopIteration
-from coarseframe.settle import Iterate, SettleRule, Settled
+from coarseframe.reduced import SlowModel
+from coarseframe.results import CoarseStep, Linearization, LoopIteration, SlowLinearization
+from coarseframe.settle import DenseJacobian, Iterate, SettleRule, Settled
 
 if TYPE_CHECKING:
     from coarseframe.protocols import Linearizer
@@ -73,18 +75,62 @@ class LinearModel:
         m = A.shape[0]
         return np.block([[A - np.eye(m), B[:, None]], [arc.a[None, :], np.array([[arc.beta]])]])
 
+    def operator(self, arc: Arc) -> DenseJacobian:
+        """J with the standard errors of its [A, B] block, as the correctors use it."""
+        return DenseJacobian(self.jacobian(arc), self.jacobian_stderr(arc))
+
+    def control_model(self, arc: Arc) -> tuple[NDArray[np.float64], Vector, Vector]:
+        """(A, B, a): the pair and secant row the designer augments, scaled units."""
+        A, B = self.scaled(arc)
+        return A, B, arc.a
+
+    def state_gains(self, gains: Vector, arc: Arc) -> Vector:
+        """The designed gains on the (scaled) state: those of the model itself."""
+        return gains
+
+    def design_floor(self, fast: float) -> float:
+        """The smallest |mu| a design places: ``fast``."""
+        return fast
+
+    def point_fields(self) -> dict[str, NDArray[np.float64]]:
+        """What a branch point carries of the model: the eigenvalues of A, A and B."""
+        return {"eigenvalues": np.linalg.eigvals(self.A), "A": self.A,
+                "A_stderr": self.A_stderr, "B": self.B, "B_stderr": self.B_stderr}
+
+
+Model = LinearModel | SlowModel
+"""A linear model at the predictor: dense, or on the slow subspace (many-variable models)."""
+
+
+def _takes_previous(linearizer: Linearizer) -> bool:
+    """Whether the linearizer accepts a warm start (``previous=``)."""
+    try:
+        return "previous" in inspect.signature(linearizer.linearize).parameters
+    except (TypeError, ValueError):
+        return False
+
 
 def linear_model(linearizer: Linearizer, phi: CoarseTimestepper, x: Vector, p: float,
-                 observers: Broadcast) -> LinearModel:
+                 observers: Broadcast, previous: Linearization | SlowLinearization | None = None
+                 ) -> Model:
     """A and B at (x, p) from the linearizing estimator, announced on the ``estimate`` topic;
-    the base step is computed here and kept, so the corrector's first iteration reuses it."""
+    the base step is computed here and kept, so the corrector's first iteration reuses it.
+    ``previous`` (a linearization at a nearby point) is offered to linearizers that take a
+    warm start."""
     base = phi(x, p)
-    estimate = linearizer.linearize(phi, x, p, base=base)
+    extra = {"previous": previous} if previous is not None and _takes_previous(linearizer) \
+        else {}
+    estimate = linearizer.linearize(phi, x, p, base=base, **extra)
     m = phi.dim
+    if isinstance(estimate, SlowLinearization) and estimate.basis.shape[0] == m \
+            and estimate.B.shape == (m,):
+        observers.notify("estimate", estimate)
+        return SlowModel(estimate, base)
     if not (isinstance(estimate, Linearization) and estimate.A.shape == (m, m)
             and estimate.B.shape == (m,)):
         raise InputError(f"estimator {linearizer!r} must return a Linearization with A of "
-                         f"shape ({m}, {m}) and B of shape ({m},), got {estimate!r:.200}")
+                         f"shape ({m}, {m}) and B of shape ({m},), or a SlowLinearization, "
+                         f"got {estimate!r:.200}")
     observers.notify("estimate", estimate)
     return LinearModel(estimate, base)
 
@@ -108,7 +154,7 @@ class Correction:
 
 
 class Corrector(Protocol):
-    def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel,
+    def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model,
                 rule: SettleRule, max_iterations: int, observers: Broadcast) -> Correction:
         """Find the branch point on ``arc``."""
         ...
@@ -118,12 +164,11 @@ class CorrectorRun:
     """Runs a corrector's iterations: evaluates Phi at scaled points (reusing the
     linearization's base step), announces each iteration and applies the settling rule."""
 
-    def __init__(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
+    def __init__(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                  observers: Broadcast) -> None:
         self.phi, self.arc, self.model, self.rule = phi, arc, model, rule
         self.observers = observers
-        self.J = model.jacobian(arc)
-        self.J_stderr = model.jacobian_stderr(arc)
+        self.operator = model.operator(arc)
         self.calls = 0
         self.history: list[Iterate] = []
         self.loop: list[LoopIteration] = []
@@ -159,7 +204,7 @@ class CorrectorRun:
                                stderr=step.stderr)
         self.loop.append(record)
         self.observers.notify("closed_loop", record)
-        return iterate, self.rule.settled(self.history, self.J, self.J_stderr)
+        return iterate, self.rule.settled(self.history, self.operator)
 
     def success(self, settled: Settled) -> Correction:
         return Correction(True, "settled", len(self.loop), self.calls, settled.z,

@@ -16,7 +16,7 @@ import numpy as np
 
 from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.correct import Correction, LinearModel, CorrectorRun
+from coarseframe.correct import Correction, CorrectorRun, Model
 from coarseframe.design import Design, PolePlacement, augment, design_feedback
 from coarseframe.errors import ControllabilityError, InputError
 from coarseframe.observe import Broadcast
@@ -42,44 +42,48 @@ class FeedbackCorrector:
     """Largest share of the step that one coarse step's noise may move p through the gains
     (None: place exactly the modes asked for, whatever the gains)."""
 
-    def _designer_for(self, A: np.ndarray, B: np.ndarray, arc: Arc,
+    def _designer_for(self, A: np.ndarray, B: np.ndarray, a: np.ndarray, arc: Arc,
                       floor: float) -> Designer:
         """The designer placing the modes with |mu| >= floor (and no more poles than that)."""
         if not isinstance(self.designer, PolePlacement):
             return self.designer
-        A_aug, _ = augment(A, B, arc.a, arc.beta)
+        A_aug, _ = augment(A, B, a, arc.beta)
         critical = int(np.sum(np.abs(np.linalg.eigvals(A_aug)) >= floor))
         poles = list(self.designer.poles)
         while len(poles) < critical:  # continue the sequence geometrically (real poles)
             poles.append(0.5 * abs(poles[-1]))
         return attrs.evolve(self.designer, poles=tuple(poles[:critical]))
 
-    def _design(self, A: np.ndarray, B: np.ndarray, arc: Arc, noise: np.ndarray,
-                observers: Broadcast) -> Design:
+    def _design(self, model: Model, arc: Arc, noise: np.ndarray,
+                observers: Broadcast) -> tuple[Design, np.ndarray]:
         """Gains for the slow modes, unless they would turn the state's noise into parameter
         moves beyond ``noise_budget`` of the step (weak authority: gains ~ 1/B); then only the
-        modes that must move (|mu| >= 1: unstable ones and the integrator) are placed."""
-        design = design_feedback(self._designer_for(A, B, arc, self.fast), A, B, arc.a,
-                                 arc.beta)
+        modes that must move (|mu| >= 1: unstable ones and the integrator) are placed. The
+        design is made on the model's control pair (the reduced one of a slow-subspace
+        model); also returned: the gains on the scaled state."""
+        A, B, a = model.control_model(arc)
+        design = design_feedback(self._designer_for(A, B, a, arc, model.design_floor(self.fast)),
+                                 A, B, a, arc.beta)
+        k1 = model.state_gains(design.k1, arc)
         if (self.noise_budget is not None
-                and float(np.linalg.norm(design.k1 * noise)) > self.noise_budget * arc.step):
-            design = design_feedback(self._designer_for(A, B, arc, 1.0 - 1e-9), A, B,
-                                     arc.a, arc.beta)
+                and float(np.linalg.norm(k1 * noise)) > self.noise_budget * arc.step):
+            design = design_feedback(self._designer_for(A, B, a, arc, 1.0 - 1e-9), A, B,
+                                     a, arc.beta)
+            k1 = model.state_gains(design.k1, arc)
         observers.notify("design", design)
-        return design
+        return design, k1
 
-    def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
+    def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
-        A, B = model.scaled(arc)
         noise = model.base.stderr / arc.scaling.scales[:-1]
         try:
-            design = self._design(A, B, arc, noise, observers)
+            design, k1 = self._design(model, arc, noise, observers)
         except (ControllabilityError, InputError) as exc:
             return Correction(False, f"design failed: {exc}", 0, 0)
         if design.spectral_radius >= 1:
             return Correction(False, f"designed loop is unstable (spectral radius "
                                      f"{design.spectral_radius:.3g})", 0, 0)
-        k1, k2 = design.k1, design.k2
+        k2 = design.k2
         track = CorrectorRun(phi, arc, model, rule, observers)
         x1, p1 = arc.z1[:-1], float(arc.z1[-1])
         z = arc.predictor

@@ -1,7 +1,9 @@
 """Classical coarse pseudo-arclength correction: Newton on F(z) = (Phi_T(x, p) - x, g(x, p)).
 
 The Jacobian J = [[A - I, B], [a, beta]] is the one estimated at the predictor (a chord
-method: one coarse step per iteration, as the feedback loop). Iterates stop by the same
+method: one coarse step per iteration, as the feedback loop). With a slow-subspace model
+(:mod:`coarseframe.reduced`) the same step is Newton-Picard: Newton on the slow coordinates
+and p, Picard on the fast complement. Iterates stop by the same
 noise-based settling rule as the feedback corrector, so the two are compared on equal terms.
 """
 
@@ -12,7 +14,7 @@ import numpy as np
 
 from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.correct import Correction, LinearModel, CorrectorRun
+from coarseframe.correct import Correction, CorrectorRun, Model
 from coarseframe.observe import Broadcast
 from coarseframe.settle import SettleRule
 
@@ -21,18 +23,18 @@ from coarseframe.settle import SettleRule
 class NewtonCorrector:
     """Chord-Newton iteration on the augmented fixed-point equations."""
 
-    def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
+    def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
-        J = model.jacobian(arc)
-        if np.linalg.cond(J) > 1e12:
-            return Correction(False, "augmented Jacobian is singular at the predictor", 0, 0)
         track = CorrectorRun(phi, arc, model, rule, observers)
+        J = track.operator
+        if J.condition() > 1e12:
+            return Correction(False, "augmented Jacobian is singular at the predictor", 0, 0)
         z = arc.predictor
         for _ in range(max_iterations):
             iterate, settled = track.step(z)
             if settled is not None:
                 return track.success(settled)
-            z = z - np.linalg.solve(J, np.append(iterate.y - z[:-1], iterate.g))
+            z = z - J.solve(np.append(iterate.y - z[:-1], iterate.g))
             problem = track.out_of_range(z)
             if problem:
                 return track.failure(f"Newton diverged: {problem}")

@@ -173,6 +173,63 @@ class Linearization:
 
 
 @attrs.frozen
+class SlowLinearization:
+    """dPhi_T/dx on its dominant (slow) invariant subspace, and B = dPhi_T/dp, at (x, p),
+    from Jacobian-vector products: what a many-variable model is linearized by, with no
+    m x m matrix formed (:mod:`coarseframe.subspace`).
+
+    With the orthonormal ``basis`` V (m, k) and its ``image`` Y = A V, A is modelled as
+    A V V^T (exact on span V, zero on the fast complement): ``reduced`` = V^T Y is the (k, k)
+    matrix whose eigenvalues are the dominant multipliers.
+
+    Attributes:
+        x, p, horizon, base_mean, base_stderr: as in :class:`Linearization`.
+        basis: V, (m, k), orthonormal columns spanning the slow modes and ``margin`` more.
+        image, image_stderr: Y = A V (m, k), from the last subspace iteration's products,
+            and its standard errors.
+        reduced, reduced_covariance: V^T A V (k, k) and the covariance of its ``ravel()``.
+        B, B_stderr: (m,) control vector dPhi_T/dp and its standard errors.
+        eigenvalues, eigenvalues_stderr: the k Ritz values (multipliers, largest |mu| first)
+            as ``[real, imag]`` rows, and their first-order standard errors.
+        slow: how many of them have |mu| >= the estimator's ``fast`` threshold.
+        gap: the largest |mu| not among the slow ones (an estimate of the fast spectrum's
+            edge; NaN when the basis holds only slow modes).
+        converged: whether the slow Ritz pairs met the residual tolerance.
+        iterations, realizations, coarse_steps: subspace iterations, ensemble size, coarse
+            steps spent (the base run not included).
+        method: ``"slow-subspace"``.
+        seed: the common random numbers shared by every product.
+    """
+
+    x: NDArray[np.float64] = array_field()
+    p: float = float_field()
+    horizon: float = float_field()
+    base_mean: NDArray[np.float64] = array_field()
+    base_stderr: NDArray[np.float64] = array_field()
+    basis: NDArray[np.float64] = array_field()
+    image: NDArray[np.float64] = array_field()
+    image_stderr: NDArray[np.float64] = array_field()
+    reduced: NDArray[np.float64] = array_field()
+    reduced_covariance: NDArray[np.float64] = array_field()
+    B: NDArray[np.float64] = vector_field()
+    B_stderr: NDArray[np.float64] = vector_field()
+    eigenvalues: NDArray[np.float64] = pairs_field()
+    eigenvalues_stderr: NDArray[np.float64] = array_field()
+    slow: int = attrs.field(converter=int)
+    gap: float = float_field()
+    converged: bool = attrs.field(converter=bool)
+    iterations: int = attrs.field(converter=int)
+    realizations: int = attrs.field(converter=int)
+    coarse_steps: int = attrs.field(converter=int)
+    method: str
+    seed: Seed
+
+    @property
+    def multipliers(self) -> NDArray[np.complex128]:
+        return from_pairs(self.eigenvalues)
+
+
+@attrs.frozen
 class Spectrum:
     """Eigenvalues mu of A with first-order error bars, and the stability verdict.
 
@@ -352,8 +409,14 @@ class BranchPoint:
         step_size: the arclength step (scaled units) that led to it (0 for starting points).
         A, A_stderr, B, B_stderr: the coarse linearization the eigenvalues and the branch
             tangent come from (estimated at the point for deterministic models, at its
-            predictor for stochastic ones); empty when unknown.
-        covariance: joint covariance of (x, p), physical units; empty when unknown.
+            predictor for stochastic ones); A empty when unknown or not formed (a
+            slow-subspace linearization of a many-variable model).
+        covariance: joint covariance of (x, p), physical units; empty when unknown or not
+            formed (slow-subspace points carry x_stderr and p_stderr only).
+        eigenvalues_stderr: standard errors of the eigenvalues' real and imaginary parts
+            (slow-subspace points; empty otherwise).
+        tangent: unit branch direction (dx, dp), physical units, where it is not derived
+            from A and B (slow-subspace points); empty otherwise.
     """
 
     x: NDArray[np.float64] = array_field()
@@ -369,6 +432,8 @@ class BranchPoint:
     B: NDArray[np.float64] = vector_field(factory=lambda: np.empty(0))
     B_stderr: NDArray[np.float64] = vector_field(factory=lambda: np.empty(0))
     covariance: NDArray[np.float64] = matrix_field()
+    eigenvalues_stderr: NDArray[np.float64] = array_field(factory=lambda: np.empty((0, 2)))
+    tangent: NDArray[np.float64] = vector_field(factory=lambda: np.empty(0))
 
     @property
     def z_covariance(self) -> NDArray[np.float64]:

@@ -24,6 +24,9 @@ independent (fresh random numbers at every coarse step).
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import attrs
 import numpy as np
 from numpy.typing import NDArray
@@ -62,12 +65,15 @@ class SettleRule:
     alpha: float = 0.01
     tolerance: float = 1e-12
 
-    def settled(self, history: list[Iterate], J: NDArray[np.float64],
+    def settled(self, history: list[Iterate], J: NDArray[np.float64] | Any,
                 J_stderr: NDArray[np.float64] | None = None) -> Settled | None:
         """The settled fixed point, or None while the last iterations still move.
 
-        :param J_stderr: standard errors of the estimated [A, B] block of J (scaled): as the
-            iterates move, an error in the model shows up as scatter of the one-step
+        :param J: the augmented Jacobian, a dense (m + 1, m + 1) array or an operator with
+            the methods of :class:`DenseJacobian` (a slow-subspace model's
+            :class:`~coarseframe.reduced.ReducedJacobian`).
+        :param J_stderr: standard errors of the estimated [A, B] block of a dense J (scaled):
+            as the iterates move, an error in the model shows up as scatter of the one-step
             estimates, which the chi-square test then allows for.
         """
         if len(history) < self.window:
@@ -81,22 +87,23 @@ class SettleRule:
                 return None
             if abs(now.g) > self.z_crit * now.g_noise:
                 return None
-        m = J.shape[0] - 1
-        J_inv = np.linalg.inv(J)
+        operator = DenseJacobian(J, J_stderr) if isinstance(J, np.ndarray) else J
+        m = len(recent[0].y)
+        noisy = any(it.noisy for it in recent)
         estimates = []
         covariances = []
         for it in recent:
             F = np.append(it.y - it.z[:-1], it.g)
-            estimates.append(it.z - J_inv @ F)
-            variance = np.zeros(m + 1)
-            variance[:m] = it.y_stderr ** 2
-            covariances.append(J_inv @ np.diag(variance) @ J_inv.T)
-        noise_space = np.array([(J @ e)[:m] for e in estimates])
+            estimates.append(it.z - operator.apply_inverse(F))
+            if noisy:
+                variance = np.zeros(m + 1)
+                variance[:m] = it.y_stderr ** 2
+                covariances.append(operator.propagate(variance))
+        noise_space = np.array([operator.noise_space(e) for e in estimates])
         variances = np.array([it.y_stderr ** 2 for it in recent])
-        if J_stderr is not None:
-            moves = np.array([it.z for it in recent])
-            moves -= moves.mean(axis=0)
-            variances = variances + (moves ** 2) @ (J_stderr ** 2).T
+        moves = np.array([it.z for it in recent])
+        moves -= moves.mean(axis=0)
+        variances = variances + operator.model_variance(moves)
         weights = 1.0 / variances
         centre = np.sum(noise_space * weights, axis=0) / np.sum(weights, axis=0)
         chi2 = float(np.sum((noise_space - centre) ** 2 * weights))
@@ -104,15 +111,53 @@ class SettleRule:
 
         if chi2 > stats.chi2.ppf(1 - self.alpha, m * (self.window - 1)):
             return None
-        if not any(it.noisy for it in recent):  # no noise: the tolerance floor is not an error bar
-            return Settled(estimates[-1], np.zeros_like(covariances[-1]))
+        if not noisy:  # no noise: the tolerance floor is not an error bar
+            return Settled(estimates[-1], np.zeros((m + 1, m + 1)))
         estimate = np.mean(estimates, axis=0)
         covariance = np.mean(covariances, axis=0) / self.window
-        if J_stderr is not None:
-            # the model's own error dJ moves every estimate by J^-1 dJ (z_k - z*): the same
-            # dJ for the whole window, so it does not average down
-            offset = np.mean([it.z for it in recent], axis=0) - estimate
-            variance = np.zeros(m + 1)
-            variance[:m] = (J_stderr ** 2) @ (offset ** 2)
-            covariance = covariance + J_inv @ np.diag(variance) @ J_inv.T
-        return Settled(estimate, covariance)
+        # the model's own error dJ moves every estimate by J^-1 dJ (z_k - z*): the same
+        # dJ for the whole window, so it does not average down
+        offset = np.mean([it.z for it in recent], axis=0) - estimate
+        variance = np.zeros(m + 1)
+        variance[:m] = operator.model_variance(offset)
+        return Settled(estimate, covariance + operator.propagate(variance))
+
+
+@attrs.frozen
+class DenseJacobian:
+    """A dense augmented Jacobian J and the standard errors of its [A, B] block (None: exact),
+    as the settling rule uses it."""
+
+    J: NDArray[np.float64]
+    J_stderr: NDArray[np.float64] | None = None
+
+    @functools.cached_property
+    def inverse(self) -> NDArray[np.float64]:
+        return np.linalg.inv(self.J)
+
+    def condition(self) -> float:
+        return float(np.linalg.cond(self.J))
+
+    def solve(self, F: NDArray[np.float64]) -> NDArray[np.float64]:
+        """J^-1 F (a Newton step)."""
+        return np.linalg.solve(self.J, F)
+
+    def apply_inverse(self, F: NDArray[np.float64]) -> NDArray[np.float64]:
+        """J^-1 F with the inverse kept for the window's estimates."""
+        return self.inverse @ F
+
+    def noise_space(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(J z)[:m]: where the noise of a coarse step alone enters."""
+        return (self.J @ z)[:-1]
+
+    def propagate(self, variance: NDArray[np.float64]) -> NDArray[np.float64]:
+        """J^-1 diag(variance) J^-T."""
+        return self.inverse @ np.diag(variance) @ self.inverse.T
+
+    def model_variance(self, moves: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Variance the model's error adds to J applied to ``moves`` ((n, m + 1) or (m + 1,))."""
+        if self.J_stderr is None:
+            return np.zeros(moves.shape[:-1] + (self.J.shape[0] - 1,))
+        if moves.ndim == 1:
+            return (self.J_stderr ** 2) @ (moves ** 2)
+        return (moves ** 2) @ (self.J_stderr ** 2).T

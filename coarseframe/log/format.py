@@ -15,9 +15,10 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 2
-"""2: records in coarseframe.results, one field vocabulary, special points (see
-:mod:`coarseframe.log.upgrade` for reading version 1)."""
+FORMAT_VERSION = 3
+"""2: records in coarseframe.results, one field vocabulary, special points; 3: the
+continuators' default estimator is the slow subspace and steps are root-mean-square ones (see
+:mod:`coarseframe.log.upgrade` for reading versions 1 and 2)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -1,5 +1,8 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 3 (slow subspaces) changed two defaults of the arclength continuators, the estimator
+and the step norm; older configs get the old values written out (:func:`_format_2`).
+
 Format 2 (coarseframe 0.2) moved every record class into :mod:`coarseframe.results`, renamed
 fields to one vocabulary (``x_stderr``, ``covariance``, ``coarse_steps``, B of shape (m,)) and
 replaced folds by special points (topic ``fold`` became ``special_point``). A format-1 message
@@ -47,7 +50,24 @@ def topic(name: str, version: int) -> str:
 
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
-    return _format_1(data) if version < 2 else data
+    if version < 2:
+        data = _format_1(data)
+    return _format_2(data) if version < 3 else data
+
+
+def _format_2(data: Any) -> Any:
+    """Format 3 made the slow subspace the continuators' default estimator and measured steps
+    by the root-mean-square norm; configs of older logs say what their runs used (dense
+    finite differences, the Euclidean norm), so replay and resume redo them."""
+    if not (isinstance(data, dict) and data.get(TYPE_KEY) == "coarseframe.run:TraceConfig"
+            and data.get("continuator") in ("feedback", "newton")):
+        return data
+    params = {"rms_steps": False, **(data.get("continuator_params") or {})}
+    data = {**data, "continuator_params": params}
+    if data.get("estimator") is None:
+        data["estimator"] = {TYPE_KEY: "coarseframe.run:Choice", "name": "finite-difference",
+                             "params": {}}
+    return data
 
 
 def _format_1(data: Any) -> Any:

@@ -1,0 +1,146 @@
+"""The correctors' view of a slow-subspace linearization: Newton-Picard and reduced design.
+
+A :class:`~coarseframe.results.SlowLinearization` models A by A V V^T = Y V^T (V the slow
+basis, Y = A V): exact on the slow subspace, zero on its fast complement. In the arc's scaled
+coordinates (x_s = x / s_x) that is A_s = Y_s W_s^T with Y_s = Y / s_x and W_s = V s_x, so
+W_s^T x_s = V^T x are the slow coordinates whatever the scaling.
+
+* Newton with the augmented Jacobian J = [[Y_s W_s^T - I, B_s], [a, beta]] is the recursive
+  projection method of Shroff and Keller: Newton on the slow coordinates and p, a (k + 1)
+  system, and on the fast complement the Picard update x <- Phi_T(x, p) (with the linear
+  correction for the change of p and of the slow coordinates); J is never formed.
+* The feedback corrector designs on the reduced augmented model, state (V^T dx, a dx, q)
+  (:meth:`SlowModel.control_model`), so u = -K_c V^T (x - x1) - K_a a (x - x1) - k2 q leaves
+  the fast complement to the simulator's own damping; every mode the basis holds is placed.
+"""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+from coarseframe.arc import Arc
+from coarseframe.results import CoarseStep, SlowLinearization
+
+Vector = NDArray[np.float64]
+Matrix = NDArray[np.float64]
+
+
+@attrs.frozen
+class ReducedJacobian:
+    """J = [[Y W^T - I, B], [a, beta]] (scaled units) as its factors; what the settling rule
+    and Newton-Picard need of it, in O(m k) per vector."""
+
+    Y: Matrix
+    W: Matrix
+    B: Vector
+    a: Vector
+    beta: float
+    Y_stderr: Matrix
+    B_stderr: Vector
+
+    @property
+    def system(self) -> Matrix:
+        """The (k + 1) system of the slow coordinates and p (see :meth:`solve`)."""
+        k = self.Y.shape[1]
+        return np.block([[self.W.T @ self.Y - np.eye(k), (self.W.T @ self.B)[:, None]],
+                         [(self.a @ self.Y)[None, :], np.array([[self.a @ self.B + self.beta]])]])
+
+    def condition(self) -> float:
+        return float(np.linalg.cond(self.system))
+
+    def solve(self, F: NDArray[np.float64]) -> NDArray[np.float64]:
+        """J^-1 F for F of shape (m + 1,) or (m + 1, n): with c = W^T x, x = Y c + B p - F_x,
+        and (c, p) from the (k + 1) system with right-hand side [W^T F_x, F_g + a F_x]."""
+        F = np.asarray(F, dtype=np.float64)
+        columns = F.reshape(F.shape[0], -1)
+        f_x, f_g = columns[:-1], columns[-1]
+        rhs = np.vstack([self.W.T @ f_x, (f_g + self.a @ f_x)[None, :]])
+        reduced = np.linalg.solve(self.system, rhs)
+        x = self.Y @ reduced[:-1] + np.outer(self.B, reduced[-1]) - f_x
+        return np.vstack([x, reduced[-1:]]).reshape(F.shape)
+
+    apply_inverse = solve
+
+    def noise_space(self, z: Vector) -> Vector:
+        """(J z)[:m]."""
+        x, p = z[:-1], z[-1]
+        return self.Y @ (self.W.T @ x) + self.B * p - x
+
+    def propagate(self, variance: Vector) -> Matrix:
+        """J^-1 diag(variance) J^-T (variance of the m state entries; the last is zero)."""
+        m = len(variance) - 1
+        columns = np.zeros((m + 1, m))
+        columns[np.arange(m), np.arange(m)] = np.sqrt(variance[:m])
+        factor = self.solve(columns)
+        return factor @ factor.T
+
+    def model_variance(self, moves: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Variance the model's error adds to J applied to ``moves`` ((n, m + 1) or (m + 1,)),
+        per state entry, from the standard errors of Y and B (independent entries)."""
+        moves = np.asarray(moves, dtype=np.float64)
+        coordinates = moves[..., :-1] @ self.W
+        return (coordinates ** 2) @ (self.Y_stderr ** 2).T \
+            + np.multiply.outer(moves[..., -1] ** 2, self.B_stderr ** 2)
+
+
+@attrs.frozen
+class SlowModel:
+    """A slow-subspace linearization at the predictor, physical units, and its base step:
+    the same role as :class:`~coarseframe.correct.LinearModel` for a dense one."""
+
+    linearization: SlowLinearization
+    base: CoarseStep
+
+    @property
+    def coarse_steps(self) -> int:
+        return self.linearization.coarse_steps + 1
+
+    def _scaled(self, arc: Arc) -> tuple[Matrix, Matrix, Vector, Matrix, Vector]:
+        """Y_s, W_s, B_s and the standard errors of Y_s and B_s."""
+        lin = self.linearization
+        s_x, s_p = arc.scaling.scales[:-1], arc.scaling.scales[-1]
+        return (lin.image / s_x[:, None], lin.basis * s_x[:, None], lin.B * s_p / s_x,
+                lin.image_stderr / s_x[:, None], lin.B_stderr * s_p / s_x)
+
+    def operator(self, arc: Arc) -> ReducedJacobian:
+        Y, W, B, Y_se, B_se = self._scaled(arc)
+        return ReducedJacobian(Y, W, B, arc.a, arc.beta, Y_se, B_se)
+
+    def control_model(self, arc: Arc) -> tuple[Matrix, Vector, Vector]:
+        """(A_r, B_r, a_r): the reduced pair and secant row the designer augments.
+
+        The state is (c, gamma) = (W_s^T dx, a dx): all the model's future depends on of dx
+        (dx(k+1) = Y_s c + B_s u) and what the arclength condition sees of it, so that
+        c(k+1) = H c + W_s^T B_s u, gamma(k+1) = a Y_s c + a B_s u exactly, and q sums
+        gamma + beta u; the fast complement is not a state (the simulator damps it)."""
+        Y, W, B, _, _ = self._scaled(arc)
+        k = Y.shape[1]
+        A = np.zeros((k + 1, k + 1))
+        A[:k, :k] = W.T @ Y
+        A[k, :k] = arc.a @ Y
+        return A, np.append(W.T @ B, arc.a @ B), np.eye(k + 1)[k]
+
+    def state_gains(self, gains: Vector, arc: Arc) -> Vector:
+        """The reduced gains as gains on the scaled state: W_s K_c + a K_gamma."""
+        _, W, _, _, _ = self._scaled(arc)
+        return W @ gains[:-1] + arc.a * gains[-1]
+
+    def design_floor(self, fast: float) -> float:
+        """The smallest |mu| a design places: every mode the basis holds but the last (the
+        vector that sees the edge of the fast spectrum)."""
+        moduli = np.abs(self.linearization.multipliers)
+        return min(fast, float(moduli[-1]) * (1 + 1e-9)) if moduli.size > 1 else fast
+
+    def point_fields(self) -> dict[str, NDArray[np.float64]]:
+        """What a branch point carries of the model: the Ritz values with their errors, B,
+        and the tangent, the null vector of [A V V^T - I, B] (no m x m matrix)."""
+        lin = self.linearization
+        _, _, rows = np.linalg.svd(np.hstack([lin.reduced - np.eye(lin.reduced.shape[0]),
+                                              (lin.basis.T @ lin.B)[:, None]]))
+        c, dp = rows[-1][:-1], rows[-1][-1]
+        direction = np.append(lin.image @ c + lin.B * dp, dp)
+        return {"eigenvalues": lin.eigenvalues, "eigenvalues_stderr": lin.eigenvalues_stderr,
+                "B": lin.B, "B_stderr": lin.B_stderr,
+                "tangent": direction / np.linalg.norm(direction)}

@@ -1,0 +1,275 @@
+"""The slow subspace of a many-variable coarse timestepper, matrix-free (``slow-subspace``).
+
+The paper's separation of time scales: of the m multipliers of Phi_T only a few, the slow
+ones (|mu| >= ``fast``), matter for control and stability; the others are damped within a
+coarse step. They are found by subspace iteration on Jacobian-vector products,
+
+    A v ~ (Phi_T(x + h v, p) - Phi_T(x, p)) / h,
+
+each one coarse step against the base run, whose :class:`~coarseframe.results.Seed` every
+product reuses (common random numbers: realization i sees the same random stream, so its own
+difference is a low-noise slope). A block V (m, k) of orthonormal columns is mapped to
+Y = A V, the Ritz values of V^T Y are the dominant multipliers, and the block is replaced by
+Y's leading Schur directions until the slow Ritz pairs' residuals |Y s - mu V s| fall below
+``tolerance`` (relative to max(|mu|, fast)). ``margin`` vectors beyond the slow ones measure
+the gap to the fast spectrum (the largest |mu| not counted as slow) and speed up the
+iteration; modes down to |mu| = ``contraction`` (and one more vector) are kept in the basis
+as well, since the
+correctors leave only the complement of the basis to the simulator's own damping, which then
+contracts their error at least that fast per coarse step (Newton-Picard, :mod:`coarseframe.reduced`). A continuation offers the previous point's basis (``previous``): nearby, one
+iteration usually suffices. B = dPhi_T/dp is one forward difference in p (grown, for
+stochastic models, until the realizations respond, as in :mod:`coarseframe.jacobian`).
+
+Models with m <= ``dense_below`` are linearized densely instead (forward differences for
+stochastic models, central ones otherwise, exactly as ``finite-difference``): there m + 1
+differences cost no more than the iteration, and give the whole A with its covariance.
+
+Step length along a unit direction v: the largest coordinate move is one perturbation unit of
+:func:`~coarseframe.jacobian.perturbation_units` (stochastic models: ``factor``
+single-realization spreads) or, for deterministic models, sqrt(eps) max(1, |x_j|), the
+optimum of a forward difference. Standard errors come from the per-realization products; the
+multipliers' errors are propagated through the reduced matrix on the final basis (first
+order), which omits the noise the basis itself carries: for a strongly non-normal Jacobian,
+whose slow left eigenvectors reach outside the basis, they may be somewhat too small.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import attrs
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from coarseframe.coarse import CoarseTimestepper
+from coarseframe.errors import InputError
+from coarseframe.fields import as_pairs
+from coarseframe.jacobian import (
+    DEFAULT_FACTOR,
+    DEFAULT_MIN_QUANTA,
+    FiniteDifference,
+    _slopes,
+    perturbation_units,
+    require_spread,
+)
+from coarseframe.observe import Broadcast, announce
+from coarseframe.params import bounded
+from coarseframe.results import CoarseStep, Linearization, SlowLinearization
+
+log = logging.getLogger(__name__)
+
+Matrix = NDArray[np.float64]
+
+_SQRT_EPS = math.sqrt(float(np.finfo(np.float64).eps))
+
+START_SEED = 20260
+"""Seed of the random starting block of a cold start (fixed: a replay redoes the same run)."""
+
+
+def _orthonormal(block: Matrix) -> Matrix:
+    """Orthonormal columns spanning ``block`` (QR; columns that add nothing are dropped)."""
+    q, r = np.linalg.qr(block)
+    keep = np.abs(np.diag(r)) > 1e-12 * max(1.0, float(np.max(np.abs(np.diag(r)))))
+    return q[:, keep]
+
+
+def _ordered(H: Matrix) -> NDArray[np.complex128]:
+    """Eigenvalues of H, largest |mu| first."""
+    mu = np.linalg.eigvals(H)
+    return mu[np.lexsort((-mu.imag, -mu.real, -np.abs(mu)))]
+
+
+def _leading(H: Matrix, mu: NDArray[np.complex128], count: int) -> Matrix:
+    """Orthonormal real Schur vectors of H spanning its ``count`` largest-|mu| modes."""
+    if count >= H.shape[0]:
+        return np.eye(H.shape[0])
+    cutoff = float(np.abs(mu[count - 1])) * (1 - 1e-12)
+    _, Z, found = scipy.linalg.schur(H, output="real",
+                                     sort=lambda re, im: math.hypot(re, im) >= cutoff)
+    return Z[:, :max(found, count)]
+
+
+def _eigen_errors(H: Matrix, cov: Matrix) -> tuple[NDArray[np.complex128], Matrix]:
+    """Eigenvalues of H (largest |mu| first) and first-order standard errors of their real
+    and imaginary parts from the covariance of vec(H): d(mu) = l^H dH r / (l^H r)."""
+    k = H.shape[0]
+    mu, left, right = scipy.linalg.eig(H, left=True, right=True)
+    order = np.lexsort((-mu.imag, -mu.real, -np.abs(mu)))
+    mu, left, right = mu[order], left[:, order], right[:, order]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gradient = (np.einsum("ji,ki->ijk", left.conj(), right).reshape(k, k * k)
+                    / np.sum(left.conj() * right, axis=0)[:, None])
+    errors = [np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", part, cov, part), 0.0))
+              for part in (gradient.real, gradient.imag)]
+    return mu, np.column_stack(errors)
+
+
+@attrs.frozen
+class SlowSubspace:
+    """The dominant multipliers and their invariant subspace by subspace iteration on
+    Jacobian-vector products, and B = dPhi_T/dp; dense finite differences for m <=
+    ``dense_below`` (see :mod:`coarseframe.subspace`)."""
+
+    fast: float = bounded(0.5, 0.0, 1.0, lo_open=True, hi_open=True,
+                          doc="multipliers with |mu| below are fast (not slow modes)")
+    margin: int = bounded(2, 1, 50, integer=True,
+                          doc="basis vectors beyond the slow modes (they measure the gap)")
+    contraction: float = bounded(0.05, 0.0, 1.0, lo_open=True, hi_open=True,
+                                 doc="modes down to this |mu| join the basis too, so that "
+                                     "the fast complement a corrector leaves to the "
+                                     "simulator contracts at least this fast per step")
+    max_dim: int = bounded(24, 2, 1000, integer=True, doc="largest basis")
+    iterations: int = bounded(12, 1, 1000, integer=True, doc="most subspace iterations")
+    tolerance: float = bounded(1e-3, 0.0, 1.0, lo_open=True,
+                               doc="residual of the slow Ritz pairs, relative to max(|mu|, fast)")
+    separation: float = bounded(0.8, 0.0, 1.0, lo_open=True,
+                                doc="warn when the gap exceeds this share of the smallest "
+                                    "slow |mu| (or of fast, with no slow mode)")
+    dense_below: int = bounded(16, 0, math.inf, integer=True,
+                               doc="models with m at most this are linearized densely "
+                                   "(finite-difference)")
+    factor: float = bounded(DEFAULT_FACTOR, 0.0, math.inf, lo_open=True,
+                            doc="stochastic step, in single-realization spreads")
+    min_quanta: int = bounded(DEFAULT_MIN_QUANTA, 1, math.inf, integer=True,
+                              doc="smallest step in lattice quanta (dense path, and B)")
+
+    def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,
+                  base: CoarseStep | None = None,
+                  previous: Any = None) -> Linearization | SlowLinearization:
+        """The slow-subspace linearization at (x, p) (dense for small m); ``previous``, a
+        linearization at a nearby point, warm-starts the basis."""
+        if phi.dim <= self.dense_below:
+            return FiniteDifference(factor=self.factor, min_quanta=self.min_quanta).linearize(
+                phi, x, p, base=base)
+        return _Iteration(self, phi, x, p, base).run(previous)
+
+    def estimate(self, phi: CoarseTimestepper, x: ArrayLike, p: float,
+                 observers: Broadcast | None = None) -> Linearization | SlowLinearization:
+        return announce(observers, self.linearize(phi, x, p))
+
+
+class _Iteration:
+    """One subspace iteration run at (x, p): the products, the basis, what they cost."""
+
+    def __init__(self, options: SlowSubspace, phi: CoarseTimestepper, x: ArrayLike, p: float,
+                 base: CoarseStep | None) -> None:
+        self.options, self.phi = options, phi
+        self.x, self.p = phi.check_state(x), phi.check_parameter(p)
+        require_spread(phi)
+        self.steps = 0
+        if base is None:
+            base = phi(self.x, self.p)
+            self.steps += 1
+        elif not (np.array_equal(base.x, self.x) and base.p == self.p):
+            raise InputError(f"base was computed at x={base.x.tolist()}, p={base.p}, "
+                             f"not at x={self.x.tolist()}, p={self.p}")
+        self.base = base
+        if phi.stochastic:
+            self.unit_x, self.unit_p = perturbation_units(
+                phi, base, factor=options.factor, min_quanta=options.min_quanta)
+        else:
+            self.unit_x = _SQRT_EPS * np.maximum(1.0, np.abs(self.x))
+            self.unit_p = _SQRT_EPS * max(1.0, abs(self.p))
+        self.lo, self.hi = np.array(phi.model.coarse_bounds, dtype=np.float64).T
+
+    def product(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Per-realization slopes (R, m) of Phi_T along the unit direction v (one step)."""
+        h = 1.0 / float(np.max(np.abs(v) / self.unit_x))
+        if np.any(self.x + h * v > self.hi) or np.any(self.x + h * v < self.lo):
+            h = -h  # step inward (a state at its bound)
+        samples = self.phi(self.x + h * v, self.p, seed=self.base.seed).samples
+        self.steps += 1
+        return (samples - self.base.samples) / h
+
+    def start(self, previous: Any) -> Matrix:
+        """The first block: the previous basis (warm) or, cold, a fixed random block of
+        2 margin + 2 columns."""
+        m = self.phi.dim
+        if isinstance(previous, SlowLinearization) and previous.basis.shape[0] == m:
+            return np.array(previous.basis)
+        k = min(2 * self.options.margin + 2, self.options.max_dim, m)
+        return np.random.default_rng(START_SEED).standard_normal((m, k))
+
+    def run(self, previous: Any) -> SlowLinearization:
+        options, m = self.options, self.phi.dim
+        slopes_p, used_p, spent = _slopes(self.phi, self.base, m, self.unit_p, 1, True)
+        self.steps += spent
+        cold = not (isinstance(previous, SlowLinearization) and previous.basis.shape[0] == m)
+        V = _orthonormal(self.start(previous))
+        converged = False
+        for iteration in range(1, options.iterations + 1):
+            samples = np.stack([self.product(V[:, j]) for j in range(V.shape[1])], axis=2)
+            Y = samples.mean(axis=0)
+            H = V.T @ Y
+            mu = _ordered(H)
+            slow = int(np.sum(np.abs(mu) >= options.fast))
+            held = int(np.sum(np.abs(mu) >= options.contraction))
+            need = max(slow + options.margin, held + 1)  # one beyond, to see the edge
+            if need < len(mu) and mu[need - 1].imag != 0 and abs(mu[need] - mu[need - 1].conj()) \
+                    < 1e-9 * (1 + abs(mu[need])):
+                need += 1  # never cut a complex pair
+            # a random block's Ritz values are not yet estimates: it needs one pass first
+            converged = not (cold and iteration == 1) and self._converged(V, Y, H)
+            if need > V.shape[1] and V.shape[1] < min(options.max_dim, m):
+                converged = False  # the basis holds no fast mode yet: it must grow
+            if converged or iteration == options.iterations:
+                break
+            block = Y @ _leading(H, mu, min(need, V.shape[1]))
+            keep = min(max(need, block.shape[1]), options.max_dim, m)
+            if keep > block.shape[1]:
+                extra = np.random.default_rng(START_SEED + iteration).standard_normal(
+                    (m, keep - block.shape[1]))
+                block = np.hstack([block, extra])
+            V = _orthonormal(block)
+        return self._record(V, samples, slopes_p, slow, converged, iteration)
+
+    def _converged(self, V: Matrix, Y: Matrix, H: Matrix) -> bool:
+        """Whether every Ritz pair that is, or within its residual may be, slow has a residual
+        within tolerance (a pair clearly below ``fast`` needs no more)."""
+        fast, tolerance = self.options.fast, self.options.tolerance
+        mu, vectors = np.linalg.eig(H)
+        for value, s in zip(mu, vectors.T, strict=True):
+            image = V @ s
+            residual = float(np.linalg.norm(Y @ s - value * image) / np.linalg.norm(image))
+            if abs(value) + residual >= fast and residual > tolerance * max(abs(value), fast):
+                return False
+        return True
+
+    def _record(self, V: Matrix, samples: NDArray[np.float64], slopes_p: NDArray[np.float64],
+                slow: int, converged: bool, iterations: int) -> SlowLinearization:
+        options = self.options
+        R, k = samples.shape[0], V.shape[1]
+        Y = samples.mean(axis=0)
+        H = V.T @ Y
+        reduced = np.einsum("mi,rmj->rij", V, samples).reshape(R, k * k)
+        if R > 1:
+            deviations = reduced - reduced.mean(axis=0)
+            cov = deviations.T @ deviations / ((R - 1) * R)
+            image_stderr = samples.std(axis=0, ddof=1) / math.sqrt(R)
+            B_stderr = slopes_p.std(axis=0, ddof=1) / math.sqrt(R)
+        else:
+            cov = np.zeros((k * k, k * k))
+            image_stderr = np.zeros_like(Y)
+            B_stderr = np.zeros(self.phi.dim)
+        mu, mu_stderr = _eigen_errors(H, cov)
+        gap = float(np.abs(mu[slow])) if slow < k else math.nan
+        if not converged:
+            log.warning("slow subspace at %s = %.6g: the slow Ritz pairs did not converge in %d "
+                        "iterations (basis of %d)", self.phi.model.parameter, self.p,
+                        iterations, k)
+        edge = float(np.min(np.abs(mu[:slow]))) if slow else options.fast
+        if math.isfinite(gap) and gap > options.separation * edge:
+            log.warning("slow subspace at %s = %.6g: no clear gap between slow and fast "
+                        "multipliers (largest fast |mu| = %.3g against %.3g): the separation "
+                        "of time scales the reduced model relies on fails here",
+                        self.phi.model.parameter, self.p, gap, edge)
+        return SlowLinearization(
+            x=self.x, p=self.p, horizon=self.base.horizon, base_mean=self.base.mean,
+            base_stderr=self.base.stderr, basis=V, image=Y, image_stderr=image_stderr,
+            reduced=H, reduced_covariance=cov, B=slopes_p.mean(axis=0), B_stderr=B_stderr,
+            eigenvalues=as_pairs(mu), eigenvalues_stderr=mu_stderr, slow=slow, gap=gap,
+            converged=converged, iterations=iterations, realizations=R,
+            coarse_steps=self.steps, method="slow-subspace", seed=self.base.seed)
