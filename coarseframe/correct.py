@@ -88,10 +88,6 @@ class LinearModel:
         """The designed gains on the (scaled) state: those of the model itself."""
         return gains
 
-    def design_floor(self, fast: float) -> float:
-        """The smallest |mu| a design places: ``fast``."""
-        return fast
-
     def point_fields(self) -> dict[str, NDArray[np.float64]]:
         """What a branch point carries of the model: the eigenvalues of A, A and B."""
         return {"eigenvalues": np.linalg.eigvals(self.A), "A": self.A,

@@ -62,8 +62,8 @@ class FeedbackCorrector:
         design is made on the model's control pair (the reduced one of a slow-subspace
         model); also returned: the gains on the scaled state."""
         A, B, a = model.control_model(arc)
-        design = design_feedback(self._designer_for(A, B, a, arc, model.design_floor(self.fast)),
-                                 A, B, a, arc.beta)
+        design = design_feedback(self._designer_for(A, B, a, arc, self.fast), A, B, a,
+                                 arc.beta)
         k1 = model.state_gains(design.k1, arc)
         if (self.noise_budget is not None
                 and float(np.linalg.norm(k1 * noise)) > self.noise_budget * arc.step):

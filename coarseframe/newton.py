@@ -3,7 +3,8 @@
 The Jacobian J = [[A - I, B], [a, beta]] is the one estimated at the predictor (a chord
 method: one coarse step per iteration, as the feedback loop). With a slow-subspace model
 (:mod:`coarseframe.reduced`) the same step is Newton-Picard: Newton on the slow coordinates
-and p, Picard on the fast complement. Iterates stop by the same
+and p, Picard on the fast complement, its model improved by Broyden updates along the
+steps for exact models (:meth:`~coarseframe.reduced.ReducedJacobian.updated`). Iterates stop by the same
 noise-based settling rule as the feedback corrector, so the two are compared on equal terms.
 """
 
@@ -30,11 +31,16 @@ class NewtonCorrector:
         if J.condition() > 1e12:
             return Correction(False, "augmented Jacobian is singular at the predictor", 0, 0)
         z = arc.predictor
+        last = None
         for _ in range(max_iterations):
             iterate, settled = track.step(z)
             if settled is not None:
                 return track.success(settled)
-            z = z - J.solve(np.append(iterate.y - z[:-1], iterate.g))
+            F = np.append(iterate.y - z[:-1], iterate.g)
+            if last is not None and not iterate.noisy:
+                J = J.updated(z - last[0], F - last[1])
+            last = z, F
+            z = z - J.solve(F)
             problem = track.out_of_range(z)
             if problem:
                 return track.failure(f"Newton diverged: {problem}")

@@ -8,10 +8,14 @@ W_s^T x_s = V^T x are the slow coordinates whatever the scaling.
 * Newton with the augmented Jacobian J = [[Y_s W_s^T - I, B_s], [a, beta]] is the recursive
   projection method of Shroff and Keller: Newton on the slow coordinates and p, a (k + 1)
   system, and on the fast complement the Picard update x <- Phi_T(x, p) (with the linear
-  correction for the change of p and of the slow coordinates); J is never formed.
+  correction for the change of p and of the slow coordinates); J is never formed. What the
+  model lacks, A's coupling of the complement into the slow coordinates (large for a
+  non-normal A, it turns a complement error e into a slow one (H - I)^-1 G e), is learnt by
+  Broyden updates along the steps (:meth:`ReducedJacobian.updated`) for exact models.
 * The feedback corrector designs on the reduced augmented model, state (V^T dx, a dx, q)
   (:meth:`SlowModel.control_model`), so u = -K_c V^T (x - x1) - K_a a (x - x1) - k2 q leaves
-  the fast complement to the simulator's own damping; every mode the basis holds is placed.
+  the fast complement to the simulator's own damping (and, as for a dense model, the modes
+  below the corrector's ``fast`` in place).
 """
 
 from __future__ import annotations
@@ -62,6 +66,18 @@ class ReducedJacobian:
         return np.vstack([x, reduced[-1:]]).reshape(F.shape)
 
     apply_inverse = solve
+
+    def updated(self, dz: Vector, dF: Vector) -> ReducedJacobian:
+        """Broyden's update along a step dz that changed F by dF: J + (dF - J dz) dz^T / |dz|^2.
+        The arclength row is exact, so only the [A, B] block changes, by the rank-one
+        u dz^T, u = dF_x - (J dz)_x: what the model did not know of A off its subspace (its
+        coupling into the slow coordinates), learnt along the directions the iteration takes;
+        it is one more column of Y and W."""
+        u = dF[:-1] - self.noise_space(dz)
+        w = dz / float(dz @ dz)
+        return attrs.evolve(self, Y=np.column_stack([self.Y, u]),
+                            W=np.column_stack([self.W, w[:-1]]), B=self.B + u * w[-1],
+                            Y_stderr=np.column_stack([self.Y_stderr, np.zeros_like(u)]))
 
     def noise_space(self, z: Vector) -> Vector:
         """(J z)[:m]."""
@@ -126,12 +142,6 @@ class SlowModel:
         """The reduced gains as gains on the scaled state: W_s K_c + a K_gamma."""
         _, W, _, _, _ = self._scaled(arc)
         return W @ gains[:-1] + arc.a * gains[-1]
-
-    def design_floor(self, fast: float) -> float:
-        """The smallest |mu| a design places: every mode the basis holds but the last (the
-        vector that sees the edge of the fast spectrum)."""
-        moduli = np.abs(self.linearization.multipliers)
-        return min(fast, float(moduli[-1]) * (1 + 1e-9)) if moduli.size > 1 else fast
 
     def point_fields(self) -> dict[str, NDArray[np.float64]]:
         """What a branch point carries of the model: the Ritz values with their errors, B,

@@ -233,6 +233,10 @@ def _expect_keys(data: dict[str, Any], keys: set[str], where: str) -> None:
         raise DecodeError(f"{where}: expected the keys {sorted(keys)}, got {sorted(data)}")
 
 
+_PLAIN = {"f": {float, int}, "c": {float, int}, "b": {bool}, "i": {int}, "u": {int}}
+"""Per dtype kind, the JSON element types that need no check one by one."""
+
+
 def _element(value: Any, kind: str, where: str) -> Any:
     """One array element from JSON, checked against the dtype kind."""
     if kind in "fc":
@@ -256,6 +260,9 @@ def _elements(data: dict[str, Any], dtype: np.dtype[Any], where: str) -> NDArray
         values = data.get(name)
         if not isinstance(values, list):
             raise DecodeError(f"{where}: {name!r} must be a list of numbers")
+        if set(map(type, values)) <= _PLAIN[dtype.kind]:  # the common case, converted in C
+            columns.append(values)
+            continue
         columns.append([_element(v, dtype.kind, where) for v in values])
     if len({len(c) for c in columns}) != 1:
         raise DecodeError(f"{where}: 'real' and 'imag' differ in length")
@@ -390,7 +397,10 @@ refused before conversion, whose cost grows with the square of the length."""
 MAX_DEPTH = 100
 """Deepest nesting of arrays and objects a record may have (records nest a handful deep)."""
 
-_LONG_NUMBER = re.compile(rb"[0-9][0-9.eE+-]{%d}" % MAX_NUMBER_DIGITS)
+_LONG_NUMBER = re.compile(rb"(?<![0-9.eE+-])[0-9.eE+-]{%d}" % MAX_NUMBER_DIGITS)
+"""A run of number characters that may hold a token longer than allowed. Matches start only
+where a run starts, so the search is linear in the message (from every digit it was
+quadratic in the number lengths: half the decoding time of a log of 100-variable states)."""
 
 
 def _reject_constant(name: str) -> None:

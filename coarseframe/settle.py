@@ -146,6 +146,10 @@ class DenseJacobian:
         """J^-1 F with the inverse kept for the window's estimates."""
         return self.inverse @ F
 
+    def updated(self, dz: NDArray[np.float64], dF: NDArray[np.float64]) -> DenseJacobian:
+        """The same J: a dense model is the whole A (chord Newton keeps it)."""
+        return self
+
     def noise_space(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
         """(J z)[:m]: where the noise of a coarse step alone enters."""
         return (self.J @ z)[:-1]

@@ -11,14 +11,18 @@ product reuses (common random numbers: realization i sees the same random stream
 difference is a low-noise slope). A block V (m, k) of orthonormal columns is mapped to
 Y = A V, the Ritz values of V^T Y are the dominant multipliers, and the block is replaced by
 Y's leading Schur directions until the slow Ritz pairs' residuals |Y s - mu V s| fall below
-``tolerance`` (relative to max(|mu|, fast)). ``margin`` vectors beyond the slow ones measure
-the gap to the fast spectrum (the largest |mu| not counted as slow) and speed up the
-iteration; modes down to |mu| = ``contraction`` (and one more vector) are kept in the basis
-as well, since the
-correctors leave only the complement of the basis to the simulator's own damping, which then
-contracts their error at least that fast per coarse step (Newton-Picard, :mod:`coarseframe.reduced`). A continuation offers the previous point's basis (``previous``): nearby, one
-iteration usually suffices. B = dPhi_T/dp is one forward difference in p (grown, for
-stochastic models, until the realizations respond, as in :mod:`coarseframe.jacobian`).
+``tolerance`` (relative to |mu|; a cold start's random block is never accepted). The basis
+holds the slow modes and ``margin`` more (they measure the gap to the fast spectrum, the
+largest |mu| not counted as slow), every mode down to |mu| = ``contraction`` and one vector
+beyond (the correctors leave only the complement of the basis to the simulator's own damping,
+which then contracts their error at least that fast per coarse step: Newton-Picard,
+:mod:`coarseframe.reduced`), and B's direction: the model A V V^T then knows A where a change
+of p pushes the state, so it sees how the fast response to p feeds back into the slow
+coordinates (for a non-normal A that coupling, V^T A (I - V V^T), is large, and a design blind
+to it destabilizes the loop). A continuation offers the previous point's basis
+(``previous``): nearby, one or two iterations suffice. B = dPhi_T/dp is one forward
+difference in p (grown, for stochastic models, until the realizations respond, as in
+:mod:`coarseframe.jacobian`).
 
 Models with m <= ``dense_below`` are linearized densely instead (forward differences for
 stochastic models, central ones otherwise, exactly as ``finite-difference``): there m + 1
@@ -123,7 +127,7 @@ class SlowSubspace:
                                      "simulator contracts at least this fast per step")
     max_dim: int = bounded(24, 2, 1000, integer=True, doc="largest basis")
     iterations: int = bounded(12, 1, 1000, integer=True, doc="most subspace iterations")
-    tolerance: float = bounded(1e-3, 0.0, 1.0, lo_open=True,
+    tolerance: float = bounded(1e-5, 0.0, 1.0, lo_open=True,
                                doc="residual of the slow Ritz pairs, relative to max(|mu|, fast)")
     separation: float = bounded(0.8, 0.0, 1.0, lo_open=True,
                                 doc="warn when the gap exceeds this share of the smallest "
@@ -198,7 +202,8 @@ class _Iteration:
         slopes_p, used_p, spent = _slopes(self.phi, self.base, m, self.unit_p, 1, True)
         self.steps += spent
         cold = not (isinstance(previous, SlowLinearization) and previous.basis.shape[0] == m)
-        V = _orthonormal(self.start(previous))
+        B = slopes_p.mean(axis=0)
+        V = _orthonormal(np.column_stack([self.start(previous), B]))
         converged = False
         for iteration in range(1, options.iterations + 1):
             samples = np.stack([self.product(V[:, j]) for j in range(V.shape[1])], axis=2)
@@ -217,8 +222,8 @@ class _Iteration:
                 converged = False  # the basis holds no fast mode yet: it must grow
             if converged or iteration == options.iterations:
                 break
-            block = Y @ _leading(H, mu, min(need, V.shape[1]))
-            keep = min(max(need, block.shape[1]), options.max_dim, m)
+            block = np.column_stack([Y @ _leading(H, mu, min(need, V.shape[1])), B])
+            keep = min(max(need + 1, block.shape[1]), options.max_dim, m)
             if keep > block.shape[1]:
                 extra = np.random.default_rng(START_SEED + iteration).standard_normal(
                     (m, keep - block.shape[1]))
@@ -227,14 +232,13 @@ class _Iteration:
         return self._record(V, samples, slopes_p, slow, converged, iteration)
 
     def _converged(self, V: Matrix, Y: Matrix, H: Matrix) -> bool:
-        """Whether every Ritz pair that is, or within its residual may be, slow has a residual
-        within tolerance (a pair clearly below ``fast`` needs no more)."""
+        """Whether every slow Ritz pair's residual is within tolerance (relative to |mu|)."""
         fast, tolerance = self.options.fast, self.options.tolerance
         mu, vectors = np.linalg.eig(H)
         for value, s in zip(mu, vectors.T, strict=True):
             image = V @ s
             residual = float(np.linalg.norm(Y @ s - value * image) / np.linalg.norm(image))
-            if abs(value) + residual >= fast and residual > tolerance * max(abs(value), fast):
+            if abs(value) >= fast and residual > tolerance * abs(value):
                 return False
         return True
 

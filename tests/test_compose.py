@@ -101,7 +101,7 @@ def test_plugins_options_lists_meaning_default_and_range(capsys):
     out = capsys.readouterr().out
     assert "continuator 'feedback'" in out
     assert "max_turn = 35.0  (0, 90]" in out and "largest angle (degrees)" in out
-    assert "estimator = 'finite-difference'" in out and "detectors = ('fold',)" in out
+    assert "estimator = 'slow-subspace'" in out and "detectors = ('fold',)" in out
     assert main(["plugins", "--options", "fold", "--json"]) == 0
     listed = {p["name"]: p for p in json.loads(capsys.readouterr().out)["detector"]}
     assert listed["refinements"]["default"] == "3" and listed["refinements"]["accepted"] == "[0, 50]"

@@ -1,0 +1,279 @@
+"""The matrix-free slow subspace (``slow-subspace``), Newton-Picard and reduced design on it,
+and logs of many-variable traces."""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+
+import attrs
+import numpy as np
+import pytest
+
+import coarseframe
+from coarseframe import CoarseTimestepper, Registry, make_plugin_manager
+from coarseframe.arc import Arc, Scaling
+from coarseframe.continuators import Start
+from coarseframe.log import Recorder, read_log
+from coarseframe.log.replay import check_replay
+from coarseframe.params import bounded
+from coarseframe.reduced import SlowModel
+from coarseframe.results import Linearization, SlowLinearization
+from coarseframe.run import TraceConfig, run_trace
+from coarseframe.subspace import SlowSubspace
+
+
+@attrs.frozen
+class LinearMap:
+    """x -> A x + p b, with A's multipliers chosen (orthogonal eigenvectors), and, with
+    ``noise``, A perturbed per realization by noise * (standard normal matrix) drawn from the
+    realization's own stream: common random numbers give every perturbation the same one."""
+
+    A: np.ndarray = attrs.field(eq=False)
+    b: np.ndarray = attrs.field(eq=False)
+    noise: float = 0.0
+    realizations: int = 1
+
+    parameter = "p"
+    parameter_bounds = (-10.0, 10.0)
+    parameter_default = 0.0
+    horizon = 1.0
+
+    @property
+    def stochastic(self) -> bool:
+        return self.noise > 0
+
+    @property
+    def coarse_names(self) -> tuple[str, ...]:
+        return tuple(f"x{i}" for i in range(len(self.b)))
+
+    @property
+    def coarse_bounds(self) -> tuple[tuple[float, float], ...]:
+        return ((-100.0, 100.0),) * len(self.b)
+
+    def lift(self, x: np.ndarray, p: float, rng: np.random.Generator) -> np.ndarray:
+        return np.array(x, dtype=np.float64)
+
+    def evolve(self, state: np.ndarray, p: float, horizon: float,
+               rng: np.random.Generator) -> np.ndarray:
+        A = self.A
+        if self.noise:
+            A = A + self.noise * rng.standard_normal(A.shape)
+        return A @ state + p * self.b
+
+    def restrict(self, state: np.ndarray) -> np.ndarray:
+        return state
+
+
+def linear_map(multipliers: np.ndarray, seed: int = 1, **kwargs: float) -> LinearMap:
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.standard_normal((len(multipliers), len(multipliers))))
+    return LinearMap(Q @ np.diag(multipliers) @ Q.T, rng.standard_normal(len(multipliers)),
+                     **kwargs)
+
+
+def test_dominant_multipliers_and_gap_of_a_linear_map(caplog: pytest.LogCaptureFixture) -> None:
+    rng = np.random.default_rng(0)
+    mu = np.concatenate([[1.3, 0.9, 0.7, 0.2], rng.uniform(-0.01, 0.01, 56)])
+    model = linear_map(mu)
+    phi = CoarseTimestepper(model)
+    with caplog.at_level(logging.WARNING, logger="coarseframe.subspace"):
+        lin = SlowSubspace().linearize(phi, np.zeros(60), 0.0)
+    assert not caplog.records
+    assert isinstance(lin, SlowLinearization) and lin.converged and lin.slow == 3
+    np.testing.assert_allclose(np.abs(lin.multipliers[:3]), [1.3, 0.9, 0.7], rtol=1e-6)
+    assert lin.gap == pytest.approx(0.2, abs=1e-3)
+    k = lin.basis.shape[1]
+    assert lin.basis.shape == (60, k) and lin.reduced.shape == (k, k) and k < 10
+    np.testing.assert_allclose(lin.B, model.b, atol=1e-7)
+    assert lin.coarse_steps < 60  # fewer products than the m + 1 of a dense estimate
+    # warm start from a nearby point: one pass
+    again = SlowSubspace().linearize(phi, np.full(60, 0.01), 0.0, previous=lin)
+    assert again.iterations == 1
+    np.testing.assert_allclose(again.multipliers[:3], lin.multipliers[:3], rtol=1e-6)
+
+
+def test_no_gap_is_warned_about(caplog: pytest.LogCaptureFixture) -> None:
+    phi = CoarseTimestepper(linear_map(np.linspace(0.95, 0.3, 40)))
+    with caplog.at_level(logging.WARNING, logger="coarseframe.subspace"):
+        lin = SlowSubspace().linearize(phi, np.zeros(40), 0.0)
+    assert lin.gap > 0.8 * np.min(np.abs(lin.multipliers[:lin.slow]))
+    assert any("no clear gap" in r.getMessage() for r in caplog.records)
+
+
+def test_small_models_keep_the_dense_estimate() -> None:
+    phi = CoarseTimestepper(linear_map(np.array([0.9, 0.5, 0.1])))
+    lin = SlowSubspace().linearize(phi, np.zeros(3), 0.0)
+    assert isinstance(lin, Linearization) and lin.method == "finite-difference"
+
+
+def test_stochastic_multipliers_are_honest_with_common_random_numbers() -> None:
+    """Over 30 seeds the slow multipliers' z-scores against the mean map's lie within 4.5
+    and spread like standard normals (their standard deviation within 0.6..1.5, the range a
+    sample of 30 leaves at more than 4 sigma)."""
+    mu = np.concatenate([[1.2, 0.8], np.linspace(0.02, -0.02, 18)])
+    z = []
+    for seed in range(30):
+        model = linear_map(mu, noise=0.02, realizations=40)
+        phi = CoarseTimestepper(model, seed=seed, executor="serial")
+        lin = SlowSubspace().linearize(phi, np.ones(20), 0.0)
+        assert lin.slow == 2
+        error = lin.multipliers[:2].real - mu[:2]
+        z.extend(error / lin.eigenvalues_stderr[:2, 0])
+    z = np.array(z)
+    assert np.max(np.abs(z)) < 4.5
+    assert 0.6 < np.std(z) < 1.5
+
+
+def test_newton_picard_step_is_the_newton_step_of_the_reduced_jacobian() -> None:
+    """The (k + 1) solve equals the dense solve of J = [[A V V^T - I, B], [a, beta]]."""
+    rng = np.random.default_rng(3)
+    m, k = 12, 3
+    V, _ = np.linalg.qr(rng.standard_normal((m, k)))
+    Y, B = rng.standard_normal((m, k)), rng.standard_normal(m)
+    lin = SlowLinearization(
+        x=np.zeros(m), p=0.0, horizon=1.0, base_mean=np.zeros(m), base_stderr=np.zeros(m),
+        basis=V, image=Y, image_stderr=np.zeros((m, k)), reduced=V.T @ Y,
+        reduced_covariance=np.zeros((k * k, k * k)), B=B, B_stderr=np.zeros(m),
+        eigenvalues=np.linalg.eigvals(V.T @ Y), eigenvalues_stderr=np.zeros((k, 2)), slow=k,
+        gap=math.nan, converged=True, iterations=1, realizations=1, coarse_steps=k,
+        method="slow-subspace", seed=coarseframe.Seed(0, ()))
+    scales = rng.uniform(0.5, 2.0, m + 1)
+    tangent = rng.standard_normal(m + 1)
+    arc = Arc(np.zeros(m + 1), tangent / np.linalg.norm(tangent), 0.3, Scaling(scales))
+    operator = SlowModel(lin, None).operator(arc)
+    s_x, s_p = scales[:-1], scales[-1]
+    A_s = (Y @ V.T) * s_x[None, :] / s_x[:, None]
+    J = np.block([[A_s - np.eye(m), (B * s_p / s_x)[:, None]],
+                  [arc.a[None, :], np.array([[arc.beta]])]])
+    F = rng.standard_normal(m + 1)
+    np.testing.assert_allclose(operator.solve(F), np.linalg.solve(J, F), rtol=1e-10)
+    np.testing.assert_allclose(operator.noise_space(F), (J @ F)[:-1], rtol=1e-12)
+    variance = np.append(rng.uniform(0, 1, m), 0.0)
+    J_inv = np.linalg.inv(J)
+    np.testing.assert_allclose(operator.propagate(variance), J_inv @ np.diag(variance) @ J_inv.T,
+                               rtol=1e-9, atol=1e-12)
+
+
+@attrs.frozen
+class SlowFast:
+    """A cubic fold in x0, x0 -> x0 + T (p + x0 - x0^3 + e mean(x_f)), driving ``fast_dim``
+    fast coordinates x_j -> r_j x_j + c_j x0^2 (r_j in [0, 0.04], c_j in [0, 0.1]): one slow mode, an S-curve
+    with two folds (:meth:`folds`), m = 1 + fast_dim."""
+
+    fast_dim: int = bounded(29, 0, 10_000, integer=True, doc="fast coordinates")
+    p: float = bounded(-0.8, doc="parameter")
+
+    parameter = "p"
+    parameter_bounds = (-2.0, 2.0)
+    horizon = 0.1
+    coupling = 0.1
+    stochastic = False
+    realizations = 1
+
+    @property
+    def parameter_default(self) -> float:
+        return self.p
+
+    @property
+    def coarse_names(self) -> tuple[str, ...]:
+        return ("x0", *(f"x{j + 1}" for j in range(self.fast_dim)))
+
+    @property
+    def coarse_bounds(self) -> tuple[tuple[float, float], ...]:
+        return ((-3.0, 3.0),) + ((-50.0, 50.0),) * self.fast_dim
+
+    def _fast(self) -> tuple[np.ndarray, np.ndarray]:
+        j = np.arange(self.fast_dim)
+        return 0.04 * j / max(self.fast_dim, 1), 0.05 * (1.0 + np.sin(j))
+
+    def lift(self, x: np.ndarray, p: float, rng: np.random.Generator) -> np.ndarray:
+        return np.array(x, dtype=np.float64)
+
+    def evolve(self, state: np.ndarray, p: float, horizon: float,
+               rng: np.random.Generator) -> np.ndarray:
+        rates, gains = self._fast()
+        x0, fast = state[0], state[1:]
+        drive = self.coupling * float(np.mean(fast)) if fast.size else 0.0
+        return np.concatenate([[x0 + horizon * (p + x0 - x0**3 + drive)],
+                               rates * fast + gains * x0**2])
+
+    def restrict(self, state: np.ndarray) -> np.ndarray:
+        return state
+
+    def steady(self, x0: float) -> tuple[np.ndarray, float]:
+        rates, gains = self._fast()
+        fast = gains * x0**2 / (1 - rates)
+        drive = self.coupling * float(np.mean(fast)) if fast.size else 0.0
+        return np.append(x0, fast), x0**3 - x0 - drive
+
+    def folds(self) -> list[float]:
+        """p at the folds: dp/dx0 = 3 x0^2 - 1 - 2 e kappa x0 = 0."""
+        rates, gains = self._fast()
+        kappa = self.coupling * float(np.mean(gains / (1 - rates))) if self.fast_dim else 0.0
+        roots = np.roots([3.0, -2 * kappa, -1.0])
+        return sorted(self.steady(float(r))[1] for r in roots)
+
+
+class _Plugin:
+    @coarseframe.hookimpl
+    def coarseframe_timesteppers(self) -> dict[str, type]:
+        return {"slow-fast": SlowFast}
+
+
+@pytest.fixture(scope="module")
+def registry() -> Registry:
+    return Registry(make_plugin_manager(plugins=[_Plugin()]))
+
+
+def _start(model: SlowFast) -> Start:
+    (x0, p0), (x1, p1) = (model.steady(v) for v in (-1.2, -1.15))
+    return Start.from_points(x0, p0, x1, p1)
+
+
+@pytest.mark.parametrize("continuator", ["newton", "feedback"])
+def test_many_variable_trace_on_the_slow_subspace(registry: Registry, continuator: str,
+                                                  tmp_path: Path) -> None:
+    """Default options, m = 30: every estimate is a slow-subspace one, both folds are found
+    to 1e-8, the corrector settles well within its cap (the fast complement
+    contracts by 0.04 or better per step), and branch points carry no m x m matrix."""
+    model = SlowFast()
+    config = TraceConfig(model="slow-fast", continuator=continuator,
+                         continuator_params={"p_range": (-0.8, 0.8)}, start=_start(model),
+                         seed=1)
+    path = tmp_path / "trace.mcap"
+    with Recorder(path) as recorder:
+        branch = run_trace(config, registry=registry, observers=[recorder])
+    assert branch.stop_reason == "p_range"
+    found = sorted(f.p for f in branch.folds)
+    assert len(found) == 2
+    np.testing.assert_allclose(found, model.folds(), rtol=1e-8)
+    entries = read_log(path).entries
+    estimates = [e.record for e in entries if e.topic == "estimate"]
+    assert estimates and all(isinstance(r, SlowLinearization) for r in estimates)
+    assert all(pt.A.size == 0 and pt.covariance.size == 0 and pt.tangent.size == 31
+               for pt in branch.points)
+    iterations = [e.record.iterations for e in entries
+                  if e.topic == "branch_point" and e.record.reason == "accepted"]
+    assert np.mean(iterations) < 30  # the fast complement contracts: far below the cap of 40
+    report = check_replay(path, registry=registry)
+    assert not report.mismatches
+
+
+def test_log_size_per_coarse_step_scales_with_m(registry: Registry, tmp_path: Path) -> None:
+    """Bytes per coarse step and per state number of an m = 200 trace stay within 3 times
+    those of the same model at m = 1 (dense path): no record grows like m^2."""
+    sizes = {}
+    for fast_dim in (0, 199):
+        model = SlowFast(fast_dim=fast_dim)
+        config = TraceConfig(model="slow-fast", model_params={"fast_dim": fast_dim},
+                             continuator="newton",
+                             continuator_params={"p_range": (-0.8, 0.8), "max_points": 12},
+                             start=_start(model), seed=1)
+        path = tmp_path / f"m{fast_dim + 1}.mcap"
+        with Recorder(path) as recorder:
+            run_trace(config, registry=registry, observers=[recorder])
+        steps = read_log(path).counts()["coarse_step"]
+        sizes[fast_dim + 1] = path.stat().st_size / steps / (fast_dim + 1)
+    assert sizes[200] < 3 * sizes[1]
