@@ -432,7 +432,7 @@ class BranchPoint:
     B: NDArray[np.float64] = vector_field(factory=lambda: np.empty(0))
     B_stderr: NDArray[np.float64] = vector_field(factory=lambda: np.empty(0))
     covariance: NDArray[np.float64] = matrix_field()
-    eigenvalues_stderr: NDArray[np.float64] = array_field(factory=lambda: np.empty((0, 2)))
+    eigenvalues_stderr: NDArray[np.float64] = pairs_field(factory=lambda: np.empty((0, 2)))
     tangent: NDArray[np.float64] = vector_field(factory=lambda: np.empty(0))
 
     @property
