@@ -11,6 +11,8 @@ predicted parameter, so its first coarse step is the linearization's base step.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import attrs
 import numpy as np
 
@@ -54,36 +56,44 @@ class FeedbackCorrector:
             poles.append(0.5 * abs(poles[-1]))
         return attrs.evolve(self.designer, poles=tuple(poles[:critical]))
 
-    def _design(self, model: Model, arc: Arc, noise: np.ndarray,
-                observers: Broadcast) -> tuple[Design, np.ndarray]:
+    def _design(self, A: np.ndarray, B: np.ndarray, arc: Arc, noise: np.ndarray,
+                observers: Broadcast, a: np.ndarray | None = None,
+                to_state: Callable[[np.ndarray], np.ndarray] | None = None) -> Design:
         """Gains for the slow modes, unless they would turn the state's noise into parameter
         moves beyond ``noise_budget`` of the step (weak authority: gains ~ 1/B); then only the
-        modes that must move (|mu| >= 1: unstable ones and the integrator) are placed. The
-        design is made on the model's control pair (the reduced one of a slow-subspace
-        model); also returned: the gains on the scaled state."""
-        A, B, a = model.control_model(arc)
+        modes that must move (|mu| >= 1: unstable ones and the integrator) are placed.
+
+        :param a: the secant row of the pair (A, B) (default the arc's own: a dense model).
+        :param to_state: the designed state gains as gains on the scaled state (a reduced
+            model's :meth:`~coarseframe.reduced.SlowModel.state_gains`; default: the same).
+        """
+        a = arc.a if a is None else a
+        to_state = to_state or (lambda gains: gains)
         design = design_feedback(self._designer_for(A, B, a, arc, self.fast), A, B, a,
                                  arc.beta)
-        k1 = model.state_gains(design.k1, arc)
-        if (self.noise_budget is not None
-                and float(np.linalg.norm(k1 * noise)) > self.noise_budget * arc.step):
+        if (self.noise_budget is not None and float(np.linalg.norm(
+                to_state(design.k1) * noise)) > self.noise_budget * arc.step):
             design = design_feedback(self._designer_for(A, B, a, arc, 1.0 - 1e-9), A, B,
                                      a, arc.beta)
-            k1 = model.state_gains(design.k1, arc)
         observers.notify("design", design)
-        return design, k1
+        return design
 
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
         noise = model.base.stderr / arc.scaling.scales[:-1]
+        A, B, a = model.control_model(arc)
+
+        def to_state(gains: np.ndarray) -> np.ndarray:
+            return model.state_gains(gains, arc)
+
         try:
-            design, k1 = self._design(model, arc, noise, observers)
+            design = self._design(A, B, arc, noise, observers, a, to_state)
         except (ControllabilityError, InputError) as exc:
             return Correction(False, f"design failed: {exc}", 0, 0)
         if design.spectral_radius >= 1:
             return Correction(False, f"designed loop is unstable (spectral radius "
                                      f"{design.spectral_radius:.3g})", 0, 0)
-        k2 = design.k2
+        k1, k2 = to_state(design.k1), design.k2
         track = CorrectorRun(phi, arc, model, rule, observers)
         x1, p1 = arc.z1[:-1], float(arc.z1[-1])
         z = arc.predictor
