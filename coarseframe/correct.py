@@ -9,6 +9,7 @@ corrector solves the same equations directly.
 
 from __future__ import annotations
 
+import inspect
 from typing import TYPE_CHECKING, Protocol
 
 import attrs
@@ -19,8 +20,9 @@ from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.errors import InputError
 from coarseframe.observe import Broadcast
-from coarseframe.results import CoarseStep, Linearization, LoopIteration
-from coarseframe.settle import Iterate, SettleRule, Settled
+from coarseframe.reduced import ReducedJacobian, SlowModel
+from coarseframe.results import CoarseStep, Linearization, LoopIteration, SlowLinearization
+from coarseframe.settle import DenseJacobian, Iterate, SettleRule, Settled
 
 if TYPE_CHECKING:
     from coarseframe.protocols import Linearizer
@@ -82,19 +84,58 @@ class LinearModel:
         m = A.shape[0]
         return np.block([[A - np.eye(m), B[:, None]], [arc.a[None, :], np.array([[arc.beta]])]])
 
+    def operator(self, arc: Arc) -> DenseJacobian:
+        """J with the standard errors of its [A, B] block, as the correctors use it."""
+        return DenseJacobian(self.jacobian(arc), self.jacobian_stderr(arc))
+
+    def control_model(self, arc: Arc) -> tuple[NDArray[np.float64], Vector, Vector]:
+        """(A, B, a): the pair and secant row the designer augments, scaled units."""
+        A, B = self.scaled(arc)
+        return A, B, arc.a
+
+    def state_gains(self, gains: Vector, arc: Arc) -> Vector:
+        """The designed gains on the (scaled) state: those of the model itself."""
+        return gains
+
+    def point_fields(self) -> dict[str, NDArray[np.float64]]:
+        """What a branch point carries of the model: the eigenvalues of A, A and B."""
+        return {"eigenvalues": np.linalg.eigvals(self.A), "A": self.A,
+                "A_stderr": self.A_stderr, "B": self.B, "B_stderr": self.B_stderr}
+
+
+Model = LinearModel | SlowModel
+"""A linear model at the predictor: dense, or on the slow subspace (many-variable models)."""
+
+
+def _takes_previous(linearizer: Linearizer) -> bool:
+    """Whether the linearizer accepts a warm start (``previous=``)."""
+    try:
+        return "previous" in inspect.signature(linearizer.linearize).parameters
+    except (TypeError, ValueError):
+        return False
+
 
 def linear_model(linearizer: Linearizer, phi: CoarseTimestepper, x: Vector, p: float,
-                 observers: Broadcast, base: CoarseStep | None = None) -> LinearModel:
+                 observers: Broadcast, base: CoarseStep | None = None,
+                 previous: Linearization | SlowLinearization | None = None) -> Model:
     """A and B at (x, p) from the linearizing estimator, announced on the ``estimate`` topic;
     the base step (``base`` if already computed there) is kept, so the corrector's first
-    iteration reuses it."""
+    iteration reuses it. ``previous`` (a linearization at a nearby point) is offered to
+    linearizers that take a warm start."""
     base = phi(x, p) if base is None else base
-    estimate = linearizer.linearize(phi, x, p, base=base)
+    extra = {"previous": previous} if previous is not None and _takes_previous(linearizer) \
+        else {}
+    estimate = linearizer.linearize(phi, x, p, base=base, **extra)
     m = phi.dim
+    if isinstance(estimate, SlowLinearization) and estimate.basis.shape[0] == m \
+            and estimate.B.shape == (m,):
+        observers.notify("estimate", estimate)
+        return SlowModel(estimate, base)
     if not (isinstance(estimate, Linearization) and estimate.A.shape == (m, m)
             and estimate.B.shape == (m,)):
         raise InputError(f"estimator {linearizer!r} must return a Linearization with A of "
-                         f"shape ({m}, {m}) and B of shape ({m},), got {estimate!r:.200}")
+                         f"shape ({m}, {m}) and B of shape ({m},), or a SlowLinearization, "
+                         f"got {estimate!r:.200}")
     observers.notify("estimate", estimate)
     return LinearModel(estimate, base)
 
@@ -120,7 +161,7 @@ class Correction:
 
 
 class Corrector(Protocol):
-    def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel,
+    def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model,
                 rule: SettleRule, max_iterations: int, observers: Broadcast) -> Correction:
         """Find the branch point on ``arc``."""
         ...
@@ -133,14 +174,22 @@ class CorrectorRun:
     ``J`` is the augmented Jacobian the corrector steers by; a carried model (``update``) has
     its [A - I, B] rows corrected after every iteration by Broyden's rank-one rule, so that
     they match the last move's change of the residual (the arclength row is exact).
+    ``operator`` is the model's J as the correctors talk to it (:meth:`LinearModel.operator`,
+    :meth:`~coarseframe.reduced.SlowModel.operator`); a slow-subspace model has no dense J
+    (``J`` is None), is never carried, and its Newton-Picard corrector updates the operator
+    itself (:meth:`~coarseframe.reduced.ReducedJacobian.updated`).
     """
 
-    def __init__(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
+    def __init__(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                  observers: Broadcast) -> None:
         self.phi, self.arc, self.model, self.rule = phi, arc, model, rule
         self.observers = observers
-        self.J = model.jacobian(arc)
-        self.J_stderr = model.jacobian_stderr(arc)
+        self.operator = model.operator(arc)
+        self.J: NDArray[np.float64] | None = None
+        self.J_stderr: NDArray[np.float64] | None = None
+        if isinstance(model, LinearModel):
+            self.J = self.operator.J
+            self.J_stderr = self.operator.J_stderr
         self.calls = 0
         self.history: list[Iterate] = []
         self.loop: list[LoopIteration] = []
@@ -178,10 +227,18 @@ class CorrectorRun:
                                stderr=step.stderr)
         self.loop.append(record)
         self.observers.notify("closed_loop", record)
-        settled = self.rule.settled(self.history, self.J, self.J_stderr)  # the model that moved
+        settled = self.rule.settled(self.history, *self._settling())  # the model that moved
         if self.model.update and len(self.history) > 1 and np.array_equal(step.x, x):
             self._broyden(self.history[-2], iterate)
         return iterate, settled
+
+    def _settling(self) -> tuple[NDArray[np.float64] | ReducedJacobian,
+                                 NDArray[np.float64] | None]:
+        """What the settling rule judges by: a dense model's J (as updated so far) with the
+        standard errors of its [A, B] block, or a slow model's operator."""
+        if self.J is None:
+            return self.operator, None
+        return self.J, self.J_stderr
 
     def stalled(self, expected: float = 0.0) -> bool:
         """Whether a carried model steers an exact iteration too slowly to be worth going on

@@ -16,12 +16,14 @@ leaves the loop contracting slowly however fast its poles.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import attrs
 import numpy as np
 
 from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.correct import Correction, LinearModel, CorrectorRun
+from coarseframe.correct import Correction, CorrectorRun, Model
 from coarseframe.design import Design, PolePlacement, augment, design_feedback
 from coarseframe.errors import ControllabilityError, InputError
 from coarseframe.observe import Broadcast
@@ -47,12 +49,12 @@ class FeedbackCorrector:
     """Largest share of the step that one coarse step's noise may move p through the gains
     (None: place exactly the modes asked for, whatever the gains)."""
 
-    def _designer_for(self, A: np.ndarray, B: np.ndarray, arc: Arc,
+    def _designer_for(self, A: np.ndarray, B: np.ndarray, a: np.ndarray, arc: Arc,
                       floor: float) -> Designer:
         """The designer placing the modes with |mu| >= floor (and no more poles than that)."""
         if not isinstance(self.designer, PolePlacement):
             return self.designer
-        A_aug, _ = augment(A, B, arc.a, arc.beta)
+        A_aug, _ = augment(A, B, a, arc.beta)
         critical = int(np.sum(np.abs(np.linalg.eigvals(A_aug)) >= floor))
         poles = list(self.designer.poles)
         while len(poles) < critical:  # continue the sequence geometrically (real poles)
@@ -60,22 +62,31 @@ class FeedbackCorrector:
         return attrs.evolve(self.designer, poles=tuple(poles[:critical]))
 
     def _design(self, A: np.ndarray, B: np.ndarray, arc: Arc, noise: np.ndarray,
-                observers: Broadcast) -> Design:
+                observers: Broadcast, a: np.ndarray | None = None,
+                to_state: Callable[[np.ndarray], np.ndarray] | None = None) -> Design:
         """Gains for the slow modes, unless they would turn the state's noise into parameter
         moves beyond ``noise_budget`` of the step (weak authority: gains ~ 1/B); then only the
-        modes that must move (|mu| >= 1: unstable ones and the integrator) are placed."""
-        design = design_feedback(self._designer_for(A, B, arc, self.fast), A, B, arc.a,
+        modes that must move (|mu| >= 1: unstable ones and the integrator) are placed.
+
+        :param a: the secant row of the pair (A, B) (default the arc's own: a dense model).
+        :param to_state: the designed state gains as gains on the scaled state (a reduced
+            model's :meth:`~coarseframe.reduced.SlowModel.state_gains`; default: the same).
+        """
+        a = arc.a if a is None else a
+        to_state = to_state or (lambda gains: gains)
+        design = design_feedback(self._designer_for(A, B, a, arc, self.fast), A, B, a,
                                  arc.beta)
-        if (self.noise_budget is not None
-                and float(np.linalg.norm(design.k1 * noise)) > self.noise_budget * arc.step):
-            design = design_feedback(self._designer_for(A, B, arc, 1.0 - 1e-9), A, B,
-                                     arc.a, arc.beta)
+        if (self.noise_budget is not None and float(np.linalg.norm(
+                to_state(design.k1) * noise)) > self.noise_budget * arc.step):
+            design = design_feedback(self._designer_for(A, B, a, arc, 1.0 - 1e-9), A, B,
+                                     a, arc.beta)
         observers.notify("design", design)
         return design
 
     def _redesigned(self, track: CorrectorRun, arc: Arc, noise: np.ndarray, design: Design,
                     observers: Broadcast) -> Design:
-        """Gains designed on the corrector's updated model, or ``design`` if that fails."""
+        """Gains designed on the corrector's updated model, or ``design`` if that fails (a
+        carried dense model only: ``track.J`` is the whole augmented Jacobian)."""
         m = arc.a.size
         A, B = track.J[:m, :m] + np.eye(m), track.J[:m, m]
         try:
@@ -84,18 +95,22 @@ class FeedbackCorrector:
             return design
         return new if new.spectral_radius < 1 and new.k2 != 0 else design
 
-    def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
+    def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
-        A, B = model.scaled(arc)
         noise = model.base.stderr / arc.scaling.scales[:-1]
+        A, B, a = model.control_model(arc)
+
+        def to_state(gains: np.ndarray) -> np.ndarray:
+            return model.state_gains(gains, arc)
+
         try:
-            design = self._design(A, B, arc, noise, observers)
+            design = self._design(A, B, arc, noise, observers, a, to_state)
         except (ControllabilityError, InputError) as exc:
             return Correction(False, f"design failed: {exc}", 0, 0)
         if design.spectral_radius >= 1:
             return Correction(False, f"designed loop is unstable (spectral radius "
                                      f"{design.spectral_radius:.3g})", 0, 0)
-        k1, k2 = design.k1, design.k2
+        k1, k2 = to_state(design.k1), design.k2
         track = CorrectorRun(phi, arc, model, rule, observers)
         x1, p1 = arc.z1[:-1], float(arc.z1[-1])
         z = arc.predictor

@@ -3,8 +3,12 @@
 The Jacobian J = [[A - I, B], [a, beta]] is the one estimated at the predictor (a chord
 method: one coarse step per iteration, as the feedback loop), or one carried from the last
 point and updated by Broyden's rule as the iterates move
-(:class:`~coarseframe.correct.CorrectorRun`). Iterates stop by the same noise-based settling
-rule as the feedback corrector, so the two are compared on equal terms.
+(:class:`~coarseframe.correct.CorrectorRun`; dense models only). With a slow-subspace model
+(:mod:`coarseframe.reduced`) the same step is Newton-Picard: Newton on the slow coordinates
+and p, Picard on the fast complement, its model improved by Broyden updates along the steps
+for exact models (:meth:`~coarseframe.reduced.ReducedJacobian.updated`). Iterates stop by the
+same noise-based settling rule as the feedback corrector, so the two are compared on equal
+terms.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import numpy as np
 
 from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.correct import Correction, LinearModel, CorrectorRun
+from coarseframe.correct import Correction, CorrectorRun, Model
 from coarseframe.observe import Broadcast
 from coarseframe.settle import SettleRule
 
@@ -23,20 +27,28 @@ from coarseframe.settle import SettleRule
 class NewtonCorrector:
     """Chord-Newton iteration on the augmented fixed-point equations."""
 
-    def correct(self, phi: CoarseTimestepper, arc: Arc, model: LinearModel, rule: SettleRule,
+    def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
-        J = model.jacobian(arc)
-        if np.linalg.cond(J) > 1e12:
-            return Correction(False, "augmented Jacobian is singular at the predictor", 0, 0)
         track = CorrectorRun(phi, arc, model, rule, observers)
+        J = track.operator
+        if J.condition() > 1e12:
+            return Correction(False, "augmented Jacobian is singular at the predictor", 0, 0)
         z = arc.predictor
+        last = None
         for _ in range(max_iterations):
             iterate, settled = track.step(z)
             if settled is not None:
                 return track.success(settled)
             if track.stalled():
                 return track.failure("the carried model converges too slowly")
-            z = z - np.linalg.solve(track.J, np.append(iterate.y - z[:-1], iterate.g))
+            F = np.append(iterate.y - z[:-1], iterate.g)
+            if track.J is not None:  # dense: the chord or the carried, Broyden-updated, J
+                z = z - np.linalg.solve(track.J, F)
+            else:  # slow subspace: Newton-Picard, its operator updated along exact steps
+                if last is not None and not iterate.noisy:
+                    J = J.updated(z - last[0], F - last[1])
+                last = z, F
+                z = z - J.solve(F)
             problem = track.out_of_range(z)
             if problem:
                 return track.failure(f"Newton diverged: {problem}")

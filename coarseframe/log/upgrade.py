@@ -4,6 +4,9 @@ Format 4 changed the default of the ``finite-difference`` estimator, which both 
 continuators linearize with, from forward differences for stochastic models to central ones
 (the forward ones were biased by several standard errors where Phi_T is curved), grown on one
 side when too small to respond to; an older config names the estimator with its old options.
+The same version made the matrix-free slow subspace (``slow-subspace``, dense finite
+differences up to m = 16) the continuators' default estimator: an older config that chose no
+estimator names ``finite-difference``, the dense path it ran (:func:`_format_3`).
 
 Format 3 recorded failed coarse steps (topic ``failed_step``) and options that change what a
 trace does (``failure_retries``, ``runaway``, ``bounds_floor``, ``chord``, ``settle_once``,
@@ -152,7 +155,8 @@ central difference grown on both sides every round."""
 
 def _format_3(data: Any) -> Any:
     """A config of format 3 or older names its built-in continuator's estimator with the old
-    options (a chosen ``finite-difference`` estimator gets them too, unless it set them)."""
+    options (a chosen ``finite-difference`` estimator gets them too, unless it set them): one
+    that chose none ran dense finite differences, not today's default ``slow-subspace``."""
     if not _arclength_config(data):
         return data
     estimator = data.get("estimator")
