@@ -155,9 +155,13 @@ def tangent(A: NDArray[np.float64], B: NDArray[np.float64]) -> Vector:
 
 
 def point_tangent(point: BranchPoint, scaling: Scaling, along: Vector) -> Vector | None:
-    """The point's branch tangent in scaled units, oriented like ``along``; None if unknown."""
-    if point.A.size == 0:
+    """The point's branch tangent in scaled units, oriented like ``along``; None if unknown
+    (the point's own ``tangent`` where it carries one, else from its A and B)."""
+    if point.tangent.size:
+        direction = scaling.to_scaled(point.tangent)
+    elif point.A.size:
+        direction = scaling.to_scaled(tangent(point.A, point.B))
+    else:
         return None
-    direction = scaling.to_scaled(tangent(point.A, point.B))
     direction /= np.linalg.norm(direction)
     return direction if direction @ along >= 0 else -direction

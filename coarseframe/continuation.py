@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 
 from coarseframe.arc import Arc, Scaling, point_tangent, stacked
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.correct import Correction, Corrector, LinearModel, linear_model
+from coarseframe.correct import Correction, Corrector, LinearModel, Model, linear_model
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.jacobian import FiniteDifference
@@ -38,12 +38,14 @@ from coarseframe.results import (
     STOP_REASONS,
     Branch,
     BranchPoint,
+    CoarseStep,
     SpecialPoint,
     StepDecision,
     Stop,
     is_stable,
 )
 from coarseframe.settle import SettleRule
+from coarseframe.subspace import SlowSubspace
 
 log = logging.getLogger(__name__)
 
@@ -126,7 +128,8 @@ class ContinuationConfig:
     forward_points: bool = switch(True, doc=(
         "deterministic models with chord: a branch point's linearization is by "
         "forward differences against the corrector's last coarse step (m + 1 coarse "
-        "steps, accuracy sqrt(eps)) when the estimator is finite-difference; the "
+        "steps, accuracy sqrt(eps)) when the estimator is finite-difference (or "
+        "slow-subspace linearizing densely, m <= dense_below); the "
         "detectors' extra points, which locate folds, keep central ones"))
     turn_from_tangent: bool = switch(True, doc=(
         "deterministic models: judge a step by the smaller of its turns from the "
@@ -156,18 +159,20 @@ class ContinuationConfig:
                           runaway=self.runaway, once=self.settle_once)
 
 
-def make_point(correction: Correction, arc: Arc, model: LinearModel,
+def make_point(correction: Correction, arc: Arc, model: Model,
                coarse_steps: int) -> BranchPoint:
-    """The branch point of a successful correction, in physical units."""
+    """The branch point of a successful correction, in physical units (a slow-subspace
+    model's point carries no (m + 1)^2 covariance, only the standard errors)."""
     z = arc.scaling.to_physical(correction.z)
     scales = arc.scaling.scales
     covariance = correction.covariance * np.outer(scales, scales)
     stderr = np.sqrt(np.clip(np.diag(covariance), 0, None))
-    mu = np.linalg.eigvals(model.A)
+    fields = model.point_fields()
+    if isinstance(model, LinearModel):
+        fields["covariance"] = covariance
     return BranchPoint(x=z[:-1], x_stderr=stderr[:-1], p=z[-1], p_stderr=stderr[-1],
-                       eigenvalues=mu, stable=is_stable(mu), coarse_steps=coarse_steps,
-                       step_size=arc.step, A=model.A, A_stderr=model.A_stderr, B=model.B,
-                       B_stderr=model.B_stderr, covariance=covariance)
+                       stable=is_stable(fields["eigenvalues"]), coarse_steps=coarse_steps,
+                       step_size=arc.step, **fields)
 
 
 class _Driver:
@@ -181,6 +186,10 @@ class _Driver:
                  broadcast: Broadcast) -> None:
         self.phi, self.stages, self.config, self.broadcast = phi, stages, config, broadcast
         self.chord: LinearModel | None = None
+        """The last point's dense model, carried to the next arc (``chord``; never a
+        slow-subspace model, see :class:`~coarseframe.reduced.SlowModel`)."""
+        self.previous: Model | None = None
+        """The last linear model made, a warm start for the next (slow-subspace basis)."""
 
     def scaling(self, points: Sequence[BranchPoint], noise: np.ndarray | None) -> Scaling:
         """Coordinate scales from the recent points (see :class:`Scaling`)."""
@@ -191,17 +200,27 @@ class _Driver:
         return Scaling.from_points(points, self.config.scale_window, noise, floors,
                                    self.config.rms_distance)
 
-    def linearize(self, z: np.ndarray) -> LinearModel:
+    def linearize(self, z: np.ndarray) -> Model:
         """The linear model at the physical point z = (x, p)."""
-        return linear_model(self.stages.linearizer, self.phi, z[:-1], float(z[-1]),
-                            self.broadcast)
+        return self._estimate(self.stages.linearizer, z[:-1], float(z[-1]))
 
-    def corrected(self, arc: Arc, predictor: np.ndarray) -> tuple[LinearModel, Correction]:
+    def _estimate(self, linearizer: Linearizer, x: np.ndarray, p: float,
+                  base: CoarseStep | None = None) -> Model:
+        """The linear model at (x, p) by ``linearizer`` (on ``base`` if given), offered the
+        last model made as a warm start (``previous=``, to linearizers that take one)."""
+        previous = None if self.previous is None else self.previous.linearization
+        self.previous = linear_model(linearizer, self.phi, x, p, self.broadcast, base=base,
+                                     previous=previous)
+        return self.previous
+
+    def corrected(self, arc: Arc, predictor: np.ndarray) -> tuple[Model, Correction]:
         """The corrector's outcome on ``arc`` and the model it steered by, at an arc's
         physical predictor, its state moved into the coarse bounds (an extrapolated predictor
         may leave them). The model is the chord if there is one, from a coarse step at the
         predictor; where it fails (near a fold the last point's model may be poor), a fresh
-        estimate there, on the same base step, gets its own try."""
+        estimate there, on the same base step, gets its own try. Only dense models are
+        carried (:attr:`chord`): a slow-subspace model is estimated afresh at every
+        predictor, warm-started from the previous basis."""
         z = np.append(self.phi.clip(predictor[:-1]), predictor[-1])
         if self.chord is None:
             model = self.linearize(z)
@@ -211,26 +230,29 @@ class _Driver:
         if correction.success:
             return carried, correction
         base = carried.base
-        model = linear_model(self.stages.linearizer, self.phi, base.x, base.p, self.broadcast,
-                             base=base)
+        model = self._estimate(self.stages.linearizer, base.x, base.p, base)
         return model, self.correct(arc, model)
 
     def at_point(self, correction: Correction, arc: Arc, *, forward: bool = False
-                 ) -> LinearModel:
+                 ) -> Model:
         """The linear model at a corrected point: for exact models with the ``chord`` option,
         at the corrector's last iterate (within its last, contracting, correction of the
         point), on its coarse step, by the estimator; with ``forward`` and the
         ``forward_points`` option, a finite-difference estimator takes forward differences
-        against that step. Otherwise a fresh estimate at the point itself."""
+        against that step (so does ``slow-subspace`` where it linearizes densely, m <=
+        ``dense_below``). Otherwise a fresh estimate at the point itself."""
         step = correction.last_step
         if not self.config.chord or self.phi.stochastic or step is None:
             return self.linearize(arc.scaling.to_physical(correction.z))
         linearizer = self.stages.linearizer
-        if forward and self.config.forward_points and isinstance(linearizer, FiniteDifference):
-            linearizer = attrs.evolve(linearizer, one_sided=True)
-        return linear_model(linearizer, self.phi, step.x, step.p, self.broadcast, base=step)
+        if forward and self.config.forward_points:
+            if isinstance(linearizer, SlowSubspace) and self.phi.dim <= linearizer.dense_below:
+                linearizer = linearizer.dense()
+            if isinstance(linearizer, FiniteDifference):
+                linearizer = attrs.evolve(linearizer, one_sided=True)
+        return self._estimate(linearizer, step.x, step.p, step)
 
-    def correct(self, arc: Arc, model: LinearModel) -> Correction:
+    def correct(self, arc: Arc, model: Model) -> Correction:
         return self.stages.corrector.correct(self.phi, arc, model, self.config.rule,
                                              self.config.max_iterations, self.broadcast)
 
@@ -315,7 +337,8 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             failures = 0
             point = make_point(correction, arc, model, phi.calls - before)
             points.append(point)
-            driver.chord = model if config.chord and not phi.stochastic else None
+            driver.chord = model if (config.chord and not phi.stochastic
+                                     and isinstance(model, LinearModel)) else None
             broadcast.notify("branch_point", StepDecision(
                 True, "accepted", step, len(points) - 1, predictor, point,
                 correction.iterations, point.coarse_steps))
@@ -415,16 +438,16 @@ def describe_point(phi: CoarseTimestepper, x: ArrayLike, p: float, linearizer: L
     x = phi.check_state(x)
     before = phi.calls
     model = linear_model(linearizer, phi, x, phi.check_parameter(p), broadcast)
-    mu = np.linalg.eigvals(model.A)
-    point = BranchPoint(x=x, x_stderr=np.zeros_like(x), p=p, p_stderr=0.0, eigenvalues=mu,
-                        stable=is_stable(mu), coarse_steps=phi.calls - before, A=model.A,
-                        A_stderr=model.A_stderr, B=model.B, B_stderr=model.B_stderr)
+    fields = model.point_fields()
+    point = BranchPoint(x=x, x_stderr=np.zeros_like(x), p=p, p_stderr=0.0,
+                        stable=is_stable(fields["eigenvalues"]),
+                        coarse_steps=phi.calls - before, **fields)
     return point, model.base.stderr
 
 
 def paper_step(phi: CoarseTimestepper, first: BranchPoint, second: BranchPoint, step: float,
                stages: Stages, config: ContinuationConfig, *,
-               observers: Sequence[Observer] = ()) -> tuple[Correction, Arc, LinearModel]:
+               observers: Sequence[Observer] = ()) -> tuple[Correction, Arc, Model]:
     """One step exactly as the paper formulates it: natural units, a = (x1 - x0)/dS,
     beta = (p1 - p0)/dS (not normalized), predictor (x1, p1) + dS (a, beta)."""
     driver = _Driver(phi, stages, config, Broadcast(observers))
