@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from coarseframe.arc import stacked
 from coarseframe.detect import DetectionContext
+from coarseframe.jacobian import eigen_sensitivities
 from coarseframe.params import bounded
 from coarseframe.results import BranchPoint, SpecialPoint
 
@@ -46,14 +47,10 @@ def _modulus_stderr(point: BranchPoint, mu: complex) -> float:
     d mu = l^H dA r / l^H r for the left and right eigenvectors l, r)."""
     if not (point.A.size and np.any(point.A_stderr > 0)):
         return 0.0
-    import scipy.linalg
-
-    values, left, right = scipy.linalg.eig(point.A, left=True, right=True)
-    k = int(np.argmin(np.abs(values - mu)))
-    l, r = left[:, k], right[:, k]
-    sensitivity = np.outer(l.conj(), r) / (l.conj() @ r)
+    values, gradient = eigen_sensitivities(point.A)
+    sensitivity = gradient[int(np.argmin(np.abs(values - mu)))]
     radial = (np.conj(mu) / abs(mu) * sensitivity).real
-    return float(np.sqrt(np.sum((radial * point.A_stderr) ** 2)))
+    return float(np.sqrt(np.sum((radial * point.A_stderr.ravel()) ** 2)))
 
 
 def _side(point: BranchPoint) -> tuple[int, float]:

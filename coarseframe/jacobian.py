@@ -314,21 +314,30 @@ def _stderr(gradient: NDArray[np.complex128], cov: NDArray[np.float64],
     return spread(gradient.real), spread(gradient.imag)
 
 
-def spectrum(linearization: Linearization) -> Spectrum:
-    """Eigenvalues of A with first-order error bars, their rates log(mu)/T, and |mu| < 1.
-
-    The error of each simple eigenvalue is propagated from the covariance of vec(A) through
-    d(mu) = l^H dA r / (l^H r), with l and r its left and right eigenvectors.
-    """
-    A = linearization.A
+def eigen_sensitivities(A: NDArray[np.float64]
+                        ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Eigenvalues of the square A, largest |mu| first, and the gradient of each with respect
+    to vec(A) = ``A.ravel()``, rows of d(mu) = l^H dA r / (l^H r) for its left and right
+    eigenvectors l, r (first order; a defective eigenvalue's row is not finite)."""
     m = A.shape[0]
-    cov = linearization.A_cov
     mu, left, right = scipy.linalg.eig(A, left=True, right=True)
     order = np.lexsort((-mu.imag, -mu.real, -np.abs(mu)))
     mu, left, right = mu[order], left[:, order], right[:, order]
     with np.errstate(divide="ignore", invalid="ignore"):
         gradient = (np.einsum("ji,ki->ijk", left.conj(), right).reshape(m, m * m)
                     / np.sum(left.conj() * right, axis=0)[:, None])
+    return mu, gradient
+
+
+def spectrum(linearization: Linearization) -> Spectrum:
+    """Eigenvalues of A with first-order error bars, their rates log(mu)/T, and |mu| < 1.
+
+    The error of each simple eigenvalue is propagated from the covariance of vec(A) through
+    d(mu) = l^H dA r / (l^H r), with l and r its left and right eigenvectors.
+    """
+    cov = linearization.A_cov
+    mu, gradient = eigen_sensitivities(linearization.A)
+    with np.errstate(divide="ignore", invalid="ignore"):
         modulus = np.abs(mu)
         modulus_gradient = (mu.conj()[:, None] * gradient).real / modulus[:, None]
         rates = np.log(mu.astype(np.complex128)) / linearization.horizon

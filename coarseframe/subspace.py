@@ -56,6 +56,8 @@ from coarseframe.jacobian import (
     DEFAULT_MIN_QUANTA,
     FiniteDifference,
     _slopes,
+    _stderr,
+    eigen_sensitivities,
     perturbation_units,
     require_spread,
 )
@@ -99,16 +101,8 @@ def _leading(H: Matrix, mu: NDArray[np.complex128], count: int) -> Matrix:
 def _eigen_errors(H: Matrix, cov: Matrix) -> tuple[NDArray[np.complex128], Matrix]:
     """Eigenvalues of H (largest |mu| first) and first-order standard errors of their real
     and imaginary parts from the covariance of vec(H): d(mu) = l^H dH r / (l^H r)."""
-    k = H.shape[0]
-    mu, left, right = scipy.linalg.eig(H, left=True, right=True)
-    order = np.lexsort((-mu.imag, -mu.real, -np.abs(mu)))
-    mu, left, right = mu[order], left[:, order], right[:, order]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gradient = (np.einsum("ji,ki->ijk", left.conj(), right).reshape(k, k * k)
-                    / np.sum(left.conj() * right, axis=0)[:, None])
-    errors = [np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", part, cov, part), 0.0))
-              for part in (gradient.real, gradient.imag)]
-    return mu, np.column_stack(errors)
+    mu, gradient = eigen_sensitivities(H)
+    return mu, np.column_stack(_stderr(gradient, cov))
 
 
 @attrs.frozen
