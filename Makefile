@@ -30,6 +30,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
+	$(BIN)/python -m pytest -m slow
 	$(BIN)/python benchmarks/kmc_step.py
 	$(BIN)/python benchmarks/parallel.py
 	$(BIN)/python benchmarks/trace_kmc.py

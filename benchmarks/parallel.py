@@ -12,6 +12,11 @@ what a call costs on that executor besides simulating: the same ensemble with a 
 1e-9 (no KMC event), through a second timestepper on the same pool or cluster (so that the
 first one's split is not disturbed), minus the same on one core.
 
+The ceiling row says what the machine itself allows: two independent one-core steps run at
+the same time in two processes (no splitting, no scheduler, nothing shared), against one of
+them alone in the same pool. No executor can scale better than that, so the LocalCluster's
+ratio is read against it as well as against the 1.8x target.
+
     python benchmarks/parallel.py [--repeats 7]
 """
 
@@ -22,6 +27,7 @@ import os
 import statistics
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 
 from coarseframe import CoarseTimestepper, Registry
 from coarseframe.cluster import DaskCluster
@@ -34,6 +40,33 @@ def timed(call: Callable[[], object]) -> float:
     started = time.perf_counter()
     call()
     return time.perf_counter() - started
+
+
+_ALONE: CoarseTimestepper | None = None
+
+
+def _start_alone() -> None:
+    """Pool initializer: one serial paper-scale timestepper per process, warmed up."""
+    global _ALONE
+    _ALONE = CoarseTimestepper(Registry().create("timestepper", "no-oxidation-kmc"), seed=1,
+                               executor="serial")
+    _ALONE([THETA], KR)
+
+
+def _step_alone(_: int) -> None:
+    assert _ALONE is not None
+    _ALONE([THETA], KR)
+
+
+def ceiling(repeats: int) -> tuple[float, float]:
+    """Best times of one serial step alone and of two at once, in a pool of two processes."""
+    with ProcessPoolExecutor(2, initializer=_start_alone) as pool:
+        list(pool.map(_step_alone, range(2)))  # both processes started and warm
+        alone, together = [], []
+        for _ in range(repeats):
+            alone.append(timed(lambda: list(pool.map(_step_alone, range(1)))))
+            together.append(timed(lambda: list(pool.map(_step_alone, range(2)))))
+    return min(alone), min(together)
 
 
 def main() -> None:
@@ -75,6 +108,7 @@ def main() -> None:
         for cluster in clusters.values():
             cluster.shutdown()
 
+    alone, together = ceiling(args.repeats)
     best = {name: min(t) for name, t in times.items()}
     inline = min(fixed["one core (serial)"])
     print(f"paper-scale KMC coarse step: {model.sites} sites x {model.realizations} "
@@ -89,6 +123,8 @@ def main() -> None:
         print(f"| {name} | {tasks[name]} | {best[name]:.3f} s "
               f"({statistics.median(times[name]):.3f} s) | {ratio} | "
               f"{1e3 * (min(fixed[name]) - inline):.1f} ms |")
+    print(f"| ceiling: 2 independent one-core steps at once | 2 | {together:.3f} s for two | "
+          f"{2 * alone / together:.2f}x one alone ({alone:.3f} s) | - |")
     target = best["LocalCluster, 1 worker"] / best["LocalCluster, 2 workers"]
     print(f"\ntarget LocalCluster 2 workers >= 1.8x 1 worker: "
           f"{'met' if target >= 1.8 else 'NOT met'} ({target:.2f}x); every row gave the "

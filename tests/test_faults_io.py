@@ -421,17 +421,17 @@ def test_ctrl_c_prints_one_line_and_closes_the_log(tmp_path: Path) -> None:
             "--out", str(path)]
     env = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a crash shows where
     with subprocess.Popen(argv, stderr=subprocess.PIPE, text=True, env=env) as run:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and run.poll() is None:
+        deadline, seen, unreadable = time.monotonic() + 120, 0, 0
+        while time.monotonic() < deadline and run.poll() is None and seen < 3:
             time.sleep(0.2)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 try:
-                    if sum(r.accepted for r in read_log(path).records("branch_point")) >= 3:
-                        break
+                    seen = sum(r.accepted for r in read_log(path).records("branch_point"))
                 except LogError:
-                    continue
-        assert run.poll() is None, "the trace must still be running"
+                    unreadable += 1
+        assert run.poll() is None, (f"the trace must still be running ({seen} points seen, "
+                                    f"{unreadable} unreadable reads)")
         run.send_signal(signal.SIGINT)
         err = run.stderr.read()  # type: ignore[union-attr]
         assert run.wait(timeout=30) == 130, err

@@ -261,6 +261,7 @@ def child(path: str) -> None:
         run_trace(TraceConfig(**KMC), observers=[recorder, Announce()])
 
 
+@pytest.mark.slow  # five paper-like KMC traces killed and resumed: minutes
 def test_killed_traces_keep_their_points_and_resume_to_the_uninterrupted_branch(
         kmc_run: Run, tmp_path: Path) -> None:
     """SIGKILL the trace at 5 random moments spread over its run (fixed RNG): each log holds

@@ -110,7 +110,6 @@ def test_plugin_registers_its_timesteppers():
     assert registry.create("timestepper", "no-chain-ode", compartments=32).compartments == 32
 
 
-@pytest.mark.slow
 def test_mean_field_s_curve_is_traced_through_both_folds_with_defaults():
     """``coarseframe trace no-chain-ode`` with default options (newton: the feedback
     designer still fails to place the 16-variable loop's poles near the upper fold)."""
