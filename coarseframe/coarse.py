@@ -36,6 +36,10 @@ Realizations are checked as they come back: ``restrict()`` must return ``m`` fin
 inside the model's declared ``coarse_bounds`` (within 1e-9 of the bound's span, for rounding;
 such values are moved onto the bound), or the call raises :class:`SimulatorError` naming the
 model.
+
+A model with the optional ``run_realizations(x, p, horizon, seed, indices)`` runs each block
+in that one call (a compiled loop over the ensemble, with no Python per realization) instead
+of lift, evolve and restrict per realization; its rows are checked the same way.
 """
 
 from __future__ import annotations
@@ -236,15 +240,39 @@ def _inside_bounds(name: str, model: Timestepper, out: NDArray[np.float64],
     return np.clip(out, lo, hi)
 
 
+def _run_together(model: Timestepper, name: str, x: Vector, p: float, horizon: float,
+                  seed: Seed, indices: Sequence[int]) -> NDArray[np.float64]:
+    """The block's coarse states from the model's own ``run_realizations`` (one call)."""
+    where = (f"in realizations {indices[0]}..{indices[-1]} at x={x.tolist()}, "
+             f"{model.parameter}={p}")
+    try:
+        measured = model.run_realizations(x.copy(), p, horizon, seed, list(indices))
+        out = np.asarray(measured, dtype=np.float64)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:
+        raise SimulatorError(f"timestepper {name!r}: run_realizations() failed {where}: "
+                             f"{describe_failure(exc)}") from None
+    shape = (len(indices), len(model.coarse_names))
+    if out.shape != shape:
+        raise SimulatorError(f"timestepper {name!r}: run_realizations() must return an array "
+                             f"of shape {shape} (realizations, coarse variables), got "
+                             f"{out.shape}, {where}")
+    return out
+
+
 def _run_block(model: Timestepper, name: str, x: Vector, p: float, horizon: float, seed: Seed,
                indices: Sequence[int]) -> tuple[NDArray[np.float64], float]:
-    """Run the realizations ``indices`` one after another; module-level so it pickles.
-    Returns their coarse states and the seconds it took (what the next call's split is
-    judged from).
+    """Run the realizations ``indices`` one after another (or in one call of the model's
+    optional ``run_realizations``); module-level so it pickles. Returns their coarse states
+    and the seconds it took (what the next call's split is judged from).
 
     Any failure of the plugin's code (an exception, ``sys.exit``) becomes a SimulatorError
     naming the stage (lift, evolve, restrict); only KeyboardInterrupt passes through."""
     started = time.perf_counter()
+    if hasattr(model, "run_realizations"):
+        out = _run_together(model, name, x, p, horizon, seed, indices)
+        return _inside_bounds(name, model, out, indices, x, p), time.perf_counter() - started
     out = np.empty((len(indices), len(model.coarse_names)))
     for row, index in enumerate(indices):
         rng = np.random.default_rng(seed.realization(index))

@@ -49,7 +49,14 @@ class Timestepper(Protocol):
     with :class:`~coarseframe.errors.SimulatorError` (None or absent: no limit, the default;
     the CLI's ``--timeout`` overrides it). Declare one when a step can hang or run away;
     with a timeout the ``"serial"`` executor runs the model in a worker process, the only
-    place a hung compiled loop can be stopped (see :mod:`coarseframe.coarse`).
+    place a hung compiled loop can be stopped (see :mod:`coarseframe.coarse`);
+    ``run_realizations(x, p, horizon, seed, indices) -> (len(indices), m) array``, the
+    restricted states of realizations ``indices`` of one coarse step in one call, for a
+    simulator whose per-realization Python overhead matters (a compiled SSA of a few
+    thousand events). Realization ``i`` must draw only from ``seed.realization(i)`` (a
+    :class:`~coarseframe.results.Seed`; it may reimplement that SeedSequence in compiled
+    code), so that results do not depend on how an executor splits the ensemble; with it,
+    ``evolve`` serves only direct calls.
 
     Bounds are a contract: declare the physically meaningful ``parameter_bounds`` (the
     framework refuses other values and stops a closed loop that leaves them), and

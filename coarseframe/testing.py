@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike
 
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.protocols import Timestepper, Vector
+from coarseframe.results import Seed
 
 if TYPE_CHECKING:
     from coarseframe.plugins import Registry
@@ -39,7 +40,8 @@ State = tuple[ArrayLike, float]
 
 def assert_timestepper_conforms(model: object, x: ArrayLike, p: float) -> None:
     """``model`` has every attribute of the Timestepper protocol and lift/evolve/restrict
-    round-trip a coarse state of the declared dimension."""
+    round-trip a coarse state of the declared dimension (and its ``run_realizations``, if
+    any, gives each realization the same numbers however the ensemble is split)."""
     members = (*Timestepper.__annotations__, "lift", "evolve", "restrict")
     assert isinstance(model, Timestepper), (
         f"{type(model).__name__} lacks Timestepper attributes: "
@@ -54,6 +56,23 @@ def assert_timestepper_conforms(model: object, x: ArrayLike, p: float) -> None:
     evolved = np.asarray(model.restrict(model.evolve(state, p, model.horizon, rng)))
     assert evolved.shape == (dim,) and np.all(np.isfinite(evolved)), (
         f"evolve() then restrict() gave {evolved!r}")
+    if hasattr(model, "run_realizations"):
+        _assert_blocks_conform(model, x, p)
+
+
+def _assert_blocks_conform(model: Any, x: Vector, p: float) -> None:
+    """``run_realizations`` returns one finite row per realization, each a function of its
+    own index alone: realizations 0..3 in one block equal them split in two interleaved."""
+    seed = Seed(20240917, (0,))
+    whole = np.asarray(model.run_realizations(x.copy(), p, model.horizon, seed, [0, 1, 2, 3]))
+    dim = len(model.coarse_names)
+    assert whole.shape == (4, dim) and np.all(np.isfinite(whole)), (
+        f"run_realizations() of 4 realizations gave {whole!r}, not 4 rows of {dim} numbers")
+    for part in ([0, 2], [1, 3]):
+        rows = np.asarray(model.run_realizations(x.copy(), p, model.horizon, seed, part))
+        assert np.array_equal(rows, whole[part]), (
+            f"run_realizations() of realizations {part} differ from the same realizations run "
+            "in one block: realization i must draw only from seed.realization(i)")
 
 
 @attrs.frozen

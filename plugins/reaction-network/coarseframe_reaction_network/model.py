@@ -9,6 +9,7 @@ initial state with the chosen species set, so both timesteppers lift the same wa
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import attrs
@@ -18,7 +19,9 @@ from scipy.integrate import solve_ivp
 
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.params import bounded
+from coarseframe.results import Seed
 from coarseframe_reaction_network.network import Network, from_gillespy2, load_model
+from coarseframe_reaction_network.rng import entropy_prefix, seed_state
 
 Vector = NDArray[np.float64]
 
@@ -126,11 +129,25 @@ class ReactionNetworkSSA(NetworkModel):
 
     def evolve(self, state: NDArray[np.int64], p: float, horizon: float,
                rng: np.random.Generator) -> NDArray[np.int64]:
+        """One realization, its xoshiro256++ state seeded from 128 bits drawn from ``rng``."""
         n = state.copy()
+        random_state = np.empty(4, dtype=np.uint64)
+        seed_state(rng.integers(2**32, size=4, dtype=np.uint64), 0, random_state)
         self.network.kernels(self.parameter_index).ssa(
-            n, self.rate_constants(p), self.network.volume, horizon, self.network.stoichiometry,
-            rng)
+            n, self.rate_constants(p), self.network.volume, horizon, random_state)
         return n
+
+    def run_realizations(self, x: Vector, p: float, horizon: float, seed: Seed,
+                         indices: Sequence[int]) -> Vector:
+        """Realizations ``indices`` of a coarse step in one numba call (no Python per
+        realization), realization i seeded from ``seed.realization(i)`` by a compiled
+        SeedSequence, so the ensemble is the same however an executor splits it."""
+        out = np.empty((len(indices), len(self.chosen)))
+        self.network.kernels(self.parameter_index).ensemble(
+            self.lift(x, p, None), self.rate_constants(p), self.network.volume, horizon,
+            entropy_prefix(seed.entropy, seed.spawn_key), np.asarray(indices, dtype=np.int64),
+            np.asarray(self.chosen, dtype=np.int64), out)
+        return out
 
     def restrict(self, state: NDArray[np.int64]) -> Vector:
         return state[list(self.chosen)] / self.network.volume
