@@ -63,6 +63,41 @@ def test_same_seed_same_numbers_whatever_the_executor(executor):
     assert not np.array_equal(steps[0].mean, steps[1].mean)  # successive calls draw anew
 
 
+@attrs.frozen
+class BlockShift(NoisyShift):
+    """NoisyShift's realizations in one ``run_realizations`` call, each drawing what the
+    per-realization path draws from its own seed; ``rows`` cuts the answer (a broken one)."""
+
+    rows: int | None = None
+
+    def run_realizations(self, x, p, horizon, seed, indices):
+        if self.fail_with is not None:
+            return np.full((len(indices), 2), self.fail_with)
+        out = np.array([x + p + np.random.default_rng(seed.realization(i)).standard_normal(2)
+                        for i in indices])
+        return out if self.rows is None else out[:self.rows]
+
+
+@pytest.mark.parametrize("executor", ["serial", "threads", "processes"])
+def test_a_model_may_run_its_realizations_in_one_call(executor):
+    with CoarseTimestepper(NoisyShift(), seed=11, executor="serial") as serial:
+        reference = serial([0.1, 0.2], 0.3)
+    with CoarseTimestepper(BlockShift(), seed=11, executor=executor, workers=3) as phi:
+        assert phi([0.1, 0.2], 0.3) == reference
+        assert phi.blocks == (0 if executor == "serial" else 3)
+
+
+def test_a_block_of_the_wrong_shape_is_a_simulator_error():
+    phi = CoarseTimestepper(BlockShift(rows=1), executor="serial")
+    with pytest.raises(SimulatorError, match=r"run_realizations\(\) must return an array of "
+                                             r"shape \(400, 2\) .*, got \(1, 2\), in "
+                                             r"realizations 0\.\.399"):
+        phi([0.0, 0.0], 0.0)
+    with pytest.raises(SimulatorError, match=r"restrict\(\) returned a = nan, not a finite "
+                                             r"number, in realization 0"):
+        CoarseTimestepper(BlockShift(fail_with=np.nan), executor="serial")([0.0, 0.0], 0.0)
+
+
 def test_kmc_same_seed_across_executors(kmc_factory):
     model = kmc_factory(sites=5000, realizations=7)
     results = []

@@ -179,7 +179,7 @@ import math
 import numba
 import numpy as np
 
-from coarseframe_reaction_network.rng import seed_state, uniform, uniform_positive
+from coarseframe_reaction_network.rng import exponential, seed_state, uniform
 
 
 @numba.njit(nogil=True, cache=True)
@@ -208,7 +208,7 @@ def ssa(n, k, vol, horizon, state):
             total += a[j]
         if total <= 0.0:
             break
-        t -= math.log(uniform_positive(state)) / total
+        t += exponential(state) / total
         if t > horizon:
             break
         target = uniform(state) * total

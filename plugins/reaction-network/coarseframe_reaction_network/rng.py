@@ -6,10 +6,14 @@ Realization i of a coarse step is seeded, as coarseframe prescribes, from
 SeedSequence mixing and ``generate_state(4, np.uint64)`` compiled (the tests check it word for
 word against numpy), because building a SeedSequence and a Generator in Python costs tens of
 microseconds, as much as a small realization's simulation. Those four words seed
-xoshiro256++ (Blackman and Vigna 2019; period 2^256 - 1, passes BigCrush), drawn inline.
+xoshiro256++ (Blackman and Vigna 2019; period 2^256 - 1, passes BigCrush), drawn inline, and
+exponential waiting times come from numpy's own ziggurat on those words (half the cost of a
+logarithm).
 """
 
 from __future__ import annotations
+
+import math
 
 import numba
 import numpy as np
@@ -124,8 +128,49 @@ def uniform(state: NDArray[np.uint64]) -> float:
     return float(next_uint64(state) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
+def _ziggurat_tables() -> tuple[NDArray[np.uint64], NDArray[np.float64], NDArray[np.float64]]:
+    """Marsaglia and Tsang's 256-layer ziggurat for the standard exponential (J. Stat. Softw.
+    5(8), 2000), for 53-bit integers as numpy draws them: thresholds ``k``, widths ``w`` and
+    densities ``f`` per layer."""
+    right, area, scale = 7.69711747013104972, 3.949659822581572e-3, 2.0**53
+    k, w, f = np.zeros(256, np.uint64), np.zeros(256), np.zeros(256)
+    q = area / math.exp(-right)
+    k[0], w[0], w[255] = np.uint64(right / q * scale), q / scale, right / scale
+    f[0], f[255] = 1.0, math.exp(-right)
+    edge = previous = right
+    for i in range(254, 0, -1):
+        edge = -math.log(area / edge + math.exp(-edge))
+        k[i + 1] = np.uint64(edge / previous * scale)
+        previous = edge
+        f[i], w[i] = math.exp(-edge), edge / scale
+    return k, w, f
+
+
+_K, _W, _F = _ziggurat_tables()
+_RIGHT = 7.69711747013104972
+
+
 @numba.njit(nogil=True, cache=True, inline="always")
-def uniform_positive(state: NDArray[np.uint64]) -> float:
-    """Uniform on (0, 1]: ``-log`` of it is a standard exponential, never infinite."""
-    return float((next_uint64(state) >> np.uint64(11)) + np.uint64(1)) \
-        * (1.0 / 9007199254740992.0)
+def _exponential(bits, source) -> float:
+    """A standard exponential by the ziggurat from 64-bit words ``bits(source)``, the way
+    numpy's ``standard_exponential`` does it (the tests check it against numpy's on the same
+    words): 99% of draws take one word and no logarithm."""
+    while True:
+        word = bits(source) >> np.uint64(3)
+        layer = word & np.uint64(0xFF)
+        word >>= np.uint64(8)
+        x = float(word) * _W[layer]
+        if word < _K[layer]:
+            return x
+        if layer == 0:
+            return _RIGHT - math.log1p(-float(bits(source) >> np.uint64(11))
+                                       * (1.0 / 9007199254740992.0))
+        u = float(bits(source) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+        if (_F[layer - 1] - _F[layer]) * u + _F[layer] < math.exp(-x):
+            return x
+
+
+@numba.njit(nogil=True, cache=True, inline="always")
+def exponential(state: NDArray[np.uint64]) -> float:
+    """A standard exponential from the xoshiro256++ ``state``."""
+    return _exponential(next_uint64, state)

@@ -7,9 +7,11 @@ import math
 from pathlib import Path
 
 import gillespy2
+import numba
 import numpy as np
 import pytest
 from coarseframe_reaction_network import ReactionNetworkODE, ReactionNetworkSSA
+from coarseframe_reaction_network import rng as kernel_rng
 from coarseframe_reaction_network.toggle import toggle_switch
 from scipy.optimize import fsolve
 from scipy.stats import ks_2samp
@@ -211,7 +213,9 @@ def annihilation() -> gillespy2.Model:
 
 def test_kernel_matches_the_master_equation():
     """The counts after T = 0.7 from n = 12 against the master equation's solution
-    (truncated at 80 molecules, probability mass beyond ~1e-30), chi-square on 4000 samples."""
+    (truncated at 80 molecules, probability mass beyond ~1e-30), chi-square on 4000 samples
+    of a coarse step (one numba call, each realization seeded by the compiled SeedSequence;
+    the KS tests above go through evolve)."""
     from scipy.linalg import expm
     from scipy.stats import chisquare
 
@@ -225,12 +229,81 @@ def test_kernel_matches_the_master_equation():
             generator[n, n - 2] = k1 * n * (n - 1) / volume
         generator[n, n] = -generator[n].sum()
     exact = expm(generator * 0.7)[12]
-    rng = np.random.default_rng(5)
-    lifted = model.lift(np.array([3.0]), k0, rng)
-    counts = np.bincount([model.evolve(lifted, k0, 0.7, rng)[0] for _ in range(4000)],
-                         minlength=top + 1)[:top + 1]
+    with CoarseTimestepper(model, realizations=4000, seed=5, executor="serial") as phi:
+        samples = phi(np.array([3.0]), k0).samples[:, 0] * volume  # the block path
+    counts = np.bincount(np.round(samples).astype(int), minlength=top + 1)[:top + 1]
     expected = 4000 * exact
     keep = expected >= 5
     observed = np.append(counts[keep], counts[~keep].sum())
     expected = np.append(expected[keep], expected[~keep].sum())
     assert chisquare(observed, expected * observed.sum() / expected.sum()).pvalue > 1e-3
+
+
+def test_compiled_seeding_is_numpys_seed_sequence():
+    """seed_state gives realization i exactly SeedSequence(entropy, spawn_key=(*key, i))'s
+    generate_state(4, uint64), for coarseframe's 128-bit entropies, keys and wide indices."""
+    draw = np.random.default_rng(17)
+    state = np.empty(4, dtype=np.uint64)
+    for trial in range(200):
+        entropy = int(draw.integers(2**63)) << int(draw.integers(0, 66)) | trial % 3
+        key = tuple(int(k) for k in draw.integers(0, 2**40, size=int(draw.integers(0, 4))))
+        index = int(draw.integers(2**40) if trial % 2 else draw.integers(500))
+        kernel_rng.seed_state(kernel_rng.entropy_prefix(entropy, key), index, state)
+        expected = np.random.SeedSequence(entropy, spawn_key=(*key, index)).generate_state(
+            4, np.uint64)
+        assert np.array_equal(state, expected), (entropy, key, index)
+
+
+@numba.njit
+def _xoshiro_words(state, count):
+    out = np.empty(count, dtype=np.uint64)
+    for i in range(count):
+        out[i] = kernel_rng.next_uint64(state)
+    return out
+
+
+def test_xoshiro256pp_matches_the_reference_implementation():
+    """The first ten words from the state (0, 0, 0, 1), as Vigna's xoshiro256plusplus.c
+    gives them."""
+    expected = [0x800000, 0x800011, 0x2200000800011, 0x2200044000020, 0x22000448008A1,
+                0x1102100802208A0, 0x114002284200880, 0x402896644A64095, 0x8A14A0A244ACC891,
+                0x8C88BA4680B20495]
+    words = _xoshiro_words(np.array([0, 0, 0, 1], dtype=np.uint64), 10)
+    assert [int(w) for w in words] == expected
+
+
+@numba.njit
+def _from_array(source):
+    words, position = source
+    position[0] += 1
+    return words[position[0] - 1]
+
+
+@numba.njit
+def _exponentials(words, count):
+    position = np.zeros(1, dtype=np.int64)
+    out = np.empty(count)
+    for i in range(count):
+        out[i] = kernel_rng._exponential(_from_array, (words, position))
+    return out, position[0]
+
+
+def test_exponential_is_numpys_ziggurat():
+    """On the same 64-bit words (PCG64's), the ziggurat draws what numpy's
+    standard_exponential draws, to the last bits of its tables, taking the same words (one
+    misplaced rejection would shift every later draw): 200,000 draws, about 2% rejected."""
+    count = 200_000
+    words = np.random.PCG64(5).random_raw(int(count * 1.1))
+    ours, used = _exponentials(words, count)
+    assert used <= words.size
+    expected = np.random.Generator(np.random.PCG64(5)).standard_exponential(count)
+    np.testing.assert_allclose(ours, expected, rtol=1e-12, atol=0)
+
+
+def test_blocks_are_the_same_however_an_executor_splits_them():
+    model = ReactionNetworkSSA(realizations=30)
+    steps = []
+    for executor, workers in (("serial", 1), ("threads", 2), ("threads", 7)):
+        with CoarseTimestepper(model, seed=4, executor=executor, workers=workers) as phi:
+            steps.append(phi(np.array([1.0, 2.5]), 4.5))
+    assert steps[0] == steps[1] == steps[2]
