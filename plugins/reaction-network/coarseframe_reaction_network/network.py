@@ -188,13 +188,6 @@ def propensities(n, k, vol, a):
 
 
 @numba.njit(nogil=True, cache=True)
-def fire(j, n, k, vol, a):
-    """Apply reaction j to the counts n and recompute only the propensities it makes stale
-    (those reading a species it moves): the dependency graph, as straight-line code."""
-{fire}
-
-
-@numba.njit(nogil=True, cache=True)
 def ssa(n, k, vol, horizon, state):
     """Exact SSA (Gillespie's direct method) from counts n over horizon, drawing from the
     xoshiro256++ state; n and state are updated in place. Returns the number of events."""
@@ -212,12 +205,10 @@ def ssa(n, k, vol, horizon, state):
         if t > horizon:
             break
         target = uniform(state) * total
-        j = 0
+        # the first reaction whose cumulative propensity exceeds target fires: its count
+        # changes, then the propensities it makes stale (the dependency graph)
         cumulative = a[0]
-        while cumulative <= target and j < {last}:
-            j += 1
-            cumulative += a[j]
-        fire(j, n, k, vol, a)
+{fire}
         events += 1
     return events
 
@@ -254,8 +245,10 @@ def _compile(name: str, species: tuple[str, ...], parameters: dict[str, str],
              reactions: tuple[tuple[str, tuple[tuple[str, int], ...], str, bool], ...],
              stoichiometry: NDArray[np.int64]) -> str:
     """The generated module: one line per reaction in ``propensities`` and ``rates``, and
-    in ``fire`` each reaction's count changes and the propensity lines its firing makes
-    stale (a dependency graph), so no loop over species or reactions runs per event."""
+    in the SSA loop, per reaction, the test that selects it (one chain of comparisons with
+    the running cumulative propensity), its count changes and the propensity lines its
+    firing makes stale (a dependency graph): one multiway branch per event, no loop over
+    species."""
     counts = {s: f"float(n[{i}])" for i, s in enumerate(species)}
     amounts = {s: f"(x[{i}] * vol)" for i, s in enumerate(species)}
     concentrations = {s: f"x[{i}]" for i, s in enumerate(species)}
@@ -280,16 +273,19 @@ def _compile(name: str, species: tuple[str, ...], parameters: dict[str, str],
     fire = []
     for j, change in enumerate(stoichiometry):
         moved = {species[i] for i in np.flatnonzero(change)}
-        counts_changed = [f"        n[{i}] += {int(change[i])}" for i in np.flatnonzero(change)]
-        stale = [f"    {line}" for line, needs in zip(stochastic, reads, strict=True)
+        counts_changed = [f"            n[{i}] += {int(change[i])}"
+                          for i in np.flatnonzero(change)]
+        stale = [f"        {line}" for line, needs in zip(stochastic, reads, strict=True)
                  if needs & moved]
-        fire += [f"    {'if' if j == 0 else 'elif'} j == {j}:",
-                 *(counts_changed + stale or ["        pass"])]
+        test = ("if target < cumulative:" if j == 0 else "else:" if j == len(stoichiometry) - 1
+                else f"elif target < (cumulative := cumulative + a[{j}]):")
+        fire += [f"        {test}", *(counts_changed + stale or ["            pass"])]
+    if len(stoichiometry) == 1:  # one reaction: it always fires
+        fire = [line[4:] for line in fire[1:]]
     return KERNEL_TEMPLATE.format(name=name, propensities="\n".join(stochastic) or "    pass",
                                   rates="\n".join(deterministic) or "    pass",
-                                  fire="\n".join(fire) or "    pass",
-                                  reactions=len(reactions), last=max(len(reactions) - 1, 0),
-                                  rng_digest=RNG_DIGEST)
+                                  fire="\n".join(fire) or "        pass",
+                                  reactions=len(reactions), rng_digest=RNG_DIGEST)
 
 
 def from_gillespy2(model: Any, volume: float | None = None) -> Network:

@@ -307,3 +307,29 @@ def test_blocks_are_the_same_however_an_executor_splits_them():
         with CoarseTimestepper(model, seed=4, executor=executor, workers=workers) as phi:
             steps.append(phi(np.array([1.0, 2.5]), 4.5))
     assert steps[0] == steps[1] == steps[2]
+
+
+def decay() -> gillespy2.Model:
+    """A -> 0 at rate k: a network of one reaction."""
+    model = gillespy2.Model(name="decay", volume=10.0)
+    model.add_parameter(gillespy2.Parameter(name="k", expression=0.8))
+    a = gillespy2.Species(name="A", initial_value=50)
+    model.add_species(a)
+    model.add_reaction(gillespy2.Reaction(name="decay", reactants={a: 1}, rate="k"))
+    return model
+
+
+def test_a_single_reaction_network_gives_the_binomial_survivors():
+    """From 50 molecules each survives T = 0.9 with probability exp(-k T): chi-square of 3000
+    samples against the binomial law."""
+    from scipy.stats import binom, chisquare
+
+    model = ReactionNetworkSSA(model=builder("decay"), T=0.9)
+    with CoarseTimestepper(model, realizations=3000, seed=8, executor="serial") as phi:
+        counts = np.round(phi(np.array([5.0]), 0.8).samples[:, 0] * 10.0).astype(int)
+    expected = 3000 * binom.pmf(np.arange(51), 50, math.exp(-0.8 * 0.9))
+    observed = np.bincount(counts, minlength=51)
+    keep = expected >= 5
+    observed = np.append(observed[keep], observed[~keep].sum())
+    expected = np.append(expected[keep], expected[~keep].sum())
+    assert chisquare(observed, expected * observed.sum() / expected.sum()).pvalue > 1e-3
