@@ -4,13 +4,15 @@ without a rebuild), same model, state, horizon and ensemble, one core each, in o
 toggle switch at three volumes and three states, and the Vilar oscillator (9 species, 16
 reactions, GillesPy2's own example model) so that the speed-up is not tuned to one network.
 
-Per coarse step: the best (and median) of ``--repeats`` steps after the first. Start-up: ours
-is timed in a fresh process (build the timestepper: model import, code generation, numba's
-compile or cache load, and its first coarse step), with the kernel cache warm (the normal
-case: numba compiles once per machine) and cold (an empty cache folder); SSACSolver's is
-building the solver (a C++ compile) and its first step. Both exclude importing Python
-packages. The ``agree`` column is the z-score of the two ensembles' means of the first coarse
-species (a check that both simulate the same thing, not a test).
+Per coarse step: the best of ``--repeats`` steps after a first, in wall-clock time and in
+CPU time (this process and its finished children: SSACSolver simulates in a child process),
+the latter less disturbed by other jobs on a shared machine. Start-up: ours is timed in a fresh
+process (build the timestepper: model import, code generation, numba's compile or cache load,
+and its first coarse step), with the kernel cache warm (the normal case: numba compiles once
+per machine) and cold (an empty cache folder); SSACSolver's is building the solver (a C++
+compile) and its first step. Both exclude importing Python packages. The ``agree`` column is
+the z-score of the two ensembles' means of the first coarse species (a check that both
+simulate the same thing, not a test).
 
     python benchmarks/reaction_network.py [--realizations 100] [--repeats 5]
 """
@@ -20,11 +22,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import attrs
 import gillespy2
@@ -105,30 +110,37 @@ CASES = [
 ]
 
 
-def step_times(phi: CoarseTimestepper, x: np.ndarray, p: float, repeats: int
-               ) -> tuple[list[float], np.ndarray, np.ndarray]:
-    """Times of ``repeats`` coarse steps after a first one; the last step's mean and stderr."""
-    phi(x, p)
-    times = []
+def cpu_seconds() -> float:
+    """CPU time of this process and of its finished children (SSACSolver's simulation runs
+    in a child process): less sensitive than wall-clock time to other jobs on the machine."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
+def timed(run: Callable[[], Any], repeats: int) -> tuple[list[float], list[float], Any]:
+    """Wall-clock and CPU seconds of ``repeats`` calls of ``run``; the last call's result."""
+    walls, cpus = [], []
     for _ in range(repeats):
-        tic = time.perf_counter()
-        step = phi(x, p)
-        times.append(time.perf_counter() - tic)
-    return times, step.mean, step.stderr
+        wall, cpu = time.perf_counter(), cpu_seconds()
+        result = run()
+        cpus.append(cpu_seconds() - cpu)
+        walls.append(time.perf_counter() - wall)
+    return walls, cpus, result
 
 
 def ours(case: Case, realizations: int, repeats: int) -> dict:
     model = case.build(realizations)
     x = case.state(model)
     with CoarseTimestepper(model, seed=1, executor="serial") as phi:
-        times, mean, stderr = step_times(phi, x, case.p, repeats)
+        phi(x, case.p)
+        times, cpus, step = timed(lambda: phi(x, case.p), repeats)
     out = np.empty((realizations, len(model.chosen)))
     kernels = model.network.kernels(model.parameter_index)
     events = kernels.ensemble(model.lift(x, case.p, None), model.rate_constants(case.p),
                               model.volume, T, np.zeros(4, dtype=np.uint64),
                               np.arange(realizations), np.asarray(model.chosen), out)
-    return {"times": times, "events": events, "mean": mean[0], "stderr": stderr[0],
-            "x": x, "model": model}
+    return {"times": times, "cpus": cpus, "events": events, "mean": step.mean[0],
+            "stderr": step.stderr[0], "x": x, "model": model}
 
 
 def startup(case: Case, realizations: int, cache: str | None) -> float:
@@ -171,15 +183,12 @@ def theirs(case: Case, model: ReactionNetworkSSA, x: np.ndarray, realizations: i
     solver = gillespy2.SSACSolver(model=gmodel, variable=True)
     solver.run(number_of_trajectories=realizations, variables=variables, seed=1)
     start = time.perf_counter() - tic
-    times = []
-    for seed in range(repeats):
-        tic = time.perf_counter()
-        results = solver.run(number_of_trajectories=realizations, variables=variables,
-                             seed=seed + 2)
-        times.append(time.perf_counter() - tic)
+    seeds = iter(range(2, repeats + 2))
+    times, cpus, results = timed(lambda: solver.run(
+        number_of_trajectories=realizations, variables=variables, seed=next(seeds)), repeats)
     first = model.coarse_names[0]
     final = np.array([trajectory[first][-1] for trajectory in results]) / model.volume
-    return {"startup": start, "times": times, "mean": final.mean(),
+    return {"startup": start, "times": times, "cpus": cpus, "mean": final.mean(),
             "stderr": final.std(ddof=1) / np.sqrt(len(final))}
 
 
@@ -191,11 +200,13 @@ def main() -> None:
     args = parser.parse_args()
     if args.startup:
         return _startup_child(args.startup)
-    print(f"{args.realizations} realizations, T = {T}, one core each; times in ms "
-          f"(best of {args.repeats} steps; start-up: build and first step, fresh process)")
-    header = ("| case | events/step | ours: ns/event | ours: step | SSACSolver: ns/event | "
-              "SSACSolver: step | **ratio per step** | ours: start-up warm / cold | "
-              "SSACSolver: start-up | ratio, start-up + 1st step (warm) | agree (z) |")
+    print(f"{args.realizations} realizations, T = {T}, one core each; times in ms: the best "
+          f"of {args.repeats} steps after a first, wall-clock (CPU time: this process and its "
+          "children); start-up: build and first step, in a fresh process, wall-clock")
+    header = ("| case | events/step | ours: ns/event | ours: step, wall (CPU) | "
+              "SSACSolver: ns/event | SSACSolver: step, wall (CPU) | **ratio per step, wall** "
+              "| ratio per step, CPU | ours: start-up warm / cold | SSACSolver: start-up | "
+              "ratio, start-up + 1st step (warm) | agree (z) |")
     print(header)
     print("|" + "---|" * (header.count("|") - 1))
     ratios = []
@@ -206,18 +217,20 @@ def main() -> None:
             cold = startup(case, args.realizations, os.path.join(cold_root, str(number)))
             other = theirs(case, mine["model"], mine["x"], args.realizations, args.repeats)
             best, their_best = min(mine["times"]), min(other["times"])
-            ratio = their_best / best
-            ratios.append(ratio)
+            cpu, their_cpu = min(mine["cpus"]), min(other["cpus"])
+            ratios.append((their_best / best, their_cpu / cpu))
             z = (mine["mean"] - other["mean"]) / np.hypot(mine["stderr"], other["stderr"])
             print(f"| {case.label} | {mine['events']:,} | {best / mine['events'] * 1e9:.0f} | "
-                  f"{best * 1e3:.2f} (median {np.median(mine['times']) * 1e3:.2f}) | "
+                  f"{best * 1e3:.2f} ({cpu * 1e3:.2f}) | "
                   f"{their_best / mine['events'] * 1e9:.0f} | {their_best * 1e3:.1f} "
-                  f"(median {np.median(other['times']) * 1e3:.1f}) | **{ratio:.1f}x** | "
-                  f"{warm:.2f} s / {cold:.1f} s | {other['startup']:.1f} s | "
-                  f"{other['startup'] / warm:.0f}x | {z:+.1f} |", flush=True)
-    print(f"smallest ratio per step {min(ratios):.1f}x: the 5x target is "
-          f"{'met' if min(ratios) >= 5 else 'NOT met'} in every case")
-
+                  f"({their_cpu * 1e3:.1f}) | **{their_best / best:.1f}x** | "
+                  f"{their_cpu / cpu:.1f}x | {warm:.2f} s / {cold:.1f} s | "
+                  f"{other['startup']:.1f} s | "
+                  f"{other['startup'] / warm:.0f}x | {z:+.1f} |",
+                  flush=True)
+    wall, cpu = (min(r[i] for r in ratios) for i in (0, 1))
+    print(f"smallest ratio per step: {wall:.1f}x wall-clock, {cpu:.1f}x CPU; the 5x target is "
+          f"{'met' if min(wall, cpu) >= 5 else 'NOT met'} in every case")
 
 if __name__ == "__main__":
     main()
