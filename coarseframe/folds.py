@@ -4,7 +4,10 @@ refined by solving for points between (the ``fold`` detector).
 A real multiplier crossing 1 between two points (det(A - I) changes sign beyond the noise) is
 a fold too, even when the step went over it so that p seems not to turn: the bracket is then
 halved until p turns inside it. Where it never does, the crossing is reported as a
-``multiplier-crossing`` (a branch point) rather than skipped.
+``multiplier-crossing`` (a branch point) rather than skipped. On a noisy branch, p turning at
+the middle of three points beyond their noise, with neither test seeing it (a step over a
+fold, or over a whole branch between two, between points whose tangents lie near a fold and
+have dp/ds signs that noise decides), is a fold as well (``missed_turns``).
 
 Each branch point carries its coarse linearization, whose null vector [A - I, B] t = 0 is the
 branch tangent t. Between two successive points whose tangents' p components have opposite
@@ -58,6 +61,28 @@ def turns_between(points: Sequence[BranchPoint], scaling: Scaling) -> bool:
     return (p[1] - p[0]) * (p[2] - p[1]) < 0
 
 
+def _p_turns(points: Sequence[BranchPoint]) -> bool:
+    """Whether p turns at the middle of the last three points, each change of p more than
+    :data:`Z_SIDE` standard errors of the two points' difference (a turn no noise explains)."""
+    a, b, c = points[-3:]
+    first, second = b.p - a.p, c.p - b.p
+    return (first * second < 0 and abs(first) > Z_SIDE * math.hypot(a.p_stderr, b.p_stderr)
+            and abs(second) > Z_SIDE * math.hypot(b.p_stderr, c.p_stderr))
+
+
+def missed_turn(points: Sequence[BranchPoint], scaling: Scaling) -> bool:
+    """Whether p turns at the middle of the last three points beyond their noise although
+    neither the tangents nor a multiplier crossing put a fold between either pair: a step
+    that jumped a fold (or a whole branch between two) with both tangents' dp/ds of one sign,
+    as they are when both lie near a fold, within noise of 0."""
+    if len(points) < 3:
+        return False
+    a, b = points[-3], points[-2]
+    if turns_between([a, b], scaling) or crosses_one(a, b):
+        return False  # that fold was reported when b came
+    return _p_turns(points)
+
+
 def _hermite_turn(z0: Vector, z1: Vector, t0: Vector, t1: Vector) -> Vector | None:
     """Point of the cubic Hermite curve (z0, t0) -> (z1, t1) where its last coordinate turns."""
     length = float(np.linalg.norm(z1 - z0))
@@ -85,12 +110,14 @@ def _quadratic_turn(values: NDArray[np.float64]) -> Vector | None:
     return np.array([np.polyval(c, root) for c in coefficients])
 
 
-def _turn(points: Sequence[BranchPoint], scaling: Scaling) -> Vector | None:
-    """The scaled fold between the last two points (or around the middle of the last three)."""
+def _turn(points: Sequence[BranchPoint], scaling: Scaling, by_points: bool = False
+          ) -> Vector | None:
+    """The scaled fold between the last two points (or around the middle of the last three,
+    always with ``by_points``)."""
     first, last = points[-2], points[-1]
     z0, z1 = scaling.to_scaled(stacked(first)), scaling.to_scaled(stacked(last))
     t0, t1 = point_tangent(first, scaling, z1 - z0), point_tangent(last, scaling, z1 - z0)
-    if t0 is not None and t1 is not None and t0[-1] * t1[-1] < 0:
+    if not by_points and t0 is not None and t1 is not None and t0[-1] * t1[-1] < 0:
         return _hermite_turn(z0, z1, t0, t1)
     if len(points) < 3:
         return None
@@ -117,16 +144,18 @@ def _noisy(points: Sequence[BranchPoint]) -> bool:
 
 
 def locate_fold(points: Sequence[BranchPoint], scaling: Scaling, seed: int = 0,
-                draws: int = DRAWS) -> SpecialPoint | None:
-    """The fold between the last two points of ``points``, with its noise-derived stderr."""
-    centre = _turn(points, scaling)
+                draws: int = DRAWS, by_points: bool = False) -> SpecialPoint | None:
+    """The fold between the last two points of ``points`` (``by_points``: around the middle
+    of the last three, from their quadratic), with its noise-derived stderr."""
+    centre = _turn(points, scaling, by_points)
     if centre is None:
         return None
     local = list(points[-3:])
     spread = np.zeros_like(centre)
     if _noisy(local):
         rng = np.random.default_rng(seed)
-        turns = [_turn([_draw(pt, rng) for pt in local], scaling) for _ in range(draws)]
+        turns = [_turn([_draw(pt, rng) for pt in local], scaling, by_points)
+                 for _ in range(draws)]
         values = np.array([t for t in turns if t is not None])
         if len(values) > 1:
             spread = np.std(values, axis=0, ddof=1) * scaling.scales
@@ -254,6 +283,12 @@ class FoldDetector:
         "deterministic models: after the same end of the bracket was replaced twice, "
         "aim the next extra point beyond the fold, so that the bracket closes from "
         "both sides (false: always at the interpolated fold)"))
+    missed_turns: bool = switch(True, doc=(
+        "noisy models: p turning at the middle of the last three points by more than 3 "
+        "standard errors each way, where neither the tangents nor a multiplier crossing "
+        "showed a fold (a step that jumped one, or a whole branch between two, with "
+        "tangents near a fold whose dp/ds signs are noise), is a fold too, at their "
+        "quadratic's turn, unrefined (false: such turns go unreported)"))
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points, scaling = context.points, context.scaling
@@ -268,6 +303,9 @@ class FoldDetector:
                 return [_crossing(bracket, len(points) - 2)]
             fold = locate_fold(list(bracket), scaling, draws=self.draws)
             fold = fold and attrs.evolve(fold, after=len(points) - 2)
+        elif self.missed_turns and not exact and missed_turn(points, scaling):
+            fold = locate_fold(points, scaling, draws=self.draws, by_points=True)
+            return [] if fold is None else [fold]
         else:
             return []
         if fold is None:

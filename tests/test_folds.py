@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import attrs
 import numpy as np
 import pytest
 
@@ -110,3 +111,49 @@ def test_a_multiplier_crossing_one_is_seen_across_a_fold_and_not_through_noise()
     assert not crosses_one(on_parabola(X0 + 0.1), on_parabola(X0 + 0.3))
     near = on_parabola(X0 - 0.01, np.random.default_rng(0), sj=0.1)
     assert not crosses_one(near, on_parabola(X0 + 0.3))
+
+
+def near_a_fold(x: float, p: float, p_stderr: float, A: float) -> BranchPoint:
+    """A noisy point whose multiplier A is within noise of 1 (stderr 0.1): its tangent's
+    dp/ds, -(A - 1)/B, has a sign noise decides."""
+    return BranchPoint(x=[x], x_stderr=[0.02], p=p, p_stderr=p_stderr,
+                       eigenvalues=[[A, 0.0]], stable=A < 1, coarse_steps=1, A=[[A]],
+                       A_stderr=[[0.1]], B=[1.0], B_stderr=[0.1],
+                       covariance=np.diag([0.02**2, p_stderr**2]))
+
+
+def test_a_turn_of_p_the_tangents_missed_is_a_fold_beyond_the_noise() -> None:
+    """A step jumped a whole branch: p went 4.8 -> 5.7 -> 3.2, the two later points both near
+    a fold with tangents of one sign (no turn by tangents, no multiplier crossing). With
+    missed_turns the fold detector reports the turn at the middle point, without solving
+    for extra points; within noise (p's stderr 1.0), or without missed_turns, nothing."""
+    from coarseframe.detect import DetectionContext
+    from coarseframe.folds import FoldDetector, missed_turn
+
+    def no_solve(arc):
+        raise AssertionError("a turn found from the points is not refined")
+
+    points = (near_a_fold(0.0, 4.8, 0.05, 0.98), near_a_fold(1.0, 5.7, 0.2, 0.99),
+              near_a_fold(2.0, 3.2, 0.04, 0.99))
+    assert not turns_between(points, UNIT) and not crosses_one(*points[1:])
+    assert missed_turn(points, UNIT)
+    context = DetectionContext(None, points, UNIT, 1e-12, no_solve)
+    [fold] = FoldDetector().detect(context)
+    assert fold.kind == "fold" and fold.after == 1
+    assert 5.7 <= fold.p <= 6.5 and 0 < fold.p_stderr < 1
+    assert FoldDetector(missed_turns=False).detect(context) == []
+    vague = tuple(attrs.evolve(pt, p_stderr=1.0, covariance=np.diag([4e-4, 1.0]))
+                  for pt in points)
+    assert not missed_turn(vague, UNIT)
+
+
+def test_a_turn_the_tangents_reported_is_not_counted_again() -> None:
+    """The tangents put a fold between the first two of three points (reported when the
+    second came); p then turns at the second point too, but that is the same fold."""
+    from coarseframe.folds import missed_turn
+
+    points = [on_parabola(X0 - 0.2, sp=0.01, sj=1e-3), on_parabola(X0 + 0.05, sp=0.01,
+                                                                   sj=1e-3)]
+    assert turns_between(points, UNIT)
+    after = near_a_fold(X0 + 0.3, P0 - 1.0, 0.01, 0.99)
+    assert not missed_turn([*points, after], UNIT)

@@ -56,3 +56,28 @@ def test_the_configuration_names_the_estimator_default_of_format_2(old_log: Path
     config = read_log(old_log).records("config")[0]
     assert config.estimator is not None and config.estimator.name == "finite-difference"
     assert config.estimator.params == {"one_sided": "auto", "grow_one_side": False}
+
+
+def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) -> None:
+    """Format 5 made the fold detector report turns of p its tangents missed
+    (``missed_turns``); a format-2 run did not, and its configuration says so."""
+    config = read_log(old_log).records("config")[0]
+    assert [d.name for d in config.detectors] == ["fold"]
+    assert config.detectors[0].params == {"two_sided": False, "missed_turns": False}
+
+
+def test_a_format_4_config_names_the_default_detectors_with_their_old_options() -> None:
+    """A format-4 trace that chose no detectors ran fold and hopf: read today, its config
+    names both, the fold detector without missed_turns; one it configured keeps its own."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "reaction-network",
+              "continuator": "feedback", "detectors": None}
+    choices = record(config, 4)["detectors"]
+    assert [(c["name"], c["params"]) for c in choices] == [("fold", {"missed_turns": False}),
+                                                           ("hopf", {})]
+    chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
+                                       "params": {"missed_turns": True, "draws": 50}}]}
+    assert record(chosen, 4)["detectors"][0]["params"] == {"missed_turns": True, "draws": 50}
+    assert record(config, 5) == config

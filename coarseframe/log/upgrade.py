@@ -1,5 +1,10 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 5 made the fold detector report a turn of p that neither the tangents nor a
+multiplier crossing showed, beyond the noise of three points (``missed_turns``): an older
+config of a shipped continuator names its detectors with the fold detector's old option
+(:func:`_format_4`).
+
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
 (the forward ones were biased by several standard errors where Phi_T is curved), grown on one
@@ -74,7 +79,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_1(data)
     if version < 3:
         data = _format_2(data)
-    return _format_3(data) if version < 4 else data
+    if version < 4:
+        data = _format_3(data)
+    return _format_4(data) if version < 5 else data
 
 
 _FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0,
@@ -167,3 +174,25 @@ def _format_3(data: Any) -> Any:
         return data
     params = {**_FORMAT_3_ESTIMATOR, **(estimator.get("params") or {})}
     return {**data, "estimator": {**estimator, "params": params}}
+
+
+_FORMAT_4_FOLD = {"missed_turns": False}
+"""Fold detector options added with format 5, at the values that redo what format 4 did."""
+
+_FORMAT_4_DETECTORS = ("fold", "hopf")
+"""The detectors a shipped continuator ran when its config named none (formats 3 and 4)."""
+
+
+def _format_4(data: Any) -> Any:
+    """A config of format 4 or older names its shipped continuator's detectors (the default
+    ones, fold and hopf, if it chose none), the fold detector without ``missed_turns``
+    unless it set it."""
+    if not _arclength_config(data):
+        return data
+    detectors = data.get("detectors")
+    if detectors is None:
+        detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": name, "params": {}}
+                     for name in _FORMAT_4_DETECTORS]
+    detectors = [{**d, "params": {**_FORMAT_4_FOLD, **(d.get("params") or {})}}
+                 if isinstance(d, dict) and d.get("name") == "fold" else d for d in detectors]
+    return {**data, "detectors": detectors}
