@@ -41,7 +41,7 @@ DRAWS = 400
 KIND = "fold"
 Z_SIDE = 3.0
 """Standard errors det(A - I) must be from 0 for a point's side of a multiplier crossing to
-count."""
+count, and each change of p for three noisy points to show a turn of p (``missed_turns``)."""
 Vector = NDArray[np.float64]
 
 
