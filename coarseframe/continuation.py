@@ -34,6 +34,7 @@ from coarseframe.jacobian import FiniteDifference
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, switch
 from coarseframe.protocols import Detector, Linearizer
+from coarseframe.reduced import SlowModel
 from coarseframe.results import (
     STOP_REASONS,
     Branch,
@@ -131,6 +132,11 @@ class ContinuationConfig:
         "steps, accuracy sqrt(eps)) when the estimator is finite-difference (or "
         "slow-subspace linearizing densely, m <= dense_below); the "
         "detectors' extra points, which locate folds, keep central ones"))
+    slow_chord: bool = switch(True, doc=(
+        "deterministic models on the slow subspace: each arc's corrector starts from the "
+        "last point's slow linearization (its basis, image and B), carried to the "
+        "predictor, instead of a fresh one there (after a rejected step, or where the "
+        "carried model stalls, it gets one)"))
     turn_from_tangent: bool = switch(True, doc=(
         "deterministic models: judge a step by the smaller of its turns from the "
         "secant and from the last point's tangent (a step that crossed a fold leaves "
@@ -185,9 +191,9 @@ class _Driver:
     def __init__(self, phi: CoarseTimestepper, stages: Stages, config: ContinuationConfig,
                  broadcast: Broadcast) -> None:
         self.phi, self.stages, self.config, self.broadcast = phi, stages, config, broadcast
-        self.chord: LinearModel | None = None
-        """The last point's dense model, carried to the next arc (``chord``; never a
-        slow-subspace model, see :class:`~coarseframe.reduced.SlowModel`)."""
+        self.chord: Model | None = None
+        """The last point's model, carried to the next arc (``chord`` for a dense one,
+        ``slow_chord`` for a slow-subspace one)."""
         self.previous: Model | None = None
         """The last linear model made, a warm start for the next (slow-subspace basis)."""
 
@@ -218,9 +224,8 @@ class _Driver:
         physical predictor, its state moved into the coarse bounds (an extrapolated predictor
         may leave them). The model is the chord if there is one, from a coarse step at the
         predictor; where it fails (near a fold the last point's model may be poor), a fresh
-        estimate there, on the same base step, gets its own try. Only dense models are
-        carried (:attr:`chord`): a slow-subspace model is estimated afresh at every
-        predictor, warm-started from the previous basis."""
+        estimate there, on the same base step, gets its own try (a slow-subspace one
+        warm-started from the last basis)."""
         z = np.append(self.phi.clip(predictor[:-1]), predictor[-1])
         if self.chord is None:
             model = self.linearize(z)
@@ -337,8 +342,9 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             failures = 0
             point = make_point(correction, arc, model, phi.calls - before)
             points.append(point)
-            driver.chord = model if (config.chord and not phi.stochastic
-                                     and isinstance(model, LinearModel)) else None
+            driver.chord = model if not phi.stochastic and (
+                config.chord and isinstance(model, LinearModel)
+                or config.slow_chord and isinstance(model, SlowModel)) else None
             broadcast.notify("branch_point", StepDecision(
                 True, "accepted", step, len(points) - 1, predictor, point,
                 correction.iterations, point.coarse_steps))

@@ -229,7 +229,18 @@ class NewtonContinuator(ArclengthContinuator):
     """Classical coarse pseudo-arclength continuation: chord-Newton on the augmented equations
     with Jacobians estimated at each predictor."""
 
+    krylov: int = bounded(
+        3, 0, 50, integer=True,
+        doc="exact models on the slow subspace: most Jacobian-vector products (one coarse "
+            "step each) that refine a Newton-Picard step, by GMRES preconditioned with the "
+            "slow model, where a non-normal A couples the basis's complement into the slow "
+            "coordinates (0: plain Newton-Picard)")
+    krylov_tolerance: float = bounded(
+        0.01, 0.0, 1.0, lo_open=True, hi_open=True,
+        doc="the refinement stops once the linearized residual is this fraction of the "
+            "residual")
+
     kind = "newton"
 
     def corrector(self) -> Corrector:
-        return NewtonCorrector()
+        return NewtonCorrector(self.krylov, self.krylov_tolerance)

@@ -178,12 +178,15 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     return attrs.evolve(fold, p_stderr=math.hypot(fold.p_stderr, interpolation), after=after)
 
 
-def _side_of_one(point: BranchPoint) -> int:
-    """The sign of det(A - I) = prod(mu - 1) at the point, which flips where one real
-    multiplier crosses 1; 0 when the point's noise cannot tell it (within :data:`Z_SIDE`
-    standard errors, propagated from A's through d det = det tr((A - I)^-1 dA))."""
+def _side_of_one(point: BranchPoint, parity: bool = True) -> int:
+    """The sign of prod(1 - mu) at the point, (-1)^(real multipliers above 1), which flips
+    where one real multiplier crosses 1; 0 when the point's noise cannot tell it (within
+    :data:`Z_SIDE` standard errors, propagated from A's through d det = det tr((A - I)^-1
+    dA)). Without ``parity``, the sign of det(A - I) = prod(mu - 1): the same test for a
+    dense A (m fixed), but it flips with the number of Ritz values a slow-subspace point
+    carries."""
     mu = point.multipliers
-    value = float(np.prod(mu - 1).real)
+    value = float(np.prod(1 - mu if parity else mu - 1).real)
     if point.A.size and np.any(point.A_stderr > 0):
         try:
             sensitivity = value * np.linalg.inv(point.A - np.eye(point.A.shape[0])).T
@@ -194,16 +197,16 @@ def _side_of_one(point: BranchPoint) -> int:
     return int(np.sign(value))
 
 
-def crosses_one(first: BranchPoint, second: BranchPoint) -> bool:
+def crosses_one(first: BranchPoint, second: BranchPoint, parity: bool = True) -> bool:
     """Whether a real multiplier crossed 1 between two points, beyond their noise: a fold (or
     a branch point) lies between them even where the step went over it so that p seems not
-    to turn."""
-    sides = _side_of_one(first), _side_of_one(second)
+    to turn (``parity``: see :func:`_side_of_one`)."""
+    sides = _side_of_one(first, parity), _side_of_one(second, parity)
     return 0 not in sides and sides[0] != sides[1]
 
 
 def _close_in(context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint],
-              budget: int) -> tuple[tuple[BranchPoint, BranchPoint], int]:
+              budget: int, parity: bool) -> tuple[tuple[BranchPoint, BranchPoint], int]:
     """Halve a bracket a multiplier crosses 1 in (a half step on from its left end, keeping the
     part the crossing is in) until p turns inside it; the bracket and the budget left."""
     for used in range(budget):
@@ -213,20 +216,23 @@ def _close_in(context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint
         middle = context.solve_between(left, right, 0.5)
         if middle is None:
             break
-        if crosses_one(left, middle):
+        if crosses_one(left, middle, parity):
             bracket = (left, middle)
-        elif crosses_one(middle, right):
+        elif crosses_one(middle, right, parity):
             bracket = (middle, right)
         else:
             break
     return bracket, 0
 
 
-def _crossing(bracket: tuple[BranchPoint, BranchPoint], after: int) -> SpecialPoint:
+def _crossing(bracket: tuple[BranchPoint, BranchPoint], after: int,
+              parity: bool) -> SpecialPoint:
     """Where det(A - I) vanishes on the chord of a bracket p does not turn in (a branch point,
-    not a fold), known to within the bracket: its stderr is half the bracket."""
+    not a fold), known to within the bracket: its stderr is half the bracket (``parity``:
+    interpolated as prod(1 - mu), see :func:`_side_of_one`)."""
     left, right = bracket
-    values = [float(np.prod(pt.multipliers - 1).real) for pt in bracket]
+    values = [float(np.prod(1 - pt.multipliers if parity else pt.multipliers - 1).real)
+              for pt in bracket]
     weight = values[0] / (values[0] - values[1])
     z = (1 - weight) * stacked(left) + weight * stacked(right)
     half = np.abs(stacked(right) - stacked(left)) / 2
@@ -254,6 +260,11 @@ class FoldDetector:
         "deterministic models: after the same end of the bracket was replaced twice, "
         "aim the next extra point beyond the fold, so that the bracket closes from "
         "both sides (false: always at the interpolated fold)"))
+    parity: bool = switch(True, doc=(
+        "a real multiplier crossing 1 is seen by the sign of prod(1 - mu), the parity "
+        "of the real multipliers above 1, which the number of Ritz values of a "
+        "slow-subspace point does not change (false: det(A - I) = prod(mu - 1), the same "
+        "for dense models, but flipping with that number)"))
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points, scaling = context.points, context.scaling
@@ -262,10 +273,11 @@ class FoldDetector:
         bracket = None
         if turns_between(points, scaling):
             fold = locate_fold(points, scaling, draws=self.draws)
-        elif len(points) >= 2 and crosses_one(points[-2], points[-1]):
-            bracket, budget = _close_in(context, (points[-2], points[-1]), max(budget, 1))
+        elif len(points) >= 2 and crosses_one(points[-2], points[-1], self.parity):
+            bracket, budget = _close_in(context, (points[-2], points[-1]), max(budget, 1),
+                                        self.parity)
             if not turns_between(list(bracket), scaling):
-                return [_crossing(bracket, len(points) - 2)]
+                return [_crossing(bracket, len(points) - 2, self.parity)]
             fold = locate_fold(list(bracket), scaling, draws=self.draws)
             fold = fold and attrs.evolve(fold, after=len(points) - 2)
         else:

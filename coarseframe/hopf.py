@@ -5,7 +5,8 @@ The test function is |mu| - 1 of the leading complex pair (the complex multiplie
 modulus). Where it changes sign between neighbouring points, beyond the noise, the crossing
 is located by regula falsi along the branch: the point at the interpolated fraction of the
 bracket is solved for (a continuation step from the bracket's left end), the bracket keeps
-the part the sign change is in, until the location stops moving. The reported frequency is
+the part the sign change is in (with the Illinois rule: an end kept twice in a row counts
+half in the next interpolation), until the location stops moving. The reported frequency is
 arg(mu) / T of the pair at the crossing: the angular frequency of the oscillation that is
 born there, up to the aliasing of a coarse map (only |omega| T < pi is seen as such).
 
@@ -25,7 +26,7 @@ from numpy.typing import NDArray
 from coarseframe.arc import stacked
 from coarseframe.detect import DetectionContext
 from coarseframe.jacobian import eigen_sensitivities
-from coarseframe.params import bounded
+from coarseframe.params import bounded, switch
 from coarseframe.results import BranchPoint, SpecialPoint
 
 KIND = "hopf"
@@ -70,9 +71,11 @@ def crosses_circle(first: BranchPoint, second: BranchPoint) -> bool:
     return a != 0 and b != 0 and a != b
 
 
-def _fraction(first: BranchPoint, second: BranchPoint) -> float:
-    """Where along the bracket |mu| - 1 vanishes, by linear interpolation."""
-    a, b = _side(first)[1], _side(second)[1]
+def _fraction(first: BranchPoint, second: BranchPoint,
+              weights: tuple[float, float] = (1.0, 1.0)) -> float:
+    """Where along the bracket |mu| - 1 vanishes, by linear interpolation (of the ends' values
+    times ``weights``: the Illinois rule's halvings)."""
+    a, b = _side(first)[1] * weights[0], _side(second)[1] * weights[1]
     return float(np.clip(a / (a - b), 0.0, 1.0))
 
 
@@ -120,6 +123,14 @@ class HopfDetector:
                                      doc="deterministic models: most extra points per Hopf point")
     draws: int = bounded(400, 2, 100_000, integer=True,
                          doc="noise draws behind a Hopf point's standard error")
+    precision: float = bounded(1e-8, 0.0, 1.0, doc=(
+        "deterministic models: refinement stops once the location moves by less than this "
+        "(relative; never below the continuation's tolerance): multipliers on a slow "
+        "subspace are not known much better"))
+    illinois: bool = switch(True, doc=(
+        "an end of the bracket kept twice in a row has its |mu| - 1 halved in the next "
+        "interpolation (the Illinois rule: the bracket closes from both sides, "
+        "superlinearly; false: plain regula falsi, which may creep towards a fixed end)"))
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
@@ -130,20 +141,26 @@ class HopfDetector:
         budget = self.refinements if noisy else self.exact_refinements
         change = math.inf
         z, _ = _located(left, right)
+        weights = [1.0, 1.0]
+        kept = None  # the end kept by the last refinement (0 left, 1 right)
         for _ in range(budget):
-            inner = context.solve_between(left, right, _fraction(left, right))
+            inner = context.solve_between(left, right, _fraction(left, right, tuple(weights)))
             if inner is None or leading_pair(inner) is None:
                 break
             if crosses_circle(left, inner):
-                right = inner
+                right, keeping = inner, 0
             elif crosses_circle(inner, right):
-                left = inner
+                left, keeping = inner, 1
             else:
                 break
+            weights[1 - keeping] = 1.0
+            if self.illinois and keeping == kept:
+                weights[keeping] *= 0.5
+            kept = keeping
             moved, _ = _located(left, right)
             change = float(abs(moved[-1] - z[-1]))
             z = moved
-            if change <= context.tolerance * (1.0 + abs(z[-1])):
+            if change <= max(context.tolerance, self.precision) * (1.0 + abs(z[-1])):
                 break
         z, mu = _located(left, right)
         spread, angle_spread = _noise(left, right, np.random.default_rng(0), self.draws)

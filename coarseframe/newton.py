@@ -20,12 +20,19 @@ from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.correct import Correction, CorrectorRun, Model
 from coarseframe.observe import Broadcast
+from coarseframe.reduced import SlowModel, jacobian_action, krylov_step
 from coarseframe.settle import SettleRule
 
 
 @attrs.frozen
 class NewtonCorrector:
-    """Chord-Newton iteration on the augmented fixed-point equations."""
+    """Chord-Newton iteration on the augmented fixed-point equations; on a slow-subspace model
+    of an exact timestepper, each Newton-Picard step is refined by up to ``krylov``
+    Jacobian-vector products at the iterate (:func:`~coarseframe.reduced.krylov_step`,
+    until the linearized residual is within ``krylov_tolerance`` of the residual)."""
+
+    krylov: int = 0
+    krylov_tolerance: float = 0.01
 
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
@@ -48,7 +55,11 @@ class NewtonCorrector:
                 if last is not None and not iterate.noisy:
                     J = J.updated(z - last[0], F - last[1])
                 last = z, F
-                z = z - J.solve(F)
+                step = track.last_step
+                exact = self.krylov and not iterate.noisy and isinstance(model, SlowModel) \
+                    and np.array_equal(step.x, track.physical(z)[0])
+                z = z - (krylov_step(J, F, jacobian_action(phi, arc, step), self.krylov,
+                                     self.krylov_tolerance) if exact else J.solve(F))
             problem = track.out_of_range(z)
             if problem:
                 return track.failure(f"Newton diverged: {problem}")

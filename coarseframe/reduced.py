@@ -20,15 +20,21 @@ W_s^T x_s = V^T x are the slow coordinates whatever the scaling.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+
 import attrs
 import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.arc import Arc
+from coarseframe.coarse import CoarseTimestepper
 from coarseframe.results import CoarseStep, SlowLinearization
 
 Vector = NDArray[np.float64]
 Matrix = NDArray[np.float64]
+
+_SQRT_EPS = math.sqrt(float(np.finfo(np.float64).eps))
 
 
 @attrs.frozen
@@ -108,12 +114,19 @@ class SlowModel:
 
     linearization: SlowLinearization
     base: CoarseStep
+    carried: bool = False
+    """The linearization was made elsewhere (at the last branch point: the continuation's
+    ``slow_chord`` option), so a corrector that converges slowly on it gives up early
+    (:meth:`~coarseframe.correct.CorrectorRun.stalled`) for a fresh estimate."""
 
     update = False
-    """Never a chord: the ``chord`` option of a continuation carries dense models only (its
-    Broyden updates act on the whole m x m J). A slow model is estimated afresh at every
-    predictor and point, warm-started from the previous basis (``previous=``), and only its
-    Newton-Picard iterations update it (:meth:`ReducedJacobian.updated`)."""
+    """No dense Broyden update (it acts on the whole m x m J): a slow model's Newton-Picard
+    iterations update its operator instead (:meth:`ReducedJacobian.updated`)."""
+
+    def carried_to(self, base: CoarseStep) -> SlowModel:
+        """This model, made at the last point, used from ``base``'s point on (the next
+        arc's predictor): its basis and projected model, with no new products."""
+        return attrs.evolve(self, base=base, carried=True)
 
     @property
     def coarse_steps(self) -> int:
@@ -160,3 +173,67 @@ class SlowModel:
         return {"eigenvalues": lin.eigenvalues, "eigenvalues_stderr": lin.eigenvalues_stderr,
                 "B": lin.B, "B_stderr": lin.B_stderr,
                 "tangent": direction / np.linalg.norm(direction)}
+
+
+def jacobian_action(phi: CoarseTimestepper, arc: Arc, step: CoarseStep
+                    ) -> Callable[[Vector], Vector]:
+    """v -> J v, the exact augmented Jacobian at ``step``'s point applied to a scaled vector,
+    each by one coarse step: a forward difference of Phi_T along (v_x, v_p) together (so
+    A v_x + B v_p at once, on ``step``'s seed), the largest move sqrt(eps) max(1, |.|) of
+    its coordinate (inward at a bound), then the arclength row exactly. Deterministic
+    models only."""
+    scales = arc.scaling.scales
+    z = np.append(step.x, step.p)
+    unit = _SQRT_EPS * np.maximum(1.0, np.abs(z))
+    lo, hi = np.array([*phi.model.coarse_bounds, phi.model.parameter_bounds],
+                      dtype=np.float64).T
+
+    def apply(v: Vector) -> Vector:
+        move = v * scales
+        size = float(np.max(np.abs(move) / unit))
+        if size == 0:
+            return np.zeros_like(v)
+        h = 1.0 / size
+        if np.any(z + h * move > hi) or np.any(z + h * move < lo):
+            h = -h  # step inward (a state at its bound)
+        image = phi(step.x + h * move[:-1], step.p + h * move[-1], seed=step.seed).mean
+        return np.append((image - step.mean) / h / scales[:-1] - v[:-1],
+                         arc.a @ v[:-1] + arc.beta * v[-1])
+
+    return apply
+
+
+def krylov_step(J: ReducedJacobian, F: Vector, apply: Callable[[Vector], Vector],
+                products: int, tolerance: float) -> Vector:
+    """The Newton step d with J(z) d ~ F by GMRES right-preconditioned with the slow model J:
+    Krylov vectors w_j, the candidate J^-1 w_j, one product apply(J^-1 w_j) each (at most
+    ``products``), until the true residual |F - J(z) d| is within ``tolerance`` |F|.
+
+    The slow model misses A on the complement of its basis, which a strongly non-normal A
+    couples into the slow coordinates far beyond its slow multipliers (the tubular reactor's
+    middle branch: |V^T A (I - V V^T)| ~ |A| ~ 300 against multipliers ~ 20): the plain
+    Newton-Picard step J^-1 F then overshoots out of the region where the model holds. A
+    Krylov vector or two recover what the preconditioned operator J(z) J^-1 has beyond the
+    identity, a low-rank part."""
+    norm = float(np.linalg.norm(F))
+    if norm == 0 or products == 0:
+        return J.solve(F)
+    basis = [F / norm]
+    candidates: list[Vector] = []
+    hessenberg = np.zeros((products + 1, products))
+    for j in range(products):
+        candidates.append(J.solve(basis[j]))
+        w = apply(candidates[j])
+        for i in range(j + 1):
+            hessenberg[i, j] = float(w @ basis[i])
+            w = w - hessenberg[i, j] * basis[i]
+        hessenberg[j + 1, j] = float(np.linalg.norm(w))
+        target = np.zeros(j + 2)
+        target[0] = norm
+        y = np.linalg.lstsq(hessenberg[:j + 2, :j + 1], target, rcond=None)[0]
+        d = np.column_stack(candidates) @ y
+        residual = float(np.linalg.norm(hessenberg[:j + 2, :j + 1] @ y - target))
+        if residual <= tolerance * norm or hessenberg[j + 1, j] <= 1e-14 * norm:
+            break
+        basis.append(w / hessenberg[j + 1, j])
+    return d

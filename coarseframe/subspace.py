@@ -62,7 +62,7 @@ from coarseframe.jacobian import (
     require_spread,
 )
 from coarseframe.observe import Broadcast, announce
-from coarseframe.params import bounded
+from coarseframe.params import bounded, switch
 from coarseframe.results import CoarseStep, Linearization, SlowLinearization
 
 log = logging.getLogger(__name__)
@@ -133,6 +133,10 @@ class SlowSubspace:
                             doc="stochastic step, in single-realization spreads")
     min_quanta: int = bounded(DEFAULT_MIN_QUANTA, 1, math.inf, integer=True,
                               doc="smallest step in lattice quanta (dense path, and B)")
+    trim: bool = switch(True, doc=(
+        "a warm start keeps only the previous basis's leading Schur directions (the modes "
+        "the basis must hold, see contraction), then adds B's direction (false: the whole "
+        "previous basis, which then grows by one column at every estimate)"))
 
     def dense(self) -> FiniteDifference:
         """The estimator of the dense path (m <= ``dense_below``): ``finite-difference`` with
@@ -186,12 +190,30 @@ class _Iteration:
         self.steps += 1
         return (samples - self.base.samples) / h
 
+    def needed(self, mu: NDArray[np.complex128]) -> tuple[int, int]:
+        """(slow modes, basis size needed) for Ritz values ``mu`` (largest |mu| first): the
+        slow ones and ``margin`` more, every one down to ``contraction`` and one beyond (to
+        see the edge), never cutting a complex pair."""
+        options = self.options
+        slow = int(np.sum(np.abs(mu) >= options.fast))
+        held = int(np.sum(np.abs(mu) >= options.contraction))
+        need = max(slow + options.margin, held + 1)
+        if need < len(mu) and mu[need - 1].imag != 0 and abs(mu[need] - mu[need - 1].conj()) \
+                < 1e-9 * (1 + abs(mu[need])):
+            need += 1
+        return slow, need
+
     def start(self, previous: Any) -> Matrix:
-        """The first block: the previous basis (warm) or, cold, a fixed random block of
-        2 margin + 2 columns."""
+        """The first block: the previous basis (warm; with ``trim``, only its leading Schur
+        directions, as many as it needed) or, cold, a fixed random block of 2 margin + 2
+        columns."""
         m = self.phi.dim
         if isinstance(previous, SlowLinearization) and previous.basis.shape[0] == m:
-            return np.array(previous.basis)
+            V = np.array(previous.basis)
+            if self.options.trim:
+                mu = _ordered(previous.reduced)
+                V = V @ _leading(previous.reduced, mu, min(self.needed(mu)[1], V.shape[1]))
+            return V
         k = min(2 * self.options.margin + 2, self.options.max_dim, m)
         return np.random.default_rng(START_SEED).standard_normal((m, k))
 
@@ -208,12 +230,7 @@ class _Iteration:
             Y = samples.mean(axis=0)
             H = V.T @ Y
             mu = _ordered(H)
-            slow = int(np.sum(np.abs(mu) >= options.fast))
-            held = int(np.sum(np.abs(mu) >= options.contraction))
-            need = max(slow + options.margin, held + 1)  # one beyond, to see the edge
-            if need < len(mu) and mu[need - 1].imag != 0 and abs(mu[need] - mu[need - 1].conj()) \
-                    < 1e-9 * (1 + abs(mu[need])):
-                need += 1  # never cut a complex pair
+            slow, need = self.needed(mu)
             # a random block's Ritz values are not yet estimates: it needs one pass first
             converged = not (cold and iteration == 1) and self._converged(V, Y, H)
             if need > V.shape[1] and V.shape[1] < min(options.max_dim, m):

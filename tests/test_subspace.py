@@ -15,11 +15,12 @@ import coarseframe
 from coarseframe import CoarseTimestepper, Registry, make_plugin_manager
 from coarseframe.arc import Arc, Scaling
 from coarseframe.continuators import Start
+from coarseframe.folds import crosses_one
 from coarseframe.log import Recorder, read_log
 from coarseframe.log.replay import check_replay
 from coarseframe.params import bounded
 from coarseframe.reduced import SlowModel
-from coarseframe.results import Linearization, SlowLinearization
+from coarseframe.results import BranchPoint, Linearization, SlowLinearization
 from coarseframe.run import TraceConfig, run_trace
 from coarseframe.subspace import SlowSubspace
 
@@ -277,3 +278,62 @@ def test_log_size_per_coarse_step_scales_with_m(registry: Registry, tmp_path: Pa
         steps = read_log(path).counts()["coarse_step"]
         sizes[fast_dim + 1] = path.stat().st_size / steps / (fast_dim + 1)
     assert sizes[200] < 3 * sizes[1]
+
+
+@pytest.mark.parametrize("trim", [True, False])
+def test_warm_starts_keep_the_basis_it_needs(trim: bool) -> None:
+    """A chain of warm starts (as along a branch) keeps the basis at the size the slow modes,
+    the margin and the edge need, and each estimate costs one pass (and B); without ``trim``
+    (format 4) every estimate adds B's direction to the previous basis and the basis grows
+    by one column each time."""
+    mu = np.concatenate([[1.3, 0.9, 0.7, 0.2], np.linspace(0.01, -0.01, 56)])
+    phi = CoarseTimestepper(linear_map(mu))
+    estimator = SlowSubspace(trim=trim)
+    lin = estimator.linearize(phi, np.zeros(60), 0.0)
+    sizes, costs = [], []
+    for step in range(1, 6):
+        lin = estimator.linearize(phi, np.full(60, 0.01 * step), 0.0, previous=lin)
+        sizes.append(lin.basis.shape[1])
+        costs.append(lin.coarse_steps)
+        np.testing.assert_allclose(np.abs(lin.multipliers[:3]), [1.3, 0.9, 0.7], rtol=1e-6)
+    if trim:
+        assert len(set(sizes)) == 1 and sizes[0] < 10
+        assert all(cost == sizes[0] + 2 for cost in costs)  # the base run, B, one pass
+    else:
+        assert np.all(np.diff(sizes) == 1)
+
+
+def _slow_point(multipliers: list[complex]) -> BranchPoint:
+    """A slow-subspace branch point carrying the given Ritz values (no A)."""
+    values = np.array(multipliers, dtype=np.complex128)
+    return BranchPoint(x=[0.0], x_stderr=[0.0], p=0.0, p_stderr=0.0,
+                       eigenvalues=np.column_stack([values.real, values.imag]),
+                       stable=bool(np.all(np.abs(values) < 1)), coarse_steps=1)
+
+
+def test_a_crossing_of_one_is_not_read_from_the_number_of_ritz_values() -> None:
+    """Two stable slow points with 3 and 4 Ritz values: det(A - I) of the Ritz values has
+    opposite signs (the old test saw a crossing, and bisected for it), the parity of the
+    real multipliers above 1 does not; a real multiplier that does cross is seen by both."""
+    three, four = _slow_point([0.8, 0.3, 0.1]), _slow_point([0.8, 0.3, 0.1, 0.05])
+    assert not crosses_one(three, four)
+    assert crosses_one(three, four, parity=False)
+    crossed = _slow_point([1.2, 0.3, 0.1, 0.05])
+    assert crosses_one(four, crossed) and crosses_one(four, crossed, parity=False)
+    assert crosses_one(three, crossed)
+
+
+def test_format_4_configs_read_with_the_options_they_ran() -> None:
+    """A format-4 trace config (default estimator and detectors) reads back naming the
+    slow-subspace estimator without trimming, no slow chord, and the format-4 detectors."""
+    from coarseframe import serialize
+    from coarseframe.log import upgrade
+
+    config = TraceConfig(model="slow-fast", continuator="newton", seed=1)
+    data = upgrade.record(serialize.to_jsonable(config), 4)
+    old = serialize.from_jsonable(data)
+    assert old.estimator.name == "slow-subspace" and old.estimator.params == {"trim": False}
+    assert old.continuator_params == {"slow_chord": False}
+    assert [(d.name, d.params) for d in old.detectors] == [
+        ("fold", {"parity": False}), ("hopf", {"illinois": False, "precision": 0.0})]
+    assert upgrade.record(serialize.to_jsonable(config), 5) == serialize.to_jsonable(config)

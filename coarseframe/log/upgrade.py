@@ -1,5 +1,12 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 5 changed slow-subspace traces (:func:`_format_4`): warm starts trimmed to the
+previous basis's leading directions, the last point's slow model carried to the next
+predictor (``slow_chord``), the fold detector's multiplier-crossing test by the parity of the
+real multipliers above 1, Newton-Picard steps refined by Jacobian-vector products
+(``newton``'s ``krylov``); and the Hopf detector's regula falsi became the Illinois rule, refined to
+``precision``.
+
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
 (the forward ones were biased by several standard errors where Phi_T is curved), grown on one
@@ -74,7 +81,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_1(data)
     if version < 3:
         data = _format_2(data)
-    return _format_3(data) if version < 4 else data
+    if version < 4:
+        data = _format_3(data)
+    return _format_4(data) if version < 5 else data
 
 
 _FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0,
@@ -167,3 +176,54 @@ def _format_3(data: Any) -> Any:
         return data
     params = {**_FORMAT_3_ESTIMATOR, **(estimator.get("params") or {})}
     return {**data, "estimator": {**estimator, "params": params}}
+
+
+_FORMAT_4_SLOW_SUBSPACE = {"trim": False}
+"""The ``slow-subspace`` options that redo what format 4 did: a warm start kept the whole
+previous basis (it grew by one column at every estimate)."""
+
+_FORMAT_4_CONTINUATION = {"slow_chord": False}
+"""Continuation options added with format 5, likewise: a slow-subspace model was estimated
+afresh at every predictor."""
+
+_FORMAT_4_NEWTON = {"krylov": 0}
+"""The ``newton`` continuator's option added with format 5: plain Newton-Picard steps."""
+
+_FORMAT_4_FOLD = {"parity": False}
+"""Fold detector options added with format 5, at the values that redo what format 4 did."""
+
+_FORMAT_4_HOPF = {"illinois": False, "precision": 0.0}
+"""Hopf detector options added with format 5, likewise (plain regula falsi, refined to the
+continuation's tolerance)."""
+
+_DEFAULT_DETECTORS = ("fold", "hopf")
+"""The shipped continuators' default detectors (a config that chose none ran these)."""
+
+
+def _format_4(data: Any) -> Any:
+    """A config of format 4 or older gets the slow-subspace and detector options that redo
+    what it did: its ``slow-subspace`` estimator (named, or the default one chose when it
+    named none) kept the whole previous basis at a warm start, its continuation estimated
+    a slow model afresh at every predictor (``newton``: plain Newton-Picard steps), its fold
+    detector took the sign of det(A - I) and its Hopf detector plain regula
+    falsi to the continuation's tolerance."""
+    if not _arclength_config(data):
+        return data
+    estimator = data.get("estimator")
+    if estimator is None:
+        estimator = {TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace", "params": {}}
+    if estimator.get("name") == "slow-subspace":
+        estimator = {**estimator, "params": {**_FORMAT_4_SLOW_SUBSPACE,
+                                             **(estimator.get("params") or {})}}
+    detectors = data.get("detectors")
+    if detectors is None:
+        detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": name, "params": {}}
+                     for name in _DEFAULT_DETECTORS]
+    added = {"fold": _FORMAT_4_FOLD, "hopf": _FORMAT_4_HOPF}
+    detectors = [{**d, "params": {**added[d["name"]], **(d.get("params") or {})}}
+                 if isinstance(d, dict) and d.get("name") in added else d for d in detectors]
+    options = {**_FORMAT_4_CONTINUATION,
+               **(_FORMAT_4_NEWTON if data.get("continuator") == "newton" else {})}
+    params = {**options, **(data.get("continuator_params") or {})}
+    return {**data, "estimator": estimator, "detectors": detectors,
+            "continuator_params": params}
