@@ -123,10 +123,10 @@ class HopfDetector:
                                      doc="deterministic models: most extra points per Hopf point")
     draws: int = bounded(400, 2, 100_000, integer=True,
                          doc="noise draws behind a Hopf point's standard error")
-    precision: float = bounded(1e-8, 0.0, 1.0, doc=(
+    precision: float = bounded(1e-6, 0.0, 1.0, doc=(
         "deterministic models: refinement stops once the location moves by less than this "
         "(relative; never below the continuation's tolerance): multipliers on a slow "
-        "subspace are not known much better"))
+        "subspace, Ritz values to a residual of 1e-5, do not locate it better"))
     illinois: bool = switch(True, doc=(
         "an end of the bracket kept twice in a row has its |mu| - 1 halved in the next "
         "interpolation (the Illinois rule: the bracket closes from both sides, "

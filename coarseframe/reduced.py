@@ -11,7 +11,11 @@ W_s^T x_s = V^T x are the slow coordinates whatever the scaling.
   correction for the change of p and of the slow coordinates); J is never formed. What the
   model lacks, A's coupling of the complement into the slow coordinates (large for a
   non-normal A, it turns a complement error e into a slow one (H - I)^-1 G e), is learnt by
-  Broyden updates along the steps (:meth:`ReducedJacobian.updated`) for exact models.
+  Broyden updates along the steps (:meth:`ReducedJacobian.updated`) for exact models; where
+  it is large (the tubular reactor's middle branch: |V^T A (I - V V^T)| ~ 300 against slow
+  multipliers ~ 20) the plain step overshoots out of the linear regime, and
+  :func:`krylov_step` refines it by GMRES on Jacobian-vector products at the iterate,
+  preconditioned by the slow model.
 * The feedback corrector designs on the reduced augmented model, state (V^T dx, a dx, q)
   (:meth:`SlowModel.control_model`), so u = -K_c V^T (x - x1) - K_a a (x - x1) - k2 q leaves
   the fast complement to the simulator's own damping (and, as for a dense model, the modes

@@ -20,9 +20,10 @@ which then contracts their error at least that fast per coarse step: Newton-Pica
 of p pushes the state, so it sees how the fast response to p feeds back into the slow
 coordinates (for a non-normal A that coupling, V^T A (I - V V^T), is large, and a design blind
 to it destabilizes the loop). A continuation offers the previous point's basis
-(``previous``): nearby, one or two iterations suffice. B = dPhi_T/dp is one forward
-difference in p (grown, for stochastic models, until the realizations respond, as in
-:mod:`coarseframe.jacobian`).
+(``previous``): nearby, one or two iterations suffice; the warm block is the previous
+basis's leading Schur directions, as many as it needed, and B's new direction (``trim``).
+B = dPhi_T/dp is one forward difference in p (grown, for stochastic models, until the
+realizations respond, as in :mod:`coarseframe.jacobian`).
 
 Models with m <= ``dense_below`` are linearized densely instead (exactly as
 ``finite-difference`` with its defaults: central differences): there m + 1

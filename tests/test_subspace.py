@@ -325,7 +325,8 @@ def test_a_crossing_of_one_is_not_read_from_the_number_of_ritz_values() -> None:
 
 def test_format_4_configs_read_with_the_options_they_ran() -> None:
     """A format-4 trace config (default estimator and detectors) reads back naming the
-    slow-subspace estimator without trimming, no slow chord, and the format-4 detectors."""
+    slow-subspace estimator without trimming, no slow chord, plain Newton-Picard steps, and the
+    format-4 detectors."""
     from coarseframe import serialize
     from coarseframe.log import upgrade
 
@@ -333,7 +334,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     data = upgrade.record(serialize.to_jsonable(config), 4)
     old = serialize.from_jsonable(data)
     assert old.estimator.name == "slow-subspace" and old.estimator.params == {"trim": False}
-    assert old.continuator_params == {"slow_chord": False}
+    assert old.continuator_params == {"slow_chord": False, "krylov": 0}
     assert [(d.name, d.params) for d in old.detectors] == [
         ("fold", {"parity": False}), ("hopf", {"illinois": False, "precision": 0.0})]
     assert upgrade.record(serialize.to_jsonable(config), 5) == serialize.to_jsonable(config)
