@@ -65,10 +65,21 @@ def _side(point: BranchPoint) -> tuple[int, float]:
     return int(np.sign(excess)), excess
 
 
-def crosses_circle(first: BranchPoint, second: BranchPoint) -> bool:
-    """Whether a complex pair crossed the unit circle between two points, beyond the noise."""
+def _outside(point: BranchPoint) -> int:
+    """How many multipliers lie outside the unit circle."""
+    return int(np.sum(np.abs(point.multipliers) > 1))
+
+
+def crosses_circle(first: BranchPoint, second: BranchPoint, counted: bool = True) -> bool:
+    """Whether a complex pair crossed the unit circle between two points, beyond the noise.
+
+    With ``counted``, the number of multipliers outside the circle must change too: where a
+    complex pair outside it meets on the real axis (near a fold, say) the leading pair's
+    |mu| - 1 jumps from + to the next pair's - although nothing crossed the circle."""
     a, b = _side(first)[0], _side(second)[0]
-    return a != 0 and b != 0 and a != b
+    if not (a != 0 and b != 0 and a != b):
+        return False
+    return not counted or _outside(first) != _outside(second)
 
 
 def _fraction(first: BranchPoint, second: BranchPoint,
@@ -127,6 +138,10 @@ class HopfDetector:
         "deterministic models: refinement stops once the location moves by less than this "
         "(relative; never below the continuation's tolerance): multipliers on a slow "
         "subspace, Ritz values to a residual of 1e-5, do not locate it better"))
+    counted: bool = switch(True, doc=(
+        "a crossing also changes the number of multipliers outside the unit circle "
+        "(false: the leading pair's |mu| - 1 changing sign is enough, which a complex pair "
+        "that turns into two real multipliers outside the circle mimics)"))
     illinois: bool = switch(True, doc=(
         "an end of the bracket kept twice in a row has its |mu| - 1 halved in the next "
         "interpolation (the Illinois rule: the bracket closes from both sides, "
@@ -134,7 +149,7 @@ class HopfDetector:
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
-        if len(points) < 2 or not crosses_circle(points[-2], points[-1]):
+        if len(points) < 2 or not crosses_circle(points[-2], points[-1], self.counted):
             return []
         left, right = points[-2], points[-1]
         noisy = any(np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in (left, right))
@@ -147,9 +162,9 @@ class HopfDetector:
             inner = context.solve_between(left, right, _fraction(left, right, tuple(weights)))
             if inner is None or leading_pair(inner) is None:
                 break
-            if crosses_circle(left, inner):
+            if crosses_circle(left, inner, self.counted):
                 right, keeping = inner, 0
-            elif crosses_circle(inner, right):
+            elif crosses_circle(inner, right, self.counted):
                 left, keeping = inner, 1
             else:
                 break

@@ -77,3 +77,22 @@ def test_the_normal_forms_hopf_point_is_located_with_its_frequency(continuator):
     assert hopf[0].frequency == pytest.approx(OMEGA, rel=1e-8)
     stable = [pt.stable for pt in branch.points]
     assert stable == sorted(stable, reverse=True) and not stable[-1]  # settled beyond it too
+
+
+def test_a_complex_pair_turning_real_outside_the_circle_is_not_a_crossing():
+    """Near a fold a complex pair outside the circle meets on the real axis: the leading pair
+    is then the next one, inside, so |mu| - 1 of the leading pair changes sign; the number
+    of multipliers outside does not, and no Hopf point is reported (``counted``)."""
+    def point(multipliers: list[complex]) -> BranchPoint:
+        mu = np.array(multipliers, dtype=np.complex128)
+        return BranchPoint(x=[0.0], x_stderr=[0.0], p=0.0, p_stderr=0.0,
+                           eigenvalues=np.column_stack([mu.real, mu.imag]),
+                           stable=False, coarse_steps=1)
+
+    before = point([1.4 + 0.1j, 1.4 - 0.1j, 0.2 + 0.1j, 0.2 - 0.1j, 0.05])
+    after = point([1.5, 1.3, 0.2 + 0.1j, 0.2 - 0.1j, 0.05])
+    assert not crosses_circle(before, after)
+    assert crosses_circle(before, after, counted=False)
+    inside = point([0.9 + 0.1j, 0.9 - 0.1j, 0.05])
+    outside = point([1.1 + 0.1j, 1.1 - 0.1j, 0.05])
+    assert crosses_circle(inside, outside) and crosses_circle(inside, outside, counted=False)

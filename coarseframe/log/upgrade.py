@@ -4,8 +4,8 @@ Format 5 changed slow-subspace traces (:func:`_format_4`): warm starts trimmed t
 previous basis's leading directions, the last point's slow model carried to the next
 predictor (``slow_chord``), the fold detector's multiplier-crossing test by the parity of the
 real multipliers above 1, Newton-Picard steps refined by Jacobian-vector products
-(``newton``'s ``krylov``); and the Hopf detector's regula falsi became the Illinois rule, refined to
-``precision``.
+(``newton``'s ``krylov``); and the Hopf detector asks that the number of multipliers outside the circle change
+(``counted``), its regula falsi became the Illinois rule, refined to ``precision``.
 
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
@@ -192,9 +192,9 @@ _FORMAT_4_NEWTON = {"krylov": 0}
 _FORMAT_4_FOLD = {"parity": False}
 """Fold detector options added with format 5, at the values that redo what format 4 did."""
 
-_FORMAT_4_HOPF = {"illinois": False, "precision": 0.0}
-"""Hopf detector options added with format 5, likewise (plain regula falsi, refined to the
-continuation's tolerance)."""
+_FORMAT_4_HOPF = {"counted": False, "illinois": False, "precision": 0.0}
+"""Hopf detector options added with format 5, likewise (a sign change of the leading pair's
+|mu| - 1 alone, plain regula falsi, refined to the continuation's tolerance)."""
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
 """The shipped continuators' default detectors (a config that chose none ran these)."""
@@ -205,8 +205,9 @@ def _format_4(data: Any) -> Any:
     what it did: its ``slow-subspace`` estimator (named, or the default one chose when it
     named none) kept the whole previous basis at a warm start, its continuation estimated
     a slow model afresh at every predictor (``newton``: plain Newton-Picard steps), its fold
-    detector took the sign of det(A - I) and its Hopf detector plain regula
-    falsi to the continuation's tolerance."""
+    detector took the sign of det(A - I) and its Hopf detector took any sign
+    change of the leading pair's |mu| - 1 and refined it by plain regula falsi to the
+    continuation's tolerance."""
     if not _arclength_config(data):
         return data
     estimator = data.get("estimator")
