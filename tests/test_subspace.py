@@ -19,7 +19,7 @@ from coarseframe.folds import crosses_one
 from coarseframe.log import Recorder, read_log
 from coarseframe.log.replay import check_replay
 from coarseframe.params import bounded
-from coarseframe.reduced import SlowModel
+from coarseframe.reduced import SlowModel, jacobian_action, krylov_step
 from coarseframe.results import BranchPoint, Linearization, SlowLinearization
 from coarseframe.run import TraceConfig, run_trace
 from coarseframe.subspace import SlowSubspace
@@ -338,3 +338,38 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     assert [(d.name, d.params) for d in old.detectors] == [
         ("fold", {"parity": False}), ("hopf", {"counted": False, "illinois": False, "precision": 0.0})]
     assert upgrade.record(serialize.to_jsonable(config), 5) == serialize.to_jsonable(config)
+
+
+def test_krylov_step_recovers_the_newton_step_a_non_normal_coupling_spoils() -> None:
+    """A map whose range is its slow subspace but which couples the complement into it
+    strongly (A = V H V^T + 50 V C (I - V V^T)): the slow model misses the coupling, so its
+    Newton-Picard step is far from the Newton step of the exact J; GMRES on a few
+    Jacobian-vector products, preconditioned by the slow model, recovers it."""
+    rng = np.random.default_rng(4)
+    m = 40
+    V, _ = np.linalg.qr(rng.standard_normal((m, 2)))
+    H = np.array([[1.5, 0.3], [0.0, 0.8]])
+    A = V @ H @ V.T + 50 * V @ rng.standard_normal((2, m)) @ (np.eye(m) - V @ V.T)
+    model = LinearMap(A, rng.standard_normal(m))
+    phi = CoarseTimestepper(model)
+    x = rng.standard_normal(m)
+    base = phi(x, 0.0)
+    lin = SlowSubspace().linearize(phi, x, 0.0, base=base)
+    # Ritz residuals within 1e-5, which the non-normality amplifies in the values
+    np.testing.assert_allclose(np.sort(np.abs(lin.multipliers[:2])), [0.8, 1.5], rtol=1e-4)
+    tangent = rng.standard_normal(m + 1)
+    arc = Arc(np.append(x, 0.0), tangent / np.linalg.norm(tangent), 0.3,
+              Scaling(np.ones(m + 1)))
+    J = SlowModel(lin, base).operator(arc)
+    exact = np.block([[A - np.eye(m), model.b[:, None]],
+                      [arc.a[None, :], np.array([[arc.beta]])]])
+    F = rng.standard_normal(m + 1)
+    newton = np.linalg.solve(exact, F)
+    plain = J.solve(F)
+    assert np.linalg.norm(plain - newton) > 0.5 * np.linalg.norm(newton)
+    steps = phi.calls
+    refined = krylov_step(J, F, jacobian_action(phi, arc, base), 3, 1e-10)
+    assert phi.calls - steps == 3  # one coarse step per product
+    # the coupling has rank 2: three products leave the forward differences' own error,
+    # sqrt(eps) |J| |d| ~ 1e-5 |d| per product, amplified by the solve
+    assert np.linalg.norm(refined - newton) < 1e-2 * np.linalg.norm(newton)
