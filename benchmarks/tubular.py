@@ -8,9 +8,9 @@ RUN.mcap --json RUN.json`` (points = N interior nodes, m = 2N). Reported per run
 accepted points, coarse steps per point (the branch's count after the start over its
 points), the folds against the extended-system reference
 (:data:`coarseframe_tubular.reference.FOLDS`), the CPU time of the trace's process and the
-one-minute load average when it ended (wall times on a shared machine are noisy), the log's size per coarse step and per state
-number of coarse-step data (m numbers per coarse step; the start's steps, also in the log, are
-not counted), and how long ``coarseframe show`` and
+one-minute load average when it ended (wall times on a shared machine are noisy), the log's
+size per coarse step and per state number of coarse-step data (m numbers per coarse step;
+the start's steps, also in the log, are not counted), and how long ``coarseframe show`` and
 ``coarseframe replay`` take on it. An m = 1 trace (``cubic``) gives the log size the
 tubular ones are compared with.
 """

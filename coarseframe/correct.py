@@ -246,10 +246,11 @@ class CorrectorRun:
         return self.J, self.J_stderr
 
     def stalled(self, expected: float = 0.0) -> bool:
-        """Whether a carried model (dense or slow) steers an exact iteration too slowly to be worth going on
-        with: its residuals (in floor units) shrank over the last two iterations by less than
-        a factor 4, and by less than the iteration's ``expected`` contraction per iteration
-        promises (a feedback loop leaves fast modes to decay at their own rate)."""
+        """Whether a carried model (dense or slow) steers an exact iteration too slowly to be
+        worth going on with: its residuals (in floor units) shrank over the last two
+        iterations by less than a factor 4, and by less than the iteration's ``expected``
+        contraction per iteration promises (a feedback loop leaves fast modes to decay at
+        their own rate)."""
         if not self.model.carried or len(self.history) < 3 or self.history[-1].noisy:
             return False
         sizes = [float(np.linalg.norm(np.append((it.y - it.z[:-1]) / it.y_stderr,

@@ -8,9 +8,9 @@ point and updated by Broyden's rule as the iterates move
 and p, Picard on the fast complement, its model improved by Broyden updates along the steps
 for exact models (:meth:`~coarseframe.reduced.ReducedJacobian.updated`), and each step
 refined by a few Jacobian-vector products at the iterate (GMRES preconditioned by the slow
-model, :func:`~coarseframe.reduced.krylov_step`) for what the model does not know. Iterates stop by the
-same noise-based settling rule as the feedback corrector, so the two are compared on equal
-terms.
+model, :func:`~coarseframe.reduced.krylov_step`) for what the model does not know. Iterates
+stop by the same noise-based settling rule as the feedback corrector, so the two are
+compared on equal terms.
 """
 
 from __future__ import annotations

@@ -4,8 +4,9 @@ Format 5 changed slow-subspace traces (:func:`_format_4`): warm starts trimmed t
 previous basis's leading directions, the last point's slow model carried to the next
 predictor (``slow_chord``), the fold detector's multiplier-crossing test by the parity of the
 real multipliers above 1, Newton-Picard steps refined by Jacobian-vector products
-(``newton``'s ``krylov``); and the Hopf detector asks that the number of multipliers outside the circle change
-(``counted``), its regula falsi became the Illinois rule, refined to ``precision``.
+(``newton``'s ``krylov``); and the Hopf detector asks that the number of multipliers outside
+the circle change (``counted``), its regula falsi became the Illinois rule, refined to
+``precision``.
 
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
