@@ -63,21 +63,25 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     (``missed_turns``); a format-2 run did not, and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
-    assert config.detectors[0].params == {"two_sided": False, "missed_turns": False}
+    assert config.detectors[0].params == {"two_sided": False, "missed_turns": False,
+                                          "parity": False}
 
 
 def test_a_format_4_config_names_the_default_detectors_with_their_old_options() -> None:
     """A format-4 trace that chose no detectors ran fold and hopf: read today, its config
-    names both, the fold detector without missed_turns; one it configured keeps its own."""
+    names both with the options that redo format 4 (the fold detector without missed_turns,
+    crossings by det(A - I)); one it configured keeps its own."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "reaction-network",
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
-    assert [(c["name"], c["params"]) for c in choices] == [("fold", {"missed_turns": False}),
-                                                           ("hopf", {})]
+    assert [(c["name"], c["params"]) for c in choices] == [
+        ("fold", {"parity": False, "missed_turns": False}),
+        ("hopf", {"counted": False, "illinois": False, "precision": 0.0})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
-    assert record(chosen, 4)["detectors"][0]["params"] == {"missed_turns": True, "draws": 50}
+    assert record(chosen, 4)["detectors"][0]["params"] == {"parity": False, "missed_turns": True,
+                                                           "draws": 50}
     assert record(config, 5) == config

@@ -19,8 +19,9 @@ FORMAT_VERSION = 5
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
-the noise (``missed_turns``) (see :mod:`coarseframe.log.upgrade` for reading older
-versions)."""
+the noise (``missed_turns``), slow-subspace traces changed (trimmed warm starts, new options)
+and the Hopf detector's tests and refinement (see :mod:`coarseframe.log.upgrade` for reading
+older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 
