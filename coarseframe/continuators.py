@@ -32,7 +32,7 @@ from coarseframe.folds import FoldDetector
 from coarseframe.hopf import HopfDetector
 from coarseframe.newton import NewtonCorrector
 from coarseframe.observe import Broadcast, Observer
-from coarseframe.params import bounded, component_field
+from coarseframe.params import bounded, component_field, switch
 from coarseframe.protocols import Designer, Detector, Linearizer
 from coarseframe.results import Branch, BranchPoint, SteadyState
 from coarseframe.steady import approach, relax
@@ -208,6 +208,19 @@ class FeedbackContinuator(ArclengthContinuator):
                          "(None: 0.05,0.02)",
                   "accepted": "numbers inside the unit circle, complex ones in pairs"})
     fast: float = bounded(0.5, 0.0, 1.0, doc="open-loop modes with |mu| below stay in place")
+    finish: float = bounded(
+        1.0, 0.0, math.inf,
+        doc="deterministic models: the loop steps to its one-step estimate (a Newton step) "
+            "once its model, checked by the loop's last move, is expected to leave at most "
+            "this share of the residual (0: the closed loop alone)")
+    secant_memory: int = bounded(
+        2, 1, math.inf, integer=True,
+        doc="deterministic models: moves of the loop (up to m + 1) its carried model is "
+            "fitted to after each iteration (1: Broyden's rank-one rule on the last one)")
+    slow_fallback: bool = switch(True, doc=(
+        "the default designer, with fewer poles than modes, redoes a whole-spectrum "
+        "placement that misses on the slow modes alone, leaving the fast ones in place "
+        "(false: the miss is a design failure)"))
 
     kind = "feedback"
 
@@ -220,8 +233,10 @@ class FeedbackContinuator(ArclengthContinuator):
                              f"{_label(self.designer)} set that designer's own options instead")
 
     def corrector(self) -> Corrector:
-        designer = self.designer or PolePlacement(poles=self.poles or DEFAULT_POLES)
-        return FeedbackCorrector(designer, fast=self.fast)
+        designer = self.designer or PolePlacement(poles=self.poles or DEFAULT_POLES,
+                                                  slow_fallback=self.slow_fallback)
+        return FeedbackCorrector(designer, fast=self.fast, finish=self.finish,
+                                 secant_memory=self.secant_memory)
 
 
 @attrs.frozen(kw_only=True)

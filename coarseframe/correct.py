@@ -10,6 +10,7 @@ corrector solves the same equations directly.
 from __future__ import annotations
 
 import inspect
+import math
 from typing import TYPE_CHECKING, Protocol
 
 import attrs
@@ -103,6 +104,10 @@ class LinearModel:
                 "A_stderr": self.A_stderr, "B": self.B, "B_stderr": self.B_stderr}
 
 
+SECANT_CUTOFF = 1e-3
+"""A unit move whose component outside the span of the later (kept) ones is below this is
+not used by the multi-secant update: its secant condition would be noise on the others."""
+
 Model = LinearModel | SlowModel
 """A linear model at the predictor: dense, or on the slow subspace (many-variable models)."""
 
@@ -173,7 +178,9 @@ class CorrectorRun:
 
     ``J`` is the augmented Jacobian the corrector steers by; a carried model (``update``) has
     its [A - I, B] rows corrected after every iteration by Broyden's rank-one rule, so that
-    they match the last move's change of the residual (the arclength row is exact).
+    they match the last move's change of the residual (the arclength row is exact), or with
+    ``secant_memory`` k > 1 by the least-change update that matches the last k moves at once
+    (:meth:`_broyden`).
     ``operator`` is the model's J as the correctors talk to it (:meth:`LinearModel.operator`,
     :meth:`~coarseframe.reduced.SlowModel.operator`); a slow-subspace model has no dense J
     (``J`` is None), is never carried, and its Newton-Picard corrector updates the operator
@@ -181,9 +188,15 @@ class CorrectorRun:
     """
 
     def __init__(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
-                 observers: Broadcast) -> None:
+                 observers: Broadcast, secant_memory: int = 1) -> None:
         self.phi, self.arc, self.model, self.rule = phi, arc, model, rule
         self.observers = observers
+        self.secant_memory = secant_memory
+        self.secants: list[tuple[Vector, Vector]] = []
+        """(move, change of the residual) of the iterations' moves so far, scaled units."""
+        self.mismatch: Vector | None = None
+        """How far the last move's change of the [Phi - x] residual was from the change the
+        model that steered it predicted (scaled units; None before a second iterate)."""
         self.operator = model.operator(arc)
         self.J: NDArray[np.float64] | None = None
         self.J_stderr: NDArray[np.float64] | None = None
@@ -228,9 +241,30 @@ class CorrectorRun:
         self.loop.append(record)
         self.observers.notify("closed_loop", record)
         settled = self.rule.settled(self.history, *self._settling())  # the model that moved
-        if self.model.update and len(self.history) > 1 and np.array_equal(step.x, x):
-            self._broyden(self.history[-2], iterate)
+        if self.J is not None and len(self.history) > 1:
+            before = self.history[-2]
+            move = iterate.z - before.z
+            change = (iterate.y - iterate.z[:-1]) - (before.y - before.z[:-1])
+            self.mismatch = change - self.J[:-1] @ move
+            if self.model.update and np.array_equal(step.x, x):
+                self.secants.append((move, change))
+                self._broyden()
         return iterate, settled
+
+    def newton_step(self, F: Vector) -> Vector:
+        """J^-1 F on the dense J as updated so far (the move to the one-step estimate)."""
+        return np.linalg.solve(self.J, F)
+
+    def expected_residual(self, step: Vector) -> float:
+        """The residual (norm, scaled units) a move by ``step`` is expected to leave: the model
+        error per unit move that the last move showed (:attr:`mismatch`), over the length of
+        ``step``; inf before the model has been checked by a move."""
+        if self.mismatch is None or len(self.history) < 2:
+            return math.inf
+        last = float(np.linalg.norm(self.history[-1].z - self.history[-2].z))
+        if last == 0.0:
+            return math.inf
+        return float(np.linalg.norm(self.mismatch)) * float(np.linalg.norm(step)) / last
 
     def _settling(self) -> tuple[NDArray[np.float64] | ReducedJacobian,
                                  NDArray[np.float64] | None]:
@@ -252,15 +286,31 @@ class CorrectorRun:
                  for it in self.history[-3:]]
         return sizes[2] > max(0.25, expected) * sizes[0]
 
-    def _broyden(self, before: Iterate, now: Iterate) -> None:
-        """Broyden's update of J's [A - I, B] rows from the move ``before`` -> ``now``."""
-        move = now.z - before.z
+    def _broyden(self) -> None:
+        """Update of J's [A - I, B] rows from the last move (Broyden's rank-one rule) or, with
+        ``secant_memory`` k > 1, the least-change update J += (Y - J S) S^+ that reproduces
+        the residual changes Y of the last k moves S at once: for m = 1 two moves determine
+        the row, where Broyden's rule forgets the first. Moves nearly in the span of later
+        ones (QR pivot below ``SECANT_CUTOFF`` of the unit moves) are left out, newest kept."""
+        move, change = self.secants[-1]
         size = float(move @ move)
         if size == 0.0:
             return
         m = move.size - 1
-        change = (now.y - now.z[:-1]) - (before.y - before.z[:-1])
-        self.J[:m] += np.outer(change - self.J[:m] @ move, move) / size
+        if self.secant_memory == 1:
+            self.J[:m] += np.outer(change - self.J[:m] @ move, move) / size
+            return
+        recent = self.secants[::-1][:min(self.secant_memory, m + 1)]
+        lengths = np.array([np.linalg.norm(s) for s, _ in recent])
+        recent = [pair for pair, length in zip(recent, lengths, strict=True) if length > 0]
+        lengths = lengths[lengths > 0]
+        S = np.array([s for s, _ in recent]).T / lengths
+        Y = np.array([y for _, y in recent]).T / lengths
+        pivots = np.abs(np.diag(np.linalg.qr(S, mode="r")))
+        independent = int(np.argmin(pivots > SECANT_CUTOFF)) if np.any(
+            pivots <= SECANT_CUTOFF) else pivots.size
+        S, Y = S[:, :independent], Y[:, :independent]
+        self.J[:m] += (Y - self.J[:m] @ S) @ np.linalg.pinv(S)
 
     def success(self, settled: Settled) -> Correction:
         return Correction(True, "settled", len(self.loop), self.calls, settled.z,

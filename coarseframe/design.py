@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coarseframe.errors import ControllabilityError, InputError, check_range
 from coarseframe.observe import Broadcast
-from coarseframe.params import bounded
+from coarseframe.params import bounded, switch
 from coarseframe.protocols import Designer
 from coarseframe.fields import as_pairs, from_pairs
 from coarseframe.results import Controllability, Design, UncontrollableMode, format_complex
@@ -212,6 +212,11 @@ class PolePlacement:
     poles: tuple[complex | float, ...] = attrs.field(default=(0.93, 0.91), converter=_to_poles,
                                                     validator=_check_poles)
     rtol: float = _rtol_field()
+    slow_fallback: bool = switch(True, doc=(
+        "with fewer poles than modes, a whole-spectrum placement that misses its target "
+        "polynomial (clustered fast modes of a many-variable model make that polynomial "
+        "ill-conditioned) is redone on the slow modes alone, which leaves the fast ones "
+        "exactly in place (false: the miss is a design failure)"))
 
     def target(self, open_loop: ArrayLike) -> NDArray[np.complex128]:
         """The full closed-loop spectrum asked for: the poles, then the kept fast modes."""
@@ -238,18 +243,29 @@ class PolePlacement:
 
         Where modes that keep their place are uncontrollable (fast modes of a many-variable
         model the parameter does not reach), the poles are placed on the slow modes alone
-        (:func:`_place_slow`): those modes then need no authority, and keep their place."""
+        (:func:`_place_slow`): those modes then need no authority, and keep their place. So
+        they are, with ``slow_fallback``, where the whole-spectrum placement misses: with
+        five slow modes sent near 0 and eleven fast ones kept (the 16-compartment NO chain
+        near its upper fold) the degree-17 characteristic polynomial is off by a few 1e-6
+        of its leading coefficient from rounding alone, while the 5 x 5 placement on the slow
+        modes is exact to 1e-8 and leaves the fast modes where they are by construction."""
         A, B = _single_input_pair(A, B)
         report = controllability(A, B, rtol=self.rtol)
         target = self.target(from_pairs(report.eigenvalues))
-        placed = from_pairs(report.eigenvalues)[:len(self.poles)]
+        k = len(self.poles)
+        placed = from_pairs(report.eigenvalues)[:k]
         blocking = [mode for mode in report.uncontrollable
                     if np.min(np.abs(placed - mode.value)) <= self.rtol * (1 + abs(mode.value))]
-        if report.controllable or blocking:
-            report.check()
+        if not (report.controllable or blocking):
+            K = _place_slow(A, B, target[:k], report)
+            return _make_design(A, B, K, target, "place-slow", report)
+        report.check()
+        try:
             K, method = _place(A, B, target, report)
-        else:
-            K, method = _place_slow(A, B, target[:len(self.poles)], report), "place-slow"
+        except ControllabilityError:
+            if not self.slow_fallback or k == A.shape[0]:
+                raise
+            K, method = _place_slow(A, B, target[:k], report), "place-slow"
         return _make_design(A, B, K, target, method, report)
 
 

@@ -12,6 +12,14 @@ A model carried from the last point (a chord, exact models) is corrected by ever
 (:class:`~coarseframe.correct.CorrectorRun`), and the gains are designed anew on it after
 each one, q reset so that p does not jump (bumpless transfer): with fixed gains a poor model
 leaves the loop contracting slowly however fast its poles.
+
+With ``finish`` (exact models, the feedback continuator's default), the loop ends with Newton
+steps: once the model, checked by the loop's own last move, predicts that a move to the
+one-step estimate removes most of the residual, the next iterate is that estimate (x lifted
+there, q reset bumplessly), since without noise there is nothing for slow poles to filter, and
+fast modes left in place would otherwise set the pace. A carried model can be fitted to several
+of the loop's moves at once (``secant_memory``), so that it is right after as many moves as the
+model has unknowns per row.
 """
 
 from __future__ import annotations
@@ -28,7 +36,7 @@ from coarseframe.design import Design, PolePlacement, augment, design_feedback
 from coarseframe.errors import ControllabilityError, InputError
 from coarseframe.observe import Broadcast
 from coarseframe.protocols import Designer
-from coarseframe.settle import SettleRule
+from coarseframe.settle import Iterate, SettleRule
 
 
 @attrs.frozen
@@ -48,6 +56,13 @@ class FeedbackCorrector:
     noise_budget: float | None = 0.25
     """Largest share of the step that one coarse step's noise may move p through the gains
     (None: place exactly the modes asked for, whatever the gains)."""
+    finish: float = 0.0
+    """Exact models: the loop moves to the one-step estimate (a Newton step on its model)
+    once the model, checked by the loop's last move, is expected to leave at most this share
+    of the residual there (0: never; the closed loop alone, as the paper runs it)."""
+    secant_memory: int = 1
+    """Moves of the loop a carried model is fitted to after each iteration (1: Broyden's
+    rank-one rule; see :class:`~coarseframe.correct.CorrectorRun`)."""
 
     def _designer_for(self, A: np.ndarray, B: np.ndarray, a: np.ndarray, arc: Arc,
                       floor: float) -> Designer:
@@ -111,25 +126,49 @@ class FeedbackCorrector:
             return Correction(False, f"designed loop is unstable (spectral radius "
                                      f"{design.spectral_radius:.3g})", 0, 0)
         k1, k2 = to_state(design.k1), design.k2
-        track = CorrectorRun(phi, arc, model, rule, observers)
+        track = CorrectorRun(phi, arc, model, rule, observers, self.secant_memory)
         x1, p1 = arc.z1[:-1], float(arc.z1[-1])
         z = arc.predictor
-        q = -(z[-1] - p1 + k1 @ (z[:-1] - x1)) / k2 if k2 != 0 else 0.0
+
+        def bumpless(z: np.ndarray) -> float:
+            """The integrator state at which the gains give z's own parameter."""
+            return -(z[-1] - p1 + k1 @ (z[:-1] - x1)) / k2 if k2 != 0 else 0.0
+
+        q = bumpless(z)
         g_sensitivity = arc.a - arc.beta * k1  # noise in x moves g directly and through p(x)
         for _ in range(max_iterations):
             iterate, settled = track.step(z, q, g_sensitivity)
             if settled is not None:
                 return track.success(settled)
-            if track.stalled(design.spectral_radius):
-                return track.failure("the carried model converges too slowly")
-            if model.update:
-                design = self._redesigned(track, arc, noise, design, observers)
-                k1, k2 = design.k1, design.k2
-                q = -(z[-1] - p1 + k1 @ (z[:-1] - x1)) / k2
-            q += iterate.g
-            p_next = p1 - float(k1 @ (iterate.y - x1) + k2 * q)
-            z = np.append(iterate.y, p_next)
+            finish = self._finishing_step(track, iterate)
+            if finish is not None:
+                z = z - finish
+                q = bumpless(z)
+            else:
+                if track.stalled(design.spectral_radius):
+                    return track.failure("the carried model converges too slowly")
+                if model.update:
+                    design = self._redesigned(track, arc, noise, design, observers)
+                    k1, k2 = design.k1, design.k2
+                    q = bumpless(z)
+                q += iterate.g
+                p_next = p1 - float(k1 @ (iterate.y - x1) + k2 * q)
+                z = np.append(iterate.y, p_next)
             problem = track.out_of_range(z)
             if problem:
                 return track.failure(f"closed loop diverged: {problem}")
         return track.failure(f"closed loop did not settle in {max_iterations} iterations")
+
+    def _finishing_step(self, track: CorrectorRun, iterate: Iterate) -> np.ndarray | None:
+        """The Newton step from an exact iterate to its one-step estimate, if ``finish`` allows
+        it: the model's error along the loop's last move, carried over the step's length, is
+        expected to leave at most ``finish`` of the iterate's residual (the closed loop
+        contracts at its poles' rate, which a verified model beats; a poor model's step is
+        not taken, and the loop goes on)."""
+        if not self.finish or iterate.noisy or track.J is None:
+            return None
+        F = np.append(iterate.y - iterate.z[:-1], iterate.g)
+        step = track.newton_step(F)
+        if track.expected_residual(step) <= self.finish * float(np.linalg.norm(F)):
+            return step
+        return None

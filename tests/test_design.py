@@ -279,3 +279,30 @@ def test_slow_poles_are_placed_when_a_fast_mode_is_out_of_reach():
                                [0.02, 0.03, 0.05], atol=1e-10)
     with pytest.raises(ControllabilityError, match="mu = 0.02 is uncontrollable"):
         PolePlacement(poles=(0.05, 0.03, 0.01)).design(A_aug, B_aug)
+
+
+def test_slow_modes_are_placed_where_the_whole_spectrum_placement_misses():
+    """m = 16 with the spectrum of the 16-compartment NO chain near its upper fold: four
+    slow modes and the integrator go near 0 and eleven fast modes keep their place (one of
+    them at 0.020, a target pole too). The degree-17 placement misses (YT refuses the
+    repeated pole or lands off by tenths; acker's controllability matrix is numerically
+    singular); placed on the five slow modes alone, the loop has the requested polynomial and
+    the fast modes' eigenvectors are not acted on at all."""
+    kept = [0.30, 0.29, 0.19, 0.13, 0.09, 0.0625, 0.044, 0.031, 0.025, 0.020, 0.016, 0.0127]
+    rng = np.random.default_rng(1)
+    S = np.linalg.qr(rng.normal(size=(16, 16)))[0]
+    A = S @ np.diag([0.96, 0.68, 0.54, 0.53, *kept]) @ S.T
+    A_aug, B_aug = augment(A, rng.normal(size=16), rng.normal(size=16) / 4, 0.3)
+    poles = (0.05, 0.02, 0.01, 0.005, 0.0025)
+    with pytest.raises(ControllabilityError, match="missed the requested poles"):
+        PolePlacement(poles=poles, slow_fallback=False).design(A_aug, B_aug)
+    design = PolePlacement(poles=poles).design(A_aug, B_aug)
+    assert design.method == "place-slow"
+    closed = A_aug - B_aug @ design.K
+    want = np.poly(np.array([*poles, *kept]))
+    assert np.max(np.abs(np.poly(closed) - want)) < 1e-8
+    values, vectors = np.linalg.eig(A_aug)
+    fast = np.abs(values) < 0.5
+    acted = np.abs(design.K @ vectors[:, fast]) / np.linalg.norm(design.K)
+    assert fast.sum() == len(kept) and acted.max() < 1e-10
+    assert design.spectral_radius == pytest.approx(0.30, abs=1e-8)
