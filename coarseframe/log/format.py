@@ -15,10 +15,12 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
-stochastic models too (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+stochastic models too; 5: feedback options for exact models (Newton finish, multi-secant
+model) and the slow-mode fallback of pole placement (see :mod:`coarseframe.log.upgrade` for
+reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

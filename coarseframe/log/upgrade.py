@@ -1,5 +1,11 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 5 gave the ``feedback`` continuator options for exact models (``finish``: Newton steps
+once the loop's model is verified; ``secant_memory``: the carried model fitted to several of
+the loop's moves) and pole placement a fallback onto the slow modes where the whole-spectrum
+placement misses (``slow_fallback``, of the ``pole-placement`` designer and of the
+continuator's default one); a format-4 config gets their old values (:func:`_format_4`).
+
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
 (the forward ones were biased by several standard errors where Phi_T is curved), grown on one
@@ -74,7 +80,11 @@ def record(data: Any, version: int) -> Any:
         data = _format_1(data)
     if version < 3:
         data = _format_2(data)
-    return _format_3(data) if version < 4 else data
+    if version < 4:
+        data = _format_3(data)
+    if version < 5:
+        data = _format_4(data)
+    return data
 
 
 _FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0,
@@ -167,3 +177,27 @@ def _format_3(data: Any) -> Any:
         return data
     params = {**_FORMAT_3_ESTIMATOR, **(estimator.get("params") or {})}
     return {**data, "estimator": {**estimator, "params": params}}
+
+
+# --- format 4 -> 5: feedback on exact models (finish, secant_memory) and slow_fallback ---------
+
+_FORMAT_4_FEEDBACK = {"finish": 0.0, "secant_memory": 1, "slow_fallback": False}
+"""``feedback`` options added with format 5, at the values that redo what format 4 did: the
+closed loop alone, Broyden's rank-one update, a missed placement a design failure."""
+
+_FORMAT_4_POLE_PLACEMENT = {"slow_fallback": False}
+"""``pole-placement`` designer option added with format 5, likewise."""
+
+
+def _format_4(data: Any) -> Any:
+    """A ``feedback`` config of format 4 or older names the format-5 options at their old
+    values, on the continuator (its default designer included) and on a chosen
+    ``pole-placement`` designer."""
+    if not (_arclength_config(data) and data.get("continuator") == "feedback"):
+        return data
+    params = {**_FORMAT_4_FEEDBACK, **(data.get("continuator_params") or {})}
+    designer = data.get("designer")
+    if isinstance(designer, dict) and designer.get("name") == "pole-placement":
+        designer = {**designer, "params": {**_FORMAT_4_POLE_PLACEMENT,
+                                           **(designer.get("params") or {})}}
+    return {**data, "continuator_params": params, "designer": designer}

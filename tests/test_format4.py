@@ -1,0 +1,58 @@
+"""A log written by log format version 4 (``tests/data/format4-cubic.mcap``, checked in: a
+``feedback`` trace of an exact model, through both folds) still reads, replays record for
+record and resumes to its branch: format 5's options for exact models (``finish``,
+``secant_memory``, ``slow_fallback``) read back at the values that redo what it did.
+
+The fixture was written by coarseframe at log format 4 (see ``tests/data/README.md``) and is
+never regenerated.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from coarseframe.log import read_log
+from coarseframe.log.replay import check_replay, resume
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture
+def old_log(tmp_path: Path) -> Path:
+    """A private copy, so no test can alter the checked-in file."""
+    return Path(shutil.copy(DATA / "format4-cubic.mcap", tmp_path / "format4-cubic.mcap"))
+
+
+def test_the_fixture_is_a_format_4_feedback_log(old_log: Path) -> None:
+    run_log = read_log(old_log)
+    assert run_log.format["format_version"] == "4" and not run_log.truncated
+    branch = run_log.records("stop")[-1].branch
+    assert (len(branch.points), branch.stop_reason, len(branch.folds)) == (14, "max_points", 2)
+
+
+def test_the_configuration_names_the_format_4_feedback(old_log: Path) -> None:
+    config = read_log(old_log).records("config")[0]
+    assert config.continuator == "feedback"
+    assert {key: config.continuator_params[key]
+            for key in ("finish", "secant_memory", "slow_fallback")} == {
+        "finish": 0.0, "secant_memory": 1, "slow_fallback": False}
+
+
+def test_replay_matches_every_record(old_log: Path) -> None:
+    report = check_replay(old_log)
+    assert report.matched, report.mismatches
+    assert report.recorded == report.replayed
+
+
+def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
+    branch = read_log(old_log).records("stop")[-1].branch
+    data = old_log.read_bytes()
+    summary_start = int.from_bytes(data[-37:][9:17], "little")
+    half = tmp_path / "half.mcap"
+    half.write_bytes(data[:summary_start // 2])
+    with pytest.warns(UserWarning, match="truncated"):
+        cut = read_log(half)
+    assert resume(cut, tmp_path / "whole.mcap") == branch
