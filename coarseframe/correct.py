@@ -195,8 +195,10 @@ class CorrectorRun:
         self.secants: list[tuple[Vector, Vector]] = []
         """(move, change of the residual) of the iterations' moves so far, scaled units."""
         self.mismatch: Vector | None = None
-        """How far the last move's change of the [Phi - x] residual was from the change the
-        model that steered it predicted (scaled units; None before a second iterate)."""
+        """How far the last secant's change of the [Phi - x] residual (:meth:`_secant`) was
+        from the change the model predicted before it was updated by it (scaled units), and
+        the move ``checked_over``; None before any secant."""
+        self.checked_over: Vector | None = None
         self.operator = model.operator(arc)
         self.J: NDArray[np.float64] | None = None
         self.J_stderr: NDArray[np.float64] | None = None
@@ -241,30 +243,51 @@ class CorrectorRun:
         self.loop.append(record)
         self.observers.notify("closed_loop", record)
         settled = self.rule.settled(self.history, *self._settling())  # the model that moved
-        if self.J is not None and len(self.history) > 1:
-            before = self.history[-2]
-            move = iterate.z - before.z
-            change = (iterate.y - iterate.z[:-1]) - (before.y - before.z[:-1])
-            self.mismatch = change - self.J[:-1] @ move
-            if self.model.update and np.array_equal(step.x, x):
-                self.secants.append((move, change))
+        secant = self._secant(iterate)
+        if secant is not None:
+            move, change = secant
+            self.mismatch, self.checked_over = change - self.J[:-1] @ move, move
+            first = len(self.history) == 1
+            if self.model.update and np.array_equal(step.x, x) and (
+                    not first or self.secant_memory > 1):
+                self.secants.append(secant)
                 self._broyden()
         return iterate, settled
+
+    def _secant(self, iterate: Iterate) -> tuple[Vector, Vector] | None:
+        """(move, change of the [Phi - x] residual) from the previous iterate to ``iterate``, or,
+        at the first iterate of a carried model, from where that model was estimated (the last
+        point's last coarse step: a secant that costs no coarse step); None for a model
+        without a dense J, or a first iterate of a fresh one."""
+        if self.J is None:
+            return None
+        if len(self.history) > 1:
+            before = self.history[-2]
+            return (iterate.z - before.z,
+                    (iterate.y - iterate.z[:-1]) - (before.y - before.z[:-1]))
+        if not self.model.update:
+            return None
+        origin = self.model.linearization
+        s_x = self.arc.scaling.scales[:-1]
+        z = self.arc.scaling.to_scaled(np.append(origin.x, origin.p))
+        change = (iterate.y - iterate.z[:-1]) - (origin.base_mean - origin.x) / s_x
+        return iterate.z - z, change
 
     def newton_step(self, F: Vector) -> Vector:
         """J^-1 F on the dense J as updated so far (the move to the one-step estimate)."""
         return np.linalg.solve(self.J, F)
 
     def expected_residual(self, step: Vector) -> float:
-        """The residual (norm, scaled units) a move by ``step`` is expected to leave: the model
-        error per unit move that the last move showed (:attr:`mismatch`), over the length of
-        ``step``; inf before the model has been checked by a move."""
-        if self.mismatch is None or len(self.history) < 2:
+        """The residual (norm, scaled units) a Newton ``step`` from the last iterate is
+        expected to leave: the model error per unit move that the last secant showed
+        (:attr:`mismatch`), over the step's length; inf before a secant has checked the
+        model."""
+        if self.mismatch is None:
             return math.inf
-        last = float(np.linalg.norm(self.history[-1].z - self.history[-2].z))
-        if last == 0.0:
+        checked = float(np.linalg.norm(self.checked_over))
+        if checked == 0.0:
             return math.inf
-        return float(np.linalg.norm(self.mismatch)) * float(np.linalg.norm(step)) / last
+        return float(np.linalg.norm(self.mismatch)) * float(np.linalg.norm(step)) / checked
 
     def _settling(self) -> tuple[NDArray[np.float64] | ReducedJacobian,
                                  NDArray[np.float64] | None]:
