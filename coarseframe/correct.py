@@ -281,11 +281,12 @@ class CorrectorRun:
         """The residual (norm, scaled units) a Newton ``step`` from the last iterate is
         expected to leave: the model error per unit move that the last secant showed
         (:attr:`mismatch`), over the step's length; inf before a secant has checked the
-        model."""
+        model, or for a step longer than that secant (the model is not trusted beyond the
+        distance it was checked over)."""
         if self.mismatch is None:
             return math.inf
         checked = float(np.linalg.norm(self.checked_over))
-        if checked == 0.0:
+        if checked == 0.0 or float(np.linalg.norm(step)) > checked:
             return math.inf
         return float(np.linalg.norm(self.mismatch)) * float(np.linalg.norm(step)) / checked
 

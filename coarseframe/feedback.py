@@ -140,9 +140,10 @@ class FeedbackCorrector:
             iterate, settled = track.step(z, q, g_sensitivity)
             if settled is not None:
                 return track.success(settled)
-            finish = self._finishing_step(track, iterate)
-            if finish is not None:
-                z = z - finish
+            newton = self._newton_step(track, iterate)
+            if newton is not None and track.expected_residual(newton) <= self.finish * float(
+                    np.linalg.norm(np.append(iterate.y - iterate.z[:-1], iterate.g))):
+                z = z - newton
                 q = bumpless(z)
             else:
                 if track.stalled(design.spectral_radius):
@@ -153,22 +154,25 @@ class FeedbackCorrector:
                     q = bumpless(z)
                 q += iterate.g
                 p_next = p1 - float(k1 @ (iterate.y - x1) + k2 * q)
-                z = np.append(iterate.y, p_next)
+                looped = np.append(iterate.y, p_next)
+                if (newton is not None and track.out_of_range(looped)
+                        and not track.out_of_range(z - newton)):
+                    looped = z - newton  # the model's step, where the loop's would diverge
+                    q = bumpless(looped)
+                z = looped
             problem = track.out_of_range(z)
             if problem:
                 return track.failure(f"closed loop diverged: {problem}")
         return track.failure(f"closed loop did not settle in {max_iterations} iterations")
 
-    def _finishing_step(self, track: CorrectorRun, iterate: Iterate) -> np.ndarray | None:
-        """The Newton step from an exact iterate to its one-step estimate, if ``finish`` allows
-        it: the model's error along the loop's last move, carried over the step's length, is
-        expected to leave at most ``finish`` of the iterate's residual (the closed loop
-        contracts at its poles' rate, which a verified model beats; a poor model's step is
-        not taken, and the loop goes on)."""
+    def _newton_step(self, track: CorrectorRun, iterate: Iterate) -> np.ndarray | None:
+        """With ``finish``, the Newton step from an exact iterate to its one-step estimate on
+        the dense model as updated so far (None otherwise). The loop takes it when the model's
+        error along the last secant, carried over the step's length, is expected to leave at
+        most ``finish`` of the iterate's residual (the closed loop contracts at its poles'
+        rate, and fast modes it leaves in place at theirs, which a verified model beats), and
+        in place of a closed-loop step that would leave the parameter's range or run away
+        from the arc (gains designed on a poor model) if the Newton step does not."""
         if not self.finish or iterate.noisy or track.J is None:
             return None
-        F = np.append(iterate.y - iterate.z[:-1], iterate.g)
-        step = track.newton_step(F)
-        if track.expected_residual(step) <= self.finish * float(np.linalg.norm(F)):
-            return step
-        return None
+        return track.newton_step(np.append(iterate.y - iterate.z[:-1], iterate.g))

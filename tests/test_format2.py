@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from coarseframe.log import read_log
-from coarseframe.log.replay import check_replay, resume
+from old_logs import assert_replays_every_record, assert_resumes_from_its_first_half
 
 DATA = Path(__file__).parent / "data"
 FIXTURES = {"format2-ode.mcap": (16, "max_points"), "format2-kmc.mcap": (10, "step_underflow")}
@@ -34,20 +34,11 @@ def test_the_fixture_is_a_format_2_log(old_log: Path) -> None:
 
 
 def test_replay_matches_every_record(old_log: Path) -> None:
-    report = check_replay(old_log)
-    assert report.matched, report.mismatches
-    assert report.recorded == report.replayed
+    assert_replays_every_record(old_log)
 
 
 def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
-    branch = read_log(old_log).records("stop")[-1].branch
-    data = old_log.read_bytes()
-    summary_start = int.from_bytes(data[-37:][9:17], "little")
-    half = tmp_path / "half.mcap"
-    half.write_bytes(data[:summary_start // 2])
-    with pytest.warns(UserWarning, match="truncated"):
-        cut = read_log(half)
-    assert resume(cut, tmp_path / "whole.mcap") == branch
+    assert_resumes_from_its_first_half(old_log, tmp_path)
 
 
 def test_the_configuration_names_the_estimator_default_of_format_2(old_log: Path) -> None:

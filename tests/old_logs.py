@@ -1,0 +1,29 @@
+"""Checks that a log of an older format replays and resumes as it ran (tests/test_format*.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from coarseframe.log import read_log
+from coarseframe.log.replay import check_replay, resume
+
+
+def assert_replays_every_record(old_log: Path) -> None:
+    """Replaying the log redoes every record it holds, and no other."""
+    report = check_replay(old_log)
+    assert report.matched, report.mismatches
+    assert report.recorded == report.replayed
+
+
+def assert_resumes_from_its_first_half(old_log: Path, tmp_path: Path) -> None:
+    """The log cut in the middle of its chunks resumes to the branch the whole log holds."""
+    branch = read_log(old_log).records("stop")[-1].branch
+    data = old_log.read_bytes()
+    summary_start = int.from_bytes(data[-37:][9:17], "little")
+    half = tmp_path / "half.mcap"
+    half.write_bytes(data[:summary_start // 2])
+    with pytest.warns(UserWarning, match="truncated"):
+        cut = read_log(half)
+    assert resume(cut, tmp_path / "whole.mcap") == branch
