@@ -269,6 +269,23 @@ def test_cubic_s_curves_are_traced_through_both_folds_with_defaults(registry, na
     assert found == pytest.approx(sorted(p for _, p in model.folds()), rel=1e-9)
 
 
+def test_feedback_on_an_exact_model_finishes_with_verified_newton_steps(registry):
+    """The cubic S-curve from the default start through both folds: with the defaults the
+    feedback loop steps to its one-step estimate wherever its model has been checked
+    (``finish``) and fits that model to several secants (``secant_memory``), at most 10
+    coarse steps per point; the closed loop alone (their format-4 values) takes over 15."""
+    model = registry.create("timestepper", "cubic")
+    per_point = {}
+    for options in ({}, {"finish": 0.0, "secant_memory": 1}):
+        branch = registry.create("continuator", "feedback", p_range=model.trace_range,
+                                 **options).trace(CoarseTimestepper(model))
+        assert branch.stop_reason == "p_range"
+        assert sorted(f.p for f in branch.folds) == pytest.approx(
+            sorted(p for _, p in model.folds()), rel=1e-9)
+        per_point[bool(options)] = branch.coarse_steps / len(branch.points)
+    assert per_point[False] <= 10 < 15 < per_point[True]
+
+
 def test_an_iterate_far_from_its_arc_ends_the_correction(ode):
     """A corrector whose iterate strays ``runaway`` (scaled) units from the predictor has left
     the arc: with an unbounded parameter it would run on while the state is clipped."""

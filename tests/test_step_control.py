@@ -170,6 +170,40 @@ def test_a_carried_model_is_updated_to_the_secant_of_each_move():
             np.testing.assert_array_equal(run.J, chosen.jacobian(arc))
 
 
+def test_a_multi_secant_model_reproduces_the_secant_from_its_origin_and_each_move():
+    """secant_memory = 2 (the feedback continuator's default): the carried model is fitted at
+    the first iterate to the secant from where it was estimated (the last point) to the
+    predictor, and after a move to that secant and the move's at once (for m = 1 the whole
+    [A - I, B] row). Broyden's rank-one rule (1) keeps only the last move's, and leaves the
+    model alone at the first iterate."""
+    registry = Registry()
+    model = registry.create("timestepper", "cubic")
+    phi = CoarseTimestepper(model)
+    points = [BranchPoint(x=[float(model.steady_states(p)[0])], x_stderr=[0.0], p=p,
+                          p_stderr=0.0, eigenvalues=np.zeros((1, 2)), stable=True,
+                          coarse_steps=0) for p in (-1.0, -0.95)]
+    arc = Arc.through(points, 0.7, Scaling.from_points(points, 4))
+    predictor = arc.scaling.to_physical(arc.predictor)
+    last = linear_model(FiniteDifference(), phi, points[1].x, points[1].p, Broadcast())
+    carried = last.carried_to(phi(predictor[:-1], float(predictor[-1])))
+    origin = arc.scaling.to_scaled(np.append(last.linearization.x, last.linearization.p))
+    origin_residual = (last.linearization.base_mean - last.linearization.x) \
+        / arc.scaling.scales[:-1]
+    moved = arc.predictor + np.array([1e-3, -2e-3])
+    for memory in (1, 2):
+        run = CorrectorRun(phi, arc, carried, SettleRule(once=True), Broadcast(),
+                           secant_memory=memory)
+        first, _ = run.step(arc.predictor)
+        from_origin = (first.y - first.z[:-1]) - origin_residual
+        if memory == 1:
+            np.testing.assert_array_equal(run.J, carried.jacobian(arc))
+        second, _ = run.step(moved)
+        change = (second.y - second.z[:-1]) - (first.y - first.z[:-1])
+        np.testing.assert_allclose(run.J[:1] @ (moved - arc.predictor), change, rtol=1e-9)
+        fits_origin = np.allclose(run.J[:1] @ (arc.predictor - origin), from_origin, rtol=1e-9)
+        assert fits_origin == (memory == 2)
+
+
 def test_rms_distances_leave_one_variable_alone_and_grow_with_m():
     def point(x, p):
         return BranchPoint(x=x, x_stderr=np.zeros(len(x)), p=p, p_stderr=0.0,

@@ -111,12 +111,15 @@ def test_plugin_registers_its_timesteppers():
 
 
 @pytest.mark.slow
-def test_mean_field_s_curve_is_traced_through_both_folds_with_defaults():
-    """``coarseframe trace no-chain-ode`` with default options (newton: the feedback
-    designer still fails to place the 16-variable loop's poles near the upper fold)."""
+@pytest.mark.parametrize("continuator", ["feedback", "newton"])
+def test_mean_field_s_curve_is_traced_through_both_folds_with_defaults(continuator):
+    """``coarseframe trace no-chain-ode`` with default options, both continuators. Near the
+    upper fold the feedback designer places five slow modes near 0 and keeps eleven fast
+    ones; the degree-17 placement misses there, the one on the slow modes alone does not
+    (``slow_fallback``)."""
     registry = Registry()
     model = registry.create("timestepper", "no-chain-ode")
-    branch = registry.create("continuator", "newton", p_range=model.trace_range).trace(
+    branch = registry.create("continuator", continuator, p_range=model.trace_range).trace(
         CoarseTimestepper(model))
     assert branch.stop_reason == "p_range"
     assert [f.p for f in branch.folds] == pytest.approx(FOLDS, rel=1e-6)
