@@ -195,7 +195,9 @@ class FeedbackContinuator(ArclengthContinuator):
     The gains come from ``designer`` (a registry name or object; default: pole placement at
     ``poles``). The default poles are nearly deadbeat (the paper used 0.93 and 0.91): the loop
     then reaches the point in two or three coarse steps, and the settling rule's window does
-    the rest; every coarse step of a microscopic simulator is costly.
+    the rest; every coarse step of a microscopic simulator is costly. On deterministic models
+    the loop steps to its model's one-step estimate wherever that model has been checked
+    (``finish``, ``secant_memory``; see :mod:`coarseframe.feedback`).
     """
 
     designer: Designer | None = component_field(
@@ -211,12 +213,14 @@ class FeedbackContinuator(ArclengthContinuator):
     finish: float = bounded(
         1.0, 0.0, math.inf,
         doc="deterministic models: the loop steps to its one-step estimate (a Newton step) "
-            "once its model, checked by the loop's last move, is expected to leave at most "
-            "this share of the residual (0: the closed loop alone)")
+            "where its model, checked along its last secant (the last move, or the step "
+            "from the last point to the predictor), is expected to leave at most this share "
+            "of the residual, no farther than that secant (0: the closed loop alone)")
     secant_memory: int = bounded(
         2, 1, math.inf, integer=True,
-        doc="deterministic models: moves of the loop (up to m + 1) its carried model is "
-            "fitted to after each iteration (1: Broyden's rank-one rule on the last one)")
+        doc="deterministic models: secants (up to m + 1: the loop's moves, and the step from "
+            "the last point to the predictor) the carried model is fitted to after each "
+            "iteration (1: Broyden's rank-one rule on the last move)")
     slow_fallback: bool = switch(True, doc=(
         "the default designer, with fewer poles than modes, redoes a whole-spectrum "
         "placement that misses on the slow modes alone, leaving the fast ones in place "

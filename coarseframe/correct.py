@@ -193,7 +193,8 @@ class CorrectorRun:
         self.observers = observers
         self.secant_memory = secant_memory
         self.secants: list[tuple[Vector, Vector]] = []
-        """(move, change of the residual) of the iterations' moves so far, scaled units."""
+        """(move, change of the [Phi - x] residual) of the secants a carried model has been
+        fitted to so far (:meth:`_secant`), scaled units."""
         self.mismatch: Vector | None = None
         """How far the last secant's change of the [Phi - x] residual (:meth:`_secant`) was
         from the change the model predicted before it was updated by it (scaled units), and

@@ -13,13 +13,14 @@ A model carried from the last point (a chord, exact models) is corrected by ever
 each one, q reset so that p does not jump (bumpless transfer): with fixed gains a poor model
 leaves the loop contracting slowly however fast its poles.
 
-With ``finish`` (exact models, the feedback continuator's default), the loop ends with Newton
-steps: once the model, checked by the loop's own last move, predicts that a move to the
-one-step estimate removes most of the residual, the next iterate is that estimate (x lifted
-there, q reset bumplessly), since without noise there is nothing for slow poles to filter, and
-fast modes left in place would otherwise set the pace. A carried model can be fitted to several
-of the loop's moves at once (``secant_memory``), so that it is right after as many moves as the
-model has unknowns per row.
+With ``finish`` (exact models, the feedback continuator's default), the loop steps to the
+model's one-step estimate (a Newton step: x lifted there, q reset bumplessly) wherever the
+model has been checked along its last secant, its last move or, at the first iterate of a
+carried model, the step from the last point to the predictor, and is expected to remove the
+residual; without noise there is nothing for slow poles to filter, and fast modes left in
+place would set the pace. The closed loop steers where the model is not verified (near folds,
+after a rejected step). A carried model is fitted to several secants at once
+(``secant_memory``), so that it is right after as many of them as it has unknowns per row.
 """
 
 from __future__ import annotations
@@ -58,11 +59,11 @@ class FeedbackCorrector:
     (None: place exactly the modes asked for, whatever the gains)."""
     finish: float = 0.0
     """Exact models: the loop moves to the one-step estimate (a Newton step on its model)
-    once the model, checked by the loop's last move, is expected to leave at most this share
+    where the model, checked along its last secant, is expected to leave at most this share
     of the residual there (0: never; the closed loop alone, as the paper runs it)."""
     secant_memory: int = 1
-    """Moves of the loop a carried model is fitted to after each iteration (1: Broyden's
-    rank-one rule; see :class:`~coarseframe.correct.CorrectorRun`)."""
+    """Secants a carried model is fitted to after each iteration (1: Broyden's rank-one
+    rule on the last move; see :class:`~coarseframe.correct.CorrectorRun`)."""
 
     def _designer_for(self, A: np.ndarray, B: np.ndarray, a: np.ndarray, arc: Arc,
                       floor: float) -> Designer:
