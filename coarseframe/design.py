@@ -40,8 +40,10 @@ POLE_RTOL = 1e-6
 """Accepted relative mismatch between the achieved and the target characteristic polynomial.
 
 It catches a solver that misses, not rounding: the closed-loop polynomial is computed to about
-eps * cond * |A - B K|, far below 1e-6 for any design whose gains mean something, and a pole
-off by 1e-6 changes the loop's convergence rate by as little."""
+eps * cond * |A - B K|, far below 1e-6 for a few modes whose gains mean something, and a pole
+off by 1e-6 changes the loop's convergence rate by as little. A many-variable spectrum with
+several poles sent near 0 can miss it nonetheless (:meth:`PolePlacement.design`'s
+``slow_fallback``)."""
 
 
 def _finite_matrix(name: str, value: ArrayLike, ndim: int) -> NDArray[np.float64]:
@@ -246,9 +248,12 @@ class PolePlacement:
         (:func:`_place_slow`): those modes then need no authority, and keep their place. So
         they are, with ``slow_fallback``, where the whole-spectrum placement misses: with
         five slow modes sent near 0 and eleven fast ones kept (the 16-compartment NO chain
-        near its upper fold) the degree-17 characteristic polynomial is off by a few 1e-6
-        of its leading coefficient from rounding alone, while the 5 x 5 placement on the slow
-        modes is exact to 1e-8 and leaves the fast modes where they are by construction."""
+        near its upper fold) the degree-17 polynomial that ``place`` achieves is off by
+        1.5e-6 to 8.7e-6 of its leading coefficient with gains that agree with the slow-mode
+        ones to 4-6 digits, YT refuses a requested pole that a kept mode repeats, and
+        ``acker``'s controllability matrix is numerically singular; the placement on the
+        slow modes alone hits the whole polynomial to 1e-7 and leaves the fast modes where
+        they are by construction."""
         A, B = _single_input_pair(A, B)
         report = controllability(A, B, rtol=self.rtol)
         target = self.target(from_pairs(report.eigenvalues))
