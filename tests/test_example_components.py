@@ -126,7 +126,9 @@ def test_detector_stability_change_adds_located_flips(default, tmp_path_factory)
         assert points[flip["after"]]["stable"] != points[flip["after"] + 1]["stable"]
         assert abs(flip["p"] - fold) <= max(flip["p_stderr"], 1e-9 * fold)
         assert flip["p"] == pytest.approx(fold, rel=1e-6)
-        assert 0 < flip["p_stderr"] < 1e-5 * fold  # refined: the bracket closed in
+        # refined: the bracket closed in (on an exact model onto one branch point at the lower
+        # fold, where newton's fold detector reports +- 0 as well)
+        assert 0 <= flip["p_stderr"] < 1e-5 * fold
     assert [sp.kind for sp in log.records("special_point")].count("stability_change") == 2
     # without refinement: the interpolation between the two accepted points only, with the
     # bracket's half-width as its (much larger, still honest) error
