@@ -60,9 +60,9 @@ def one_line_error(err: str, *parts: str) -> None:
 
 @pytest.fixture(scope="module")
 def ode_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A finished 35-point ODE trace's log (across the first fold)."""
+    """A finished 25-point ODE trace's log (across both folds)."""
     path = tmp_path_factory.mktemp("faults") / "ode.mcap"
-    assert main([*ODE, "--option", "max_points=35", "--out", str(path)]) == 0
+    assert main([*ODE, "--option", "max_points=25", "--out", str(path)]) == 0
     return path
 
 
@@ -263,7 +263,7 @@ def test_a_flipped_byte_in_a_chunk_loses_that_chunk_only(ode_log: Path, tmp_path
                                                          where: str, chunk: str) -> None:
     data = ode_log.read_bytes()
     intact = read_log(ode_log)
-    assert len(intact.records("stop")[-1].branch.points) == 35
+    assert len(intact.records("stop")[-1].branch.points) == 25
     chunks = _chunks(data)
     offset, length = chunks[2] if chunk == "chunk 3" else max(chunks, key=lambda c: c[1])
     lost = _sequences(data, offset)
@@ -295,7 +295,7 @@ def test_show_of_a_damaged_log_warns_and_shows_the_rest(ode_log: Path, tmp_path:
     path.write_bytes(data)
     assert main(["show", str(path)]) == 0
     out, err = capsys.readouterr()
-    assert "35 points" in out  # the stop record sits in an intact chunk
+    assert "25 points" in out  # the stop record sits in an intact chunk
     assert err.count("coarseframe: warning: ") == 1 and "is damaged: skipped bytes" in err
 
 
