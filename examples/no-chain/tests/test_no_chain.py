@@ -110,7 +110,6 @@ def test_plugin_registers_its_timesteppers():
     assert registry.create("timestepper", "no-chain-ode", compartments=32).compartments == 32
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("continuator", ["feedback", "newton"])
 def test_mean_field_s_curve_is_traced_through_both_folds_with_defaults(continuator):
     """``coarseframe trace no-chain-ode`` with default options, both continuators. Near the
