@@ -47,3 +47,21 @@ def test_replay_matches_every_record(old_log: Path) -> None:
 
 def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
     assert_resumes_from_its_first_half(old_log, tmp_path)
+
+
+def test_a_format_4_feedback_config_with_a_chosen_designer_reads_back_as_it_ran() -> None:
+    """The old values go to the continuator and to a chosen ``pole-placement`` designer;
+    options the config set itself stay; a newton config is left as it was."""
+    from coarseframe import serialize
+    from coarseframe.log.upgrade import record
+    from coarseframe.run import Choice, TraceConfig
+
+    chosen = TraceConfig(model="cubic", continuator="feedback", seed=1,
+                         continuator_params={"finish": 0.5},
+                         designer=Choice("pole-placement", {"poles": (0.5, 0.4)}))
+    read = record(serialize.to_jsonable(chosen), 4)
+    assert read["continuator_params"] == {"finish": 0.5, "secant_memory": 1,
+                                          "slow_fallback": False}
+    assert read["designer"]["params"] == {"poles": [0.5, 0.4], "slow_fallback": False}
+    newton = serialize.to_jsonable(TraceConfig(model="cubic", continuator="newton", seed=1))
+    assert record(newton, 4) == newton
