@@ -8,7 +8,12 @@ carried to the next predictor (``slow_chord``), the fold detector's multiplier-c
 by the parity of the real multipliers above 1, Newton-Picard steps refined by
 Jacobian-vector products (``newton``'s ``krylov``); and the Hopf detector asks that the
 number of multipliers outside the circle change (``counted``), its regula falsi became the
-Illinois rule, refined to ``precision``.
+Illinois rule, refined to ``precision``;
+and it gave the ``feedback`` continuator options for exact models (``finish``: Newton steps
+once the loop's model is verified; ``secant_memory``: the carried model fitted to several of
+the loop's moves) and pole placement a fallback onto the slow modes where the whole-spectrum
+placement misses (``slow_fallback``, of the ``pole-placement`` designer and of the
+continuator's default one).
 
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
@@ -199,6 +204,13 @@ _FORMAT_4_HOPF = {"counted": False, "illinois": False, "precision": 0.0}
 """Hopf detector options added with format 5, likewise (a sign change of the leading pair's
 |mu| - 1 alone, plain regula falsi, refined to the continuation's tolerance)."""
 
+_FORMAT_4_FEEDBACK = {"finish": 0.0, "secant_memory": 1, "slow_fallback": False}
+"""``feedback`` options added with format 5, likewise: the closed loop alone, Broyden's
+rank-one update, a missed placement a design failure."""
+
+_FORMAT_4_POLE_PLACEMENT = {"slow_fallback": False}
+"""``pole-placement`` designer option added with format 5, likewise."""
+
 _DEFAULT_DETECTORS = ("fold", "hopf")
 """The shipped continuators' default detectors (a config that chose none ran these)."""
 
@@ -211,7 +223,9 @@ def _format_4(data: Any) -> Any:
     detector took the sign of det(A - I) and left unreported the turns its tangents missed,
     and its Hopf detector took any sign
     change of the leading pair's |mu| - 1 and refined it by plain regula falsi to the
-    continuation's tolerance."""
+    continuation's tolerance; a ``feedback`` trace ran the closed loop alone, with Broyden's
+    update of a carried model, and a missed pole placement was a design failure (on the
+    continuator's default designer and on a chosen ``pole-placement`` one)."""
     if not _arclength_config(data):
         return data
     estimator = data.get("estimator")
@@ -227,8 +241,14 @@ def _format_4(data: Any) -> Any:
     added = {"fold": _FORMAT_4_FOLD, "hopf": _FORMAT_4_HOPF}
     detectors = [{**d, "params": {**added[d["name"]], **(d.get("params") or {})}}
                  if isinstance(d, dict) and d.get("name") in added else d for d in detectors]
+    continuator = data.get("continuator")
     options = {**_FORMAT_4_CONTINUATION,
-               **(_FORMAT_4_NEWTON if data.get("continuator") == "newton" else {})}
+               **{"newton": _FORMAT_4_NEWTON, "feedback": _FORMAT_4_FEEDBACK}.get(continuator, {})}
     params = {**options, **(data.get("continuator_params") or {})}
+    designer = data.get("designer")
+    if continuator == "feedback" and isinstance(designer, dict) and \
+            designer.get("name") == "pole-placement":
+        designer = {**designer, "params": {**_FORMAT_4_POLE_PLACEMENT,
+                                           **(designer.get("params") or {})}}
     return {**data, "estimator": estimator, "detectors": detectors,
-            "continuator_params": params}
+            "continuator_params": params, "designer": designer}
