@@ -410,6 +410,14 @@ def test_a_failing_reference_curve_leaves_the_trace_and_its_figure(
 
 
 # -- Ctrl-C ------------------------------------------------------------------------------------
+def _interruptible() -> None:
+    """A child's SIGINT as a terminal gives it. A child inherits an ignored SIGINT, and Python
+    then installs no KeyboardInterrupt handler: a suite started in the background by a
+    non-interactive shell (``pytest &``: asynchronous commands ignore SIGINT) saw the trace
+    run to its end."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_prints_one_line_and_closes_the_log(tmp_path: Path) -> None:
     """SIGINT to the CLI process (what it prints and does with the log; the workers' share
     of a terminal's Ctrl-C is the executor's). The simulation runs in worker processes: a
@@ -420,7 +428,8 @@ def test_ctrl_c_prints_one_line_and_closes_the_log(tmp_path: Path) -> None:
             "realizations=20", "--seed", "1", "--executor", "processes", "--quiet",
             "--out", str(path)]
     env = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a crash shows where
-    with subprocess.Popen(argv, stderr=subprocess.PIPE, text=True, env=env) as run:
+    with subprocess.Popen(argv, stderr=subprocess.PIPE, text=True, env=env,
+                          preexec_fn=_interruptible) as run:
         deadline, seen, unreadable = time.monotonic() + 120, 0, 0
         while time.monotonic() < deadline and run.poll() is None and seen < 3:
             time.sleep(0.2)
