@@ -656,7 +656,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="with --p-start: trace towards decreasing p")
     trace.add_argument("--x-start", type=_vector, metavar="X",
                        help="with --p-start: the state the simulation starts from (default: "
-                            "the middle of the model's coarse bounds)")
+                            "the model's start_state, or the middle of its coarse bounds)")
     trace.add_argument("--option", dest="options", action="append", default=[],
                        metavar="NAME=VALUE",
                        help="continuator parameter, e.g. --option max_points=40; a "

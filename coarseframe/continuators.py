@@ -60,13 +60,24 @@ def _steady_state(phi: CoarseTimestepper, x: np.ndarray, p: float, transient: fl
     return steady
 
 
+def default_start_state(model: Any) -> np.ndarray:
+    """Where a start simulates from when it names no state: the model's optional
+    ``start_state`` (for a model whose box holds states it refuses, e.g. coverages that must
+    sum to at most 1), else the middle of its coarse bounds (0 where unbounded)."""
+    declared = getattr(model, "start_state", None)
+    if declared is not None:
+        return np.asarray(declared, dtype=np.float64)
+    lo, hi = np.array(model.coarse_bounds, dtype=np.float64).T
+    return np.where(np.isfinite(lo + hi), (lo + hi) / 2, 0.0)
+
+
 @attrs.frozen(kw_only=True)
 class Start:
     """Where a trace begins: two known points, or a parameter value to simulate at (None: the
     continuator's default, the lower end of its p_range).
 
     From a parameter value the first point is the stable steady state reached by simulation
-    from ``x`` (default: the middle of the coarse bounds), the second the one reached at
+    from ``x`` (default: :func:`default_start_state`), the second the one reached at
     ``p + direction * first_step * max(1, |p|)`` from the first. The simulation first runs
     through the transient with growing horizons, for up to ``transient`` model horizons of
     simulated time, then settles at the model's own horizon.
@@ -105,8 +116,7 @@ class Start:
             if np.allclose(np.append(*self.points[0]), np.append(*self.points[1])):
                 raise InputError("the two starting points coincide; give two distinct points")
             return [d[0] for d in described], [d[1] for d in described]
-        lo, hi = np.array(phi.model.coarse_bounds, dtype=np.float64).T
-        x = np.where(np.isfinite(lo + hi), (lo + hi) / 2, 0.0) if self.x is None else self.x
+        x = default_start_state(phi.model) if self.x is None else self.x
         p0 = phi.check_parameter(default_p if self.p is None else self.p)
         p1 = phi.check_parameter(p0 + self.direction * self.first_step * max(1.0, abs(p0)))
         points, noises = [], []

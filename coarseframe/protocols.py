@@ -50,6 +50,10 @@ class Timestepper(Protocol):
     the CLI's ``--timeout`` overrides it). Declare one when a step can hang or run away;
     with a timeout the ``"serial"`` executor runs the model in a worker process, the only
     place a hung compiled loop can be stopped (see :mod:`coarseframe.coarse`).
+    A model whose box ``coarse_bounds`` holds states it refuses (coverages summing to more
+    than 1, say) declares where to begin instead: ``start_state``, the state a trace simulates
+    from by default (else the middle of the bounds), and ``reference_states``, the ``(x, p)``
+    pairs a stochastic model is checked against its reference at (else a diagonal of the box).
 
     Bounds are a contract: declare the physically meaningful ``parameter_bounds`` (the
     framework refuses other values and stops a closed loop that leaves them), and

@@ -16,7 +16,7 @@ visibly changes. What "visibly" means depends on the noise:
   the mean per-step covariance (the long-run variance of a linear AR(1) process).
 
 Either way, iterates that move away (``patience`` successive differences, each clearly above the
-noise, growing) and a stationary-looking window with |mu| >= 1 are failures, not convergence:
+noise, growing, to the largest difference so far) and a stationary-looking window with |mu| >= 1 are failures, not convergence:
 simulation cannot converge to an unstable steady state, and must not say it did.
 
 :func:`coarse_newton` solves F(x) = x - Phi_T(x, p) = 0 and finds unstable states as well. For a
@@ -73,6 +73,8 @@ class _Differences:
         self.recent: deque[float | None] = deque(maxlen=patience)  # None: not measurable
         self.measured: deque[float] = deque(maxlen=patience)
         self.previous: float | None = None
+        self.record = 0.0
+        self.new_record = False
 
     def add(self, norm: float, floor: float) -> None:
         if self.previous is not None:
@@ -80,11 +82,16 @@ class _Differences:
             self.recent.append(ratio)
             if ratio is not None:
                 self.measured.append(ratio)
+        self.new_record = norm > self.record
+        self.record = max(self.record, norm)
         self.previous = norm
 
     def growing(self) -> bool:
-        """The last ``patience`` ratios are all measured and at least 1."""
-        return (len(self.recent) == self.patience
+        """The last ``patience`` ratios are all measured and at least 1, and the last
+        difference is the largest so far. A stable focus of a non-normal map has stretches of
+        growing differences (the spiral sweeps the long axis of an ellipse) that stay below
+        the earlier ones; moving away from a steady state outgrows them all."""
+        return (self.new_record and len(self.recent) == self.patience
                 and all(r is not None and r >= 1 for r in self.recent))
 
     def contraction(self) -> float | None:

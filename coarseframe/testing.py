@@ -211,11 +211,16 @@ def reference_states(model: Timestepper,
                      fractions: Sequence[float] = DEFAULT_FRACTIONS) -> list[State]:
     """States to compare a model with its reference at when none are given.
 
-    State k has every coarse variable at ``fractions[k]`` of its bounds and p at the same
-    fraction of the model's ``trace_range`` (the window ``coarseframe trace`` follows), or at
-    ``parameter_default`` when the model declares no range: a diagonal across the box a trace
-    explores, away from the edges where a lattice model's boundary effects live.
+    A model's optional ``reference_states`` attribute ((x, p) pairs) is used as it is (for a
+    model whose box holds states it refuses, e.g. coverages that must sum to at most 1).
+    Otherwise state k has every coarse variable at ``fractions[k]`` of its bounds and p at the
+    same fraction of the model's ``trace_range`` (the window ``coarseframe trace`` follows), or
+    at ``parameter_default`` when the model declares no range: a diagonal across the box a
+    trace explores, away from the edges where a lattice model's boundary effects live.
     """
+    declared = getattr(model, "reference_states", None)
+    if declared is not None:
+        return [([float(v) for v in x], float(p)) for x, p in declared]
     box = [(float(lo), float(hi)) for lo, hi in model.coarse_bounds]
     unbounded = [name for name, (lo, hi) in zip(model.coarse_names, box, strict=True)
                  if not (math.isfinite(lo) and math.isfinite(hi))]

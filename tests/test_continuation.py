@@ -20,6 +20,7 @@ from coarseframe.design import DiscreteLQR, PolePlacement
 from coarseframe.feedback import FeedbackCorrector
 from coarseframe.observe import Broadcast, Collect
 from coarseframe.results import Branch
+from coarseframe.steady import relax
 
 FOLDS_KR = (26.020412504, 3.959587496)
 
@@ -243,16 +244,17 @@ def test_weak_authority_design_keeps_stable_modes_in_place():
 
 def test_the_default_start_runs_through_a_slow_transient(registry):
     """Schlögl's mean field at k3 = 40 from the middle of its bounds (x = 750) creeps past the
-    ghost of the vanished upper states and speeds up: read at the model's horizon alone that
-    looks like moving away; with growing horizons the start reaches the one stable state."""
+    ghost of the vanished upper states and speeds up; with growing horizons the start reaches
+    the one stable state. Without them it does too, at the model's horizon: the differences
+    grow past the ghost, but stay below the first ones, so that is not moving away."""
     model = registry.create("timestepper", "schlogl-ode")
     phi = CoarseTimestepper(model)
     points, _ = Start.at_parameter(40.0).build(phi, FiniteDifference(), Broadcast(), 40.0)
     exact = model.steady_states(40.0)
     assert len(exact) == 1 and points[0].x[0] == pytest.approx(exact[0], rel=1e-9)
     assert points[0].coarse_steps < 60
-    with pytest.raises(InputError, match="iterates move away"):
-        Start.at_parameter(40.0, transient=0).build(phi, FiniteDifference(), Broadcast(), 40.0)
+    slow = relax(phi, [750.0], 40.0)
+    assert slow.success and slow.x[0] == pytest.approx(exact[0], rel=1e-9)
 
 
 @pytest.mark.parametrize("name", ["schlogl-ode", "cubic"])

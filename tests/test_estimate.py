@@ -16,6 +16,7 @@ from coarseframe.jacobian import FiniteDifference, lattice_quantum, linearize, s
 from coarseframe.observe import Broadcast, Collect
 from coarseframe.results import Seed
 from coarseframe.steady import coarse_newton, drift, relax
+from test_subspace import LinearMap
 
 KR = 10.0  # three steady states: lower (stable), middle (unstable), upper (stable)
 
@@ -90,6 +91,36 @@ def test_simulation_never_claims_the_unstable_branch(phi, branches, offset):
     middle = branches["middle"]
     result = relax(phi, [middle + offset], KR)
     assert not (result.success and abs(result.x[0] - middle) < 0.05)
+    assert not result.success and "move away" in result.message
+
+
+def focus(modulus: float, stretch: float = 10.0) -> LinearMap:
+    """x -> S R S^-1 x: a focus with multipliers modulus * exp(+-0.15 i), the rotation R
+    seen through the shear S, so that successive differences grow for stretches of 5 steps
+    at modulus 0.85 (the spiral sweeps the long axis of an ellipse)."""
+    angle = 0.15
+    rotation = modulus * np.array([[math.cos(angle), -math.sin(angle)],
+                                   [math.sin(angle), math.cos(angle)]])
+    shear = np.array([[1.0, stretch], [0.0, 1.0]])
+    return LinearMap(shear @ rotation @ np.linalg.inv(shear), np.zeros(2))
+
+
+def test_simulation_converges_on_a_non_normal_stable_focus():
+    model = focus(0.85)
+    x = [1.0, 0.0]
+    norms = [np.linalg.norm(model.A @ x - x)]
+    for _ in range(40):
+        x = model.A @ x
+        norms.append(np.linalg.norm(model.A @ x - x))
+    assert np.all(np.diff(norms[4:10]) > 0)  # 5 growing differences: "moving away" before
+    result = relax(CoarseTimestepper(model), [1.0, 0.0], 0.0, max_steps=400)
+    assert result.success, result.message
+    assert np.abs(result.x).max() < 1e-11
+
+
+@pytest.mark.parametrize("start", [[1e-6, 0.0], [0.0, 1e-3]])
+def test_simulation_never_claims_an_unstable_focus(start):
+    result = relax(CoarseTimestepper(focus(1.05)), start, 0.0)
     assert not result.success and "move away" in result.message
 
 
