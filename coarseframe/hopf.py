@@ -2,12 +2,18 @@
 branch points (the ``hopf`` detector).
 
 The test function is |mu| - 1 of the leading complex pair (the complex multiplier of largest
-modulus). Where it changes sign between neighbouring points, beyond the noise, the crossing
-is located by regula falsi along the branch: the point at the interpolated fraction of the
-bracket is solved for (a continuation step from the bracket's left end), the bracket keeps
-the part the sign change is in, until the location stops moving. The reported frequency is
-arg(mu) / T of the pair at the crossing: the angular frequency of the oscillation that is
-born there, up to the aliasing of a coarse map (only |omega| T < pi is seen as such).
+modulus). A pair that collided on the real axis between the two points (an unstable focus
+turning into a node, say, when one step took the branch over a Hopf point and a fold at
+once) is continued by the two real multipliers nearest the other end's pair, with
+sqrt(mu_1 mu_2) - 1 as the test function and angle 0: it is |mu| - 1 of a complex pair, and
+continuous through the collision. Where the test function changes sign between neighbouring
+points, beyond the noise, the crossing is located by regula falsi along the branch: the
+point at the interpolated fraction of the bracket is solved for (a continuation step from
+the bracket's left end), the bracket keeps the part the sign change is in, until the
+location stops moving. A zero between two real pairs is a neutral saddle (mu_1 mu_2 = 1),
+not a Hopf point, and is not reported. The reported frequency is arg(mu) / T of the pair at
+the crossing: the angular frequency of the oscillation that is born there, up to the
+aliasing of a coarse map (only |omega| T < pi is seen as such).
 
 Standard errors come from the noise, as for folds: the interpolation is redone for draws of
 the bracket's multipliers (propagated from A's standard errors through the eigenvectors) and
@@ -25,7 +31,7 @@ from numpy.typing import NDArray
 from coarseframe.arc import stacked
 from coarseframe.detect import DetectionContext
 from coarseframe.jacobian import eigen_sensitivities
-from coarseframe.params import bounded
+from coarseframe.params import bounded, switch
 from coarseframe.results import BranchPoint, SpecialPoint
 
 KIND = "hopf"
@@ -42,57 +48,106 @@ def leading_pair(point: BranchPoint) -> complex | None:
     return None if complex_.size == 0 else complex(complex_[np.argmax(np.abs(complex_))])
 
 
-def _modulus_stderr(point: BranchPoint, mu: complex) -> float:
-    """Standard error of |mu| from A's entrywise standard errors (first order:
-    d mu = l^H dA r / l^H r for the left and right eigenvectors l, r)."""
-    if not (point.A.size and np.any(point.A_stderr > 0)):
-        return 0.0
+@attrs.frozen
+class Pair:
+    """A point's pair of multipliers: complex (``mu`` with positive imaginary part), or the
+    real pair mu_1, mu_2 a complex one collided into (``mu`` = sqrt(mu_1 mu_2), angle 0);
+    ``stderr`` is the standard error of ``|mu|``."""
+
+    mu: complex
+    stderr: float
+    complex: bool
+
+    @property
+    def excess(self) -> float:
+        """|mu| - 1, the test function."""
+        return abs(self.mu) - 1.0
+
+    @property
+    def angle(self) -> float:
+        return abs(float(np.angle(self.mu)))
+
+
+def _sensitivities(point: BranchPoint, mu: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """d mu / d vec(A) for the multipliers ``mu`` of the point's A (rows)."""
     values, gradient = eigen_sensitivities(point.A)
-    sensitivity = gradient[int(np.argmin(np.abs(values - mu)))]
-    radial = (np.conj(mu) / abs(mu) * sensitivity).real
-    return float(np.sqrt(np.sum((radial * point.A_stderr.ravel()) ** 2)))
+    return np.array([gradient[int(np.argmin(np.abs(values - m)))] for m in mu])
 
 
-def _side(point: BranchPoint) -> tuple[int, float]:
-    """(sign of |mu| - 1 of the leading pair, 0 when missing or within the noise; |mu| - 1)."""
+def _pair(point: BranchPoint, reference: complex | None) -> Pair | None:
+    """The point's leading complex pair; without one, the two real multipliers nearest
+    ``reference`` (the other end's complex pair), when their product is positive."""
     mu = leading_pair(point)
-    if mu is None:
-        return 0, math.nan
-    excess = abs(mu) - 1.0
-    if abs(excess) <= Z_SIDE * _modulus_stderr(point, mu):
-        return 0, excess
-    return int(np.sign(excess)), excess
+    noisy = bool(point.A.size and np.any(point.A_stderr > 0))
+    if mu is not None:
+        stderr = 0.0
+        if noisy:  # first order: d|mu| = Re(conj(mu) d mu) / |mu|
+            radial = (np.conj(mu) / abs(mu) * _sensitivities(point, np.array([mu]))[0]).real
+            stderr = float(np.sqrt(np.sum((radial * point.A_stderr.ravel()) ** 2)))
+        return Pair(mu, stderr, True)
+    real = point.multipliers.real
+    if reference is None or real.size < 2:
+        return None
+    a, b = real[np.argsort(np.abs(real - reference))[:2]]
+    if a * b <= 0:
+        return None
+    modulus = math.sqrt(a * b)
+    stderr = 0.0
+    if noisy:  # d sqrt(ab) = (b da + a db) / (2 sqrt(ab))
+        da, db = _sensitivities(point, np.array([a, b], dtype=np.complex128)).real
+        gradient = (b * da + a * db) / (2 * modulus)
+        stderr = float(np.sqrt(np.sum((gradient * point.A_stderr.ravel()) ** 2)))
+    return Pair(complex(modulus), stderr, False)
 
 
-def crosses_circle(first: BranchPoint, second: BranchPoint) -> bool:
+def _pairs(first: BranchPoint, second: BranchPoint, *,
+           real_pairs: bool = True) -> tuple[Pair | None, Pair | None]:
+    """The two points' pairs: a real pair only opposite a complex one (and with
+    ``real_pairs``), continued from it."""
+    mu = [leading_pair(first), leading_pair(second)]
+    if not real_pairs or None not in mu:
+        return _pair(first, None), _pair(second, None)
+    return _pair(first, mu[1]), _pair(second, mu[0])
+
+
+def _side(pair: Pair | None) -> int:
+    """Sign of |mu| - 1, 0 when missing or within the noise."""
+    if pair is None or abs(pair.excess) <= Z_SIDE * pair.stderr:
+        return 0
+    return int(np.sign(pair.excess))
+
+
+def crosses_circle(first: BranchPoint, second: BranchPoint, *, real_pairs: bool = True) -> bool:
     """Whether a complex pair crossed the unit circle between two points, beyond the noise."""
-    a, b = _side(first)[0], _side(second)[0]
+    a, b = (_side(pair) for pair in _pairs(first, second, real_pairs=real_pairs))
     return a != 0 and b != 0 and a != b
 
 
-def _fraction(first: BranchPoint, second: BranchPoint) -> float:
-    """Where along the bracket |mu| - 1 vanishes, by linear interpolation."""
-    a, b = _side(first)[1], _side(second)[1]
+def _fraction(pairs: tuple[Pair, Pair], weights: tuple[float, float] = (1.0, 1.0)) -> float:
+    """Where along the bracket |mu| - 1 vanishes, by linear interpolation (of the ends' values
+    times ``weights``: the Illinois variant of regula falsi halves the weight of an end kept
+    twice, so that both ends close in)."""
+    a, b = (pair.excess * w for pair, w in zip(pairs, weights, strict=True))
     return float(np.clip(a / (a - b), 0.0, 1.0))
 
 
-def _located(first: BranchPoint, second: BranchPoint) -> tuple[Vector, complex]:
-    """The interpolated crossing (x, p) and the pair's multiplier there."""
-    t = _fraction(first, second)
+def _located(first: BranchPoint, second: BranchPoint,
+             pairs: tuple[Pair, Pair]) -> tuple[Vector, float]:
+    """The interpolated crossing (x, p) and the pair's |arg mu| there."""
+    t = _fraction(pairs)
     z = (1 - t) * stacked(first) + t * stacked(second)
-    mu = (1 - t) * leading_pair(first) + t * leading_pair(second)
-    return z, mu
+    return z, abs(float(np.angle((1 - t) * pairs[0].mu + t * pairs[1].mu)))
 
 
-def _noise(first: BranchPoint, second: BranchPoint, rng: np.random.Generator,
-           draws: int) -> tuple[Vector, float]:
+def _noise(first: BranchPoint, second: BranchPoint, pairs: tuple[Pair, Pair],
+           rng: np.random.Generator, draws: int) -> tuple[Vector, float]:
     """Spread of the interpolated (x, p) and of |arg mu| over draws of the bracket's ends."""
-    spreads = [_modulus_stderr(pt, leading_pair(pt)) for pt in (first, second)]
+    spreads = [pair.stderr for pair in pairs]
     if not any(spreads) and not any(np.any(pt.z_covariance) for pt in (first, second)):
         return np.zeros(len(first.x) + 1), 0.0
-    a, b = _side(first)[1], _side(second)[1]
+    a, b = (pair.excess for pair in pairs)
     z0, z1 = stacked(first), stacked(second)
-    angle = [abs(np.angle(leading_pair(pt))) for pt in (first, second)]
+    angle = [pair.angle for pair in pairs]
     located, angles = [], []
     for _ in range(draws):
         da, db = a + spreads[0] * rng.standard_normal(), b + spreads[1] * rng.standard_normal()
@@ -120,38 +175,53 @@ class HopfDetector:
                                      doc="deterministic models: most extra points per Hopf point")
     draws: int = bounded(400, 2, 100_000, integer=True,
                          doc="noise draws behind a Hopf point's standard error")
+    real_pairs: bool = switch(True, doc="continue a complex pair at one end of a bracket by "
+                                        "the real pair it collided into at the other")
+    illinois: bool = switch(True, doc="refine by the Illinois variant of regula falsi (an end "
+                                      "kept twice counts half), which closes the bracket from "
+                                      "both sides, not from one")
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
-        if len(points) < 2 or not crosses_circle(points[-2], points[-1]):
+        if len(points) < 2 or not crosses_circle(points[-2], points[-1],
+                                                 real_pairs=self.real_pairs):
             return []
         left, right = points[-2], points[-1]
         noisy = any(np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in (left, right))
         budget = self.refinements if noisy else self.exact_refinements
+        pairs = _pairs(left, right, real_pairs=self.real_pairs)
         change = math.inf
-        z, _ = _located(left, right)
+        z, _ = _located(left, right, pairs)
+        weights, kept = [1.0, 1.0], -1
         for _ in range(budget):
-            inner = context.solve_between(left, right, _fraction(left, right))
-            if inner is None or leading_pair(inner) is None:
+            inner = context.solve_between(left, right, _fraction(pairs, tuple(weights)))
+            if inner is None:
                 break
-            if crosses_circle(left, inner):
-                right = inner
-            elif crosses_circle(inner, right):
-                left = inner
+            if crosses_circle(left, inner, real_pairs=self.real_pairs):
+                right, end = inner, 0
+            elif crosses_circle(inner, right, real_pairs=self.real_pairs):
+                left, end = inner, 1
             else:
                 break
-            moved, _ = _located(left, right)
+            if self.illinois:  # ``end`` was kept: halve its weight if it was kept before
+                halved = weights[end] / 2 if end == kept else 1.0
+                weights, kept = [1.0, 1.0], end
+                weights[end] = halved
+            pairs = _pairs(left, right, real_pairs=self.real_pairs)
+            moved, _ = _located(left, right, pairs)
             change = float(abs(moved[-1] - z[-1]))
             z = moved
             if change <= context.tolerance * (1.0 + abs(z[-1])):
                 break
-        z, mu = _located(left, right)
-        spread, angle_spread = _noise(left, right, np.random.default_rng(0), self.draws)
+        if not any(pair.complex for pair in pairs):
+            return []  # mu_1 mu_2 = 1 of a real pair: a neutral saddle
+        z, angle = _located(left, right, pairs)
+        spread, angle_spread = _noise(left, right, pairs, np.random.default_rng(0), self.draws)
         horizon = context.phi.horizon
         # unrefined, a linear interpolation is known only to within the bracket
         interpolation = abs(right.p - left.p) / 2 if change == math.inf else change
         return [SpecialPoint(kind=KIND, x=z[:-1], x_stderr=spread[:-1], p=z[-1],
                              p_stderr=math.hypot(spread[-1], interpolation),
                              after=len(points) - 2, detector=KIND,
-                             frequency=abs(np.angle(mu)) / horizon,
+                             frequency=angle / horizon,
                              frequency_stderr=angle_spread / horizon)]

@@ -134,9 +134,9 @@ class CoOxidationKinetics:
     coarse_bounds = ((0.0, 1.0), (0.0, 1.0), (0.0, 1.0))
     parameter = "q2"
     parameter_bounds = (0.0, Q2_MAX)
-    trace_range = (1.0, 1.1)
+    trace_range = (0.9, 1.2)
     """Both folds and both Hopf points (1.041 < q2 < 1.053) inside."""
-    start_state = (0.1, 0.2, 0.5)
+    start_state = (0.15, 0.12, 0.52)
     """A surface state near the low-q2 branch (the middle of the box is no surface state)."""
     reference_states = (((0.1, 0.2, 0.5), 1.0), ((0.05, 0.3, 0.45), 1.05),
                         ((0.02, 0.5, 0.3), 1.1))
