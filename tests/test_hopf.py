@@ -11,7 +11,7 @@ import pytest
 
 from coarseframe import CoarseTimestepper
 from coarseframe.continuators import FeedbackContinuator, NewtonContinuator, Start
-from coarseframe.hopf import crosses_circle, leading_pair
+from coarseframe.hopf import HopfDetector, crosses_circle, leading_pair
 from coarseframe.results import BranchPoint
 
 OMEGA, T = 1.3, 1.0
@@ -77,3 +77,60 @@ def test_the_normal_forms_hopf_point_is_located_with_its_frequency(continuator):
     assert hopf[0].frequency == pytest.approx(OMEGA, rel=1e-8)
     stable = [pt.stable for pt in branch.points]
     assert stable == sorted(stable, reverse=True) and not stable[-1]  # settled beyond it too
+
+
+def _point(A: np.ndarray, p: float = 0.0) -> BranchPoint:
+    mu = np.linalg.eigvals(A)
+    m = len(A)
+    return BranchPoint(x=np.zeros(m), x_stderr=np.zeros(m), p=p, p_stderr=0.0,
+                       eigenvalues=np.column_stack([mu.real, mu.imag]),
+                       stable=bool(np.all(np.abs(mu) < 1)), coarse_steps=1, A=A,
+                       A_stderr=np.zeros((m, m)), B=np.ones(m), B_stderr=np.zeros(m))
+
+
+def _focus(modulus: float, angle: float = 0.3) -> np.ndarray:
+    """A pair modulus * exp(+-i angle) beside a fast real multiplier 0.01."""
+    c, s = math.cos(angle), math.sin(angle)
+    A = np.diag([0.0, 0.0, 0.01])
+    A[:2, :2] = modulus * np.array([[c, -s], [s, c]])
+    return A
+
+
+def test_a_pair_that_collided_on_the_real_axis_is_continued_by_the_real_pair():
+    """A stable focus on one side, a saddle (real 1.3 and 0.9, product > 1) on the other: the
+    pair crossed the circle and then collided (one step over a Hopf point and a fold). Two
+    real pairs (a neutral saddle between them) are no Hopf crossing."""
+    stable_focus, saddle = _point(_focus(0.95)), _point(np.diag([1.3, 0.9, 0.01]))
+    assert leading_pair(saddle) is None
+    assert crosses_circle(stable_focus, saddle) and crosses_circle(saddle, stable_focus)
+    assert not crosses_circle(stable_focus, saddle, real_pairs=False)
+    assert not crosses_circle(_point(np.diag([1.3, 0.7, 0.01])), saddle)
+
+
+@attrs.define
+class _Context:
+    """What the detector asks of a trace, for points whose pair has modulus exp(g(p)),
+    g(p) = (exp(2 (p + 0.5)) - e) / 10: convex, zero at p = 0."""
+
+    points: tuple
+    tolerance: float = 1e-12
+    phi: object = attrs.field(factory=lambda: type("Phi", (), {"horizon": 1.0})())
+
+    @staticmethod
+    def at(p: float) -> BranchPoint:
+        g = (math.exp(2 * (p + 0.5)) - math.e) / 10
+        return _point(_focus(math.exp(g)), p)
+
+    def solve_between(self, left, right, fraction):
+        return self.at(left.p + fraction * (right.p - left.p))
+
+
+@pytest.mark.parametrize("illinois", [True, False])
+def test_illinois_refinement_closes_in_where_plain_regula_falsi_stalls(illinois):
+    context = _Context((_Context.at(-0.5), _Context.at(0.5)))
+    found = HopfDetector(illinois=illinois).detect(context)
+    assert len(found) == 1 and found[0].frequency == pytest.approx(0.3, rel=1e-12)
+    if illinois:
+        assert abs(found[0].p) < 1e-10 and found[0].p_stderr < 1e-10
+    else:  # one end stays put; 12 refinements leave it far off
+        assert abs(found[0].p) > 1e-6
