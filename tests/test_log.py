@@ -361,3 +361,21 @@ def test_an_unwritable_log_path_is_an_input_error(tmp_path: Path) -> None:
         with pytest.raises(LogError, match="cannot write log file"):
             Recorder("/dev/full")
 
+
+
+def test_a_format_4_config_runs_the_hopf_detector_as_format_4_did():
+    """Format 5 added the hopf detector's real_pairs and illinois options: a format-4 config
+    gets them off, whether it chose its detectors (its own settings kept) or ran the
+    defaults."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    def choice(name, **params):
+        return {TYPE_KEY: "coarseframe.run:Choice", "name": name, "params": params}
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "continuator": "feedback"}
+    assert record(config, 4)["detectors"] == [
+        choice("fold"), choice("hopf", real_pairs=False, illinois=False)]
+    chosen = {**config, "detectors": [choice("hopf", illinois=True)]}
+    assert record(chosen, 4)["detectors"] == [choice("hopf", real_pairs=False, illinois=True)]
+    assert record(config, 5) == config

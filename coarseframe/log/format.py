@@ -15,10 +15,11 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
-stochastic models too (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+stochastic models too; 5: the hopf detector's real_pairs and illinois options (see
+:mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -1,5 +1,10 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 5 (the ``hopf`` detector): a complex pair at one end of a bracket is continued by the
+real pair it collided into at the other (``real_pairs``), and Hopf points are refined by the
+Illinois variant of regula falsi (``illinois``); a format-4 config runs the detector with
+both off, as it did (:func:`_format_4`).
+
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
 (the forward ones were biased by several standard errors where Phi_T is curved), grown on one
@@ -74,7 +79,11 @@ def record(data: Any, version: int) -> Any:
         data = _format_1(data)
     if version < 3:
         data = _format_2(data)
-    return _format_3(data) if version < 4 else data
+    if version < 4:
+        data = _format_3(data)
+    if version < 5:
+        data = _format_4(data)
+    return data
 
 
 _FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0,
@@ -167,3 +176,22 @@ def _format_3(data: Any) -> Any:
         return data
     params = {**_FORMAT_3_ESTIMATOR, **(estimator.get("params") or {})}
     return {**data, "estimator": {**estimator, "params": params}}
+
+
+_FORMAT_4_HOPF = {"real_pairs": False, "illinois": False}
+"""The ``hopf`` detector options added with format 5, at the values that redo format 4."""
+
+
+def _format_4(data: Any) -> Any:
+    """A config of format 4 or older runs its ``hopf`` detector with the format-4 options
+    (unless it set them); one that chose no detectors ran the defaults, fold and hopf, and
+    names them."""
+    if not _arclength_config(data):
+        return data
+    detectors = data.get("detectors")
+    if detectors is None:
+        detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": name, "params": {}}
+                     for name in ("fold", "hopf")]
+    detectors = [{**d, "params": {**_FORMAT_4_HOPF, **(d.get("params") or {})}}
+                 if isinstance(d, dict) and d.get("name") == "hopf" else d for d in detectors]
+    return {**data, "detectors": detectors}
