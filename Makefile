@@ -8,12 +8,14 @@ STAMP   = $(VENV)/.installed
 
 $(STAMP): pyproject.toml plugins/no-oxidation-ode/pyproject.toml plugins/no-oxidation-kmc/pyproject.toml \
 		plugins/reaction-network/pyproject.toml \
+		plugins/co-oxidation-ode/pyproject.toml plugins/co-oxidation-kmc/pyproject.toml \
 		examples/cubic-plugin/pyproject.toml examples/tubular-reactor/pyproject.toml \
 		examples/no-chain/pyproject.toml examples/components-plugin/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e ".[test,dask]" -e plugins/no-oxidation-ode -e plugins/no-oxidation-kmc \
 		-e plugins/reaction-network \
+		-e plugins/co-oxidation-ode -e plugins/co-oxidation-kmc \
 		-e examples/cubic-plugin -e examples/tubular-reactor \
 		-e examples/no-chain -e examples/components-plugin
 	touch $(STAMP)

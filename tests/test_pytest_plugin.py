@@ -53,6 +53,7 @@ def installed(pytester: pytest.Pytester, monkeypatch: pytest.MonkeyPatch) -> pyt
         coarseframe_reference_params =
             fake-right rate=2.0
             no-oxidation-kmc sites=10000 realizations=40
+            co-oxidation-kmc sites=10000 realizations=40
     """)
     return pytester
 
