@@ -7,13 +7,15 @@ turning into a node, say, when one step took the branch over a Hopf point and a 
 once) is continued by the two real multipliers nearest the other end's pair, with
 sqrt(mu_1 mu_2) - 1 as the test function and angle 0: it is |mu| - 1 of a complex pair, and
 continuous through the collision. Where the test function changes sign between neighbouring
-points, beyond the noise, the crossing is located by regula falsi along the branch: the
-point at the interpolated fraction of the bracket is solved for (a continuation step from
-the bracket's left end), the bracket keeps the part the sign change is in, until the
-location stops moving. A zero between two real pairs is a neutral saddle (mu_1 mu_2 = 1),
-not a Hopf point, and is not reported. The reported frequency is arg(mu) / T of the pair at
-the crossing: the angular frequency of the oscillation that is born there, up to the
-aliasing of a coarse map (only |omega| T < pi is seen as such).
+points, beyond the noise (a point within the noise of |mu| = 1 is bridged: the next one is
+compared with the last point before it whose side was decided), the crossing is located by
+regula falsi along the branch: the point at the interpolated fraction of the bracket is
+solved for (a continuation step from the bracket's left end), the bracket keeps the part the
+sign change is in, until the location stops moving. A zero between two real pairs is a
+neutral saddle (mu_1 mu_2 = 1), not a Hopf point, and is not reported. The reported
+frequency is arg(mu) / T of the pair at the crossing: the angular frequency of the
+oscillation that is born there, up to the aliasing of a coarse map (only |omega| T < pi is
+seen as such).
 
 Standard errors come from the noise, as for folds: the interpolation is redone for draws of
 the bracket's multipliers (propagated from A's standard errors through the eigenvectors) and
@@ -180,13 +182,31 @@ class HopfDetector:
     illinois: bool = switch(True, doc="refine by the Illinois variant of regula falsi (an end "
                                       "kept twice counts half), which closes the bracket from "
                                       "both sides, not from one")
+    bridge: bool = switch(True, doc="compare a point with the last one whose side of the "
+                                    "circle the noise decides, over points within the noise of "
+                                    "|mu| = 1 (a crossing that lands on one is not missed)")
+
+    def _bracket(self, points: tuple[BranchPoint, ...]) -> int | None:
+        """Index of the point a crossing ends the branch at, from the newest point back:
+        the one before it, or with ``bridge`` the last one decided; None without a crossing."""
+        newest = points[-1]
+        for index in range(len(points) - 2, -1, -1):
+            sides = [_side(pair) for pair in _pairs(points[index], newest,
+                                                      real_pairs=self.real_pairs)]
+            if sides[1] == 0:
+                return None
+            if sides[0] != 0:
+                return index if sides[0] != sides[1] else None
+            if not self.bridge:
+                return None
+        return None
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
-        if len(points) < 2 or not crosses_circle(points[-2], points[-1],
-                                                 real_pairs=self.real_pairs):
+        start = self._bracket(points) if len(points) >= 2 else None
+        if start is None:
             return []
-        left, right = points[-2], points[-1]
+        left, right = points[start], points[-1]
         noisy = any(np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in (left, right))
         budget = self.refinements if noisy else self.exact_refinements
         pairs = _pairs(left, right, real_pairs=self.real_pairs)
@@ -222,6 +242,6 @@ class HopfDetector:
         interpolation = abs(right.p - left.p) / 2 if change == math.inf else change
         return [SpecialPoint(kind=KIND, x=z[:-1], x_stderr=spread[:-1], p=z[-1],
                              p_stderr=math.hypot(spread[-1], interpolation),
-                             after=len(points) - 2, detector=KIND,
+                             after=start, detector=KIND,
                              frequency=angle / horizon,
                              frequency_stderr=angle_spread / horizon)]

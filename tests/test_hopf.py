@@ -134,3 +134,17 @@ def test_illinois_refinement_closes_in_where_plain_regula_falsi_stalls(illinois)
         assert abs(found[0].p) < 1e-10 and found[0].p_stderr < 1e-10
     else:  # one end stays put; 12 refinements leave it far off
         assert abs(found[0].p) > 1e-6
+
+
+def test_a_crossing_onto_a_point_within_the_noise_is_bridged():
+    """Stable, then a point with |mu| - 1 within 3 standard errors of 0, then unstable: the
+    crossing is found between the outer two (and not again at the next point)."""
+    inside, noisy, outside = _map_point(-0.05), _map_point(0.001, stderr=0.01), _map_point(0.05)
+    context = attrs.evolve(_Context((inside, noisy, outside)), tolerance=1e-12)
+    bridged = HopfDetector(exact_refinements=0).detect(context)
+    assert len(bridged) == 1 and bridged[0].after == 0
+    a, b = math.expm1(-0.05), math.expm1(0.05)  # |mu| - 1 at the ends, interpolated
+    assert bridged[0].p == pytest.approx(-0.05 + 0.1 * a / (a - b), abs=1e-15)
+    assert HopfDetector(bridge=False).detect(context) == []
+    later = attrs.evolve(context, points=(inside, noisy, outside, _map_point(0.1)))
+    assert HopfDetector().detect(later) == []

@@ -18,7 +18,7 @@ FORMAT_RECORD = "coarseframe"
 FORMAT_VERSION = 5
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
-stochastic models too; 5: the hopf detector's real_pairs and illinois options (see
+stochastic models too; 5: the hopf detector's real_pairs, illinois and bridge options (see
 :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

@@ -1,9 +1,10 @@
 """Logs of older format versions, read in today's record vocabulary.
 
 Format 5 (the ``hopf`` detector): a complex pair at one end of a bracket is continued by the
-real pair it collided into at the other (``real_pairs``), and Hopf points are refined by the
-Illinois variant of regula falsi (``illinois``); a format-4 config runs the detector with
-both off, as it did (:func:`_format_4`).
+real pair it collided into at the other (``real_pairs``), Hopf points are refined by the
+Illinois variant of regula falsi (``illinois``), and a point within the noise of |mu| = 1 is
+bridged (``bridge``); a format-4 config runs the detector with all three off, as it did
+(:func:`_format_4`).
 
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
@@ -178,7 +179,7 @@ def _format_3(data: Any) -> Any:
     return {**data, "estimator": {**estimator, "params": params}}
 
 
-_FORMAT_4_HOPF = {"real_pairs": False, "illinois": False}
+_FORMAT_4_HOPF = {"real_pairs": False, "illinois": False, "bridge": False}
 """The ``hopf`` detector options added with format 5, at the values that redo format 4."""
 
 
