@@ -97,10 +97,12 @@ def distance_to_curve(z: np.ndarray, covariance: np.ndarray) -> float:
         d = z - branch(theta_o)
         return float(d @ inverse @ d)
 
-    grid = np.linspace(1e-4, 0.3, 3000)
+    grid = np.linspace(1e-3, 0.3, 3000)
     start = grid[int(np.argmin([squared(t) for t in grid]))]
-    best = minimize_scalar(squared, bracket=(start - 1e-4, start, start + 1e-4))
-    return float(np.sqrt(best.fun))
+    spacing = grid[1] - grid[0]
+    best = minimize_scalar(squared, bounds=(start - spacing, start + spacing), method="bounded",
+                           options={"xatol": 1e-12})
+    return float(np.sqrt(min(best.fun, squared(start))))
 
 
 def trace(model: str, continuator: str, out: Path, extra: list[str]) -> tuple[Path, float]:

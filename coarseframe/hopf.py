@@ -59,6 +59,8 @@ class Pair:
     mu: complex
     stderr: float
     complex: bool
+    angle_stderr: float = 0.0
+    """Standard error of |arg mu| (0 for a real pair, whose angle is 0 by definition)."""
 
     @property
     def excess(self) -> float:
@@ -82,11 +84,12 @@ def _pair(point: BranchPoint, reference: complex | None) -> Pair | None:
     mu = leading_pair(point)
     noisy = bool(point.A.size and np.any(point.A_stderr > 0))
     if mu is not None:
-        stderr = 0.0
-        if noisy:  # first order: d|mu| = Re(conj(mu) d mu) / |mu|
-            radial = (np.conj(mu) / abs(mu) * _sensitivities(point, np.array([mu]))[0]).real
-            stderr = float(np.sqrt(np.sum((radial * point.A_stderr.ravel()) ** 2)))
-        return Pair(mu, stderr, True)
+        stderr = angle_stderr = 0.0
+        if noisy:  # first order: d|mu| = Re(conj(mu) d mu) / |mu|, d arg mu = Im(...) / |mu|^2
+            turned = np.conj(mu) * _sensitivities(point, np.array([mu]))[0]
+            stderr, angle_stderr = (float(np.sqrt(np.sum((g * point.A_stderr.ravel()) ** 2)))
+                                    for g in (turned.real / abs(mu), turned.imag / abs(mu) ** 2))
+        return Pair(mu, stderr, True, angle_stderr)
     real = point.multipliers.real
     if reference is None or real.size < 2:
         return None
@@ -142,8 +145,10 @@ def _located(first: BranchPoint, second: BranchPoint,
 
 
 def _noise(first: BranchPoint, second: BranchPoint, pairs: tuple[Pair, Pair],
-           rng: np.random.Generator, draws: int) -> tuple[Vector, float]:
-    """Spread of the interpolated (x, p) and of |arg mu| over draws of the bracket's ends."""
+           rng: np.random.Generator, draws: int,
+           angle_noise: bool = True) -> tuple[Vector, float]:
+    """Spread of the interpolated (x, p) and of |arg mu| over draws of the bracket's ends
+    (with ``angle_noise``, of their angles too, not only of where between them)."""
     spreads = [pair.stderr for pair in pairs]
     if not any(spreads) and not any(np.any(pt.z_covariance) for pt in (first, second)):
         return np.zeros(len(first.x) + 1), 0.0
@@ -159,7 +164,10 @@ def _noise(first: BranchPoint, second: BranchPoint, pairs: tuple[Pair, Pair],
         ends = [rng.multivariate_normal(z, pt.z_covariance, method="eigh")
                 for z, pt in ((z0, first), (z1, second))]
         located.append((1 - t) * ends[0] + t * ends[1])
-        angles.append((1 - t) * angle[0] + t * angle[1])
+        ends_angle = ([value + pair.angle_stderr * rng.standard_normal()
+                       for value, pair in zip(angle, pairs, strict=True)]
+                      if angle_noise else angle)
+        angles.append((1 - t) * ends_angle[0] + t * ends_angle[1])
     if len(located) < 2:
         return np.full(len(z0), math.nan), math.nan
     return np.std(located, axis=0, ddof=1), float(np.std(angles, ddof=1))
@@ -182,6 +190,8 @@ class HopfDetector:
     illinois: bool = switch(True, doc="refine by the Illinois variant of regula falsi (an end "
                                       "kept twice counts half), which closes the bracket from "
                                       "both sides, not from one")
+    angle_noise: bool = switch(True, doc="a frequency's standard error includes the noise of "
+                                         "the bracket's angles, not only of where between them")
     bridge: bool = switch(True, doc="compare a point with the last one whose side of the "
                                     "circle the noise decides, over points within the noise of "
                                     "|mu| = 1 (a crossing that lands on one is not missed)")
@@ -236,7 +246,8 @@ class HopfDetector:
         if not any(pair.complex for pair in pairs):
             return []  # mu_1 mu_2 = 1 of a real pair: a neutral saddle
         z, angle = _located(left, right, pairs)
-        spread, angle_spread = _noise(left, right, pairs, np.random.default_rng(0), self.draws)
+        spread, angle_spread = _noise(left, right, pairs, np.random.default_rng(0), self.draws,
+                                      self.angle_noise)
         horizon = context.phi.horizon
         # unrefined, a linear interpolation is known only to within the bracket
         interpolation = abs(right.p - left.p) / 2 if change == math.inf else change

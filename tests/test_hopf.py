@@ -148,3 +148,28 @@ def test_a_crossing_onto_a_point_within_the_noise_is_bridged():
     assert HopfDetector(bridge=False).detect(context) == []
     later = attrs.evolve(context, points=(inside, noisy, outside, _map_point(0.1)))
     assert HopfDetector().detect(later) == []
+
+
+@pytest.mark.parametrize("angle_noise", [True, False])
+def test_the_frequency_error_includes_the_noise_of_the_angles(angle_noise):
+    """Pairs of modulus e^-0.1 and e^0.1 at angle OMEGA T, A's entries with standard error
+    0.01: the frequency's standard error against a brute-force one (A drawn at both ends, the
+    interpolation redone), within 15 %; without the ends' angle noise it is far too small."""
+    stderr = 0.01
+    left, right = _map_point(-0.1, stderr), _map_point(0.1, stderr)
+    found = HopfDetector(refinements=0, angle_noise=angle_noise, draws=4000).detect(
+        _Context((left, right)))
+    rng = np.random.default_rng(1)
+    frequencies = []
+    for _ in range(4000):
+        mu = [leading_pair(_point(pt.A + stderr * rng.standard_normal((2, 2)))) for pt in
+              (left, right)]
+        if None in mu or (abs(mu[0]) - 1) * (abs(mu[1]) - 1) >= 0:
+            continue
+        t = (abs(mu[0]) - 1) / (abs(mu[0]) - abs(mu[1]))
+        frequencies.append(abs(np.angle((1 - t) * mu[0] + t * mu[1])) / T)
+    brute = float(np.std(frequencies, ddof=1))
+    if angle_noise:
+        assert found[0].frequency_stderr == pytest.approx(brute, rel=0.15)
+    else:
+        assert found[0].frequency_stderr < 0.3 * brute

@@ -364,9 +364,9 @@ def test_an_unwritable_log_path_is_an_input_error(tmp_path: Path) -> None:
 
 
 def test_a_format_4_config_runs_the_hopf_detector_as_format_4_did():
-    """Format 5 added the hopf detector's real_pairs, illinois and bridge options: a format-4
-    config gets them off, whether it chose its detectors (its own settings kept) or ran the
-    defaults."""
+    """Format 5 added the hopf detector's real_pairs, illinois, bridge and angle_noise
+    options: a format-4 config gets them off, whether it chose its detectors (its own settings
+    kept) or ran the defaults."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
@@ -375,8 +375,9 @@ def test_a_format_4_config_runs_the_hopf_detector_as_format_4_did():
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "continuator": "feedback"}
     assert record(config, 4)["detectors"] == [
-        choice("fold"), choice("hopf", real_pairs=False, illinois=False, bridge=False)]
+        choice("fold"),
+        choice("hopf", real_pairs=False, illinois=False, bridge=False, angle_noise=False)]
     chosen = {**config, "detectors": [choice("hopf", illinois=True)]}
     assert record(chosen, 4)["detectors"] == [
-        choice("hopf", real_pairs=False, illinois=True, bridge=False)]
+        choice("hopf", real_pairs=False, illinois=True, bridge=False, angle_noise=False)]
     assert record(config, 5) == config

@@ -18,8 +18,8 @@ FORMAT_RECORD = "coarseframe"
 FORMAT_VERSION = 5
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
-stochastic models too; 5: the hopf detector's real_pairs, illinois and bridge options (see
-:mod:`coarseframe.log.upgrade` for reading older versions)."""
+stochastic models too; 5: the hopf detector's real_pairs, illinois, bridge and angle_noise
+options (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -2,8 +2,9 @@
 
 Format 5 (the ``hopf`` detector): a complex pair at one end of a bracket is continued by the
 real pair it collided into at the other (``real_pairs``), Hopf points are refined by the
-Illinois variant of regula falsi (``illinois``), and a point within the noise of |mu| = 1 is
-bridged (``bridge``); a format-4 config runs the detector with all three off, as it did
+Illinois variant of regula falsi (``illinois``), a point within the noise of |mu| = 1 is
+bridged (``bridge``), and a frequency's standard error includes the noise of the bracket's
+angles (``angle_noise``); a format-4 config runs the detector with all four off, as it did
 (:func:`_format_4`).
 
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
@@ -179,7 +180,8 @@ def _format_3(data: Any) -> Any:
     return {**data, "estimator": {**estimator, "params": params}}
 
 
-_FORMAT_4_HOPF = {"real_pairs": False, "illinois": False, "bridge": False}
+_FORMAT_4_HOPF = {"real_pairs": False, "illinois": False, "bridge": False,
+                  "angle_noise": False}
 """The ``hopf`` detector options added with format 5, at the values that redo format 4."""
 
 
