@@ -141,9 +141,9 @@ def kmc_rows(path: Path, seconds: float | None) -> list[str]:
     result = stops[-1].branch if stops else None
     points = result.points if result else run.records("branch_point")
     special = result.special_points if result else run.records("special_point")
-    steps = sum(pt.coarse_steps for pt in points[2:])
+    steps = result.coarse_steps if result else sum(pt.coarse_steps for pt in points[2:])
     rows = [f"{path.stem}: {len(points)} points, {steps} coarse steps after the start "
-            f"({steps / max(len(points) - 2, 1):.1f} per point)"
+            f"({steps / len(points):.1f} per point)"
             + (f", stop {result.stop_reason}" if result else ", unfinished")
             + ("" if seconds is None else f", {seconds:.0f} s wall")]
     for sp in special:
@@ -163,6 +163,28 @@ def kmc_rows(path: Path, seconds: float | None) -> list[str]:
     return rows
 
 
+def noise_rows() -> list[str]:
+    """Standard errors of one coarse step: the NO paper-scale KMC at its fold against the
+    CO KMC at its default size at each mean-field special point (seed 1, two workers)."""
+    from coarseframe import CoarseTimestepper, Registry
+
+    registry = Registry()
+    no = CoarseTimestepper(registry.create("timestepper", "no-oxidation-kmc"), seed=1)
+    step = no([0.505156855], 3.959587496)
+    rows = [f"NO paper scale (640000 sites, 100 realizations, T = 0.5) at its fold: stderr "
+            f"{step.stderr[0]:.2g}"]
+    co = CoarseTimestepper(registry.create("timestepper", "co-oxidation-kmc"), seed=1)
+    for kind, u, q2 in [(kind, *reference(kind, x, p)[:2]) for kind, x, p in
+                        [("hopf", [0.078, 0.233, 0.492], 1.041),
+                         ("fold", [0.054, 0.302, 0.460], 1.0522),
+                         ("fold", [0.0247, 0.450, 0.375], 1.042),
+                         ("hopf", [0.0164, 0.524, 0.328], 1.0516)]]:
+        step = co(u, q2)
+        rows.append(f"CO (400000 sites, 100 realizations, T = 2) at the {kind} q2 = {q2:.5f}: "
+                    f"stderr {', '.join(f'{v:.2g}' for v in step.stderr)}")
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("out/co-oxidation"))
@@ -176,6 +198,7 @@ def main() -> None:
         print("\n".join(ode_rows(path, seconds)), flush=True)
     if args.skip_kmc:
         return
+    print("\n".join(noise_rows()), flush=True)
     if args.kmc_log is not None:
         for path in args.kmc_log:
             print("\n".join(kmc_rows(path, None)), flush=True)
