@@ -10,10 +10,12 @@ scipy's root (hybr) on its extended system, F(u, q2) = 0 with det J = 0 (fold) o
 condition c1 c2 = c3 of J's characteristic polynomial (Hopf; c2 = omega^2 > 0), J the analytic
 Jacobian. Reported: relative error of q2, of the state (max norm) and of the frequency.
 
-(b) The KMC at its default size (400000 sites, 100 realizations, T = 2), ``coarseframe trace
-co-oxidation-kmc --continuator C --seed 1 --from X0,P0 --to X1,P1 --p-range 1.02 1.058``
-(from two points of the mean-field branch before the first Hopf point: simulating to a
-steady state would cost hundreds of coarse steps). Reported per special point: q2 +- 2
+(b) The KMC at its default size (400000 sites, 100 realizations, T = 2): the standard errors
+of one coarse step against the NO paper-scale one, then ``coarseframe trace co-oxidation-kmc
+--continuator C --seed 1 --from X0,P0 --to X1,P1 --p-range 1.02 1.058`` for ``newton`` and
+for ``feedback --designer dlqr`` (from two points of the mean-field branch before the first
+Hopf point: simulating to a steady state would cost hundreds of coarse steps; the default
+pole placement does not get through, see benchmarks/co_oxidation.md). Reported per special point: q2 +- 2
 standard errors and whether that covers the mean-field value; per branch point, its distance
 from the mean-field curve in standard errors (the Mahalanobis distance of (x, q2) under the
 point's covariance to the nearest point of the curve, a graph over theta_O). ``--kmc-log``
@@ -203,9 +205,9 @@ def main() -> None:
         for path in args.kmc_log:
             print("\n".join(kmc_rows(path, None)), flush=True)
         return
-    for continuator in ("newton", "feedback"):
+    for continuator, designer in (("newton", []), ("feedback", ["--designer", "dlqr"])):
         path, seconds = trace("co-oxidation-kmc", continuator, args.out,
-                              ["--seed", "1", *KMC_START])
+                              ["--seed", "1", *designer, *KMC_START])
         print("\n".join(kmc_rows(path, seconds)), flush=True)
 
 
