@@ -32,7 +32,7 @@ from coarseframe.folds import FoldDetector
 from coarseframe.hopf import HopfDetector
 from coarseframe.newton import NewtonCorrector
 from coarseframe.observe import Broadcast, Observer
-from coarseframe.params import bounded, component_field
+from coarseframe.params import bounded, component_field, switch
 from coarseframe.protocols import Designer, Detector, Linearizer
 from coarseframe.results import Branch, BranchPoint, SteadyState
 from coarseframe.steady import approach, relax
@@ -205,7 +205,9 @@ class FeedbackContinuator(ArclengthContinuator):
     The gains come from ``designer`` (a registry name or object; default: pole placement at
     ``poles``). The default poles are nearly deadbeat (the paper used 0.93 and 0.91): the loop
     then reaches the point in two or three coarse steps, and the settling rule's window does
-    the rest; every coarse step of a microscopic simulator is costly.
+    the rest; every coarse step of a microscopic simulator is costly. On deterministic models
+    the loop steps to its model's one-step estimate wherever that model has been checked
+    (``finish``, ``secant_memory``; see :mod:`coarseframe.feedback`).
     """
 
     designer: Designer | None = component_field(
@@ -218,6 +220,21 @@ class FeedbackContinuator(ArclengthContinuator):
                          "(None: 0.05,0.02)",
                   "accepted": "numbers inside the unit circle, complex ones in pairs"})
     fast: float = bounded(0.5, 0.0, 1.0, doc="open-loop modes with |mu| below stay in place")
+    finish: float = bounded(
+        1.0, 0.0, math.inf,
+        doc="deterministic models: the loop steps to its one-step estimate (a Newton step) "
+            "where its model, checked along its last secant (the last move, or the step "
+            "from the last point to the predictor), is expected to leave at most this share "
+            "of the residual, no farther than that secant (0: the closed loop alone)")
+    secant_memory: int = bounded(
+        2, 1, math.inf, integer=True,
+        doc="deterministic models: secants (up to m + 1: the loop's moves, and the step from "
+            "the last point to the predictor) the carried model is fitted to after each "
+            "iteration (1: Broyden's rank-one rule on the last move)")
+    slow_fallback: bool = switch(True, doc=(
+        "the default designer, with fewer poles than modes, redoes a whole-spectrum "
+        "placement that misses on the slow modes alone, leaving the fast ones in place "
+        "(false: the miss is a design failure)"))
 
     kind = "feedback"
 
@@ -230,8 +247,10 @@ class FeedbackContinuator(ArclengthContinuator):
                              f"{_label(self.designer)} set that designer's own options instead")
 
     def corrector(self) -> Corrector:
-        designer = self.designer or PolePlacement(poles=self.poles or DEFAULT_POLES)
-        return FeedbackCorrector(designer, fast=self.fast)
+        designer = self.designer or PolePlacement(poles=self.poles or DEFAULT_POLES,
+                                                  slow_fallback=self.slow_fallback)
+        return FeedbackCorrector(designer, fast=self.fast, finish=self.finish,
+                                 secant_memory=self.secant_memory)
 
 
 @attrs.frozen(kw_only=True)
@@ -239,7 +258,18 @@ class NewtonContinuator(ArclengthContinuator):
     """Classical coarse pseudo-arclength continuation: chord-Newton on the augmented equations
     with Jacobians estimated at each predictor."""
 
+    krylov: int = bounded(
+        3, 0, 50, integer=True,
+        doc="exact models on the slow subspace: most Jacobian-vector products (one coarse "
+            "step each) that refine a Newton-Picard step, by GMRES preconditioned with the "
+            "slow model, where a non-normal A couples the basis's complement into the slow "
+            "coordinates (0: plain Newton-Picard)")
+    krylov_tolerance: float = bounded(
+        0.01, 0.0, 1.0, lo_open=True, hi_open=True,
+        doc="the refinement stops once the linearized residual is this fraction of the "
+            "residual")
+
     kind = "newton"
 
     def corrector(self) -> Corrector:
-        return NewtonCorrector()
+        return NewtonCorrector(self.krylov, self.krylov_tolerance)

@@ -8,10 +8,12 @@ once) is continued by the two real multipliers nearest the other end's pair, wit
 sqrt(mu_1 mu_2) - 1 as the test function and angle 0: it is |mu| - 1 of a complex pair, and
 continuous through the collision. Where the test function changes sign between neighbouring
 points, beyond the noise (a point within the noise of |mu| = 1 is bridged: the next one is
-compared with the last point before it whose side was decided), the crossing is located by
-regula falsi along the branch: the point at the interpolated fraction of the bracket is
-solved for (a continuation step from the bracket's left end), the bracket keeps the part the
-sign change is in, until the location stops moving. A zero between two real pairs is a
+compared with the last point before it whose side was decided), and the number of
+multipliers outside the circle changes too (``counted``), the crossing is located by regula
+falsi along the branch: the point at the interpolated fraction of the bracket is solved for
+(a continuation step from the bracket's left end), the bracket keeps the part the sign change
+is in (with the Illinois rule: an end kept twice in a row counts half in the next
+interpolation), until the location stops moving. A zero between two real pairs is a
 neutral saddle (mu_1 mu_2 = 1), not a Hopf point, and is not reported. The reported
 frequency is arg(mu) / T of the pair at the crossing: the angular frequency of the
 oscillation that is born there, up to the aliasing of a coarse map (only |omega| T < pi is
@@ -115,6 +117,11 @@ def _pairs(first: BranchPoint, second: BranchPoint, *,
     return _pair(first, mu[1]), _pair(second, mu[0])
 
 
+def _outside(point: BranchPoint) -> int:
+    """How many multipliers lie outside the unit circle."""
+    return int(np.sum(np.abs(point.multipliers) > 1))
+
+
 def _side(pair: Pair | None) -> int:
     """Sign of |mu| - 1, 0 when missing or within the noise."""
     if pair is None or abs(pair.excess) <= Z_SIDE * pair.stderr:
@@ -122,10 +129,17 @@ def _side(pair: Pair | None) -> int:
     return int(np.sign(pair.excess))
 
 
-def crosses_circle(first: BranchPoint, second: BranchPoint, *, real_pairs: bool = True) -> bool:
-    """Whether a complex pair crossed the unit circle between two points, beyond the noise."""
+def crosses_circle(first: BranchPoint, second: BranchPoint, counted: bool = True, *,
+                   real_pairs: bool = True) -> bool:
+    """Whether a complex pair crossed the unit circle between two points, beyond the noise.
+
+    With ``counted``, the number of multipliers outside the circle must change too: where a
+    complex pair outside it meets on the real axis (near a fold, say) the leading pair's
+    |mu| - 1 jumps from + to the next pair's - although nothing crossed the circle."""
     a, b = (_side(pair) for pair in _pairs(first, second, real_pairs=real_pairs))
-    return a != 0 and b != 0 and a != b
+    if not (a != 0 and b != 0 and a != b):
+        return False
+    return not counted or _outside(first) != _outside(second)
 
 
 def _fraction(pairs: tuple[Pair, Pair], weights: tuple[float, float] = (1.0, 1.0)) -> float:
@@ -187,9 +201,18 @@ class HopfDetector:
                          doc="noise draws behind a Hopf point's standard error")
     real_pairs: bool = switch(True, doc="continue a complex pair at one end of a bracket by "
                                         "the real pair it collided into at the other")
-    illinois: bool = switch(True, doc="refine by the Illinois variant of regula falsi (an end "
-                                      "kept twice counts half), which closes the bracket from "
-                                      "both sides, not from one")
+    precision: float = bounded(1e-6, 0.0, 1.0, doc=(
+        "deterministic models: refinement stops once the location moves by less than this "
+        "(relative; never below the continuation's tolerance): multipliers on a slow "
+        "subspace, Ritz values to a residual of 1e-5, do not locate it better"))
+    counted: bool = switch(True, doc=(
+        "a crossing also changes the number of multipliers outside the unit circle "
+        "(false: the leading pair's |mu| - 1 changing sign is enough, which a complex pair "
+        "that turns into two real multipliers outside the circle mimics)"))
+    illinois: bool = switch(True, doc=(
+        "an end of the bracket kept twice in a row has its |mu| - 1 halved in the next "
+        "interpolation (the Illinois rule: the bracket closes from both sides, "
+        "superlinearly; false: plain regula falsi, which may creep towards a fixed end)"))
     angle_noise: bool = switch(True, doc="a frequency's standard error includes the noise of "
                                          "the bracket's angles, not only of where between them")
     bridge: bool = switch(True, doc="compare a point with the last one whose side of the "
@@ -206,7 +229,9 @@ class HopfDetector:
             if sides[1] == 0:
                 return None
             if sides[0] != 0:
-                return index if sides[0] != sides[1] else None
+                crossed = sides[0] != sides[1] and (
+                    not self.counted or _outside(points[index]) != _outside(newest))
+                return index if crossed else None
             if not self.bridge:
                 return None
         return None
@@ -227,9 +252,9 @@ class HopfDetector:
             inner = context.solve_between(left, right, _fraction(pairs, tuple(weights)))
             if inner is None:
                 break
-            if crosses_circle(left, inner, real_pairs=self.real_pairs):
+            if crosses_circle(left, inner, self.counted, real_pairs=self.real_pairs):
                 right, end = inner, 0
-            elif crosses_circle(inner, right, real_pairs=self.real_pairs):
+            elif crosses_circle(inner, right, self.counted, real_pairs=self.real_pairs):
                 left, end = inner, 1
             else:
                 break
@@ -241,7 +266,7 @@ class HopfDetector:
             moved, _ = _located(left, right, pairs)
             change = float(abs(moved[-1] - z[-1]))
             z = moved
-            if change <= context.tolerance * (1.0 + abs(z[-1])):
+            if change <= max(context.tolerance, self.precision) * (1.0 + abs(z[-1])):
                 break
         if not any(pair.complex for pair in pairs):
             return []  # mu_1 mu_2 = 1 of a real pair: a neutral saddle

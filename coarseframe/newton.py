@@ -6,9 +6,11 @@ point and updated by Broyden's rule as the iterates move
 (:class:`~coarseframe.correct.CorrectorRun`; dense models only). With a slow-subspace model
 (:mod:`coarseframe.reduced`) the same step is Newton-Picard: Newton on the slow coordinates
 and p, Picard on the fast complement, its model improved by Broyden updates along the steps
-for exact models (:meth:`~coarseframe.reduced.ReducedJacobian.updated`). Iterates stop by the
-same noise-based settling rule as the feedback corrector, so the two are compared on equal
-terms.
+for exact models (:meth:`~coarseframe.reduced.ReducedJacobian.updated`), and each step
+refined by a few Jacobian-vector products at the iterate (GMRES preconditioned by the slow
+model, :func:`~coarseframe.reduced.krylov_step`) for what the model does not know. Iterates
+stop by the same noise-based settling rule as the feedback corrector, so the two are
+compared on equal terms.
 """
 
 from __future__ import annotations
@@ -20,12 +22,19 @@ from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.correct import Correction, CorrectorRun, Model
 from coarseframe.observe import Broadcast
+from coarseframe.reduced import SlowModel, jacobian_action, krylov_step
 from coarseframe.settle import SettleRule
 
 
 @attrs.frozen
 class NewtonCorrector:
-    """Chord-Newton iteration on the augmented fixed-point equations."""
+    """Chord-Newton iteration on the augmented fixed-point equations; on a slow-subspace model
+    of an exact timestepper, each Newton-Picard step is refined by up to ``krylov``
+    Jacobian-vector products at the iterate (:func:`~coarseframe.reduced.krylov_step`,
+    until the linearized residual is within ``krylov_tolerance`` of the residual)."""
+
+    krylov: int = 0
+    krylov_tolerance: float = 0.01
 
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
@@ -48,7 +57,11 @@ class NewtonCorrector:
                 if last is not None and not iterate.noisy:
                     J = J.updated(z - last[0], F - last[1])
                 last = z, F
-                z = z - J.solve(F)
+                step = track.last_step
+                exact = self.krylov and not iterate.noisy and isinstance(model, SlowModel) \
+                    and np.array_equal(step.x, track.physical(z)[0])
+                z = z - (krylov_step(J, F, jacobian_action(phi, arc, step), self.krylov,
+                                     self.krylov_tolerance) if exact else J.solve(F))
             problem = track.out_of_range(z)
             if problem:
                 return track.failure(f"Newton diverged: {problem}")

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from coarseframe.log import read_log
-from coarseframe.log.replay import check_replay, resume
+from old_logs import assert_replays_every_record, assert_resumes_from_its_first_half
 
 DATA = Path(__file__).parent / "data"
 FIXTURES = {"format2-ode.mcap": (16, "max_points"), "format2-kmc.mcap": (10, "step_underflow")}
@@ -34,20 +34,11 @@ def test_the_fixture_is_a_format_2_log(old_log: Path) -> None:
 
 
 def test_replay_matches_every_record(old_log: Path) -> None:
-    report = check_replay(old_log)
-    assert report.matched, report.mismatches
-    assert report.recorded == report.replayed
+    assert_replays_every_record(old_log)
 
 
 def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
-    branch = read_log(old_log).records("stop")[-1].branch
-    data = old_log.read_bytes()
-    summary_start = int.from_bytes(data[-37:][9:17], "little")
-    half = tmp_path / "half.mcap"
-    half.write_bytes(data[:summary_start // 2])
-    with pytest.warns(UserWarning, match="truncated"):
-        cut = read_log(half)
-    assert resume(cut, tmp_path / "whole.mcap") == branch
+    assert_resumes_from_its_first_half(old_log, tmp_path)
 
 
 def test_the_configuration_names_the_estimator_default_of_format_2(old_log: Path) -> None:
@@ -56,3 +47,33 @@ def test_the_configuration_names_the_estimator_default_of_format_2(old_log: Path
     config = read_log(old_log).records("config")[0]
     assert config.estimator is not None and config.estimator.name == "finite-difference"
     assert config.estimator.params == {"one_sided": "auto", "grow_one_side": False}
+
+
+def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) -> None:
+    """Format 5 made the fold detector report turns of p its tangents missed
+    (``missed_turns``); a format-2 run did not, and its configuration says so."""
+    config = read_log(old_log).records("config")[0]
+    assert [d.name for d in config.detectors] == ["fold"]
+    assert config.detectors[0].params == {"two_sided": False, "missed_turns": False,
+                                          "parity": False}
+
+
+def test_a_format_4_config_names_the_default_detectors_with_their_old_options() -> None:
+    """A format-4 trace that chose no detectors ran fold and hopf: read today, its config
+    names both with the options that redo format 4 (the fold detector without missed_turns,
+    crossings by det(A - I)); one it configured keeps its own."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "reaction-network",
+              "continuator": "feedback", "detectors": None}
+    choices = record(config, 4)["detectors"]
+    assert [(c["name"], c["params"]) for c in choices] == [
+        ("fold", {"parity": False, "missed_turns": False}),
+        ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
+                  "bridge": False, "angle_noise": False})]
+    chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
+                                       "params": {"missed_turns": True, "draws": 50}}]}
+    assert record(chosen, 4)["detectors"][0]["params"] == {"parity": False, "missed_turns": True,
+                                                           "draws": 50}
+    assert record(config, 5) == config

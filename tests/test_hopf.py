@@ -128,7 +128,7 @@ class _Context:
 @pytest.mark.parametrize("illinois", [True, False])
 def test_illinois_refinement_closes_in_where_plain_regula_falsi_stalls(illinois):
     context = _Context((_Context.at(-0.5), _Context.at(0.5)))
-    found = HopfDetector(illinois=illinois).detect(context)
+    found = HopfDetector(illinois=illinois, precision=0.0).detect(context)
     assert len(found) == 1 and found[0].frequency == pytest.approx(0.3, rel=1e-12)
     if illinois:
         assert abs(found[0].p) < 1e-10 and found[0].p_stderr < 1e-10
@@ -173,3 +173,22 @@ def test_the_frequency_error_includes_the_noise_of_the_angles(angle_noise):
         assert found[0].frequency_stderr == pytest.approx(brute, rel=0.15)
     else:
         assert found[0].frequency_stderr < 0.3 * brute
+
+
+def test_a_complex_pair_turning_real_outside_the_circle_is_not_a_crossing():
+    """Near a fold a complex pair outside the circle meets on the real axis: the leading pair
+    is then the next one, inside, so |mu| - 1 of the leading pair changes sign; the number
+    of multipliers outside does not, and no Hopf point is reported (``counted``)."""
+    def point(multipliers: list[complex]) -> BranchPoint:
+        mu = np.array(multipliers, dtype=np.complex128)
+        return BranchPoint(x=[0.0], x_stderr=[0.0], p=0.0, p_stderr=0.0,
+                           eigenvalues=np.column_stack([mu.real, mu.imag]),
+                           stable=False, coarse_steps=1)
+
+    before = point([1.4 + 0.1j, 1.4 - 0.1j, 0.2 + 0.1j, 0.2 - 0.1j, 0.05])
+    after = point([1.5, 1.3, 0.2 + 0.1j, 0.2 - 0.1j, 0.05])
+    assert not crosses_circle(before, after)
+    assert crosses_circle(before, after, counted=False)
+    inside = point([0.9 + 0.1j, 0.9 - 0.1j, 0.05])
+    outside = point([1.1 + 0.1j, 1.1 - 0.1j, 0.05])
+    assert crosses_circle(inside, outside) and crosses_circle(inside, outside, counted=False)

@@ -1,11 +1,23 @@
 """Logs of older format versions, read in today's record vocabulary.
 
-Format 5 (the ``hopf`` detector): a complex pair at one end of a bracket is continued by the
-real pair it collided into at the other (``real_pairs``), Hopf points are refined by the
-Illinois variant of regula falsi (``illinois``), a point within the noise of |mu| = 1 is
-bridged (``bridge``), and a frequency's standard error includes the noise of the bracket's
-angles (``angle_noise``); a format-4 config runs the detector with all four off, as it did
-(:func:`_format_4`).
+Format 5 (:func:`_format_4` gives older configs the options that redo what they did):
+the fold detector reports a turn of p that neither the tangents nor a multiplier crossing
+showed, beyond the noise of three points (``missed_turns``); slow-subspace traces changed:
+warm starts trimmed to the previous basis's leading directions, the last point's slow model
+carried to the next predictor (``slow_chord``), the fold detector's multiplier-crossing test
+by the parity of the real multipliers above 1, Newton-Picard steps refined by
+Jacobian-vector products (``newton``'s ``krylov``); and the Hopf detector asks that the
+number of multipliers outside the circle change (``counted``), its regula falsi became the
+Illinois rule, refined to ``precision``;
+and it gave the ``feedback`` continuator options for exact models (``finish``: Newton steps
+once the loop's model is verified; ``secant_memory``: the carried model fitted to several of
+the loop's moves) and pole placement a fallback onto the slow modes where the whole-spectrum
+placement misses (``slow_fallback``, of the ``pole-placement`` designer and of the
+continuator's default one).
+Also in format 5, the Hopf detector continues a complex pair at one end of a bracket by the
+real pair it collided into at the other (``real_pairs``), bridges a point within the noise of
+|mu| = 1 (``bridge``), and includes the noise of the bracket's angles in a frequency's
+standard error (``angle_noise``); format-4 configs run it with these off too.
 
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
@@ -83,9 +95,7 @@ def record(data: Any, version: int) -> Any:
         data = _format_2(data)
     if version < 4:
         data = _format_3(data)
-    if version < 5:
-        data = _format_4(data)
-    return data
+    return _format_4(data) if version < 5 else data
 
 
 _FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0,
@@ -180,21 +190,72 @@ def _format_3(data: Any) -> Any:
     return {**data, "estimator": {**estimator, "params": params}}
 
 
-_FORMAT_4_HOPF = {"real_pairs": False, "illinois": False, "bridge": False,
-                  "angle_noise": False}
-"""The ``hopf`` detector options added with format 5, at the values that redo format 4."""
+_FORMAT_4_SLOW_SUBSPACE = {"trim": False}
+"""The ``slow-subspace`` options that redo what format 4 did: a warm start kept the whole
+previous basis (it grew by one column at every estimate)."""
+
+_FORMAT_4_CONTINUATION = {"slow_chord": False}
+"""Continuation options added with format 5, likewise: a slow-subspace model was estimated
+afresh at every predictor."""
+
+_FORMAT_4_NEWTON = {"krylov": 0}
+"""The ``newton`` continuator's option added with format 5: plain Newton-Picard steps."""
+
+_FORMAT_4_FOLD = {"parity": False, "missed_turns": False}
+"""Fold detector options added with format 5, at the values that redo what format 4 did."""
+
+_FORMAT_4_HOPF = {"counted": False, "illinois": False, "precision": 0.0,
+                  "real_pairs": False, "bridge": False, "angle_noise": False}
+"""Hopf detector options added with format 5, likewise (a sign change of the leading pair's
+|mu| - 1 alone, between two points that both have a complex pair and whose sides are both
+decided, plain regula falsi, refined to the continuation's tolerance, a frequency's error
+from where between the ends alone)."""
+
+_FORMAT_4_FEEDBACK = {"finish": 0.0, "secant_memory": 1, "slow_fallback": False}
+"""``feedback`` options added with format 5, likewise: the closed loop alone, Broyden's
+rank-one update, a missed placement a design failure."""
+
+_FORMAT_4_POLE_PLACEMENT = {"slow_fallback": False}
+"""``pole-placement`` designer option added with format 5, likewise."""
+
+_DEFAULT_DETECTORS = ("fold", "hopf")
+"""The shipped continuators' default detectors (a config that chose none ran these)."""
 
 
 def _format_4(data: Any) -> Any:
-    """A config of format 4 or older runs its ``hopf`` detector with the format-4 options
-    (unless it set them); one that chose no detectors ran the defaults, fold and hopf, and
-    names them."""
+    """A config of format 4 or older gets the slow-subspace and detector options that redo
+    what it did: its ``slow-subspace`` estimator (named, or the default one chose when it
+    named none) kept the whole previous basis at a warm start, its continuation estimated
+    a slow model afresh at every predictor (``newton``: plain Newton-Picard steps), its fold
+    detector took the sign of det(A - I) and left unreported the turns its tangents missed,
+    and its Hopf detector took any sign
+    change of the leading pair's |mu| - 1 and refined it by plain regula falsi to the
+    continuation's tolerance; a ``feedback`` trace ran the closed loop alone, with Broyden's
+    update of a carried model, and a missed pole placement was a design failure (on the
+    continuator's default designer and on a chosen ``pole-placement`` one)."""
     if not _arclength_config(data):
         return data
+    estimator = data.get("estimator")
+    if estimator is None:
+        estimator = {TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace", "params": {}}
+    if estimator.get("name") == "slow-subspace":
+        estimator = {**estimator, "params": {**_FORMAT_4_SLOW_SUBSPACE,
+                                             **(estimator.get("params") or {})}}
     detectors = data.get("detectors")
     if detectors is None:
         detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": name, "params": {}}
-                     for name in ("fold", "hopf")]
-    detectors = [{**d, "params": {**_FORMAT_4_HOPF, **(d.get("params") or {})}}
-                 if isinstance(d, dict) and d.get("name") == "hopf" else d for d in detectors]
-    return {**data, "detectors": detectors}
+                     for name in _DEFAULT_DETECTORS]
+    added = {"fold": _FORMAT_4_FOLD, "hopf": _FORMAT_4_HOPF}
+    detectors = [{**d, "params": {**added[d["name"]], **(d.get("params") or {})}}
+                 if isinstance(d, dict) and d.get("name") in added else d for d in detectors]
+    continuator = data.get("continuator")
+    options = {**_FORMAT_4_CONTINUATION,
+               **{"newton": _FORMAT_4_NEWTON, "feedback": _FORMAT_4_FEEDBACK}.get(continuator, {})}
+    params = {**options, **(data.get("continuator_params") or {})}
+    designer = data.get("designer")
+    if continuator == "feedback" and isinstance(designer, dict) and \
+            designer.get("name") == "pole-placement":
+        designer = {**designer, "params": {**_FORMAT_4_POLE_PLACEMENT,
+                                           **(designer.get("params") or {})}}
+    return {**data, "estimator": estimator, "detectors": detectors,
+            "continuator_params": params, "designer": designer}
