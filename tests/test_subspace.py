@@ -337,7 +337,8 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     assert old.continuator_params == {"slow_chord": False, "krylov": 0}
     assert [(d.name, d.params) for d in old.detectors] == [
         ("fold", {"parity": False, "missed_turns": False}),
-        ("hopf", {"counted": False, "illinois": False, "precision": 0.0})]
+        ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
+                  "bridge": False, "angle_noise": False})]
     assert upgrade.record(serialize.to_jsonable(config), 5) == serialize.to_jsonable(config)
 
 
