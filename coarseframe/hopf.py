@@ -2,13 +2,22 @@
 branch points (the ``hopf`` detector).
 
 The test function is |mu| - 1 of the leading complex pair (the complex multiplier of largest
-modulus). Where it changes sign between neighbouring points, beyond the noise, the crossing
-is located by regula falsi along the branch: the point at the interpolated fraction of the
-bracket is solved for (a continuation step from the bracket's left end), the bracket keeps
-the part the sign change is in (with the Illinois rule: an end kept twice in a row counts
-half in the next interpolation), until the location stops moving. The reported frequency is
-arg(mu) / T of the pair at the crossing: the angular frequency of the oscillation that is
-born there, up to the aliasing of a coarse map (only |omega| T < pi is seen as such).
+modulus). A pair that collided on the real axis between the two points (an unstable focus
+turning into a node, say, when one step took the branch over a Hopf point and a fold at
+once) is continued by the two real multipliers nearest the other end's pair, with
+sqrt(mu_1 mu_2) - 1 as the test function and angle 0: it is |mu| - 1 of a complex pair, and
+continuous through the collision. Where the test function changes sign between neighbouring
+points, beyond the noise (a point within the noise of |mu| = 1 is bridged: the next one is
+compared with the last point before it whose side was decided), and the number of
+multipliers outside the circle changes too (``counted``), the crossing is located by regula
+falsi along the branch: the point at the interpolated fraction of the bracket is solved for
+(a continuation step from the bracket's left end), the bracket keeps the part the sign change
+is in (with the Illinois rule: an end kept twice in a row counts half in the next
+interpolation), until the location stops moving. A zero between two real pairs is a
+neutral saddle (mu_1 mu_2 = 1), not a Hopf point, and is not reported. The reported
+frequency is arg(mu) / T of the pair at the crossing: the angular frequency of the
+oscillation that is born there, up to the aliasing of a coarse map (only |omega| T < pi is
+seen as such).
 
 Standard errors come from the noise, as for folds: the interpolation is redone for draws of
 the bracket's multipliers (propagated from A's standard errors through the eigenvectors) and
@@ -43,26 +52,69 @@ def leading_pair(point: BranchPoint) -> complex | None:
     return None if complex_.size == 0 else complex(complex_[np.argmax(np.abs(complex_))])
 
 
-def _modulus_stderr(point: BranchPoint, mu: complex) -> float:
-    """Standard error of |mu| from A's entrywise standard errors (first order:
-    d mu = l^H dA r / l^H r for the left and right eigenvectors l, r)."""
-    if not (point.A.size and np.any(point.A_stderr > 0)):
-        return 0.0
+@attrs.frozen
+class Pair:
+    """A point's pair of multipliers: complex (``mu`` with positive imaginary part), or the
+    real pair mu_1, mu_2 a complex one collided into (``mu`` = sqrt(mu_1 mu_2), angle 0);
+    ``stderr`` is the standard error of ``|mu|``."""
+
+    mu: complex
+    stderr: float
+    complex: bool
+    angle_stderr: float = 0.0
+    """Standard error of |arg mu| (0 for a real pair, whose angle is 0 by definition)."""
+
+    @property
+    def excess(self) -> float:
+        """|mu| - 1, the test function."""
+        return abs(self.mu) - 1.0
+
+    @property
+    def angle(self) -> float:
+        return abs(float(np.angle(self.mu)))
+
+
+def _sensitivities(point: BranchPoint, mu: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """d mu / d vec(A) for the multipliers ``mu`` of the point's A (rows)."""
     values, gradient = eigen_sensitivities(point.A)
-    sensitivity = gradient[int(np.argmin(np.abs(values - mu)))]
-    radial = (np.conj(mu) / abs(mu) * sensitivity).real
-    return float(np.sqrt(np.sum((radial * point.A_stderr.ravel()) ** 2)))
+    return np.array([gradient[int(np.argmin(np.abs(values - m)))] for m in mu])
 
 
-def _side(point: BranchPoint) -> tuple[int, float]:
-    """(sign of |mu| - 1 of the leading pair, 0 when missing or within the noise; |mu| - 1)."""
+def _pair(point: BranchPoint, reference: complex | None) -> Pair | None:
+    """The point's leading complex pair; without one, the two real multipliers nearest
+    ``reference`` (the other end's complex pair), when their product is positive."""
     mu = leading_pair(point)
-    if mu is None:
-        return 0, math.nan
-    excess = abs(mu) - 1.0
-    if abs(excess) <= Z_SIDE * _modulus_stderr(point, mu):
-        return 0, excess
-    return int(np.sign(excess)), excess
+    noisy = bool(point.A.size and np.any(point.A_stderr > 0))
+    if mu is not None:
+        stderr = angle_stderr = 0.0
+        if noisy:  # first order: d|mu| = Re(conj(mu) d mu) / |mu|, d arg mu = Im(...) / |mu|^2
+            turned = np.conj(mu) * _sensitivities(point, np.array([mu]))[0]
+            stderr, angle_stderr = (float(np.sqrt(np.sum((g * point.A_stderr.ravel()) ** 2)))
+                                    for g in (turned.real / abs(mu), turned.imag / abs(mu) ** 2))
+        return Pair(mu, stderr, True, angle_stderr)
+    real = point.multipliers.real
+    if reference is None or real.size < 2:
+        return None
+    a, b = real[np.argsort(np.abs(real - reference))[:2]]
+    if a * b <= 0:
+        return None
+    modulus = math.sqrt(a * b)
+    stderr = 0.0
+    if noisy:  # d sqrt(ab) = (b da + a db) / (2 sqrt(ab))
+        da, db = _sensitivities(point, np.array([a, b], dtype=np.complex128)).real
+        gradient = (b * da + a * db) / (2 * modulus)
+        stderr = float(np.sqrt(np.sum((gradient * point.A_stderr.ravel()) ** 2)))
+    return Pair(complex(modulus), stderr, False)
+
+
+def _pairs(first: BranchPoint, second: BranchPoint, *,
+           real_pairs: bool = True) -> tuple[Pair | None, Pair | None]:
+    """The two points' pairs: a real pair only opposite a complex one (and with
+    ``real_pairs``), continued from it."""
+    mu = [leading_pair(first), leading_pair(second)]
+    if not real_pairs or None not in mu:
+        return _pair(first, None), _pair(second, None)
+    return _pair(first, mu[1]), _pair(second, mu[0])
 
 
 def _outside(point: BranchPoint) -> int:
@@ -70,43 +122,53 @@ def _outside(point: BranchPoint) -> int:
     return int(np.sum(np.abs(point.multipliers) > 1))
 
 
-def crosses_circle(first: BranchPoint, second: BranchPoint, counted: bool = True) -> bool:
+def _side(pair: Pair | None) -> int:
+    """Sign of |mu| - 1, 0 when missing or within the noise."""
+    if pair is None or abs(pair.excess) <= Z_SIDE * pair.stderr:
+        return 0
+    return int(np.sign(pair.excess))
+
+
+def crosses_circle(first: BranchPoint, second: BranchPoint, counted: bool = True, *,
+                   real_pairs: bool = True) -> bool:
     """Whether a complex pair crossed the unit circle between two points, beyond the noise.
 
     With ``counted``, the number of multipliers outside the circle must change too: where a
     complex pair outside it meets on the real axis (near a fold, say) the leading pair's
     |mu| - 1 jumps from + to the next pair's - although nothing crossed the circle."""
-    a, b = _side(first)[0], _side(second)[0]
+    a, b = (_side(pair) for pair in _pairs(first, second, real_pairs=real_pairs))
     if not (a != 0 and b != 0 and a != b):
         return False
     return not counted or _outside(first) != _outside(second)
 
 
-def _fraction(first: BranchPoint, second: BranchPoint,
-              weights: tuple[float, float] = (1.0, 1.0)) -> float:
+def _fraction(pairs: tuple[Pair, Pair], weights: tuple[float, float] = (1.0, 1.0)) -> float:
     """Where along the bracket |mu| - 1 vanishes, by linear interpolation (of the ends' values
-    times ``weights``: the Illinois rule's halvings)."""
-    a, b = _side(first)[1] * weights[0], _side(second)[1] * weights[1]
+    times ``weights``: the Illinois variant of regula falsi halves the weight of an end kept
+    twice, so that both ends close in)."""
+    a, b = (pair.excess * w for pair, w in zip(pairs, weights, strict=True))
     return float(np.clip(a / (a - b), 0.0, 1.0))
 
 
-def _located(first: BranchPoint, second: BranchPoint) -> tuple[Vector, complex]:
-    """The interpolated crossing (x, p) and the pair's multiplier there."""
-    t = _fraction(first, second)
+def _located(first: BranchPoint, second: BranchPoint,
+             pairs: tuple[Pair, Pair]) -> tuple[Vector, float]:
+    """The interpolated crossing (x, p) and the pair's |arg mu| there."""
+    t = _fraction(pairs)
     z = (1 - t) * stacked(first) + t * stacked(second)
-    mu = (1 - t) * leading_pair(first) + t * leading_pair(second)
-    return z, mu
+    return z, abs(float(np.angle((1 - t) * pairs[0].mu + t * pairs[1].mu)))
 
 
-def _noise(first: BranchPoint, second: BranchPoint, rng: np.random.Generator,
-           draws: int) -> tuple[Vector, float]:
-    """Spread of the interpolated (x, p) and of |arg mu| over draws of the bracket's ends."""
-    spreads = [_modulus_stderr(pt, leading_pair(pt)) for pt in (first, second)]
+def _noise(first: BranchPoint, second: BranchPoint, pairs: tuple[Pair, Pair],
+           rng: np.random.Generator, draws: int,
+           angle_noise: bool = True) -> tuple[Vector, float]:
+    """Spread of the interpolated (x, p) and of |arg mu| over draws of the bracket's ends
+    (with ``angle_noise``, of their angles too, not only of where between them)."""
+    spreads = [pair.stderr for pair in pairs]
     if not any(spreads) and not any(np.any(pt.z_covariance) for pt in (first, second)):
         return np.zeros(len(first.x) + 1), 0.0
-    a, b = _side(first)[1], _side(second)[1]
+    a, b = (pair.excess for pair in pairs)
     z0, z1 = stacked(first), stacked(second)
-    angle = [abs(np.angle(leading_pair(pt))) for pt in (first, second)]
+    angle = [pair.angle for pair in pairs]
     located, angles = [], []
     for _ in range(draws):
         da, db = a + spreads[0] * rng.standard_normal(), b + spreads[1] * rng.standard_normal()
@@ -116,7 +178,10 @@ def _noise(first: BranchPoint, second: BranchPoint, rng: np.random.Generator,
         ends = [rng.multivariate_normal(z, pt.z_covariance, method="eigh")
                 for z, pt in ((z0, first), (z1, second))]
         located.append((1 - t) * ends[0] + t * ends[1])
-        angles.append((1 - t) * angle[0] + t * angle[1])
+        ends_angle = ([value + pair.angle_stderr * rng.standard_normal()
+                       for value, pair in zip(angle, pairs, strict=True)]
+                      if angle_noise else angle)
+        angles.append((1 - t) * ends_angle[0] + t * ends_angle[1])
     if len(located) < 2:
         return np.full(len(z0), math.nan), math.nan
     return np.std(located, axis=0, ddof=1), float(np.std(angles, ddof=1))
@@ -134,6 +199,8 @@ class HopfDetector:
                                      doc="deterministic models: most extra points per Hopf point")
     draws: int = bounded(400, 2, 100_000, integer=True,
                          doc="noise draws behind a Hopf point's standard error")
+    real_pairs: bool = switch(True, doc="continue a complex pair at one end of a bracket by "
+                                        "the real pair it collided into at the other")
     precision: float = bounded(1e-6, 0.0, 1.0, doc=(
         "deterministic models: refinement stops once the location moves by less than this "
         "(relative; never below the continuation's tolerance): multipliers on a slow "
@@ -146,44 +213,71 @@ class HopfDetector:
         "an end of the bracket kept twice in a row has its |mu| - 1 halved in the next "
         "interpolation (the Illinois rule: the bracket closes from both sides, "
         "superlinearly; false: plain regula falsi, which may creep towards a fixed end)"))
+    angle_noise: bool = switch(True, doc="a frequency's standard error includes the noise of "
+                                         "the bracket's angles, not only of where between them")
+    bridge: bool = switch(True, doc="compare a point with the last one whose side of the "
+                                    "circle the noise decides, over points within the noise of "
+                                    "|mu| = 1 (a crossing that lands on one is not missed)")
+
+    def _bracket(self, points: tuple[BranchPoint, ...]) -> int | None:
+        """Index of the point a crossing ends the branch at, from the newest point back:
+        the one before it, or with ``bridge`` the last one decided; None without a crossing."""
+        newest = points[-1]
+        for index in range(len(points) - 2, -1, -1):
+            sides = [_side(pair) for pair in _pairs(points[index], newest,
+                                                      real_pairs=self.real_pairs)]
+            if sides[1] == 0:
+                return None
+            if sides[0] != 0:
+                crossed = sides[0] != sides[1] and (
+                    not self.counted or _outside(points[index]) != _outside(newest))
+                return index if crossed else None
+            if not self.bridge:
+                return None
+        return None
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
-        if len(points) < 2 or not crosses_circle(points[-2], points[-1], self.counted):
+        start = self._bracket(points) if len(points) >= 2 else None
+        if start is None:
             return []
-        left, right = points[-2], points[-1]
+        left, right = points[start], points[-1]
         noisy = any(np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in (left, right))
         budget = self.refinements if noisy else self.exact_refinements
+        pairs = _pairs(left, right, real_pairs=self.real_pairs)
         change = math.inf
-        z, _ = _located(left, right)
-        weights = [1.0, 1.0]
-        kept = None  # the end kept by the last refinement (0 left, 1 right)
+        z, _ = _located(left, right, pairs)
+        weights, kept = [1.0, 1.0], -1
         for _ in range(budget):
-            inner = context.solve_between(left, right, _fraction(left, right, tuple(weights)))
-            if inner is None or leading_pair(inner) is None:
+            inner = context.solve_between(left, right, _fraction(pairs, tuple(weights)))
+            if inner is None:
                 break
-            if crosses_circle(left, inner, self.counted):
-                right, keeping = inner, 0
-            elif crosses_circle(inner, right, self.counted):
-                left, keeping = inner, 1
+            if crosses_circle(left, inner, self.counted, real_pairs=self.real_pairs):
+                right, end = inner, 0
+            elif crosses_circle(inner, right, self.counted, real_pairs=self.real_pairs):
+                left, end = inner, 1
             else:
                 break
-            weights[1 - keeping] = 1.0
-            if self.illinois and keeping == kept:
-                weights[keeping] *= 0.5
-            kept = keeping
-            moved, _ = _located(left, right)
+            if self.illinois:  # ``end`` was kept: halve its weight if it was kept before
+                halved = weights[end] / 2 if end == kept else 1.0
+                weights, kept = [1.0, 1.0], end
+                weights[end] = halved
+            pairs = _pairs(left, right, real_pairs=self.real_pairs)
+            moved, _ = _located(left, right, pairs)
             change = float(abs(moved[-1] - z[-1]))
             z = moved
             if change <= max(context.tolerance, self.precision) * (1.0 + abs(z[-1])):
                 break
-        z, mu = _located(left, right)
-        spread, angle_spread = _noise(left, right, np.random.default_rng(0), self.draws)
+        if not any(pair.complex for pair in pairs):
+            return []  # mu_1 mu_2 = 1 of a real pair: a neutral saddle
+        z, angle = _located(left, right, pairs)
+        spread, angle_spread = _noise(left, right, pairs, np.random.default_rng(0), self.draws,
+                                      self.angle_noise)
         horizon = context.phi.horizon
         # unrefined, a linear interpolation is known only to within the bracket
         interpolation = abs(right.p - left.p) / 2 if change == math.inf else change
         return [SpecialPoint(kind=KIND, x=z[:-1], x_stderr=spread[:-1], p=z[-1],
                              p_stderr=math.hypot(spread[-1], interpolation),
-                             after=len(points) - 2, detector=KIND,
-                             frequency=abs(np.angle(mu)) / horizon,
+                             after=start, detector=KIND,
+                             frequency=angle / horizon,
                              frequency_stderr=angle_spread / horizon)]

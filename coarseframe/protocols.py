@@ -57,6 +57,10 @@ class Timestepper(Protocol):
     :class:`~coarseframe.results.Seed`; it may reimplement that SeedSequence in compiled
     code), so that results do not depend on how an executor splits the ensemble; with it,
     ``evolve`` serves only direct calls.
+    A model whose box ``coarse_bounds`` holds states it refuses (coverages summing to more
+    than 1, say) declares where to begin instead: ``start_state``, the state a trace simulates
+    from by default (else the middle of the bounds), and ``reference_states``, the ``(x, p)``
+    pairs a stochastic model is checked against its reference at (else a diagonal of the box).
 
     Bounds are a contract: declare the physically meaningful ``parameter_bounds`` (the
     framework refuses other values and stops a closed loop that leaves them), and

@@ -70,7 +70,8 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
         ("fold", {"parity": False, "missed_turns": False}),
-        ("hopf", {"counted": False, "illinois": False, "precision": 0.0})]
+        ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
+                  "bridge": False, "angle_noise": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {"parity": False, "missed_turns": True,

@@ -11,7 +11,7 @@ import pytest
 
 from coarseframe import CoarseTimestepper
 from coarseframe.continuators import FeedbackContinuator, NewtonContinuator, Start
-from coarseframe.hopf import crosses_circle, leading_pair
+from coarseframe.hopf import HopfDetector, crosses_circle, leading_pair
 from coarseframe.results import BranchPoint
 
 OMEGA, T = 1.3, 1.0
@@ -77,6 +77,102 @@ def test_the_normal_forms_hopf_point_is_located_with_its_frequency(continuator):
     assert hopf[0].frequency == pytest.approx(OMEGA, rel=1e-8)
     stable = [pt.stable for pt in branch.points]
     assert stable == sorted(stable, reverse=True) and not stable[-1]  # settled beyond it too
+
+
+def _point(A: np.ndarray, p: float = 0.0) -> BranchPoint:
+    mu = np.linalg.eigvals(A)
+    m = len(A)
+    return BranchPoint(x=np.zeros(m), x_stderr=np.zeros(m), p=p, p_stderr=0.0,
+                       eigenvalues=np.column_stack([mu.real, mu.imag]),
+                       stable=bool(np.all(np.abs(mu) < 1)), coarse_steps=1, A=A,
+                       A_stderr=np.zeros((m, m)), B=np.ones(m), B_stderr=np.zeros(m))
+
+
+def _focus(modulus: float, angle: float = 0.3) -> np.ndarray:
+    """A pair modulus * exp(+-i angle) beside a fast real multiplier 0.01."""
+    c, s = math.cos(angle), math.sin(angle)
+    A = np.diag([0.0, 0.0, 0.01])
+    A[:2, :2] = modulus * np.array([[c, -s], [s, c]])
+    return A
+
+
+def test_a_pair_that_collided_on_the_real_axis_is_continued_by_the_real_pair():
+    """A stable focus on one side, a saddle (real 1.3 and 0.9, product > 1) on the other: the
+    pair crossed the circle and then collided (one step over a Hopf point and a fold). Two
+    real pairs (a neutral saddle between them) are no Hopf crossing."""
+    stable_focus, saddle = _point(_focus(0.95)), _point(np.diag([1.3, 0.9, 0.01]))
+    assert leading_pair(saddle) is None
+    assert crosses_circle(stable_focus, saddle) and crosses_circle(saddle, stable_focus)
+    assert not crosses_circle(stable_focus, saddle, real_pairs=False)
+    assert not crosses_circle(_point(np.diag([1.3, 0.7, 0.01])), saddle)
+
+
+@attrs.define
+class _Context:
+    """What the detector asks of a trace, for points whose pair has modulus exp(g(p)),
+    g(p) = (exp(2 (p + 0.5)) - e) / 10: convex, zero at p = 0."""
+
+    points: tuple
+    tolerance: float = 1e-12
+    phi: object = attrs.field(factory=lambda: type("Phi", (), {"horizon": 1.0})())
+
+    @staticmethod
+    def at(p: float) -> BranchPoint:
+        g = (math.exp(2 * (p + 0.5)) - math.e) / 10
+        return _point(_focus(math.exp(g)), p)
+
+    def solve_between(self, left, right, fraction):
+        return self.at(left.p + fraction * (right.p - left.p))
+
+
+@pytest.mark.parametrize("illinois", [True, False])
+def test_illinois_refinement_closes_in_where_plain_regula_falsi_stalls(illinois):
+    context = _Context((_Context.at(-0.5), _Context.at(0.5)))
+    found = HopfDetector(illinois=illinois, precision=0.0).detect(context)
+    assert len(found) == 1 and found[0].frequency == pytest.approx(0.3, rel=1e-12)
+    if illinois:
+        assert abs(found[0].p) < 1e-10 and found[0].p_stderr < 1e-10
+    else:  # one end stays put; 12 refinements leave it far off
+        assert abs(found[0].p) > 1e-6
+
+
+def test_a_crossing_onto_a_point_within_the_noise_is_bridged():
+    """Stable, then a point with |mu| - 1 within 3 standard errors of 0, then unstable: the
+    crossing is found between the outer two (and not again at the next point)."""
+    inside, noisy, outside = _map_point(-0.05), _map_point(0.001, stderr=0.01), _map_point(0.05)
+    context = attrs.evolve(_Context((inside, noisy, outside)), tolerance=1e-12)
+    bridged = HopfDetector(exact_refinements=0).detect(context)
+    assert len(bridged) == 1 and bridged[0].after == 0
+    a, b = math.expm1(-0.05), math.expm1(0.05)  # |mu| - 1 at the ends, interpolated
+    assert bridged[0].p == pytest.approx(-0.05 + 0.1 * a / (a - b), abs=1e-15)
+    assert HopfDetector(bridge=False).detect(context) == []
+    later = attrs.evolve(context, points=(inside, noisy, outside, _map_point(0.1)))
+    assert HopfDetector().detect(later) == []
+
+
+@pytest.mark.parametrize("angle_noise", [True, False])
+def test_the_frequency_error_includes_the_noise_of_the_angles(angle_noise):
+    """Pairs of modulus e^-0.1 and e^0.1 at angle OMEGA T, A's entries with standard error
+    0.01: the frequency's standard error against a brute-force one (A drawn at both ends, the
+    interpolation redone), within 15 %; without the ends' angle noise it is far too small."""
+    stderr = 0.01
+    left, right = _map_point(-0.1, stderr), _map_point(0.1, stderr)
+    found = HopfDetector(refinements=0, angle_noise=angle_noise, draws=4000).detect(
+        _Context((left, right)))
+    rng = np.random.default_rng(1)
+    frequencies = []
+    for _ in range(4000):
+        mu = [leading_pair(_point(pt.A + stderr * rng.standard_normal((2, 2)))) for pt in
+              (left, right)]
+        if None in mu or (abs(mu[0]) - 1) * (abs(mu[1]) - 1) >= 0:
+            continue
+        t = (abs(mu[0]) - 1) / (abs(mu[0]) - abs(mu[1]))
+        frequencies.append(abs(np.angle((1 - t) * mu[0] + t * mu[1])) / T)
+    brute = float(np.std(frequencies, ddof=1))
+    if angle_noise:
+        assert found[0].frequency_stderr == pytest.approx(brute, rel=0.15)
+    else:
+        assert found[0].frequency_stderr < 0.3 * brute
 
 
 def test_a_complex_pair_turning_real_outside_the_circle_is_not_a_crossing():

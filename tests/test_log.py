@@ -361,3 +361,4 @@ def test_an_unwritable_log_path_is_an_input_error(tmp_path: Path) -> None:
         with pytest.raises(LogError, match="cannot write log file"):
             Recorder("/dev/full")
 
+

@@ -21,8 +21,9 @@ steps recorded, new trace options; 4: the default estimator takes central differ
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
 the noise (``missed_turns``), slow-subspace traces changed (trimmed warm starts, new options),
 the Hopf detector's tests and refinement, feedback options for exact models (Newton finish,
-multi-secant model) and the slow-mode fallback of pole placement (see
-:mod:`coarseframe.log.upgrade` for reading older versions)."""
+multi-secant model), the slow-mode fallback of pole placement, and the hopf detector's
+real_pairs, bridge and angle_noise options (see :mod:`coarseframe.log.upgrade` for reading
+older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -14,6 +14,10 @@ once the loop's model is verified; ``secant_memory``: the carried model fitted t
 the loop's moves) and pole placement a fallback onto the slow modes where the whole-spectrum
 placement misses (``slow_fallback``, of the ``pole-placement`` designer and of the
 continuator's default one).
+Also in format 5, the Hopf detector continues a complex pair at one end of a bracket by the
+real pair it collided into at the other (``real_pairs``), bridges a point within the noise of
+|mu| = 1 (``bridge``), and includes the noise of the bracket's angles in a frequency's
+standard error (``angle_noise``); format-4 configs run it with these off too.
 
 Format 4 changed the default of the ``finite-difference`` estimator, which both built-in
 continuators linearize with, from forward differences for stochastic models to central ones
@@ -200,9 +204,12 @@ _FORMAT_4_NEWTON = {"krylov": 0}
 _FORMAT_4_FOLD = {"parity": False, "missed_turns": False}
 """Fold detector options added with format 5, at the values that redo what format 4 did."""
 
-_FORMAT_4_HOPF = {"counted": False, "illinois": False, "precision": 0.0}
+_FORMAT_4_HOPF = {"counted": False, "illinois": False, "precision": 0.0,
+                  "real_pairs": False, "bridge": False, "angle_noise": False}
 """Hopf detector options added with format 5, likewise (a sign change of the leading pair's
-|mu| - 1 alone, plain regula falsi, refined to the continuation's tolerance)."""
+|mu| - 1 alone, between two points that both have a complex pair and whose sides are both
+decided, plain regula falsi, refined to the continuation's tolerance, a frequency's error
+from where between the ends alone)."""
 
 _FORMAT_4_FEEDBACK = {"finish": 0.0, "secant_memory": 1, "slow_fallback": False}
 """``feedback`` options added with format 5, likewise: the closed loop alone, Broyden's
