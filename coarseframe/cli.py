@@ -572,6 +572,10 @@ def _check_trace_options(args: argparse.Namespace, model: Any, continuator: Any)
         if given and not (math.isfinite(lo) and math.isfinite(hi)):
             raise InputError(f"p_range = ({lo}, {hi}) must be finite")
         if lo < bound_lo or hi > bound_hi:
+            if not given and getattr(model, "trace_range", None) is None:
+                raise InputError(f"{args.model} declares no trace_range: give the window to "
+                                 f"trace with --p-range LO HI ({model.parameter} accepts "
+                                 f"{format_range(bound_lo, bound_hi)})")
             source = "--p-range/--option p_range" if given else f"{args.model}'s trace_range"
             raise InputError(f"p_range = ({lo}, {hi}) ({source}) reaches outside the accepted "
                              f"range of {model.parameter}, {format_range(bound_lo, bound_hi)}")

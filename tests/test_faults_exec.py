@@ -74,6 +74,8 @@ HOSTILE = [
     (["trace", ODE, "--p-range", "-1", "5"], "reaches outside the accepted range of kr"),
     (["trace", ODE, "--p-range", "2", "1e6"], "reaches outside the accepted range of kr"),
     (["trace", ODE, "--option", "p_range=2,inf"], "p_range = (2.0, inf) must be finite"),
+    (["trace", "reaction-network"], "reaction-network declares no trace_range: give the window "
+                                    "to trace with --p-range LO HI (a1 accepts [0.0, inf))"),
     (["trace", ODE, "--option", "poles=0.1,0.05,0.02"], "--option poles: 3 poles given"),
     (["trace", ODE, "--p-start", "inf"], "argument --p-start: expected a finite number"),
     (["trace", ODE, "--from", "0.4,4", "--to", "0.4,inf"], "argument --to: expected finite"),
