@@ -19,6 +19,7 @@ from __future__ import annotations
 import ast
 import hashlib
 import importlib.util
+import logging
 import math
 import os
 import sys
@@ -330,10 +331,24 @@ def _name(species: Any) -> str:
     return species if isinstance(species, str) else species.name
 
 
+def import_gillespy2() -> ModuleType:
+    """The ``gillespy2`` module, imported without its side effect on logging: its numpy
+    solvers add a handler to the root logger and set its level at import, so that every
+    warning of the program (coarseframe's included) came out twice, once in their format."""
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    try:
+        import gillespy2
+    finally:
+        root.handlers[:] = handlers
+        root.setLevel(level)
+    return gillespy2
+
+
 def load_model(source: str) -> Any:
     """A ``gillespy2.Model`` from an SBML file (GillesPy2's import) or from ``module:attribute``
     naming a model or a function returning one."""
-    import gillespy2
+    gillespy2 = import_gillespy2()
 
     if ":" in source and not Path(source).exists():
         module_name, _, attribute = source.partition(":")

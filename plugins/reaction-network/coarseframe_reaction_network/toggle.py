@@ -11,7 +11,9 @@ degradation time). With a2 = 4 and b = g = 2 it is bistable for a1 between its t
 
 from __future__ import annotations
 
-import gillespy2
+from typing import Any
+
+from coarseframe_reaction_network.network import import_gillespy2
 
 VOLUME = 40.0
 """Molecules per unit concentration: a moderate system (tens to a hundred of each
@@ -19,8 +21,10 @@ repressor), so that the SSA's finite-size shifts of the folds are measurable but
 
 
 def toggle_switch(a1: float = 4.5, a2: float = 4.0, b: float = 2.0, g: float = 2.0,
-                  volume: float = VOLUME) -> gillespy2.Model:
-    """The toggle switch; production is a custom (Hill) propensity, decay mass action."""
+                  volume: float = VOLUME) -> Any:
+    """The toggle switch (a ``gillespy2.Model``); production is a custom (Hill) propensity,
+    decay mass action."""
+    gillespy2 = import_gillespy2()
     model = gillespy2.Model(name="toggle_switch", volume=volume)
     model.add_parameter([gillespy2.Parameter(name="a1", expression=a1),
                          gillespy2.Parameter(name="a2", expression=a2),

@@ -4,6 +4,8 @@ a scipy root solve, the toggle switch's mean field traced through both folds aga
 extended-system solve, and the errors a user meets."""
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import gillespy2
@@ -333,3 +335,14 @@ def test_a_single_reaction_network_gives_the_binomial_survivors():
     observed = np.append(observed[keep], observed[~keep].sum())
     expected = np.append(expected[keep], expected[~keep].sum())
     assert chisquare(observed, expected * observed.sum() / expected.sum()).pvalue > 1e-3
+
+
+def test_the_plugin_imports_gillespy2_without_a_root_log_handler():
+    """GillesPy2's numpy solvers add a handler to the root logger at import, which printed
+    every warning of a trace twice; the plugin's import undoes it (a fresh interpreter, since
+    this one has imported gillespy2 already)."""
+    code = ("import logging; from coarseframe_reaction_network.toggle import toggle_switch; "
+            "toggle_switch(); import gillespy2; print(len(logging.getLogger().handlers))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "0"
