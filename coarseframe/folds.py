@@ -207,6 +207,13 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     return attrs.evolve(fold, p_stderr=math.hypot(fold.p_stderr, interpolation), after=after)
 
 
+def _crossing_value(point: BranchPoint, parity: bool) -> float:
+    """prod(1 - mu) (``parity``) or det(A - I) = prod(mu - 1): the value whose sign change
+    between points marks a real multiplier crossing 1 (see :func:`_side_of_one`)."""
+    mu = point.multipliers
+    return float(np.prod(1 - mu if parity else mu - 1).real)
+
+
 def _side_of_one(point: BranchPoint, parity: bool = True) -> int:
     """The sign of prod(1 - mu) at the point, (-1)^(real multipliers above 1), which flips
     where one real multiplier crosses 1; 0 when the point's noise cannot tell it (within
@@ -214,8 +221,7 @@ def _side_of_one(point: BranchPoint, parity: bool = True) -> int:
     dA)). Without ``parity``, the sign of det(A - I) = prod(mu - 1): the same test for a
     dense A (m fixed), but it flips with the number of Ritz values a slow-subspace point
     carries."""
-    mu = point.multipliers
-    value = float(np.prod(1 - mu if parity else mu - 1).real)
+    value = _crossing_value(point, parity)
     if point.A.size and np.any(point.A_stderr > 0):
         try:
             sensitivity = value * np.linalg.inv(point.A - np.eye(point.A.shape[0])).T
@@ -260,8 +266,7 @@ def _crossing(bracket: tuple[BranchPoint, BranchPoint], after: int,
     not a fold), known to within the bracket: its stderr is half the bracket (``parity``:
     interpolated as prod(1 - mu), see :func:`_side_of_one`)."""
     left, right = bracket
-    values = [float(np.prod(1 - pt.multipliers if parity else pt.multipliers - 1).real)
-              for pt in bracket]
+    values = [_crossing_value(pt, parity) for pt in bracket]
     weight = values[0] / (values[0] - values[1])
     z = (1 - weight) * stacked(left) + weight * stacked(right)
     half = np.abs(stacked(right) - stacked(left)) / 2
