@@ -344,7 +344,20 @@ class CorrectorRun:
         self.J[:m] += (Y - self.J[:m] @ S) @ np.linalg.pinv(S)
 
     def success(self, settled: Settled) -> Correction:
-        return Correction(True, "settled", len(self.loop), self.calls, settled.z,
+        """The settled point, moved into the model's coarse bounds where it lies within 3
+        standard errors of them; one farther outside is no branch point (the iterates were
+        evaluated clipped into the bounds, so nothing was simulated there)."""
+        scales = self.arc.scaling.scales[:-1]
+        x = settled.z[:-1] * scales
+        stderr = np.sqrt(np.clip(np.diag(settled.covariance)[:-1], 0, None)) * scales
+        lo, hi = np.array(self.phi.model.coarse_bounds, dtype=np.float64).T
+        outside = np.flatnonzero((x < lo - 3 * stderr) | (x > hi + 3 * stderr))
+        if outside.size:
+            j = int(outside[0])
+            return self.failure(f"the loop settled at {self.phi.model.coarse_names[j]} = "
+                                f"{x[j]:.4g}, outside its range [{lo[j]:g}, {hi[j]:g}]")
+        z = np.append(np.clip(x, lo, hi) / scales, settled.z[-1])
+        return Correction(True, "settled", len(self.loop), self.calls, z,
                           settled.covariance, tuple(self.loop), self.last_step)
 
     def failure(self, message: str) -> Correction:

@@ -302,3 +302,23 @@ def test_an_iterate_far_from_its_arc_ends_the_correction(ode):
     assert track.out_of_range(arc.predictor + np.array([0.0, 9.0])) is None
     assert "ran away from the arc" in track.out_of_range(arc.predictor + np.array([0.0, 11.0]))
     assert "left its range" in track.out_of_range(np.array([0.5, 2e4]))
+
+
+def test_a_loop_settled_outside_the_state_bounds_finds_no_point(ode):
+    """Iterates are simulated clipped into the coarse bounds, so a noisy loop's average may
+    settle outside them: beyond 3 standard errors that is no branch point (a detector's
+    solve linearized there, and the estimator refused the state), within them it is moved
+    inside."""
+    from coarseframe.arc import Arc, Scaling
+    from coarseframe.correct import CorrectorRun, linear_model
+    from coarseframe.settle import Settled
+
+    phi = CoarseTimestepper(ode)
+    model = linear_model(FiniteDifference(), phi, np.array([0.5]), 10.0, Broadcast())
+    arc = Arc(np.array([0.5, 10.0]), np.array([0.0, 1.0]), 0.5, Scaling(np.ones(2)))
+    track = CorrectorRun(phi, arc, model, ContinuationConfig().rule, Broadcast())
+    covariance = np.diag([0.01**2, 0.0])
+    outside = track.success(Settled(np.array([-0.05, 10.5]), covariance))
+    assert not outside.success and "theta = -0.05, outside its range [0, 1]" in outside.message
+    near = track.success(Settled(np.array([1.02, 10.5]), covariance))
+    assert near.success and near.z == pytest.approx([1.0, 10.5])
