@@ -31,6 +31,7 @@ from coarseframe.correct import Correction, Corrector, LinearModel, Model, linea
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.jacobian import FiniteDifference
+from coarseframe.folds import jumped
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, switch
 from coarseframe.protocols import Detector, Linearizer
@@ -137,6 +138,18 @@ class ContinuationConfig:
         "last point's slow linearization (its basis, image and B), carried to the "
         "predictor, instead of a fresh one there (after a rejected step, or where the "
         "carried model stalls, it gets one)"))
+    retry_along_tangent: bool = switch(True, doc=(
+        "after a rejected step, the next tries leave the last point along its branch "
+        "tangent, not the secant (a stochastic model's from a linearization at the point "
+        "itself, once per point): a step that ended at a fold leaves a secant pointing past "
+        "it, whose hyperplanes meet the branch beyond almost tangentially, so that shorter "
+        "steps do not help"))
+    refuse_jumps: bool = switch(True, doc=(
+        "a point is refused when p turned at the last point (beyond the noise) while the "
+        "points either side of it lie on one side of a real multiplier at 1 (both "
+        "decided): a fold lies between them only if one crossed, so the step jumped to "
+        "another branch (false: accept it; the fold detector's missed_turns then reports "
+        "the turn)"))
     turn_from_tangent: bool = switch(True, doc=(
         "deterministic models: judge a step by the smaller of its turns from the "
         "secant and from the last point's tangent (a step that crossed a fold leaves "
@@ -218,6 +231,14 @@ class _Driver:
         self.previous = linear_model(linearizer, self.phi, x, p, self.broadcast, base=base,
                                      previous=previous)
         return self.previous
+
+    def linearized_at(self, point: BranchPoint) -> BranchPoint:
+        """``point`` carrying a linearization at itself: a stochastic model's points carry
+        the one made at their predictor, so one is made there (an exact model's point has
+        its own already)."""
+        if not self.phi.stochastic:
+            return point
+        return attrs.evolve(point, **self.linearize(stacked(point)).point_fields())
 
     def corrected(self, arc: Arc, predictor: np.ndarray) -> tuple[Model, Correction]:
         """The corrector's outcome on ``arc`` and the model it steered by, at an arc's
@@ -307,14 +328,24 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                                                       np.append(point.x, point.p), point))
     special: list[SpecialPoint] = []
     step = config.step
-    rejected = failures = 0
+    failures = rejections = 0
+    rejected = False
+    retry_from: BranchPoint | None = None
+    """The last point, linearized at itself, whose tangent the retries of a rejected step
+    follow (``retry_along_tangent``)."""
     calls_at_start = phi.calls
     reason, message = "max_points", STOP_REASONS["max_points"]
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
     while len(points) < config.max_points:
         scaling = driver.scaling(points, noise)
-        arc = _limit_to_range(Arc.through(points, step, scaling), points[-1].p, config.p_range)
+        arc = Arc.through(points, step, scaling)
+        if rejected and config.retry_along_tangent:
+            retry_from = retry_from or driver.linearized_at(points[-1])
+            direction = point_tangent(retry_from, scaling, arc.tangent)
+            if direction is not None:
+                arc = attrs.evolve(arc, tangent=direction, curvature=None)
+        arc = _limit_to_range(arc, points[-1].p, config.p_range)
         if arc is None:
             reason, message = "p_range", (f"{phi.model.parameter} reached the end of p_range "
                                           f"[{lo}, {hi}]")
@@ -339,8 +370,12 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                 break
             verdict = f"the simulator failed: {exc}"
         if verdict is None:
-            failures = 0
             point = make_point(correction, arc, model, phi.calls - before)
+            if config.refuse_jumps and jumped([*points[-2:], point]):
+                verdict = ("p turned at the last point, but no real multiplier crossed 1 "
+                           "between its neighbours: the step jumped to another branch")
+        if verdict is None:
+            failures = 0
             points.append(point)
             driver.chord = model if not phi.stochastic and (
                 config.chord and isinstance(model, LinearModel)
@@ -355,10 +390,12 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                 reason, message = "simulator_error", str(failure)
                 break
             step = _next_step(step, turn, config)
+            rejected, retry_from = False, None
             continue
         spent = phi.calls - before
         driver.chord = None  # the model may be what failed: a fresh estimate next time
-        rejected += 1
+        rejections += 1
+        rejected = True
         broadcast.notify("branch_point", StepDecision(
             False, verdict, step, len(points), predictor, None, iterations, spent))
         log.info("step %.3g rejected: %s", step, verdict)
@@ -368,7 +405,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             break
     branch = Branch(model=name, parameter=phi.model.parameter, points=points,
                     special_points=special, stop_reason=reason,
-                    coarse_steps=phi.calls - calls_at_start, rejected_steps=rejected,
+                    coarse_steps=phi.calls - calls_at_start, rejected_steps=rejections,
                     continuator=continuator)
     broadcast.notify("stop", Stop(reason, message, branch))
     return branch

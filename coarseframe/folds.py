@@ -70,6 +70,18 @@ def _p_turns(points: Sequence[BranchPoint]) -> bool:
             and abs(second) > Z_SIDE * math.hypot(b.p_stderr, c.p_stderr))
 
 
+def jumped(points: Sequence[BranchPoint]) -> bool:
+    """Whether the newest of ``points`` lies on another branch: p turned at the point before
+    it beyond the noise, as at a fold, yet its neighbours lie on one side of a real
+    multiplier at 1, both sides decided beyond their noise; across a fold one multiplier
+    crosses 1. (A long step from a fold can land on the next branch over, whose chord the
+    fold's tangent does not tell from the branch's own.)"""
+    if len(points) < 3:
+        return False
+    sides = _side_of_one(points[-3]), _side_of_one(points[-1])
+    return _p_turns(points) and 0 not in sides and sides[0] == sides[1]
+
+
 def missed_turn(points: Sequence[BranchPoint], scaling: Scaling) -> bool:
     """Whether p turns at the middle of the last three points beyond their noise although
     neither the tangents nor a multiplier crossing put a fold between either pair: a step

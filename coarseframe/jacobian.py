@@ -15,6 +15,12 @@ the same relative amount, h = rel * max(1, |v|):
   own noise, and its truncation bias Phi''' h^2 / 6 = O(sigma^2) (O(1/N) for a lattice of N
   sites, the order of the model's own finite-size bias) stays small against the
   common-random-number noise, which for a jump process falls only like 1/sqrt(N h R);
+* the noise rule's relative step is at most ``max_step`` (0.1): the truncation bias of a
+  central difference grows like h^2, and where one realization's spread is a large part of
+  the state (a few tens of molecules) ``factor`` spreads are no local perturbation. On the
+  toggle switch at volume 40 (a single realization's spread 11% of the state, so h = 44%)
+  A was biased by up to 18 standard errors at 1000 realizations (6 at the default 100),
+  against the mean field's Jacobian at four states; capped, within 2.5;
 * when a state coordinate's samples lie on a lattice (a KMC coverage n/N), its step is a whole
   number of lattice quanta, at least ``min_quanta``, so that the rounding in ``lift`` cancels
   exactly between the two sides of the stencil;
@@ -66,6 +72,9 @@ DEFAULT_FACTOR = 4.0
 DEFAULT_MIN_QUANTA = 4
 """Smallest step, in lattice quanta, when the restricted samples lie on a lattice."""
 
+DEFAULT_MAX_STEP = 0.1
+"""Largest relative step (of max(1, |v|)) the stochastic noise rule may choose."""
+
 MIN_RESPONSE = 0.75
 """Share of realizations that must respond to a perturbation (a different outcome on its two
 sides; judged by one side against the base run, the share expected over both). A difference made of a few discrete events (a parameter that barely matters where the
@@ -105,7 +114,8 @@ def require_spread(phi: CoarseTimestepper) -> None:
 
 def perturbation_units(phi: CoarseTimestepper, base: CoarseStep, *, points: int = 1,
                        factor: float = DEFAULT_FACTOR,
-                       min_quanta: int = DEFAULT_MIN_QUANTA) -> tuple[Vector, float]:
+                       min_quanta: int = DEFAULT_MIN_QUANTA,
+                       max_step: float = DEFAULT_MAX_STEP) -> tuple[Vector, float]:
     """Offset unit u for each state coordinate and for p: the runs go to +-u k, k = 1..points.
 
     ``base`` is Phi_T at the base point; its realization spread sets the stochastic step.
@@ -114,7 +124,8 @@ def perturbation_units(phi: CoarseTimestepper, base: CoarseStep, *, points: int 
     rel = _CBRT_EPS
     if phi.stochastic:
         spread = base.samples.std(axis=0, ddof=1)
-        rel = max(rel, factor * float(np.max(spread / x_scale)))
+        noise_rule = factor * float(np.max(spread / x_scale))
+        rel = max(rel, min(noise_rule, max_step) if max_step else noise_rule)
     unit_x = rel * x_scale / points
     if phi.stochastic:
         for j in range(phi.dim):
@@ -239,8 +250,9 @@ def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: floa
 
 def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1,
               factor: float = DEFAULT_FACTOR, min_quanta: int = DEFAULT_MIN_QUANTA,
-              parameter: bool = True, base: CoarseStep | None = None,
-              one_sided: bool = False, grow_one_side: bool = False) -> Linearization:
+              max_step: float = DEFAULT_MAX_STEP, parameter: bool = True,
+              base: CoarseStep | None = None, one_sided: bool = False,
+              grow_one_side: bool = False) -> Linearization:
     """A (and, with ``parameter``, B) at (x, p) with per-realization error bars.
 
     :param points: perturbations per side, K (1: central differences, more: regression).
@@ -250,7 +262,8 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
         where Phi is curved; see the module docstring).
     :param grow_one_side: a stochastic central difference whose perturbation is too small to
         respond to is grown on its first side alone (one coarse step per round, not two).
-    :param factor, min_quanta: the stochastic perturbation rule (module docstring).
+    :param factor, min_quanta, max_step: the stochastic perturbation rule (module
+        docstring).
     :param parameter: also estimate B; without it B and its covariance are NaN.
     :param base: Phi_T(x, p) already computed; its seed is reused for every run (otherwise a
         base run is made with a fresh seed).
@@ -268,7 +281,7 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
                          f"not at x={x.tolist()}, p={p}")
     m, realizations = phi.dim, base.realizations
     unit_x, unit_p = perturbation_units(phi, base, points=points, factor=factor,
-                                        min_quanta=min_quanta)
+                                        min_quanta=min_quanta, max_step=max_step)
     slopes = np.full((realizations, m, m + 1), np.nan)
     for direction in range(m + 1 if parameter else m):
         unit = unit_x[direction] if direction < m else unit_p
@@ -365,6 +378,9 @@ class _Perturbations:
                             doc="stochastic step, in single-realization spreads")
     min_quanta: int = bounded(DEFAULT_MIN_QUANTA, 1, math.inf, integer=True,
                               doc="smallest step in lattice quanta")
+    max_step: float = bounded(DEFAULT_MAX_STEP, 0.0, math.inf,
+                              doc="largest stochastic step, relative to max(1, |value|) (0: "
+                                  "no cap, as before log format 6)")
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,
                   base: CoarseStep | None = None) -> Linearization:
@@ -405,7 +421,8 @@ class FiniteDifference(_Perturbations):
                   base: CoarseStep | None = None) -> Linearization:
         sided = phi.stochastic if self.one_sided is None else self.one_sided
         return linearize(phi, x, p, base=base, factor=self.factor, min_quanta=self.min_quanta,
-                         one_sided=sided, grow_one_side=self.grow_one_side)
+                         max_step=self.max_step, one_sided=sided,
+                         grow_one_side=self.grow_one_side)
 
 
 @attrs.frozen

@@ -54,6 +54,7 @@ from coarseframe.errors import InputError
 from coarseframe.fields import as_pairs
 from coarseframe.jacobian import (
     DEFAULT_FACTOR,
+    DEFAULT_MAX_STEP,
     DEFAULT_MIN_QUANTA,
     FiniteDifference,
     _slopes,
@@ -134,6 +135,9 @@ class SlowSubspace:
                             doc="stochastic step, in single-realization spreads")
     min_quanta: int = bounded(DEFAULT_MIN_QUANTA, 1, math.inf, integer=True,
                               doc="smallest step in lattice quanta (dense path, and B)")
+    max_step: float = bounded(DEFAULT_MAX_STEP, 0.0, math.inf,
+                              doc="largest stochastic step, relative to max(1, |value|) (0: "
+                                  "no cap, as before log format 6)")
     trim: bool = switch(True, doc=(
         "a warm start keeps only the previous basis's leading Schur directions (the modes "
         "the basis must hold, see contraction), then adds B's direction (false: the whole "
@@ -141,8 +145,10 @@ class SlowSubspace:
 
     def dense(self) -> FiniteDifference:
         """The estimator of the dense path (m <= ``dense_below``): ``finite-difference`` with
-        this one's ``factor`` and ``min_quanta`` and its own defaults otherwise."""
-        return FiniteDifference(factor=self.factor, min_quanta=self.min_quanta)
+        this one's ``factor``, ``min_quanta`` and ``max_step`` and its own defaults
+        otherwise."""
+        return FiniteDifference(factor=self.factor, min_quanta=self.min_quanta,
+                                max_step=self.max_step)
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,
                   base: CoarseStep | None = None,
@@ -176,7 +182,8 @@ class _Iteration:
         self.base = base
         if phi.stochastic:
             self.unit_x, self.unit_p = perturbation_units(
-                phi, base, factor=options.factor, min_quanta=options.min_quanta)
+                phi, base, factor=options.factor, min_quanta=options.min_quanta,
+                max_step=options.max_step)
         else:
             self.unit_x = _SQRT_EPS * np.maximum(1.0, np.abs(self.x))
             self.unit_p = _SQRT_EPS * max(1.0, abs(self.p))

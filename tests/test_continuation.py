@@ -322,3 +322,26 @@ def test_a_loop_settled_outside_the_state_bounds_finds_no_point(ode):
     assert not outside.success and "theta = -0.05, outside its range [0, 1]" in outside.message
     near = track.success(Settled(np.array([1.02, 10.5]), covariance))
     assert near.success and near.z == pytest.approx([1.0, 10.5])
+
+
+@pytest.mark.parametrize("retry", [True, False])
+def test_a_rejected_step_is_retried_along_the_last_points_tangent(ode, retry):
+    """With ``retry_along_tangent`` the tries after a rejection leave the last point along its
+    branch tangent (the null vector of [A - I, B] there), unbent; without it they follow the
+    secant, bent by the curvature."""
+    from coarseframe.arc import tangent
+
+    collect = Collect()
+    FeedbackContinuator(p_range=(2.0, 30.0), retry_along_tangent=retry).trace(CoarseTimestepper(ode),
+                                                         observers=[collect])
+    decisions = collect.of("branch_point")
+    points = {d.index: d.point for d in decisions if d.accepted}
+    retries = [now for before, now in zip(decisions, decisions[1:])
+               if not before.accepted and now.index == before.index]
+    assert retries
+    for retry_decision in retries:
+        last = points[retry_decision.index - 1]
+        move = retry_decision.predictor - np.append(last.x, last.p)
+        direction = tangent(last.A, last.B)
+        cosine = abs(move @ direction) / np.linalg.norm(move)
+        assert bool(cosine == pytest.approx(1.0, abs=1e-9)) is retry

@@ -433,12 +433,17 @@ def test_bad_state_or_parameter_names_it(registry, phi, name):
 
 
 def test_stencil_that_cannot_fit_is_refused(registry):
-    """Noise so large that the perturbation rule asks for more room than u has."""
+    """Noise so large that the uncapped perturbation rule asks for more room than u has;
+    capped (``max_step``, the default), the stencil fits (grown, where too few of the three
+    realizations respond, to at most half of max(1, |v|))."""
     with CoarseTimestepper(SaddleMap(noise=5.0, realizations=3), seed=1,
                            executor="serial") as noisy:
         with pytest.raises(InputError, match="u: perturbations"):
-            registry.create("estimator", "finite-difference", one_sided=False).estimate(
+            registry.create("estimator", "finite-difference", max_step=0).estimate(
                 noisy, [0.0, 0.0], 0.0)
+        capped = registry.create("estimator", "finite-difference").estimate(
+            noisy, [0.0, 0.0], 0.0)
+    assert np.all(capped.h_x <= 0.5) and capped.h_p <= 0.5
 
 
 def test_stochastic_estimates_need_two_realizations(kmc_factory):

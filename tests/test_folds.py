@@ -157,3 +157,19 @@ def test_a_turn_the_tangents_reported_is_not_counted_again() -> None:
     assert turns_between(points, UNIT)
     after = near_a_fold(X0 + 0.3, P0 - 1.0, 0.01, 0.99)
     assert not missed_turn([*points, after], UNIT)
+
+
+def test_a_turn_of_p_without_a_multiplier_crossing_is_a_jump() -> None:
+    """p turning at the middle point is a fold only if a multiplier crosses 1 between its
+    neighbours: on one side of 1 both (decided beyond the noise), the newest point lies on
+    another branch; sides that noise cannot decide, or a turn within the noise, are not."""
+    from coarseframe.folds import jumped
+
+    below, at, beyond = on_parabola(X0 - 0.3), on_parabola(X0), on_parabola(X0 + 0.3)
+    assert not jumped([below, at, beyond])  # a fold: A goes from below 1 to above
+    other = attrs.evolve(beyond, eigenvalues=below.eigenvalues, A=below.A)
+    assert jumped([below, at, other])
+    undecided = near_a_fold(float(other.x[0]), other.p, 0.0, 1.05)
+    assert not jumped([below, at, undecided])
+    noisy = [attrs.evolve(pt, p_stderr=1.0) for pt in (below, at, other)]
+    assert not jumped(noisy)

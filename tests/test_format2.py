@@ -42,11 +42,13 @@ def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> 
 
 
 def test_the_configuration_names_the_estimator_default_of_format_2(old_log: Path) -> None:
-    """Format 4 made central differences the default for stochastic models; a format-2 run
-    used forward ones there (``one_sided = auto``), and its configuration says so."""
+    """Format 4 made central differences the default for stochastic models, format 6 capped
+    their perturbation; a format-2 run used forward ones there (``one_sided = auto``),
+    uncapped, and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert config.estimator is not None and config.estimator.name == "finite-difference"
-    assert config.estimator.params == {"one_sided": "auto", "grow_one_side": False}
+    assert config.estimator.params == {"one_sided": "auto", "grow_one_side": False,
+                                       "max_step": 0.0}
 
 
 def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) -> None:
@@ -76,4 +78,27 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {"parity": False, "missed_turns": True,
                                                            "draws": 50}
-    assert record(config, 5) == config
+    assert record(config, 6) == config
+
+
+def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap() -> None:
+    """Format 6 made the retries of a rejected step follow the last point's tangent, refused
+    points that jumped to another branch and capped the stochastic perturbation: a format-5
+    config gets the options that redo what it did,
+    on the estimator it named or on the default one it ran; its own settings stay."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "reaction-network",
+              "continuator": "newton", "continuator_params": {"step": 0.5}}
+    read = record(config, 5)
+    assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
+                                          "refuse_jumps": False}
+    assert (read["estimator"]["name"], read["estimator"]["params"]) == (
+        "slow-subspace", {"max_step": 0.0})
+    named = {**config, "estimator": {TYPE_KEY: "coarseframe.run:Choice",
+                                     "name": "finite-difference",
+                                     "params": {"max_step": 0.2}}}
+    assert record(named, 5)["estimator"]["params"] == {"max_step": 0.2}
+    other = {**config, "continuator": "my-plugin-continuator"}
+    assert record(other, 5) == other

@@ -333,13 +333,15 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     config = TraceConfig(model="slow-fast", continuator="newton", seed=1)
     data = upgrade.record(serialize.to_jsonable(config), 4)
     old = serialize.from_jsonable(data)
-    assert old.estimator.name == "slow-subspace" and old.estimator.params == {"trim": False}
-    assert old.continuator_params == {"slow_chord": False, "krylov": 0}
+    assert old.estimator.name == "slow-subspace" and old.estimator.params == {
+        "trim": False, "max_step": 0.0}
+    assert old.continuator_params == {"slow_chord": False, "krylov": 0,
+                                      "retry_along_tangent": False, "refuse_jumps": False}
     assert [(d.name, d.params) for d in old.detectors] == [
         ("fold", {"parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False})]
-    assert upgrade.record(serialize.to_jsonable(config), 5) == serialize.to_jsonable(config)
+    assert upgrade.record(serialize.to_jsonable(config), 6) == serialize.to_jsonable(config)
 
 
 def test_krylov_step_recovers_the_newton_step_a_non_normal_coupling_spoils() -> None:

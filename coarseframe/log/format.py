@@ -15,15 +15,16 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 5
+FORMAT_VERSION = 6
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
 the noise (``missed_turns``), slow-subspace traces changed (trimmed warm starts, new options),
 the Hopf detector's tests and refinement, feedback options for exact models (Newton finish,
 multi-secant model), the slow-mode fallback of pole placement, and the hopf detector's
-real_pairs, bridge and angle_noise options (see :mod:`coarseframe.log.upgrade` for reading
-older versions)."""
+real_pairs, bridge and angle_noise options; 6: retries of a rejected step follow the last
+point's tangent (``retry_along_tangent``), jumps to another branch are refused
+(``refuse_jumps``), the stochastic perturbation is capped (``max_step``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -1,5 +1,13 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 6 (:func:`_format_5` gives older configs the options that redo what they did): the
+retries of a rejected step leave the last point along its branch tangent
+(``retry_along_tangent``; a stochastic model's from a linearization at the point), a point
+beyond a turn of p with no multiplier crossing 1 is refused as a jump to another branch
+(``refuse_jumps``), and the
+perturbation of the stochastic finite differences is at most ``max_step`` (0.1) of
+max(1, |value|).
+
 Format 5 (:func:`_format_4` gives older configs the options that redo what they did):
 the fold detector reports a turn of p that neither the tangents nor a multiplier crossing
 showed, beyond the noise of three points (``missed_turns``); slow-subspace traces changed:
@@ -95,7 +103,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_2(data)
     if version < 4:
         data = _format_3(data)
-    return _format_4(data) if version < 5 else data
+    if version < 5:
+        data = _format_4(data)
+    return _format_5(data) if version < 6 else data
 
 
 _FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0,
@@ -259,3 +269,33 @@ def _format_4(data: Any) -> Any:
                                            **(designer.get("params") or {})}}
     return {**data, "estimator": estimator, "detectors": detectors,
             "continuator_params": params, "designer": designer}
+
+
+_FORMAT_5_CONTINUATION = {"retry_along_tangent": False, "refuse_jumps": False}
+"""Continuation options added with format 6, at the values that redo what format 5 did: a
+rejected step was retried along the secant, and a jump to another branch accepted."""
+
+_PERTURBING_ESTIMATORS = ("finite-difference", "regression", "stability", "slow-subspace")
+"""The built-in estimators with the stochastic perturbation rule (and its ``max_step``)."""
+
+_FORMAT_5_ESTIMATOR = {"max_step": 0.0}
+"""The perturbation cap added with format 6, at the value that redoes what format 5 did:
+none (``factor`` single-realization spreads, however large)."""
+
+
+def _format_5(data: Any) -> Any:
+    """A config of format 5 or older retried a rejected step along the secant, accepted a
+    point that jumped to another branch, and perturbed a stochastic model by ``factor``
+    single-realization spreads without a cap: its
+    continuator and its estimator (named, or the default ``slow-subspace`` it chose when it
+    named none) say so explicitly."""
+    if not _arclength_config(data):
+        return data
+    estimator = data.get("estimator")
+    if estimator is None:
+        estimator = {TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace", "params": {}}
+    if estimator.get("name") in _PERTURBING_ESTIMATORS:
+        estimator = {**estimator, "params": {**_FORMAT_5_ESTIMATOR,
+                                             **(estimator.get("params") or {})}}
+    params = {**_FORMAT_5_CONTINUATION, **(data.get("continuator_params") or {})}
+    return {**data, "estimator": estimator, "continuator_params": params}

@@ -346,3 +346,22 @@ def test_the_plugin_imports_gillespy2_without_a_root_log_handler():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "0"
+
+
+def test_linearization_near_the_upper_fold_is_the_mean_fields():
+    """At volume 40 one realization's spread is 11% of the state, so the noise rule's step
+    (4 spreads) would perturb by 44%: capped at max_step = 10%, A and B of 1000
+    realizations lie within 4.5 of their standard errors of the rate equations' (uncapped,
+    A was 18 standard errors off)."""
+    from coarseframe.jacobian import FiniteDifference
+
+    x, p = np.array([0.625, 2.886]), 5.89
+    ssa = ReactionNetworkSSA(realizations=1000)
+    with CoarseTimestepper(ssa, seed=3, executor="serial") as phi, \
+            CoarseTimestepper(ReactionNetworkODE()) as exact:
+        reference = FiniteDifference().estimate(exact, x, p)
+        estimate = FiniteDifference().estimate(phi, x, p)
+    assert estimate.h_p == pytest.approx(0.1 * p, rel=0.01)
+    z = np.append((estimate.A - reference.A).ravel() / estimate.A_stderr.ravel(),
+                  (estimate.B - reference.B) / estimate.B_stderr)
+    assert np.all(np.abs(z) < 4.5), z
