@@ -104,6 +104,16 @@ class ContinuationConfig:
         3, 0, math.inf, integer=True,
         doc="consecutive simulator failures met by halving the step before the trace stops "
             "with simulator_error (an overshoot where the model blows up; 0: stop at once)")
+    max_point_noise: float = bounded(
+        0.25, 0.0, math.inf,
+        doc="stochastic models: a corrected point whose standard error (the norm over its "
+            "coordinates, in the scales of the points before it, which are at least 30 of "
+            "their errors) exceeds this is refused as unresolved; a loop that settled on a "
+            "poorly conditioned model extrapolates to such points (0: no limit)")
+    detector_retries: bool = switch(True, doc=(
+        "a simulator failure in a detector's extra solve (a fold's refinement, say) counts "
+        "as one of the failure_retries, and the trace goes on with what the detector found "
+        "(false: it ends the trace, as before log format 6)"))
     bounds_floor: float = bounded(
         1e-3, 0.0, 1.0,
         doc="a coordinate the branch has not moved (by a millionth of its declared bounds' "
@@ -386,9 +396,12 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             found, failure = driver.detect(points, noise)
             special.extend(found)
             if failure is not None:
-                broadcast.notify("error", Stop("simulator_error", str(failure)))
-                reason, message = "simulator_error", str(failure)
-                break
+                failures += 1
+                if not config.detector_retries or failures > config.failure_retries:
+                    broadcast.notify("error", Stop("simulator_error", str(failure)))
+                    reason, message = "simulator_error", str(failure)
+                    break
+                log.info("a detector's solve failed, the trace goes on: %s", failure)
             step = _next_step(step, turn, config)
             rejected, retry_from = False, None
             continue
@@ -451,7 +464,8 @@ def _local_turn(arc: Arc, last: BranchPoint, z: np.ndarray) -> float:
 def _judge(correction: Correction, arc: Arc, last: BranchPoint, config: ContinuationConfig,
            *, tangent: bool, bounds: tuple[float, float]) -> tuple[str | None, float]:
     """(None if the corrected point is acceptable else why not, its turn in degrees beyond
-    what noise explains). A point outside the model's parameter ``bounds`` is refused. The
+    what noise explains). A point outside the model's parameter ``bounds``, or one its noise
+    leaves unresolved (``max_point_noise``), is refused. The
     turn is taken from the secant or, with ``tangent`` (exact models, whose points carry the
     linearization at the point itself), from the tangent at the last point, whichever is
     smaller."""
@@ -465,6 +479,10 @@ def _judge(correction: Correction, arc: Arc, last: BranchPoint, config: Continua
         turn = min(turn, _local_turn(arc, last, correction.z))
     turn = math.degrees(turn)
     z_stderr = np.sqrt(np.clip(np.diag(correction.covariance), 0, None))
+    noise = float(np.linalg.norm(z_stderr))
+    if config.max_point_noise and noise > config.max_point_noise:
+        return (f"the point found is not resolved: its standard error is {noise:.2g} of the "
+                f"scales (max_point_noise {config.max_point_noise:g})"), math.inf
     last_stderr = arc.scaling.to_scaled(np.append(last.x_stderr, last.p_stderr))
     noise = math.degrees(arc.turn_noise(z_stderr, last_stderr))
     excess = max(turn - 3 * noise, 0.0)

@@ -34,8 +34,10 @@ class DetectionContext:
         scaling: the coordinate scales the step control uses (scaled units make x and p
             comparable, see :class:`~coarseframe.arc.Scaling`).
         tolerance: relative precision worth refining a location to (deterministic models).
-        failure: the simulator error that ended a :meth:`solve`, if any; the trace stops
-            with ``simulator_error`` once the detectors have returned.
+        failure: the simulator error that ended a :meth:`solve`, if any; once the
+            detectors have returned it counts as one of the continuation's
+            ``failure_retries`` (with ``detector_retries``; otherwise the trace stops with
+            ``simulator_error``).
     """
 
     phi: CoarseTimestepper

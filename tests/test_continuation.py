@@ -345,3 +345,65 @@ def test_a_rejected_step_is_retried_along_the_last_points_tangent(ode, retry):
         direction = tangent(last.A, last.B)
         cosine = abs(move @ direction) / np.linalg.norm(move)
         assert bool(cosine == pytest.approx(1.0, abs=1e-9)) is retry
+
+
+@attrs.frozen
+class FailingWhenArmed(Failing):
+    """The ODE, failing at its next coarse step once ``armed`` (then never again)."""
+
+    armed: list = attrs.field(factory=list)
+
+    def evolve(self, state, p, horizon, rng):
+        if self.armed == [True]:
+            self.armed.append(False)
+            raise RuntimeError("simulator crashed")
+        return self.inner.evolve(state, p, horizon, rng)
+
+
+@pytest.mark.parametrize("retries", [True, False])
+def test_a_failure_in_a_detectors_solve_is_retried_like_a_step(ode, retries, monkeypatch):
+    """A simulator failure while the fold detector solves for its extra points counts as one
+    of the failure_retries (``detector_retries``), and the trace goes on through both folds;
+    without the option it ends the trace."""
+    from coarseframe import continuation
+
+    model = FailingWhenArmed(ode, after=0)
+    solve = continuation._Driver.solve
+
+    def armed_solve(self, arc):
+        if not model.armed:  # the first solve a detector asks for meets the failure
+            model.armed.append(True)
+        return solve(self, arc)
+
+    monkeypatch.setattr(continuation._Driver, "solve", armed_solve)
+    collect = Collect()
+    branch = NewtonContinuator(p_range=(2.0, 30.0), detector_retries=retries).trace(
+        CoarseTimestepper(model, observers=[collect]), observers=[collect])
+    assert len(collect.of("failed_step")) == 1
+    if retries:
+        assert branch.stop_reason == "p_range" and len(branch.folds) == 2
+    else:
+        assert branch.stop_reason == "simulator_error"
+
+
+def test_a_point_its_noise_leaves_unresolved_is_refused():
+    """A settled point whose standard error is more than ``max_point_noise`` of the scales
+    (the norm over its coordinates) is refused: its secant would steer the next step."""
+    from coarseframe.arc import Arc, Scaling
+    from coarseframe.continuation import _judge
+    from coarseframe.correct import Correction
+    from coarseframe.results import BranchPoint
+
+    arc = Arc(np.array([0.5, 10.0]), np.array([0.0, 1.0]), 1.0, Scaling(np.ones(2)))
+    last = BranchPoint(x=[0.5], x_stderr=[0.01], p=10.0, p_stderr=0.0, eigenvalues=[[0.5, 0]],
+                       stable=True, coarse_steps=1)
+
+    def judged(stderr, **options):
+        correction = Correction(True, "settled", 3, 3, np.array([0.5, 11.0]),
+                                np.diag([stderr**2, stderr**2]))
+        return _judge(correction, arc, last, ContinuationConfig(**options), tangent=False,
+                      bounds=(0.0, 100.0))[0]
+
+    assert judged(0.1) is None
+    assert "not resolved: its standard error is 0.28" in judged(0.2)
+    assert judged(0.2, max_point_noise=0.0) is None

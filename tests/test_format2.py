@@ -93,7 +93,8 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
-                                          "refuse_jumps": False}
+                                          "refuse_jumps": False, "detector_retries": False,
+        "max_point_noise": 0.0}
     assert (read["estimator"]["name"], read["estimator"]["params"]) == (
         "slow-subspace", {"max_step": 0.0})
     named = {**config, "estimator": {TYPE_KEY: "coarseframe.run:Choice",

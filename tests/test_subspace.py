@@ -336,7 +336,9 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     assert old.estimator.name == "slow-subspace" and old.estimator.params == {
         "trim": False, "max_step": 0.0}
     assert old.continuator_params == {"slow_chord": False, "krylov": 0,
-                                      "retry_along_tangent": False, "refuse_jumps": False}
+                                      "retry_along_tangent": False, "refuse_jumps": False,
+                                      "detector_retries": False,
+        "max_point_noise": 0.0}
     assert [(d.name, d.params) for d in old.detectors] == [
         ("fold", {"parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,

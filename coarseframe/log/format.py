@@ -24,7 +24,8 @@ the Hopf detector's tests and refinement, feedback options for exact models (New
 multi-secant model), the slow-mode fallback of pole placement, and the hopf detector's
 real_pairs, bridge and angle_noise options; 6: retries of a rejected step follow the last
 point's tangent (``retry_along_tangent``), jumps to another branch are refused
-(``refuse_jumps``), the stochastic perturbation is capped (``max_step``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+(``refuse_jumps``), a detector's failed solve is retried (``detector_retries``), unresolved
+points refused (``max_point_noise``), the stochastic perturbation is capped (``max_step``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -4,7 +4,9 @@ Format 6 (:func:`_format_5` gives older configs the options that redo what they 
 retries of a rejected step leave the last point along its branch tangent
 (``retry_along_tangent``; a stochastic model's from a linearization at the point), a point
 beyond a turn of p with no multiplier crossing 1 is refused as a jump to another branch
-(``refuse_jumps``), and the
+(``refuse_jumps``), a simulator failure in a detector's solve is one of the
+``failure_retries`` (``detector_retries``), a point whose noise exceeds a quarter of the
+scales is refused (``max_point_noise``), and the
 perturbation of the stochastic finite differences is at most ``max_step`` (0.1) of
 max(1, |value|).
 
@@ -271,9 +273,12 @@ def _format_4(data: Any) -> Any:
             "continuator_params": params, "designer": designer}
 
 
-_FORMAT_5_CONTINUATION = {"retry_along_tangent": False, "refuse_jumps": False}
+_FORMAT_5_CONTINUATION = {"retry_along_tangent": False, "refuse_jumps": False,
+                          "detector_retries": False, "max_point_noise": 0.0}
 """Continuation options added with format 6, at the values that redo what format 5 did: a
-rejected step was retried along the secant, and a jump to another branch accepted."""
+rejected step was retried along the secant, a jump to another branch accepted, and a
+simulator failure in a detector's solve ended the trace; points were accepted however
+noisy."""
 
 _PERTURBING_ESTIMATORS = ("finite-difference", "regression", "stability", "slow-subspace")
 """The built-in estimators with the stochastic perturbation rule (and its ``max_step``)."""
@@ -285,7 +290,8 @@ none (``factor`` single-realization spreads, however large)."""
 
 def _format_5(data: Any) -> Any:
     """A config of format 5 or older retried a rejected step along the secant, accepted a
-    point that jumped to another branch, and perturbed a stochastic model by ``factor``
+    point that jumped to another branch or was unresolved by its noise, stopped at a failure
+    in a detector's solve, and perturbed a stochastic model by ``factor``
     single-realization spreads without a cap: its
     continuator and its estimator (named, or the default ``slow-subspace`` it chose when it
     named none) say so explicitly."""
