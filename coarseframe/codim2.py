@@ -1,47 +1,72 @@
-"""Fold curves: a fold of a one-parameter branch continued in a second parameter, through its
-cusp.
+"""Two-parameter curves: a fold or a Hopf point of a one-parameter branch continued in a
+second parameter, with the codimension-two points on them (cusps, Bogdanov-Takens points).
 
-A fold of Phi_T(x, p1) is a fixed point where A - I is singular. With the bordered test
-function g (the last component of [[A - I, b], [c^T, 0]] [v; g] = [0; 1], for b, c the null
-vectors of A - I at the starting fold; g = 0 exactly at folds and is smooth near them), the
-folds at each value of a second parameter p2 are the fixed points of the coarse map
+A fold of Phi_T(x, p1) is a fixed point where A - I is singular; a Hopf point one where a
+complex pair of multipliers mu, conj(mu) lies on the unit circle, mu conj(mu) = 1, so that
+the second compound matrix A (.) A (the 2x2 minors of A, whose eigenvalues are the products
+mu_i mu_j, i < j) has an eigenvalue 1. With the bordered test function g of the curve's
+matrix M (A - I for folds, A (.) A - I for Hopf points): the last component of
+[[M, b], [c^T, 0]] [v; g] = [0; 1], for b the left and c the right null vector of M at the
+starting point (g = 0 exactly where M is singular and is smooth near it; the bordered matrix
+stays regular while b is outside M's range and c not orthogonal to its kernel, which the
+swapped choice loses where left and right null vectors become orthogonal, at a
+Bogdanov-Takens point of a fold curve), the points at each value of a
+second parameter p2 are the fixed points of the coarse map
 
     Psi_T((x, p1), p2) = (Phi_T(x, p1), p1 - g(x, p1)),
 
-a timestepper like any other (:class:`FoldCurve`), with A estimated inside each step by
-central differences. The ordinary continuation traces its branch in p2: that branch is the
-fold curve, and a turn of it in p2 across which the normal form's quadratic coefficient
-changes sign is a cusp, where the two folds of the S-curve meet and vanish
-(:func:`trace_fold_curve`).
+a timestepper like any other (:class:`FoldCurve`, :class:`HopfCurve`), with A estimated
+inside each step by central differences. The ordinary continuation traces its branch in p2:
+that branch is the curve. A turn of a fold curve in p2 across which the normal form's
+quadratic coefficient changes sign is a cusp, where the two folds of an S-curve meet and
+vanish (:func:`trace_fold_curve`).
 
-Only deterministic models for now: the confidence bands of a stochastic model's fold curve
-need the noise of g propagated through the nested estimate.
+A real pair mu_1 mu_2 = 1 (a neutral saddle, no oscillation) zeroes A (.) A - I too: a Hopf
+curve runs on into a neutral-saddle curve where its pair's angle reaches 0 and both
+multipliers 1, the Bogdanov-Takens point where it ends on a fold curve. There the pair's sum
+mu_1 + mu_2 - 2 (2 cos(arg mu) - 2 < 0 for a complex pair, (mu - 1)^2 / mu > 0 for a real
+one; linear in the arclength through the point) changes sign: :func:`trace_hopf_curve`
+reports that as a ``bogdanov-takens`` point and labels the points beyond as neutral saddles
+(:func:`pair_frequencies` gives them frequency NaN). Along a fold curve the same point is
+where a second multiplier reaches 1: the sum of the principal (m-1)-minors of I - A, which is
+prod(1 - mu_i) over the multipliers other than the fold's, changes sign.
+
+Only deterministic models for now: the confidence bands of a stochastic model's curves need
+the noise of g propagated through the nested estimate.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar
 
 import attrs
 import numpy as np
 from numpy.typing import NDArray
 
+from coarseframe.arc import stacked
 from coarseframe.coarse import CoarseTimestepper
+from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError
+from coarseframe.folds import FoldDetector
+from coarseframe.hopf import HopfDetector
 from coarseframe.observe import Observer
+from coarseframe.params import bounded
 from coarseframe.protocols import Timestepper
-from coarseframe.results import Branch, SpecialPoint
+from coarseframe.results import Branch, BranchPoint, SpecialPoint
 
 Vector = NDArray[np.float64]
 
 _CBRT_EPS = float(np.finfo(np.float64).eps) ** (1 / 3)
 
 NESTED_TOLERANCE = 1e-10
-"""Relative noise floor of the fold curve's map: its test function is a difference quotient
+"""Relative noise floor of the curves' maps: their test function is a difference quotient
 of the model's step, whose rounding eps / eps^(1/3) = eps^(2/3) ~ 4e-11 the derivatives the
 continuation takes of it see again."""
+
+BOGDANOV_TAKENS = "bogdanov-takens"
 
 
 def _second_bounds(model: Any, second: str) -> tuple[float, float]:
@@ -59,35 +84,58 @@ def _second_bounds(model: Any, second: str) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
+def compound(A: Vector) -> Vector:
+    """The second (multiplicative) compound of A: its 2x2 minors, rows and columns indexed by
+    the pairs i < j; its eigenvalues are the products mu_i mu_j of A's (the bialternate
+    product A (.) A of Govaerts' book)."""
+    pairs = np.array(list(itertools.combinations(range(A.shape[0]), 2)), dtype=int)
+    if pairs.size == 0:
+        return np.empty((0, 0))
+    i, j = pairs[:, 0], pairs[:, 1]
+    return (A[np.ix_(i, i)] * A[np.ix_(j, j)] - A[np.ix_(i, j)] * A[np.ix_(j, i)])
+
+
 @attrs.frozen
-class FoldCurve:
-    """The folds of a deterministic ``model`` as the fixed points of a coarse map in its
-    option ``second`` (see the module docstring); build it with :meth:`at`.
+class _Curve:
+    """The coarse map Psi of the module docstring for the test matrix :meth:`singular`;
+    build one with :meth:`at`.
 
     Attributes:
-        model: the timestepper whose folds are followed.
+        model: the timestepper whose special points are followed.
         second: the name of the option continued in.
-        right, left: the null vectors b, c of A - I at the starting fold (the border).
+        column, row: the border b, c: the left and the right null vector of the test matrix
+            at the starting point.
     """
 
     model: Timestepper
     second: str
-    right: Vector = attrs.field(converter=lambda v: np.asarray(v, dtype=np.float64))
-    left: Vector = attrs.field(converter=lambda v: np.asarray(v, dtype=np.float64))
+    column: Vector = attrs.field(converter=lambda v: np.asarray(v, dtype=np.float64))
+    row: Vector = attrs.field(converter=lambda v: np.asarray(v, dtype=np.float64))
 
     stochastic = False
     realizations = 1
+    what: ClassVar[str] = "special point"
+
+    @staticmethod
+    def singular(A: Vector) -> Vector:
+        """The matrix that is singular at the curve's points."""
+        raise NotImplementedError
 
     @classmethod
-    def at(cls, model: Timestepper, second: str, x: Vector, p: float) -> FoldCurve:
-        """The fold curve through the fold (x, p) of ``model``."""
+    def check(cls, model: Timestepper, x: Vector) -> None:
+        """Refuse what the curve cannot be traced for (an InputError naming it)."""
         if model.stochastic:
-            raise InputError("fold curves are traced for deterministic models only (a "
-                             "stochastic model's bands are not implemented yet)")
+            raise InputError(f"{cls.what} curves are traced for deterministic models only "
+                             "(a stochastic model's bands are not implemented yet)")
+
+    @classmethod
+    def at(cls, model: Timestepper, second: str, x: Any, p: float) -> Any:
+        """The curve through the point (x, p) of ``model``."""
+        x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+        cls.check(model, x)
         _second_bounds(model, second)
-        A = _jacobian(model, np.asarray(x, dtype=np.float64), p)
-        u, _, vt = np.linalg.svd(A - np.eye(A.shape[0]))
-        return cls(model, second, vt[-1], u[:, -1])
+        u, _, vt = np.linalg.svd(cls.singular(_jacobian(model, x, p)))
+        return cls(model, second, u[:, -1], vt[-1])
 
     @property
     def coarse_names(self) -> tuple[str, ...]:
@@ -119,15 +167,48 @@ class FoldCurve:
     def evolve(self, z: Vector, p2: float, horizon: float, rng: np.random.Generator) -> Vector:
         model = attrs.evolve(self.model, **{self.second: p2})
         x, p1 = z[:-1], float(z[-1])
-        A = _jacobian(model, x, p1, horizon)
-        m = len(x)
-        bordered = np.block([[A - np.eye(m), self.right[:, None]],
-                             [self.left[None, :], np.zeros((1, 1))]])
-        g = float(np.linalg.solve(bordered, np.append(np.zeros(m), 1.0))[-1])
+        M = self.singular(_jacobian(model, x, p1, horizon))
+        n = M.shape[0]
+        bordered = np.block([[M, self.column[:, None]],
+                             [self.row[None, :], np.zeros((1, 1))]])
+        g = float(np.linalg.solve(bordered, np.append(np.zeros(n), 1.0))[-1])
         return np.append(_step(model, x, p1, horizon), p1 - g)
 
     def restrict(self, z: Vector) -> Vector:
         return z
+
+
+@attrs.frozen
+class FoldCurve(_Curve):
+    """The folds of a deterministic ``model`` as the fixed points of a coarse map in its
+    option ``second`` (test matrix A - I; see the module docstring)."""
+
+    what: ClassVar[str] = "fold"
+
+    @staticmethod
+    def singular(A: Vector) -> Vector:
+        return A - np.eye(A.shape[0])
+
+
+@attrs.frozen
+class HopfCurve(_Curve):
+    """The Hopf points (and, past a Bogdanov-Takens point, the neutral saddles) of a
+    deterministic ``model`` as the fixed points of a coarse map in its option ``second``
+    (test matrix A (.) A - I; see the module docstring)."""
+
+    what: ClassVar[str] = "Hopf"
+
+    @staticmethod
+    def singular(A: Vector) -> Vector:
+        C = compound(A)
+        return C - np.eye(C.shape[0])
+
+    @classmethod
+    def check(cls, model: Timestepper, x: Vector) -> None:
+        super().check(model, x)
+        if len(x) < 2:
+            raise InputError(f"a Hopf point needs a pair of multipliers: the model has "
+                             f"{len(x)} coarse variable; accepted: 2 or more")
 
 
 def _step(model: Any, x: Vector, p: float, horizon: float | None = None) -> Vector:
@@ -160,7 +241,7 @@ def quadratic_coefficient(curve: FoldCurve, z: Vector, p2: float) -> float:
     A = _jacobian(model, x, p1)
     u, _, vt = np.linalg.svd(A - np.eye(len(x)))
     v, w = vt[-1], u[:, -1]
-    w = w if w @ curve.left >= 0 else -w  # one orientation along the curve, so signs compare
+    w = w if w @ curve.column >= 0 else -w  # one orientation along the curve, so signs compare
     h = float(np.finfo(np.float64).eps) ** 0.25 * max(1.0, float(np.max(np.abs(x))))
     second = _step(model, x + h * v, p1) - 2 * _step(model, x, p1) + _step(model, x - h * v, p1)
     return float(w @ second) / h**2
@@ -181,13 +262,157 @@ def _relabel_cusps(curve: FoldCurve, branch: Branch) -> Branch:
     return attrs.evolve(branch, special_points=special)
 
 
+# -- the multipliers of the model at a point of a curve ------------------------------------
+
+def model_jacobian(model: Timestepper, second: str, point: BranchPoint) -> Vector:
+    """The model's A at a point of one of its curves in ``second`` (central differences: the
+    continuation's own linearization of Psi may be a forward difference, O(eps^(1/3)))."""
+    at = attrs.evolve(model, **{second: point.p})
+    return _jacobian(at, np.asarray(point.x[:-1], dtype=np.float64), float(point.x[-1]))
+
+
+def unit_pair(A: Vector) -> tuple[complex, complex]:
+    """The two multipliers of A whose product is nearest 1 (the pair a Hopf curve follows)."""
+    mu = np.linalg.eigvals(A)
+    i, j = min(itertools.combinations(range(len(mu)), 2),
+               key=lambda ij: abs(mu[ij[0]] * mu[ij[1]] - 1))
+    return complex(mu[i]), complex(mu[j])
+
+
+def pair_sum_excess(A: Vector) -> float:
+    """mu_1 + mu_2 - 2 of the pair of A whose product is 1: < 0 for a complex pair on the unit
+    circle, > 0 for a neutral saddle's real pair mu, 1/mu; it changes sign at a
+    Bogdanov-Takens point, where both multipliers are 1."""
+    return float(sum(unit_pair(A)).real) - 2.0
+
+
+def second_unit_multiplier(A: Vector) -> float:
+    """The sum of the principal (m-1)-minors of I - A, the derivative at 1 of det(mu I - A):
+    prod(1 - mu_i) over the multipliers other than the fold's (1) at a point of a fold curve,
+    so it changes sign where a second multiplier crosses 1 (a Bogdanov-Takens point)."""
+    return float(np.polyval(np.polyder(np.poly(A)), 1.0).real)
+
+
+def pair_frequency(A: Vector, horizon: float) -> float:
+    """arg(mu)/T of the pair of A on the unit circle: the angular frequency of the oscillation
+    born at a Hopf point (up to the aliasing of a coarse map, which sees only |omega| T < pi as
+    such); NaN where the pair is real (a neutral saddle)."""
+    mu = unit_pair(A)
+    if pair_sum_excess(A) >= 0 or mu[0].imag == 0:
+        return math.nan
+    return abs(float(np.angle(mu[0]))) / horizon
+
+
+def pair_frequencies(model: Timestepper, second: str, branch: Branch) -> Vector:
+    """:func:`pair_frequency` at each point of a Hopf curve of ``model`` in ``second``."""
+    return np.array([pair_frequency(model_jacobian(model, second, pt), model.horizon)
+                     for pt in branch.points])
+
+
+@attrs.frozen
+class _ModelTest:
+    """A scalar function of the model's A at the points of a curve (a detector's test)."""
+
+    model: Timestepper
+    second: str
+    function: Callable[[Vector], float]
+
+    def __call__(self, point: BranchPoint) -> float:
+        return self.function(model_jacobian(self.model, self.second, point))
+
+
+@attrs.frozen
+class ZeroDetector:
+    """Where a scalar ``test`` of the points changes sign between the last two, located by
+    regula falsi with extra points (the Illinois rule: an end of the bracket kept twice in a
+    row counts half in the next interpolation, so that both ends close in) until the
+    location moves by less than ``precision`` (relative), and reported as ``kind``."""
+
+    kind: str
+    test: Callable[[BranchPoint], float]
+    refinements: int = bounded(12, 0, 50, integer=True,
+                               doc="most extra points solved to locate a zero")
+    precision: float = bounded(1e-9, 0.0, 1.0, doc=(
+        "refinement stops once the location moves by less than this (relative; never below "
+        "the continuation's tolerance)"))
+
+    def detect(self, context: DetectionContext) -> list[SpecialPoint]:
+        points = context.points
+        if len(points) < 2:
+            return []
+        ends = [points[-2], points[-1]]
+        values = [self.test(pt) for pt in ends]
+        if not values[0] * values[1] < 0:
+            return []
+        weights, kept, change = [1.0, 1.0], -1, math.inf
+        z = _zero_between(ends, values)
+        for _ in range(self.refinements):
+            a, b = (value * weight for value, weight in zip(values, weights, strict=True))
+            inner = context.solve_between(ends[0], ends[1], float(np.clip(a / (a - b), 0, 1)))
+            if inner is None:
+                break
+            value = self.test(inner)
+            end = 0 if value * values[0] > 0 else 1  # the end the inner point replaces
+            ends[end], values[end] = inner, value
+            halved = weights[1 - end] / 2 if 1 - end == kept else 1.0  # Illinois
+            weights, kept = [1.0, 1.0], 1 - end
+            weights[kept] = halved
+            moved = _zero_between(ends, values)
+            change = float(np.max(np.abs(moved - z) / (1.0 + np.abs(z))))
+            z = moved
+            if value == 0 or change <= max(context.tolerance, self.precision):
+                break
+        spread = (np.abs(stacked(ends[1]) - stacked(ends[0])) / 2 if change == math.inf
+                  else change * (1.0 + np.abs(z)))
+        return [SpecialPoint(kind=self.kind, x=z[:-1], x_stderr=spread[:-1], p=z[-1],
+                             p_stderr=float(spread[-1]), after=len(points) - 2,
+                             detector=self.kind)]
+
+
+def _zero_between(ends: Sequence[BranchPoint], values: Sequence[float]) -> Vector:
+    """(x, p) where the linear interpolation of ``values`` between the two points vanishes."""
+    t = values[0] / (values[0] - values[1])
+    return (1 - t) * stacked(ends[0]) + t * stacked(ends[1])
+
+
+def _trace(curve: _Curve, start: SpecialPoint, p_range: tuple[float, float] | None,
+           first_step: float, observers: Sequence[Observer], options: dict[str, Any]
+           ) -> Branch:
+    """The branch of the curve's map Psi from ``start``: the point as located, solved again
+    on Psi at ``second``'s value and one ``first_step`` (relative) on, then continued by
+    Newton (``options`` go to the continuator; the noise floor ``tolerance`` defaults to
+    :data:`NESTED_TOLERANCE`)."""
+    from coarseframe.continuators import NewtonContinuator, Start
+    from coarseframe.steady import coarse_newton
+
+    model = curve.model
+    p2 = curve.parameter_default
+    with CoarseTimestepper(curve, executor="serial") as phi:
+        p2_next = p2 + first_step * max(1.0, abs(p2))
+        ends: list[Vector] = []
+        for value in (p2, p2_next):
+            solved = coarse_newton(phi, np.append(start.x, start.p) if not ends else ends[-1],
+                                   value, ftol=NESTED_TOLERANCE, xtol=NESTED_TOLERANCE)
+            if not solved.success:
+                raise InputError(f"the {start.kind} at {model.parameter} = {start.p:.6g} could "
+                                 f"not be followed to {curve.second} = {value:.6g}: "
+                                 f"{solved.message}")
+            ends.append(solved.x)
+        options.setdefault("tolerance", NESTED_TOLERANCE)
+        continuator = NewtonContinuator(p_range=p_range or curve.parameter_bounds, **options)
+        return continuator.trace(phi, Start.from_points(ends[0], p2, ends[1], p2_next),
+                                 observers=observers,
+                                 name=f"{curve.what}s of {type(model).__name__}")
+
+
 def trace_fold_curve(model: Timestepper, fold: SpecialPoint, second: str, *,
                      p_range: tuple[float, float] | None = None, first_step: float = 1e-3,
                      observers: Sequence[Observer] = (), **options: Any) -> Branch:
     """The fold curve through ``fold`` (a fold of ``model``'s branch) in the model's option
     ``second``, traced by Newton continuation; its points' x are (x, p1), their p the value
     of ``second``; a turning point in p2 that is a cusp is reported as a ``cusp`` special
-    point (the points' stability refers to the fold curve's own map, not to the model).
+    point, one where a second multiplier reaches 1 as a ``bogdanov-takens`` one (the points'
+    stability refers to the fold curve's own map, not to the model).
 
     :param p_range: window of ``second`` (default: its accepted range).
     :param first_step: relative change of ``second`` to the second starting point (its sign
@@ -195,23 +420,25 @@ def trace_fold_curve(model: Timestepper, fold: SpecialPoint, second: str, *,
     :param options: further options of the Newton continuator (``max_points``, ...; the
         noise floor ``tolerance`` defaults to :data:`NESTED_TOLERANCE`).
     """
-    from coarseframe.continuators import NewtonContinuator, Start
-    from coarseframe.steady import coarse_newton
-
     curve = FoldCurve.at(model, second, fold.x, fold.p)
-    p2 = curve.parameter_default
-    with CoarseTimestepper(curve, executor="serial") as phi:
-        p2_next = p2 + first_step * max(1.0, abs(p2))
-        ends = []
-        for value in (p2, p2_next):  # the fold as located, solved again on the curve's map
-            solved = coarse_newton(phi, np.append(fold.x, fold.p) if not ends else ends[-1],
-                                   value, ftol=NESTED_TOLERANCE, xtol=NESTED_TOLERANCE)
-            if not solved.success:
-                raise InputError(f"the fold at {model.parameter} = {fold.p:.6g} could not be "
-                                 f"followed to {second} = {value:.6g}: {solved.message}")
-            ends.append(solved.x)
-        options.setdefault("tolerance", NESTED_TOLERANCE)
-        continuator = NewtonContinuator(p_range=p_range or curve.parameter_bounds, **options)
-        branch = continuator.trace(phi, Start.from_points(ends[0], p2, ends[1], p2_next),
-                                   observers=observers, name=f"folds of {type(model).__name__}")
-    return _relabel_cusps(curve, branch)
+    bt = _ModelTest(model, second, second_unit_multiplier)
+    options.setdefault("detectors", (FoldDetector(), HopfDetector(),
+                                     ZeroDetector(BOGDANOV_TAKENS, bt)))
+    return _relabel_cusps(curve, _trace(curve, fold, p_range, first_step, observers, options))
+
+
+def trace_hopf_curve(model: Timestepper, hopf: SpecialPoint, second: str, *,
+                     p_range: tuple[float, float] | None = None, first_step: float = 1e-3,
+                     observers: Sequence[Observer] = (), **options: Any) -> Branch:
+    """The Hopf curve through ``hopf`` (a ``hopf`` point of ``model``'s branch) in the
+    model's option ``second``, traced by Newton continuation, as :func:`trace_fold_curve`
+    traces fold curves: its points' x are (x, p1), their p the value of ``second``. Where its
+    pair's angle reaches 0 (both multipliers 1) it is reported as a ``bogdanov-takens``
+    point; the points beyond are neutral saddles (frequency NaN in
+    :func:`pair_frequencies`), which the trace follows on until its window or ``max_points``
+    ends it; a turn of the curve in p2 is a ``fold`` of it.
+    """
+    curve = HopfCurve.at(model, second, hopf.x, hopf.p)
+    bt = _ModelTest(model, second, pair_sum_excess)
+    options.setdefault("detectors", (FoldDetector(), ZeroDetector(BOGDANOV_TAKENS, bt)))
+    return _trace(curve, hopf, p_range, first_step, observers, options)
