@@ -31,6 +31,7 @@ from coarseframe.errors import CoarseframeError, InputError, format_range
 from coarseframe.params import describe_parameters, parse_assignments
 from coarseframe.plot import png_argument
 from coarseframe.plugins import KINDS, Registry
+from coarseframe.results import Branch, SpecialPoint
 
 EXIT_USAGE = 2
 EXIT_WRITE_FAILED = 1
@@ -448,26 +449,39 @@ def _report(branch: Any, names: Sequence[str], json_path: str | None,
         write_text("--json", json_path, json.dumps(serialize.to_plain(branch), indent=1))
 
 
+def _traced_branch(args: argparse.Namespace, registry: Registry) -> tuple[Any, Branch]:
+    """The model of ``args`` and its branch (Newton, over the model's trace range)."""
+    from coarseframe.continuators import NewtonContinuator
+
+    model = registry.create("timestepper", args.model, **parse_assignments(args.params))
+    window = tuple(getattr(model, "trace_range", model.parameter_bounds))
+    with CoarseTimestepper(model, executor="serial", name=args.model) as phi:
+        return model, NewtonContinuator(p_range=window).trace(phi)
+
+
+def _nearest(branch: Branch, kind: str, near: float | None, what: str) -> SpecialPoint:
+    """The branch's special point of ``kind`` nearest ``near`` in p (None: the first the
+    branch meets); an InputError naming the branch ``what`` when it has none."""
+    found = [s for s in branch.special_points if s.kind == kind]
+    if not found:
+        lo, hi = min(branch.p), max(branch.p)
+        raise InputError(f"the {what} branch over {branch.parameter} in [{lo:g}, {hi:g}] has "
+                         f"no {'fold' if kind == 'fold' else 'Hopf point'} to continue")
+    return min(found, key=lambda f: abs(f.p - (found[0].p if near is None else near)))
+
+
 def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
     """Trace the branch (Newton, the model's trace range), take its fold nearest --near and
     continue it in --second through its cusp."""
     from coarseframe.codim2 import trace_fold_curve
-    from coarseframe.continuators import NewtonContinuator
     from coarseframe.log.outputs import check_outputs, writing
 
     check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
-    model = registry.create("timestepper", args.model, **parse_assignments(args.params))
-    window = tuple(getattr(model, "trace_range", model.parameter_bounds))
-    with CoarseTimestepper(model, executor="serial", name=args.model) as phi:
-        branch = NewtonContinuator(p_range=window).trace(phi)
-    if not branch.folds:
-        raise InputError(f"the {args.model} branch over {model.parameter} in "
-                         f"[{window[0]:g}, {window[1]:g}] has no fold to continue")
-    near = branch.folds[0].p if args.near is None else args.near
-    fold = min(branch.folds, key=lambda f: abs(f.p - near))
+    model, branch = _traced_branch(args, registry)
+    fold = _nearest(branch, "fold", args.near, args.model)
+    names = (*model.coarse_names, model.parameter)
     curve = trace_fold_curve(model, fold, args.second,
                              p_range=tuple(args.p_range) if args.p_range else None)
-    names = (*model.coarse_names, model.parameter)
     print(f"{args.model}: the fold at {model.parameter} = {fold.p:.8g} continued in "
           f"{args.second}: {len(curve.points)} points, stopped: {curve.stop_reason}; "
           f"{curve.coarse_steps} coarse steps", file=sys.stderr)
@@ -477,6 +491,65 @@ def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
 
         with writing("--plot", args.plot):
             plot.save(plot.plot_branch(curve, observable=model.parameter, coarse_names=names),
+                      args.plot)
+    return 0
+
+
+def cmd_hopf_curve(args: argparse.Namespace, registry: Registry) -> int:
+    """Trace the branch, take its Hopf point nearest --near and continue it in --second both
+    ways (to Bogdanov-Takens points, then on as neutral saddles); with --folds the fold
+    curve through the branch's fold nearest that point too, both ways."""
+    from coarseframe.codim2 import pair_frequencies, trace_fold_curve, trace_hopf_curve
+    from coarseframe.log.outputs import check_outputs, write_text, writing
+
+    from coarseframe.continuators import NewtonContinuator
+
+    check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
+    NewtonContinuator(max_points=args.max_points)  # refused before the branch is traced
+    model, branch = _traced_branch(args, registry)
+    hopf = _nearest(branch, "hopf", args.near, args.model)
+    names = (*model.coarse_names, model.parameter)
+    window = tuple(args.p_range) if args.p_range else None
+    options = {"max_points": args.max_points}
+    traced: dict[str, list[Any]] = {"hopf": [], "fold": []}
+    starts = [("hopf", hopf, trace_hopf_curve)]
+    if args.folds:
+        starts.append(("fold", _nearest(branch, "fold", hopf.p, args.model), trace_fold_curve))
+    for kind, start, trace in starts:
+        for direction in (1, -1):
+            curve = trace(model, start, args.second, p_range=window,
+                          first_step=direction * 1e-3, **options)
+            print(f"{args.model}: the {kind} point at {model.parameter} = {start.p:.8g} "
+                  f"continued in {args.second}, {'up' if direction > 0 else 'down'}: "
+                  f"{len(curve.points)} points, stopped: {curve.stop_reason}; "
+                  f"{curve.coarse_steps} coarse steps", file=sys.stderr)
+            _report(curve, names, None)
+            traced[kind].append(curve)
+    frequencies = [pair_frequencies(model, args.second, c) for c in traced["hopf"]]
+    for curve, frequency in zip(traced["hopf"], frequencies, strict=True):
+        hopf_part = np.isfinite(frequency)
+        if np.any(hopf_part):
+            print(f"  frequency arg(mu)/T along the Hopf curve: {np.min(frequency[hopf_part]):.6g}"
+                  f" to {np.max(frequency[hopf_part]):.6g}"
+                  + (f"; {int(np.sum(~hopf_part))} points past a Bogdanov-Takens point are "
+                     "neutral saddles" if not np.all(hopf_part) else ""), file=sys.stderr)
+    if args.json:
+        curves = []
+        for curve, frequency in zip(traced["hopf"], frequencies, strict=True):
+            plain = serialize.to_plain(curve)
+            plain["frequency"] = [float(f) if np.isfinite(f) else None for f in frequency]
+            curves.append(plain)
+        write_text("--json", args.json, json.dumps(
+            {"hopf_curves": curves,
+             "fold_curves": [serialize.to_plain(c) for c in traced["fold"]]}, indent=1))
+    if args.plot:
+        from coarseframe import plot
+
+        with writing("--plot", args.plot):
+            plot.save(plot.plot_two_parameter(traced["hopf"], traced["fold"],
+                                              hopf_frequencies=frequencies,
+                                              first=model.parameter,
+                                              title=f"{args.model}: two-parameter diagram"),
                       args.plot)
     return 0
 
@@ -601,6 +674,20 @@ def _pair(text: str) -> list[float]:
     return values
 
 
+def _add_curve_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """The model, --second, --near and --p-range of the two-parameter commands (``what``:
+    the kind of point continued)."""
+    add_model_arguments(parser)
+    parser.add_argument("--second", required=True, metavar="NAME",
+                        help=f"the model option to continue the {what} in (`coarseframe "
+                             "plugins --options MODEL` lists them)")
+    parser.add_argument("--near", type=_finite, metavar="P",
+                        help=f"continue the {what} nearest this value of the bifurcation "
+                             "parameter (default: the first one the branch meets)")
+    parser.add_argument("--p-range", type=_finite, nargs=2, metavar=("LO", "HI"),
+                        help="window of the second parameter (default: its accepted range)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
         prog="coarseframe",
@@ -685,20 +772,30 @@ def build_parser() -> argparse.ArgumentParser:
     curve = commands.add_parser(
         "fold-curve", help="a fold continued in a second parameter, through its cusp "
                            "(deterministic models)")
-    add_model_arguments(curve)
-    curve.add_argument("--second", required=True, metavar="NAME",
-                       help="the model option to continue the fold in (`coarseframe plugins "
-                            "--options MODEL` lists them)")
-    curve.add_argument("--near", type=_finite, metavar="P",
-                       help="continue the fold nearest this value of the bifurcation "
-                            "parameter (default: the first one the branch meets)")
-    curve.add_argument("--p-range", type=_finite, nargs=2, metavar=("LO", "HI"),
-                       help="window of the second parameter (default: its accepted range)")
+    _add_curve_arguments(curve, "fold")
     curve.add_argument("--json", metavar="FILE", help="write the fold curve as JSON")
     curve.add_argument("--plot", type=png_argument, metavar="FILE.png",
                        help="write the fold curve: the bifurcation parameter against the "
                             "second")
     curve.set_defaults(run=cmd_fold_curve)
+
+    hopf = commands.add_parser(
+        "hopf-curve", help="a Hopf point continued in a second parameter, both ways, to its "
+                           "Bogdanov-Takens points (deterministic models)")
+    _add_curve_arguments(hopf, "Hopf point")
+    hopf.add_argument("--folds", action="store_true",
+                      help="also continue the branch's fold nearest the Hopf point, both ways "
+                           "(for the figure: fold and Hopf curves meet at the BT points)")
+    hopf.add_argument("--max-points", type=int, default=80, metavar="N",
+                      help="points on each curve, each way (3 or more; default 80): past a "
+                           "Bogdanov-Takens point the curve goes on as neutral saddles")
+    hopf.add_argument("--json", metavar="FILE",
+                      help="write the curves (with the frequency along the Hopf curves) as "
+                           "JSON")
+    hopf.add_argument("--plot", type=png_argument, metavar="FILE.png",
+                      help="write the two-parameter diagram: the bifurcation parameter "
+                           "across, the second up")
+    hopf.set_defaults(run=cmd_hopf_curve)
 
     point = commands.add_parser(
         "point", help="one feedback step from two given points (the paper's Fig. 3)")

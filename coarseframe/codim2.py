@@ -51,7 +51,6 @@ from coarseframe.coarse import CoarseTimestepper
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError
 from coarseframe.folds import FoldDetector
-from coarseframe.hopf import HopfDetector
 from coarseframe.observe import Observer
 from coarseframe.params import bounded
 from coarseframe.protocols import Timestepper
@@ -422,8 +421,9 @@ def trace_fold_curve(model: Timestepper, fold: SpecialPoint, second: str, *,
     """
     curve = FoldCurve.at(model, second, fold.x, fold.p)
     bt = _ModelTest(model, second, second_unit_multiplier)
-    options.setdefault("detectors", (FoldDetector(), HopfDetector(),
-                                     ZeroDetector(BOGDANOV_TAKENS, bt)))
+    # not the hopf detector: a complex pair of Psi's own multipliers is no Hopf point of the
+    # model (it reported some on the CO-oxidation fold curve in k)
+    options.setdefault("detectors", (FoldDetector(), ZeroDetector(BOGDANOV_TAKENS, bt)))
     return _relabel_cusps(curve, _trace(curve, fold, p_range, first_step, observers, options))
 
 

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coarseframe.errors import InputError, check_range
 from coarseframe.observable import Observable, default_names
-from coarseframe.results import Branch
+from coarseframe.results import Branch, SpecialPoint
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -650,4 +650,105 @@ def plot_transients(history: Sequence[LoopIteration], *, parameter: str = "p",
         handles.append(_proxy(color=UNSTABLE, ls="none", marker="x", ms=9, mew=2,
                               label=f"target ({name}*, {par}*)"))
     _legend(fig, ax_x, handles, own_figure=True)
+    return fig
+
+
+HOPF, NEUTRAL = "#9467bd", "0.6"
+_CODIM2_MARKERS = {"cusp": ("^", "cusp"), "bogdanov-takens": ("s", "BT")}
+
+
+def _curve_line(curve: Branch, frequency: ArrayLike | None = None
+                ) -> list[tuple[bool, Array]]:
+    """The curve's (p1, p2) polyline, cut into runs that oscillate or not (``frequency``
+    finite or NaN at the points; all oscillate without one), with its special points put in
+    between the points they lie between: the line passes through its markers, and a Hopf
+    curve turns into a neutral saddle at its Bogdanov-Takens point, not at the next point."""
+    finite = (np.isfinite(np.asarray(frequency, dtype=float)) if frequency is not None
+              else np.ones(len(curve.points), dtype=bool))
+    inserted: dict[int, list[SpecialPoint]] = {}
+    for sp in curve.special_points:
+        if sp.kind in _CODIM2_MARKERS and len(sp.x) and 0 <= sp.after < len(curve.points) - 1:
+            inserted.setdefault(sp.after, []).append(sp)
+    vertices: list[tuple[float, float, str]] = []  # state: hopf, neutral or boundary
+    for k, point in enumerate(curve.points):
+        vertices.append((float(point.x[-1]), float(point.p),
+                         "hopf" if finite[k] else "neutral"))
+        for sp in inserted.get(k, []):
+            state = "boundary" if finite[k] != finite[k + 1] else vertices[-1][2]
+            vertices.append((float(sp.x[-1]), float(sp.p), state))
+    runs: list[tuple[bool, list[tuple[float, float]]]] = []
+    for a, b in zip(vertices, vertices[1:], strict=False):
+        oscillating = "hopf" in (a[2], b[2]) or a[2] == b[2] == "boundary"
+        if runs and runs[-1][0] == oscillating:
+            runs[-1][1].append(b[:2])
+        else:
+            runs.append((oscillating, [a[:2], b[:2]]))
+    if not runs and vertices:
+        runs.append((vertices[0][2] != "neutral", [vertices[0][:2]]))
+    return [(flag, np.array(xy)) for flag, xy in runs]
+
+
+def plot_two_parameter(hopf_curves: Sequence[Branch] = (), fold_curves: Sequence[Branch] = (),
+                       *, hopf_frequencies: Sequence[ArrayLike] = (), first: str = "p1",
+                       title: str = "", ax: Axes | None = None) -> Figure:
+    """The two-parameter diagram: the curves' first parameter (the last coordinate of their
+    points' x) across, the second (their p) up; fold curves black, Hopf curves purple, and the
+    neutral-saddle continuation of a Hopf curve past its Bogdanov-Takens point (where its
+    ``hopf_frequencies`` are NaN) dotted grey; cusps and BT points marked and labelled with
+    both parameters."""
+    curves = [*hopf_curves, *fold_curves]
+    if not curves or not any(c.points for c in curves):
+        raise InputError("no curve points to plot")
+    if hopf_frequencies and len(hopf_frequencies) != len(hopf_curves):
+        raise InputError(f"hopf_frequencies: {len(hopf_frequencies)} arrays for "
+                         f"{len(hopf_curves)} Hopf curves; give one per curve or none")
+    own_figure = ax is None
+    if ax is None:
+        fig = _new_figure(7.5, 5.8)
+        ax = fig.subplots()
+    else:
+        fig = ax.figure
+    drawn: list[Array] = []
+    styles = {True: {"color": HOPF, "lw": 1.8}, False: {"color": NEUTRAL, "lw": 1.4, "ls": ":"}}
+    for index, curve in enumerate(hopf_curves):
+        frequency = hopf_frequencies[index] if hopf_frequencies else None
+        for oscillating, xy in _curve_line(curve, frequency):
+            ax.plot(xy[:, 0], xy[:, 1], **styles[oscillating])
+            drawn.append(xy)
+    for curve in fold_curves:
+        for _, xy in _curve_line(curve):
+            ax.plot(xy[:, 0], xy[:, 1], color=FOLD, lw=1.4)
+            drawn.append(xy)
+    second = display_name(curves[0].parameter)
+    name = display_name(first)
+    _style(ax, name, second)
+    ax.set_title(title or f"{curves[0].model}: fold and Hopf curves", fontsize=TITLE_SIZE)
+    handles = []
+    if hopf_curves:
+        handles.append(_proxy(color=HOPF, lw=1.8, label="Hopf"))
+        if hopf_frequencies and any(np.any(~np.isfinite(np.asarray(f, dtype=float)))
+                                    for f in hopf_frequencies):
+            handles.append(_proxy(color=NEUTRAL, lw=1.4, ls=":", label="neutral saddle"))
+    if fold_curves:
+        handles.append(_proxy(color=FOLD, lw=1.4, label="fold"))
+    labeller = _Labeller(ax, drawn)
+    seen: list[tuple[str, float, float]] = []
+    for curve in curves:
+        for special in curve.special_points:
+            if special.kind not in _CODIM2_MARKERS or len(special.x) == 0:
+                continue
+            where = (float(special.x[-1]), float(special.p))
+            if any(kind == special.kind and math.isclose(where[0], a, rel_tol=1e-6)
+                   and math.isclose(where[1], b, rel_tol=1e-6) for kind, a, b in seen):
+                continue  # the same point, found on a fold curve and on a Hopf curve
+            seen.append((special.kind, *where))
+            marker, label = _CODIM2_MARKERS[special.kind]
+            ax.plot(*where, marker=marker, color="black", ms=7, ls="none", zorder=5)
+            labeller.place(f"{label} ({name} = {where[0]:.6g}, {second} = {where[1]:.6g})",
+                           where)
+    for kind in dict.fromkeys(kind for kind, *_ in seen):
+        marker, label = _CODIM2_MARKERS[kind]
+        handles.append(_proxy(color="black", marker=marker, ms=7, ls="none",
+                              label="cusp" if kind == "cusp" else "Bogdanov-Takens"))
+    _legend(fig, ax, handles, own_figure)
     return fig
