@@ -732,14 +732,16 @@ def plot_two_parameter(hopf_curves: Sequence[Branch] = (), fold_curves: Sequence
     if fold_curves:
         handles.append(_proxy(color=FOLD, lw=1.4, label="fold"))
     labeller = _Labeller(ax, drawn)
+    every = np.vstack(drawn)
+    span = np.maximum(np.ptp(every, axis=0), np.finfo(np.float64).tiny)
     seen: list[tuple[str, float, float]] = []
     for curve in curves:
         for special in curve.special_points:
             if special.kind not in _CODIM2_MARKERS or len(special.x) == 0:
                 continue
             where = (float(special.x[-1]), float(special.p))
-            if any(kind == special.kind and math.isclose(where[0], a, rel_tol=1e-6)
-                   and math.isclose(where[1], b, rel_tol=1e-6) for kind, a, b in seen):
+            if any(kind == special.kind and abs(where[0] - a) <= 1e-6 * span[0]
+                   and abs(where[1] - b) <= 1e-6 * span[1] for kind, a, b in seen):
                 continue  # the same point, found on a fold curve and on a Hopf curve
             seen.append((special.kind, *where))
             marker, label = _CODIM2_MARKERS[special.kind]

@@ -38,7 +38,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
+from scipy.optimize import brentq, root
 
 from coarseframe.params import bounded
 
@@ -59,6 +59,16 @@ SIMPLEX_TOLERANCE = 1e-12
 Q2_MAX = 100.0
 """Largest CO adsorption rate accepted: 100 times the window of the bifurcations, where the
 surface is CO-poisoned (theta_CO > 0.99)."""
+
+
+def _solved(equations: Callable[[Vector], Vector], guess: Vector) -> Vector:
+    """The root of ``equations`` from ``guess`` (scipy's hybr), to a residual of 1e-13."""
+    solution = root(equations, guess, method="hybr", tol=1e-15)
+    residual = float(np.max(np.abs(equations(solution.x))))
+    if not residual <= 1e-13:
+        raise RuntimeError(f"root finding from {guess.tolist()} stopped at a residual of "
+                           f"{residual:.3g}: {solution.message}")
+    return solution.x
 
 
 def check_coverages(x: ArrayLike) -> Vector:
@@ -212,25 +222,65 @@ class CoOxidationKinetics:
         roots = self._along_branch(lambda u, p: np.linalg.det(self.jacobian(u, p)))
         return [self.branch_state(x) for x in roots]
 
+    def invariants(self, u: ArrayLike, q2: float) -> tuple[float, float, float]:
+        """c1, c2, c3 of J's characteristic polynomial l^3 + c1 l^2 + c2 l + c3: -trace, the
+        sum of the principal 2x2 minors, -det."""
+        jac = self.jacobian(u, q2)
+        trace = np.trace(jac)
+        return -trace, 0.5 * (trace**2 - np.trace(jac @ jac)), -np.linalg.det(jac)
+
     def hopf_points(self) -> list[tuple[Vector, float, float]]:
         """Hopf points (state, q2, omega) of the branch, ascending in theta_O: where the
         characteristic polynomial l^3 + c1 l^2 + c2 l + c3 of J has roots +-i omega, that
         is c1 c2 = c3 with c2 = omega^2 > 0 (c2 < 0 would be a neutral saddle)."""
-        def invariants(u: Vector, p: float) -> tuple[float, float, float]:
-            jac = self.jacobian(u, p)
-            trace = np.trace(jac)
-            return -trace, 0.5 * (trace**2 - np.trace(jac @ jac)), -np.linalg.det(jac)
-
         def condition(u: Vector, p: float) -> float:
-            c1, c2, c3 = invariants(u, p)
+            c1, c2, c3 = self.invariants(u, p)
             return c1 * c2 - c3
 
         points = []
         for x in self._along_branch(condition):
             u, p = self.branch_state(x)
-            c2 = invariants(u, p)[1]
+            c2 = self.invariants(u, p)[1]
             if c2 > 0:
                 points.append((u, p, math.sqrt(c2)))
+        return points
+
+    def hopf_point_near(self, u: ArrayLike, q2: float) -> tuple[Vector, float, float]:
+        """The Hopf point (state, q2, omega) or neutral saddle (omega NaN: c2 <= 0) at this
+        k nearest (u, q2): scipy's root on f = 0, c1 c2 - c3 = 0 (a Hopf curve's points, the
+        turn of the curve in k aside, where the two at one k merge)."""
+        def equations(v: Vector) -> Vector:
+            c1, c2, c3 = self.invariants(v[:3], v[3])
+            return np.append(self.rate(v[:3], v[3]), c1 * c2 - c3)
+
+        solved = _solved(equations, np.append(u, q2))
+        c2 = self.invariants(solved[:3], solved[3])[1]
+        return solved[:3], float(solved[3]), math.sqrt(c2) if c2 > 0 else math.nan
+
+    def bogdanov_takens(self, k_values: ArrayLike) -> list[tuple[Vector, float, float]]:
+        """Bogdanov-Takens points (state, q2, k) for k over the grid ``k_values``: folds of
+        the branch (det J = 0) where J has a double zero eigenvalue, c2 = 0 too. Bracketed
+        where c2 at the i-th fold (:meth:`folds`) changes sign between neighbouring grid
+        values, then solved by scipy's root on f = 0, det J = 0, c2 = 0 for (state, q2, k)."""
+        def equations(v: Vector) -> Vector:
+            at = attrs.evolve(self, k=float(v[4]))
+            _, c2, c3 = at.invariants(v[:3], v[3])
+            return np.append(at.rate(v[:3], v[3]), [c2, c3])
+
+        grid = [float(k) for k in np.asarray(k_values, dtype=np.float64)]
+        folds = [[(u, q2, attrs.evolve(self, k=k).invariants(u, q2)[1])
+                  for u, q2 in attrs.evolve(self, k=k).folds()] for k in grid]
+        points = []
+        for k0, k1, before, after in zip(grid, grid[1:], folds, folds[1:], strict=False):
+            if len(before) != len(after):
+                continue  # a cusp in between: the folds do not pair up
+            for (u0, p0, c0), (u1, p1, c1) in zip(before, after, strict=True):
+                if c0 * c1 < 0:
+                    t = c0 / (c0 - c1)
+                    guess = np.append((1 - t) * u0 + t * u1, [(1 - t) * p0 + t * p1,
+                                                              (1 - t) * k0 + t * k1])
+                    solved = _solved(equations, guess)
+                    points.append((solved[:3], float(solved[3]), float(solved[4])))
         return points
 
     # -- the time-T map ---------------------------------------------------------------------

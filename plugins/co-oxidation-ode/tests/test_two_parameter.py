@@ -1,0 +1,107 @@
+"""The CO-oxidation model's Hopf and fold curves in (q2, k) against an independent computation
+with the analytic Jacobian and scipy's root finding: every point of the Hopf curve through
+the branch's first Hopf point (k = 0.4) is a Hopf point of the ODE (f = 0, c1 c2 = c3, c2 =
+omega^2 > 0) with omega = arg(mu)/T, and its two ends are the ODE's Bogdanov-Takens points
+(f = 0, det J = 0, c2 = 0), which the fold curve through the cusp meets too."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import attrs
+import numpy as np
+import pytest
+from coarseframe_co_oxidation_ode import CoOxidationODE
+
+from coarseframe import CoarseTimestepper
+from coarseframe.codim2 import pair_frequencies, trace_fold_curve, trace_hopf_curve
+from coarseframe.continuators import NewtonContinuator
+
+MODEL = CoOxidationODE()
+WINDOW = (0.1, 1.0)
+"""Of k: both BT points (k = 0.722, 0.971) and the Hopf curve's turn (k = 0.164) inside."""
+
+
+@pytest.fixture(scope="module")
+def branch():
+    with CoarseTimestepper(MODEL, executor="serial") as phi:
+        return NewtonContinuator(p_range=MODEL.trace_range).trace(phi)
+
+
+@pytest.fixture(scope="module")
+def hopf_curves(branch):
+    hopf = next(s for s in branch.special_points if s.kind == "hopf")
+    return [trace_hopf_curve(MODEL, hopf, "k", p_range=WINDOW, first_step=sign * 1e-3)
+            for sign in (1, -1)]
+
+
+@pytest.fixture(scope="module")
+def analytic_bt():
+    return MODEL.bogdanov_takens(np.linspace(0.4, 1.2, 9))
+
+
+def test_every_point_of_the_hopf_curve_is_a_hopf_point_of_the_ode(hopf_curves):
+    hopf_points = neutral = 0
+    for curve in hopf_curves:
+        assert curve.stop_reason == "p_range"
+        for point, frequency in zip(curve.points, pair_frequencies(MODEL, "k", curve),
+                                    strict=True):
+            at = attrs.evolve(MODEL, k=point.p)
+            u, q2, omega = at.hopf_point_near(point.x[:3], point.x[3])
+            np.testing.assert_allclose(point.x, [*u, q2], rtol=1e-6)
+            if math.isnan(omega):
+                assert math.isnan(frequency)  # past a BT point: a neutral saddle
+                neutral += 1
+            else:
+                assert frequency == pytest.approx(omega, rel=1e-6)
+                hopf_points += 1
+    assert hopf_points >= 40 and neutral >= 1
+
+
+def test_the_hopf_curve_turns_in_k_and_ends_in_the_odes_bt_points(hopf_curves, analytic_bt):
+    kinds = [[s.kind for s in curve.special_points] for curve in hopf_curves]
+    assert kinds == [["bogdanov-takens"], ["fold", "bogdanov-takens"]]  # fold: a turn in k
+    turn = hopf_curves[1].special_points[0]
+    assert turn.p == pytest.approx(0.16446, abs=1e-5)
+    assert len(analytic_bt) == 2
+    found = sorted((s for c in hopf_curves for s in c.special_points
+                    if s.kind == "bogdanov-takens"), key=lambda s: s.p)
+    for special, (u, q2, k) in zip(found, analytic_bt, strict=True):
+        np.testing.assert_allclose([*special.x, special.p], [*u, q2, k], rtol=1e-6)
+
+
+def test_the_fold_curve_through_the_cusp_meets_both_bt_points(branch, analytic_bt):
+    fold = branch.folds[1]  # the lower one, q2 = 1.04205
+    curves = [trace_fold_curve(MODEL, fold, "k", p_range=WINDOW, first_step=sign * 1e-3)
+              for sign in (1, -1)]
+    assert [[s.kind for s in c.special_points] for c in curves] == [
+        ["bogdanov-takens"], ["cusp", "bogdanov-takens"]]
+    found = sorted((s for c in curves for s in c.special_points
+                    if s.kind == "bogdanov-takens"), key=lambda s: s.p)
+    for special, (u, q2, k) in zip(found, analytic_bt, strict=True):
+        np.testing.assert_allclose([*special.x, special.p], [*u, q2, k], rtol=1e-6)
+    for curve in curves:  # every point one of the ODE's folds at its k (det J = 0, brentq)
+        for point in curve.points:
+            folds = attrs.evolve(MODEL, k=point.p).folds()
+            u, q2 = min(folds, key=lambda f: np.linalg.norm(f[0] - point.x[:3]))
+            np.testing.assert_allclose(point.x, [*u, q2], rtol=1e-6)
+
+
+def test_the_command_line_writes_the_curves_and_their_frequency(tmp_path, capsys):
+    from coarseframe.cli import main
+
+    out, png = tmp_path / "curves.json", tmp_path / "curves.png"
+    assert main(["hopf-curve", "co-oxidation-ode", "--second", "k", "--p-range", "0.39",
+                 "0.41", "--json", str(out), "--plot", str(png)]) == 0
+    err = capsys.readouterr().err
+    assert "the hopf point at q2 = 1.0409916 continued in k, up" in err
+    assert "frequency arg(mu)/T along the Hopf curve: 0.05" in err
+    data = json.loads(out.read_text())
+    assert len(data["hopf_curves"]) == 2 and data["fold_curves"] == []
+    for curve in data["hopf_curves"]:
+        assert len(curve["frequency"]) == len(curve["points"])
+        assert all(f == pytest.approx(0.0591, abs=2e-4) for f in curve["frequency"])
+    assert png.stat().st_size > 0
+    assert main(["hopf-curve", "co-oxidation-ode", "--second", "k", "--max-points", "2"]) == 2
+    assert "max_points = 2 is outside the accepted range [3, inf)" in capsys.readouterr().err
