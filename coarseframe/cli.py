@@ -449,11 +449,14 @@ def _report(branch: Any, names: Sequence[str], json_path: str | None,
         write_text("--json", json_path, json.dumps(serialize.to_plain(branch), indent=1))
 
 
-def _traced_branch(args: argparse.Namespace, registry: Registry) -> tuple[Any, Branch]:
-    """The model of ``args`` and its branch (Newton, over the model's trace range)."""
+def _traced_branch(args: argparse.Namespace, registry: Registry,
+                   curve: type[Any]) -> tuple[Any, Branch]:
+    """The model of ``args`` and its branch (Newton, over the model's trace range), once
+    ``curve`` (a :mod:`coarseframe.codim2` curve class) accepts the model and --second."""
     from coarseframe.continuators import NewtonContinuator
 
     model = registry.create("timestepper", args.model, **parse_assignments(args.params))
+    curve.check(model, args.second)
     window = tuple(getattr(model, "trace_range", model.parameter_bounds))
     with CoarseTimestepper(model, executor="serial", name=args.model) as phi:
         return model, NewtonContinuator(p_range=window).trace(phi)
@@ -473,11 +476,11 @@ def _nearest(branch: Branch, kind: str, near: float | None, what: str) -> Specia
 def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
     """Trace the branch (Newton, the model's trace range), take its fold nearest --near and
     continue it in --second through its cusp."""
-    from coarseframe.codim2 import trace_fold_curve
+    from coarseframe.codim2 import FoldCurve, trace_fold_curve
     from coarseframe.log.outputs import check_outputs, writing
 
     check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
-    model, branch = _traced_branch(args, registry)
+    model, branch = _traced_branch(args, registry, FoldCurve)
     fold = _nearest(branch, "fold", args.near, args.model)
     names = (*model.coarse_names, model.parameter)
     curve = trace_fold_curve(model, fold, args.second,
@@ -499,14 +502,19 @@ def cmd_hopf_curve(args: argparse.Namespace, registry: Registry) -> int:
     """Trace the branch, take its Hopf point nearest --near and continue it in --second both
     ways (to Bogdanov-Takens points, then on as neutral saddles); with --folds the fold
     curve through the branch's fold nearest that point too, both ways."""
-    from coarseframe.codim2 import pair_frequencies, trace_fold_curve, trace_hopf_curve
+    from coarseframe.codim2 import (
+        HopfCurve,
+        pair_frequencies,
+        trace_fold_curve,
+        trace_hopf_curve,
+    )
     from coarseframe.log.outputs import check_outputs, write_text, writing
 
     from coarseframe.continuators import NewtonContinuator
 
     check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
     NewtonContinuator(max_points=args.max_points)  # refused before the branch is traced
-    model, branch = _traced_branch(args, registry)
+    model, branch = _traced_branch(args, registry, HopfCurve)
     hopf = _nearest(branch, "hopf", args.near, args.model)
     names = (*model.coarse_names, model.parameter)
     window = tuple(args.p_range) if args.p_range else None

@@ -40,7 +40,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import attrs
 import numpy as np
@@ -113,7 +113,10 @@ class _Curve:
 
     stochastic = False
     realizations = 1
-    what: ClassVar[str] = "special point"
+    title: ClassVar[str] = "special point"
+    """The kind of curve, for messages ("fold curves are ...")."""
+    points_name: ClassVar[str] = "special points"
+    """What its points are, for the branch's name ("folds of ...")."""
 
     @staticmethod
     def singular(A: Vector) -> Vector:
@@ -121,18 +124,19 @@ class _Curve:
         raise NotImplementedError
 
     @classmethod
-    def check(cls, model: Timestepper, x: Vector) -> None:
-        """Refuse what the curve cannot be traced for (an InputError naming it)."""
+    def check(cls, model: Timestepper, second: str) -> None:
+        """Refuse a model or a ``second`` the curve cannot be traced for (an InputError
+        naming them): before a one-parameter trace, so that the refusal costs nothing."""
         if model.stochastic:
-            raise InputError(f"{cls.what} curves are traced for deterministic models only "
+            raise InputError(f"{cls.title} curves are traced for deterministic models only "
                              "(a stochastic model's bands are not implemented yet)")
+        _second_bounds(model, second)
 
     @classmethod
-    def at(cls, model: Timestepper, second: str, x: Any, p: float) -> Any:
+    def at(cls, model: Timestepper, second: str, x: Any, p: float) -> Self:
         """The curve through the point (x, p) of ``model``."""
+        cls.check(model, second)
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
-        cls.check(model, x)
-        _second_bounds(model, second)
         u, _, vt = np.linalg.svd(cls.singular(_jacobian(model, x, p)))
         return cls(model, second, u[:, -1], vt[-1])
 
@@ -182,7 +186,8 @@ class FoldCurve(_Curve):
     """The folds of a deterministic ``model`` as the fixed points of a coarse map in its
     option ``second`` (test matrix A - I; see the module docstring)."""
 
-    what: ClassVar[str] = "fold"
+    title: ClassVar[str] = "fold"
+    points_name: ClassVar[str] = "folds"
 
     @staticmethod
     def singular(A: Vector) -> Vector:
@@ -195,7 +200,8 @@ class HopfCurve(_Curve):
     deterministic ``model`` as the fixed points of a coarse map in its option ``second``
     (test matrix A (.) A - I; see the module docstring)."""
 
-    what: ClassVar[str] = "Hopf"
+    title: ClassVar[str] = "Hopf"
+    points_name: ClassVar[str] = "Hopf points"
 
     @staticmethod
     def singular(A: Vector) -> Vector:
@@ -203,11 +209,12 @@ class HopfCurve(_Curve):
         return C - np.eye(C.shape[0])
 
     @classmethod
-    def check(cls, model: Timestepper, x: Vector) -> None:
-        super().check(model, x)
-        if len(x) < 2:
-            raise InputError(f"a Hopf point needs a pair of multipliers: the model has "
-                             f"{len(x)} coarse variable; accepted: 2 or more")
+    def check(cls, model: Timestepper, second: str) -> None:
+        super().check(model, second)
+        m = len(model.coarse_names)
+        if m < 2:
+            raise InputError(f"a Hopf point needs a pair of multipliers: the model has {m} "
+                             "coarse variable; accepted: 2 or more")
 
 
 def _step(model: Any, x: Vector, p: float, horizon: float | None = None) -> Vector:
@@ -386,6 +393,11 @@ def _trace(curve: _Curve, start: SpecialPoint, p_range: tuple[float, float] | No
 
     model = curve.model
     p2 = curve.parameter_default
+    lo, hi = p_range or curve.parameter_bounds
+    if not lo <= p2 <= hi:
+        raise InputError(f"p_range = [{lo:g}, {hi:g}] does not contain {curve.second} = "
+                         f"{p2:g}, the model's value, where the curve starts: give a window "
+                         f"around it (or --set {curve.second}=VALUE inside the window)")
     with CoarseTimestepper(curve, executor="serial") as phi:
         p2_next = p2 + first_step * max(1.0, abs(p2))
         ends: list[Vector] = []
@@ -398,10 +410,10 @@ def _trace(curve: _Curve, start: SpecialPoint, p_range: tuple[float, float] | No
                                  f"{solved.message}")
             ends.append(solved.x)
         options.setdefault("tolerance", NESTED_TOLERANCE)
-        continuator = NewtonContinuator(p_range=p_range or curve.parameter_bounds, **options)
+        continuator = NewtonContinuator(p_range=(lo, hi), **options)
         return continuator.trace(phi, Start.from_points(ends[0], p2, ends[1], p2_next),
                                  observers=observers,
-                                 name=f"{curve.what}s of {type(model).__name__}")
+                                 name=f"{curve.points_name} of {type(model).__name__}")
 
 
 def trace_fold_curve(model: Timestepper, fold: SpecialPoint, second: str, *,

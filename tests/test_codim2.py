@@ -225,3 +225,16 @@ def test_hopf_curves_need_two_variables_and_a_deterministic_model():
         HopfCurve.at(Noisy(), "b2", [0.0, 0.0], 0.0)
     with pytest.raises(InputError, match="not an option of the model"):
         HopfCurve.at(BogdanovTakensNormalForm(), "b3", [0.0, 0.0], 0.0)
+
+
+def test_a_window_without_the_start_is_refused():
+    hopf = SpecialPoint(kind="hopf", x=[0.0, 0.0], p=0.0, p_stderr=0.0)
+    with pytest.raises(InputError, match=r"p_range = \[0, 0.5\] does not contain b2 = -1"):
+        trace_hopf_curve(BogdanovTakensNormalForm(), hopf, "b2", p_range=(0.0, 0.5))
+
+
+def test_the_command_line_refuses_before_tracing(capsys):
+    from coarseframe.cli import main
+
+    assert main(["hopf-curve", "no-oxidation-ode", "--second", "gamma"]) == 2
+    assert "the model has 1 coarse variable; accepted: 2 or more" in capsys.readouterr().err
