@@ -245,17 +245,27 @@ class CoOxidationKinetics:
                 points.append((u, p, math.sqrt(c2)))
         return points
 
-    def hopf_point_near(self, u: ArrayLike, q2: float) -> tuple[Vector, float, float]:
-        """The Hopf point (state, q2, omega) or neutral saddle (omega NaN: c2 <= 0) at this
-        k nearest (u, q2): scipy's root on f = 0, c1 c2 - c3 = 0 (a Hopf curve's points, the
-        turn of the curve in k aside, where the two at one k merge)."""
-        def equations(v: Vector) -> Vector:
-            c1, c2, c3 = self.invariants(v[:3], v[3])
-            return np.append(self.rate(v[:3], v[3]), c1 * c2 - c3)
+    def hopf_point_on(self, second: str, point: ArrayLike,
+                      normal: ArrayLike) -> tuple[Vector, float]:
+        """The Hopf point or neutral saddle (state, q2, value of the rate constant
+        ``second``) on the hyperplane through ``point`` (the same five numbers) normal to
+        ``normal``, and its omega (NaN for a neutral saddle, c2 <= 0): scipy's root on f = 0,
+        c1 c2 - c3 = 0 and normal . (v - point) = 0. With ``normal`` along ``second`` that is
+        the Hopf point at the given value of it; a normal along a Hopf curve stays
+        well-conditioned where the curve turns in ``second``, as the points at one value
+        of it merge there."""
+        start = np.asarray(point, dtype=np.float64)
+        direction = np.asarray(normal, dtype=np.float64)
 
-        solved = _solved(equations, np.append(u, q2))
-        c2 = self.invariants(solved[:3], solved[3])[1]
-        return solved[:3], float(solved[3]), math.sqrt(c2) if c2 > 0 else math.nan
+        def equations(v: Vector) -> Vector:
+            at = attrs.evolve(self, **{second: float(v[4])})
+            c1, c2, c3 = at.invariants(v[:3], v[3])
+            return np.append(at.rate(v[:3], v[3]), [c1 * c2 - c3, direction @ (v - start)])
+
+        solved = _solved(equations, start)
+        c2 = attrs.evolve(self, **{second: float(solved[4])}).invariants(solved[:3],
+                                                                         solved[3])[1]
+        return solved, math.sqrt(c2) if c2 > 0 else math.nan
 
     def bogdanov_takens(self, k_values: ArrayLike) -> list[tuple[Vector, float, float]]:
         """Bogdanov-Takens points (state, q2, k) for k over the grid ``k_values``: folds of

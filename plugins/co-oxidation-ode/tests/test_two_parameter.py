@@ -1,8 +1,9 @@
-"""The CO-oxidation model's Hopf and fold curves in (q2, k) against an independent computation
-with the analytic Jacobian and scipy's root finding: every point of the Hopf curve through
-the branch's first Hopf point (k = 0.4) is a Hopf point of the ODE (f = 0, c1 c2 = c3, c2 =
-omega^2 > 0) with omega = arg(mu)/T, and its two ends are the ODE's Bogdanov-Takens points
-(f = 0, det J = 0, c2 = 0), which the fold curve through the cusp meets too."""
+"""The CO-oxidation model's Hopf and fold curves in (q2, k) and (q2, q4) against an independent
+computation with the analytic Jacobian and scipy's root finding: every point of the Hopf
+curve through the branch's first Hopf point (k = 0.4) is a Hopf point of the ODE (f = 0,
+c1 c2 = c3, c2 = omega^2 > 0) with omega = arg(mu)/T, or past a Bogdanov-Takens point a
+neutral saddle (c2 < 0), and its BT points are the ODE's (f = 0, det J = 0, c2 = 0), which the
+fold curve through the cusp meets too."""
 
 from __future__ import annotations
 
@@ -41,22 +42,30 @@ def analytic_bt():
     return MODEL.bogdanov_takens(np.linspace(0.4, 1.2, 9))
 
 
+def check_against_the_ode(curve, second):
+    """Every point of a Hopf curve in ``second`` is a Hopf point of the ODE (to 1e-6
+    relative, solved for on the plane through it normal to the curve's chord between its
+    neighbours), with omega = arg(mu)/T, or a neutral saddle (c2 <= 0) with frequency NaN;
+    the counts of each."""
+    z = np.array([[*pt.x, pt.p] for pt in curve.points])
+    counts = [0, 0]
+    frequencies = pair_frequencies(MODEL, second, curve)
+    for k, frequency in enumerate(frequencies):
+        chord = z[min(k + 1, len(z) - 1)] - z[max(k - 1, 0)]
+        solved, omega = MODEL.hopf_point_on(second, z[k], chord)
+        np.testing.assert_allclose(z[k], solved, rtol=1e-6)
+        if math.isnan(omega):
+            assert math.isnan(frequency)  # past a BT point: a neutral saddle
+        else:
+            assert frequency == pytest.approx(omega, rel=1e-6)
+        counts[math.isnan(omega)] += 1
+    return counts
+
+
 def test_every_point_of_the_hopf_curve_is_a_hopf_point_of_the_ode(hopf_curves):
-    hopf_points = neutral = 0
-    for curve in hopf_curves:
-        assert curve.stop_reason == "p_range"
-        for point, frequency in zip(curve.points, pair_frequencies(MODEL, "k", curve),
-                                    strict=True):
-            at = attrs.evolve(MODEL, k=point.p)
-            u, q2, omega = at.hopf_point_near(point.x[:3], point.x[3])
-            np.testing.assert_allclose(point.x, [*u, q2], rtol=1e-6)
-            if math.isnan(omega):
-                assert math.isnan(frequency)  # past a BT point: a neutral saddle
-                neutral += 1
-            else:
-                assert frequency == pytest.approx(omega, rel=1e-6)
-                hopf_points += 1
-    assert hopf_points >= 40 and neutral >= 1
+    counts = np.sum([check_against_the_ode(curve, "k") for curve in hopf_curves], axis=0)
+    assert all(curve.stop_reason == "p_range" for curve in hopf_curves)
+    assert counts[0] >= 40 and counts[1] >= 1
 
 
 def test_the_hopf_curve_turns_in_k_and_ends_in_the_odes_bt_points(hopf_curves, analytic_bt):
@@ -105,3 +114,30 @@ def test_the_command_line_writes_the_curves_and_their_frequency(tmp_path, capsys
     assert png.stat().st_size > 0
     assert main(["hopf-curve", "co-oxidation-ode", "--second", "k", "--max-points", "2"]) == 2
     assert "max_points = 2 is outside the accepted range [3, inf)" in capsys.readouterr().err
+
+
+def test_in_q4_the_hopf_curve_runs_between_two_bt_points_as_neutral_saddles(branch):
+    """The steady states and folds do not depend on q4 (ds/dt = 0 gives s = z/k): the BT
+    points are where c2 = 0 at the two folds of k = 0.4 (brentq in q4). Up in q4 from the
+    first Hopf point the curve meets the upper fold's BT point, goes on as neutral saddles,
+    turns, meets the lower fold's and comes back down as the other Hopf points."""
+    from scipy.optimize import brentq
+
+    hopf = next(s for s in branch.special_points if s.kind == "hopf")
+    curve = trace_hopf_curve(MODEL, hopf, "q4", p_range=(0.02, 0.3))
+    assert [s.kind for s in curve.special_points] == ["bogdanov-takens", "fold",
+                                                      "bogdanov-takens"]
+    expected = []
+    for u, q2 in reversed(MODEL.folds()):  # the upper fold (q2 = 1.0522) first
+        q4 = brentq(lambda q: attrs.evolve(MODEL, q4=q).invariants(u, q2)[1], 0.01, 1.0,
+                    xtol=1e-15)
+        expected.append([*u, q2, q4])
+    bts = [s for s in curve.special_points if s.kind == "bogdanov-takens"]
+    for special, reference in zip(bts, expected, strict=True):
+        np.testing.assert_allclose([*special.x, special.p], reference, rtol=1e-6)
+    frequency = pair_frequencies(MODEL, "q4", curve)
+    between = np.arange(len(curve.points))
+    between = (between > bts[0].after) & (between <= bts[1].after)
+    assert np.all(np.isnan(frequency[between])) and np.all(np.isfinite(frequency[~between]))
+    hopf_points, neutral = check_against_the_ode(curve, "q4")
+    assert neutral == np.sum(between) >= 1 and hopf_points >= 15
