@@ -527,7 +527,8 @@ def cmd_hopf_curve(args: argparse.Namespace, registry: Registry) -> int:
         for direction in (1, -1):
             curve = trace(model, start, args.second, p_range=window,
                           first_step=direction * 1e-3, **options)
-            print(f"{args.model}: the {kind} point at {model.parameter} = {start.p:.8g} "
+            print(f"{args.model}: the {'Hopf point' if kind == 'hopf' else kind} at "
+                  f"{model.parameter} = {start.p:.8g} "
                   f"continued in {args.second}, {'up' if direction > 0 else 'down'}: "
                   f"{len(curve.points)} points, stopped: {curve.stop_reason}; "
                   f"{curve.coarse_steps} coarse steps", file=sys.stderr)

@@ -104,7 +104,7 @@ def test_the_command_line_writes_the_curves_and_their_frequency(tmp_path, capsys
     assert main(["hopf-curve", "co-oxidation-ode", "--second", "k", "--p-range", "0.39",
                  "0.41", "--json", str(out), "--plot", str(png)]) == 0
     err = capsys.readouterr().err
-    assert "the hopf point at q2 = 1.0409916 continued in k, up" in err
+    assert "the Hopf point at q2 = 1.0409916 continued in k, up" in err
     assert "frequency arg(mu)/T along the Hopf curve: 0.05" in err
     data = json.loads(out.read_text())
     assert len(data["hopf_curves"]) == 2 and data["fold_curves"] == []
