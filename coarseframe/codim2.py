@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from coarseframe.arc import stacked
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.detect import DetectionContext
-from coarseframe.errors import InputError
+from coarseframe.errors import InputError, SimulatorError
 from coarseframe.folds import FoldDetector
 from coarseframe.observe import Observer
 from coarseframe.params import bounded
@@ -66,6 +66,11 @@ of the model's step, whose rounding eps / eps^(1/3) = eps^(2/3) ~ 4e-11 the deri
 continuation takes of it see again."""
 
 BOGDANOV_TAKENS = "bogdanov-takens"
+
+MAX_HOPF_VARIABLES = 40
+"""Most coarse variables a Hopf curve is traced for: its test matrix A (.) A is m(m-1)/2
+square (780 at m = 40, a bordered solve of ~20 ms in each step of the curve's map, whose
+linearization takes 2m + 3 of them)."""
 
 
 def _second_bounds(model: Any, second: str) -> tuple[float, float]:
@@ -214,7 +219,12 @@ class HopfCurve(_Curve):
         m = len(model.coarse_names)
         if m < 2:
             raise InputError(f"a Hopf point needs a pair of multipliers: the model has {m} "
-                             "coarse variable; accepted: 2 or more")
+                             f"coarse variable; accepted: 2 to {MAX_HOPF_VARIABLES}")
+        if m > MAX_HOPF_VARIABLES:
+            raise InputError(f"the model has m = {m} coarse variables: Hopf curves are traced "
+                             f"for 2 to {MAX_HOPF_VARIABLES} (the test matrix A (.) A is "
+                             f"m(m-1)/2 = {m * (m - 1) // 2} square and dense, solved in every "
+                             "step of the curve's map); choose a coarser model")
 
 
 def _step(model: Any, x: Vector, p: float, horizon: float | None = None) -> Vector:
@@ -402,12 +412,22 @@ def _trace(curve: _Curve, start: SpecialPoint, p_range: tuple[float, float] | No
         p2_next = p2 + first_step * max(1.0, abs(p2))
         ends: list[Vector] = []
         for value in (p2, p2_next):
-            solved = coarse_newton(phi, np.append(start.x, start.p) if not ends else ends[-1],
-                                   value, ftol=NESTED_TOLERANCE, xtol=NESTED_TOLERANCE)
-            if not solved.success:
-                raise InputError(f"the {start.kind} at {model.parameter} = {start.p:.6g} could "
-                                 f"not be followed to {curve.second} = {value:.6g}: "
-                                 f"{solved.message}")
+            failure = None
+            try:
+                solved = coarse_newton(phi, np.append(start.x, start.p) if not ends
+                                       else ends[-1], value, ftol=NESTED_TOLERANCE,
+                                       xtol=NESTED_TOLERANCE)
+                failure = None if solved.success else solved.message
+            except SimulatorError as exc:  # Newton on Psi ran off (the map refused its state)
+                failure = str(exc)
+            if failure is not None:
+                what = "Hopf point" if start.kind == "hopf" else start.kind
+                raise InputError(f"the {what} at {model.parameter} = {start.p:.6g} "
+                                 f"± {start.p_stderr:.2g} could not be followed to "
+                                 f"{curve.second} = {value:.6g}: Newton on the curve's map "
+                                 f"did not converge from the point as located (a more "
+                                 f"precise location, from a one-parameter trace with a "
+                                 f"smaller step, may converge): {failure}")
             ends.append(solved.x)
         options.setdefault("tolerance", NESTED_TOLERANCE)
         continuator = NewtonContinuator(p_range=(lo, hi), **options)

@@ -214,7 +214,7 @@ def test_the_two_parameter_figure_turns_the_hopf_curve_at_the_bt_point(tmp_path)
 
 
 def test_hopf_curves_need_two_variables_and_a_deterministic_model():
-    with pytest.raises(InputError, match="1 coarse variable; accepted: 2 or more"):
+    with pytest.raises(InputError, match="1 coarse variable; accepted: 2 to 40"):
         HopfCurve.at(CuspNormalForm(), "b", [0.5], 0.0)
 
     @attrs.frozen
@@ -225,6 +225,15 @@ def test_hopf_curves_need_two_variables_and_a_deterministic_model():
         HopfCurve.at(Noisy(), "b2", [0.0, 0.0], 0.0)
     with pytest.raises(InputError, match="not an option of the model"):
         HopfCurve.at(BogdanovTakensNormalForm(), "b3", [0.0, 0.0], 0.0)
+
+    @attrs.frozen
+    class Wide(BogdanovTakensNormalForm):
+        coarse_names = tuple(f"x{i}" for i in range(100))
+
+    with pytest.raises(InputError, match=r"m = 100 coarse variables: Hopf curves are traced "
+                                         r"for 2 to 40 \(the test matrix A \(\.\) A is "
+                                         r"m\(m-1\)/2 = 4950 square"):
+        HopfCurve.check(Wide(), "b2")
 
 
 def test_a_window_without_the_start_is_refused():
@@ -237,4 +246,5 @@ def test_the_command_line_refuses_before_tracing(capsys):
     from coarseframe.cli import main
 
     assert main(["hopf-curve", "no-oxidation-ode", "--second", "gamma"]) == 2
-    assert "the model has 1 coarse variable; accepted: 2 or more" in capsys.readouterr().err
+    assert "the model has 1 coarse variable; accepted: 2 to 40" in capsys.readouterr().err
+
