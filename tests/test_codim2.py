@@ -248,3 +248,10 @@ def test_the_command_line_refuses_before_tracing(capsys):
     assert main(["hopf-curve", "no-oxidation-ode", "--second", "gamma"]) == 2
     assert "the model has 1 coarse variable; accepted: 2 to 40" in capsys.readouterr().err
 
+
+
+def test_a_start_newton_cannot_solve_is_an_input_error():
+    far = SpecialPoint(kind="hopf", x=[2.5, -2.5], p=4.5, p_stderr=0.1)
+    with pytest.raises(InputError, match=r"the Hopf point at b1 = 4.5 ± 0.1 could not be "
+                                         r"followed to b2 = -1: Newton on the curve's map"):
+        trace_hopf_curve(BogdanovTakensNormalForm(), far, "b2", p_range=(-1.5, 0.5))
