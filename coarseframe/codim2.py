@@ -430,6 +430,9 @@ def _trace(curve: _Curve, start: SpecialPoint, p_range: tuple[float, float] | No
                                  f"smaller step, may converge): {failure}")
             ends.append(solved.x)
         options.setdefault("tolerance", NESTED_TOLERANCE)
+        # the map's own linearization (differences of a map noisy at NESTED_TOLERANCE) is too
+        # poor to settle a point on its prediction: each point settles on its residuals
+        options.setdefault("settle_once", False)
         continuator = NewtonContinuator(p_range=(lo, hi), **options)
         return continuator.trace(phi, Start.from_points(ends[0], p2, ends[1], p2_next),
                                  observers=observers,
