@@ -312,7 +312,8 @@ class _Driver:
         ended one of their solves."""
         context = DetectionContext(self.phi, tuple(points),
                                    self.scaling(points, noise),
-                                   self.config.tolerance, self.solve)
+                                   self.config.tolerance, self.solve,
+                                   linearizer=self.linearized_at)
         found = []
         for detector in self.stages.detectors:
             for special in detector.detect(context):

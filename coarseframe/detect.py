@@ -46,6 +46,20 @@ class DetectionContext:
     tolerance: float
     solver: Callable[[Arc], BranchPoint | None]
     failure: SimulatorError | None = None
+    linearizer: Callable[[BranchPoint], BranchPoint] | None = None
+    """Gives a point the linearization at itself (a noisy point carries its predictor's)."""
+
+    def relinearized(self, point: BranchPoint) -> BranchPoint:
+        """``point`` with a linearization made at the point itself, or as it is where that is
+        not possible (no linearizer, or the simulator failed: then :attr:`failure` says
+        why)."""
+        if self.linearizer is None or self.failure is not None:
+            return point
+        try:
+            return self.linearizer(point)
+        except SimulatorError as exc:
+            self.failure = exc
+            return point
 
     def solve_between(self, left: BranchPoint, right: BranchPoint,
                       fraction: float) -> BranchPoint | None:

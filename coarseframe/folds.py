@@ -318,14 +318,30 @@ class FoldDetector:
         "slow-subspace point does not change (false: det(A - I) = prod(mu - 1), the same "
         "for dense models, but flipping with that number)"))
 
+    relinearize: bool = switch(True, doc=(
+        "noisy models: the two points either side of a fold are linearized again at "
+        "themselves before it is located (a noisy point carries the linearization made at "
+        "its predictor, which its corrector may have left far behind; false: located "
+        "with those)"))
+
+    def _around(self, context: DetectionContext, exact: bool) -> tuple[BranchPoint, ...]:
+        """The points, the last two linearized at themselves with ``relinearize`` (noisy)."""
+        points = context.points
+        if exact or not self.relinearize:
+            return points
+        return (*points[:-2], *(context.relinearized(pt) for pt in points[-2:]))
+
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points, scaling = context.points, context.scaling
         exact = not _noisy(points[-3:])
         budget = self.exact_refinements if exact and self.refinements else self.refinements
         bracket = None
         if turns_between(points, scaling):
+            points = self._around(context, exact)
+            bracket = (points[-2], points[-1])
             fold = locate_fold(points, scaling, draws=self.draws)
         elif len(points) >= 2 and crosses_one(points[-2], points[-1], self.parity):
+            points = self._around(context, exact)
             bracket, budget = _close_in(context, (points[-2], points[-1]), max(budget, 1),
                                         self.parity)
             if not turns_between(list(bracket), scaling):

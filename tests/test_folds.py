@@ -173,3 +173,34 @@ def test_a_turn_of_p_without_a_multiplier_crossing_is_a_jump() -> None:
     assert not jumped([below, at, undecided])
     noisy = [attrs.evolve(pt, p_stderr=1.0) for pt in (below, at, other)]
     assert not jumped(noisy)
+
+
+@pytest.mark.parametrize("relinearize", [True, False])
+def test_a_noisy_fold_is_located_with_its_points_linearized_at_themselves(relinearize):
+    """A noisy point carries the linearization made at its predictor; with ``relinearize``
+    the fold detector asks the context for one at the point itself for the two points around
+    the fold, and locates the fold with those (here: exact, against predictors' biased by
+    0.3 in A, which move the located fold off the parabola's top)."""
+    from coarseframe.detect import DetectionContext
+    from coarseframe.folds import FoldDetector
+
+    def noisy(x, bias):
+        point = on_parabola(x, sx=1e-3, sp=1e-3, sj=1e-3)
+        return attrs.evolve(point, A=point.A + bias, eigenvalues=point.eigenvalues + [bias, 0])
+
+    points = tuple(noisy(x, 0.3) for x in (X0 - 0.4, X0 - 0.1, X0 + 0.2))
+    asked = []
+
+    def at_itself(point):
+        asked.append(point)
+        return noisy(float(point.x[0]), 0.0)
+
+    detector = FoldDetector(refinements=0, relinearize=relinearize)
+    folds = detector.detect(DetectionContext(None, points, UNIT, 1e-12, lambda arc: None,
+                                             linearizer=at_itself))
+    assert len(folds) == 1 and len(asked) == (2 if relinearize else 0)
+    unbiased = (points[0], *(noisy(x, 0.0) for x in (X0 - 0.1, X0 + 0.2)))
+    reference = detector.detect(DetectionContext(None, unbiased, UNIT, 1e-12,
+                                                 lambda arc: None))[0]
+    assert abs(reference.p - P0) < abs(folds[0].p - P0) or relinearize
+    assert (folds[0].p == pytest.approx(reference.p, abs=1e-12)) is relinearize

@@ -57,7 +57,7 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
     assert config.detectors[0].params == {"two_sided": False, "missed_turns": False,
-                                          "parity": False}
+                                          "parity": False, "relinearize": False}
 
 
 def test_a_format_4_config_names_the_default_detectors_with_their_old_options() -> None:
@@ -71,13 +71,13 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
-        ("fold", {"parity": False, "missed_turns": False}),
+        ("fold", {"relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
-    assert record(chosen, 4)["detectors"][0]["params"] == {"parity": False, "missed_turns": True,
-                                                           "draws": 50}
+    assert record(chosen, 4)["detectors"][0]["params"] == {
+        "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
     assert record(config, 6) == config
 
 
@@ -92,6 +92,8 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "reaction-network",
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
+    assert [(d["name"], d["params"]) for d in read["detectors"]] == [
+        ("fold", {"relinearize": False}), ("hopf", {})]
     assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0}

@@ -340,7 +340,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
                                       "detector_retries": False,
         "max_point_noise": 0.0}
     assert [(d.name, d.params) for d in old.detectors] == [
-        ("fold", {"parity": False, "missed_turns": False}),
+        ("fold", {"relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False})]
     assert upgrade.record(serialize.to_jsonable(config), 6) == serialize.to_jsonable(config)

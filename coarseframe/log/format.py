@@ -25,7 +25,9 @@ multi-secant model), the slow-mode fallback of pole placement, and the hopf dete
 real_pairs, bridge and angle_noise options; 6: retries of a rejected step follow the last
 point's tangent (``retry_along_tangent``), jumps to another branch are refused
 (``refuse_jumps``), a detector's failed solve is retried (``detector_retries``), unresolved
-points refused (``max_point_noise``), the stochastic perturbation is capped (``max_step``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+points refused (``max_point_noise``), noisy folds located on linearizations at their
+bracket's points (``relinearize``), the stochastic perturbation is capped (``max_step``)
+(see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

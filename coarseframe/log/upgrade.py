@@ -6,7 +6,8 @@ retries of a rejected step leave the last point along its branch tangent
 beyond a turn of p with no multiplier crossing 1 is refused as a jump to another branch
 (``refuse_jumps``), a simulator failure in a detector's solve is one of the
 ``failure_retries`` (``detector_retries``), a point whose noise exceeds a quarter of the
-scales is refused (``max_point_noise``), and the
+scales is refused (``max_point_noise``), the fold detector linearizes a noisy fold's bracket
+at its points (``relinearize``), and the
 perturbation of the stochastic finite differences is at most ``max_step`` (0.1) of
 max(1, |value|).
 
@@ -280,6 +281,10 @@ rejected step was retried along the secant, a jump to another branch accepted, a
 simulator failure in a detector's solve ended the trace; points were accepted however
 noisy."""
 
+_FORMAT_5_FOLD = {"relinearize": False}
+"""Fold detector option added with format 6, likewise: a noisy fold was located with the
+linearizations its bracket's points were made with, at their predictors."""
+
 _PERTURBING_ESTIMATORS = ("finite-difference", "regression", "stability", "slow-subspace")
 """The built-in estimators with the stochastic perturbation rule (and its ``max_step``)."""
 
@@ -291,7 +296,8 @@ none (``factor`` single-realization spreads, however large)."""
 def _format_5(data: Any) -> Any:
     """A config of format 5 or older retried a rejected step along the secant, accepted a
     point that jumped to another branch or was unresolved by its noise, stopped at a failure
-    in a detector's solve, and perturbed a stochastic model by ``factor``
+    in a detector's solve, located a noisy fold with its points' predictor linearizations,
+    and perturbed a stochastic model by ``factor``
     single-realization spreads without a cap: its
     continuator and its estimator (named, or the default ``slow-subspace`` it chose when it
     named none) say so explicitly."""
@@ -303,5 +309,12 @@ def _format_5(data: Any) -> Any:
     if estimator.get("name") in _PERTURBING_ESTIMATORS:
         estimator = {**estimator, "params": {**_FORMAT_5_ESTIMATOR,
                                              **(estimator.get("params") or {})}}
+    detectors = data.get("detectors")
+    if detectors is None:
+        detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": name, "params": {}}
+                     for name in _DEFAULT_DETECTORS]
+    detectors = [{**d, "params": {**_FORMAT_5_FOLD, **(d.get("params") or {})}}
+                 if isinstance(d, dict) and d.get("name") == "fold" else d for d in detectors]
     params = {**_FORMAT_5_CONTINUATION, **(data.get("continuator_params") or {})}
-    return {**data, "estimator": estimator, "continuator_params": params}
+    return {**data, "estimator": estimator, "detectors": detectors,
+            "continuator_params": params}
