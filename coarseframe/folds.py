@@ -149,6 +149,38 @@ def _draw(point: BranchPoint, rng: np.random.Generator) -> BranchPoint:
     return noisy
 
 
+POOLING_ALPHA = 0.01
+"""Two estimates of a point's A and B whose difference is beyond the chi-square quantile of
+this tail are not pooled (the first was made elsewhere, at a predictor the corrector left)."""
+
+
+def pooled(point: BranchPoint, again: BranchPoint) -> BranchPoint:
+    """``point`` with its linearization and ``again``'s (made at the point itself) pooled by
+    their inverse variances where they agree within their errors, else with ``again``'s: a
+    noisy point's own comes from its predictor, as good as a second estimate where the
+    corrector stayed near it, and biased where it did not."""
+    if not (point.A.size and again.A.size) or point is again:
+        return again
+    from scipy import stats  # here, not at import: scipy.stats costs half a second
+
+    first = np.append(point.A.ravel(), point.B)
+    second = np.append(again.A.ravel(), again.B)
+    var1 = np.append(point.A_stderr.ravel(), point.B_stderr) ** 2
+    var2 = np.append(again.A_stderr.ravel(), again.B_stderr) ** 2
+    if not (np.all(var1 > 0) and np.all(var2 > 0)):
+        return again
+    chi2 = float(np.sum((first - second) ** 2 / (var1 + var2)))
+    if chi2 > stats.chi2.ppf(1 - POOLING_ALPHA, first.size):
+        return again
+    weight = var2 / (var1 + var2)
+    mean = weight * first + (1 - weight) * second
+    stderr = np.sqrt(var1 * var2 / (var1 + var2))
+    m = point.A.shape[0]
+    A = mean[:m * m].reshape(m, m)
+    return attrs.evolve(again, A=A, A_stderr=stderr[:m * m].reshape(m, m), B=mean[m * m:],
+                        B_stderr=stderr[m * m:], eigenvalues=np.linalg.eigvals(A))
+
+
 def _noisy(points: Sequence[BranchPoint]) -> bool:
     """Whether any of the points carries noise (in x, p, or its linearization)."""
     return any(np.any(pt.x_stderr > 0) or pt.p_stderr > 0 or np.any(pt.A_stderr > 0)
@@ -320,16 +352,16 @@ class FoldDetector:
 
     relinearize: bool = switch(True, doc=(
         "noisy models: the two points either side of a fold are linearized again at "
-        "themselves before it is located (a noisy point carries the linearization made at "
-        "its predictor, which its corrector may have left far behind; false: located "
-        "with those)"))
+        "themselves before it is located, pooled with the linearization they carry where "
+        "the two agree (a noisy point's is made at its predictor, which its corrector may "
+        "have left far behind; false: located with those)"))
 
     def _around(self, context: DetectionContext, exact: bool) -> tuple[BranchPoint, ...]:
         """The points, the last two linearized at themselves with ``relinearize`` (noisy)."""
         points = context.points
         if exact or not self.relinearize:
             return points
-        return (*points[:-2], *(context.relinearized(pt) for pt in points[-2:]))
+        return (*points[:-2], *(pooled(pt, context.relinearized(pt)) for pt in points[-2:]))
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points, scaling = context.points, context.scaling
