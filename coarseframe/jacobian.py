@@ -19,8 +19,8 @@ the same relative amount, h = rel * max(1, |v|):
   central difference grows like h^2, and where one realization's spread is a large part of
   the state (a few tens of molecules) ``factor`` spreads are no local perturbation. On the
   toggle switch at volume 40 (a single realization's spread 11% of the state, so h = 44%)
-  A was biased by up to 18 standard errors at 1000 realizations (6 at the default 100),
-  against the mean field's Jacobian at four states; capped, within 2.5;
+  A was biased by up to 18 standard errors at 1000 realizations against the mean field's
+  Jacobian at four states; capped, within 2.5;
 * when a state coordinate's samples lie on a lattice (a KMC coverage n/N), its step is a whole
   number of lattice quanta, at least ``min_quanta``, so that the rounding in ``lift`` cancels
   exactly between the two sides of the stencil;
