@@ -111,6 +111,35 @@ def record(data: Any, version: int) -> Any:
     return _format_5(data) if version < 6 else data
 
 
+_DEFAULT_DETECTORS = ("fold", "hopf")
+"""The shipped continuators' default detectors (a config that chose none ran these)."""
+
+
+def _choice(name: str) -> dict[str, Any]:
+    return {TYPE_KEY: "coarseframe.run:Choice", "name": name, "params": {}}
+
+
+def _estimator_with(data: dict[str, Any], names: tuple[str, ...],
+                    options: dict[str, Any]) -> dict[str, Any]:
+    """The config's estimator choice (the default ``slow-subspace`` for one that chose none,
+    format 4 on), given ``options`` unless it set them, where its name is one of ``names``."""
+    estimator = data.get("estimator") or _choice("slow-subspace")
+    if estimator.get("name") not in names:
+        return estimator
+    return {**estimator, "params": {**options, **(estimator.get("params") or {})}}
+
+
+def _detectors_with(data: dict[str, Any], added: dict[str, dict[str, Any]],
+                    defaults: tuple[str, ...] = _DEFAULT_DETECTORS) -> list[Any]:
+    """The config's detector choices (``defaults`` for one that chose none), each one named
+    in ``added`` given those options unless it set them."""
+    detectors = data.get("detectors")
+    if detectors is None:
+        detectors = [_choice(name) for name in defaults]
+    return [{**d, "params": {**added[d["name"]], **(d.get("params") or {})}}
+            if isinstance(d, dict) and d.get("name") in added else d for d in detectors]
+
+
 _FORMAT_2_CONTINUATION = {"failure_retries": 0, "runaway": 0.0, "bounds_floor": 0.0,
                           "chord": False, "settle_once": False, "forward_points": False,
                           "rms_distance": False}
@@ -129,13 +158,8 @@ def _format_2(data: Any) -> Any:
     if not _arclength_config(data):
         return data
     params = dict(data.get("continuator_params") or {})
-    detectors = data.get("detectors")
-    if detectors is None:
-        detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold", "params": {}}]
-    detectors = [{**d, "params": {**_FORMAT_2_FOLD, **(d.get("params") or {})}}
-                 if isinstance(d, dict) and d.get("name") == "fold" else d for d in detectors]
     return {**data, "continuator_params": {**_FORMAT_2_CONTINUATION, **params},
-            "detectors": detectors}
+            "detectors": _detectors_with(data, {"fold": _FORMAT_2_FOLD}, ("fold",))}
 
 
 def _format_1(data: Any) -> Any:
@@ -231,9 +255,6 @@ rank-one update, a missed placement a design failure."""
 _FORMAT_4_POLE_PLACEMENT = {"slow_fallback": False}
 """``pole-placement`` designer option added with format 5, likewise."""
 
-_DEFAULT_DETECTORS = ("fold", "hopf")
-"""The shipped continuators' default detectors (a config that chose none ran these)."""
-
 
 def _format_4(data: Any) -> Any:
     """A config of format 4 or older gets the slow-subspace and detector options that redo
@@ -248,19 +269,8 @@ def _format_4(data: Any) -> Any:
     continuator's default designer and on a chosen ``pole-placement`` one)."""
     if not _arclength_config(data):
         return data
-    estimator = data.get("estimator")
-    if estimator is None:
-        estimator = {TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace", "params": {}}
-    if estimator.get("name") == "slow-subspace":
-        estimator = {**estimator, "params": {**_FORMAT_4_SLOW_SUBSPACE,
-                                             **(estimator.get("params") or {})}}
-    detectors = data.get("detectors")
-    if detectors is None:
-        detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": name, "params": {}}
-                     for name in _DEFAULT_DETECTORS]
-    added = {"fold": _FORMAT_4_FOLD, "hopf": _FORMAT_4_HOPF}
-    detectors = [{**d, "params": {**added[d["name"]], **(d.get("params") or {})}}
-                 if isinstance(d, dict) and d.get("name") in added else d for d in detectors]
+    estimator = _estimator_with(data, ("slow-subspace",), _FORMAT_4_SLOW_SUBSPACE)
+    detectors = _detectors_with(data, {"fold": _FORMAT_4_FOLD, "hopf": _FORMAT_4_HOPF})
     continuator = data.get("continuator")
     options = {**_FORMAT_4_CONTINUATION,
                **{"newton": _FORMAT_4_NEWTON, "feedback": _FORMAT_4_FEEDBACK}.get(continuator, {})}
@@ -303,18 +313,8 @@ def _format_5(data: Any) -> Any:
     named none) say so explicitly."""
     if not _arclength_config(data):
         return data
-    estimator = data.get("estimator")
-    if estimator is None:
-        estimator = {TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace", "params": {}}
-    if estimator.get("name") in _PERTURBING_ESTIMATORS:
-        estimator = {**estimator, "params": {**_FORMAT_5_ESTIMATOR,
-                                             **(estimator.get("params") or {})}}
-    detectors = data.get("detectors")
-    if detectors is None:
-        detectors = [{TYPE_KEY: "coarseframe.run:Choice", "name": name, "params": {}}
-                     for name in _DEFAULT_DETECTORS]
-    detectors = [{**d, "params": {**_FORMAT_5_FOLD, **(d.get("params") or {})}}
-                 if isinstance(d, dict) and d.get("name") == "fold" else d for d in detectors]
     params = {**_FORMAT_5_CONTINUATION, **(data.get("continuator_params") or {})}
-    return {**data, "estimator": estimator, "detectors": detectors,
+    return {**data, "estimator": _estimator_with(data, _PERTURBING_ESTIMATORS,
+                                                 _FORMAT_5_ESTIMATOR),
+            "detectors": _detectors_with(data, {"fold": _FORMAT_5_FOLD}),
             "continuator_params": params}
