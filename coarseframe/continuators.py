@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.continuation import ContinuationConfig, Stages, describe_point, trace_branch
 from coarseframe.correct import Corrector
-from coarseframe.design import PolePlacement, _check_poles, _to_poles
+from coarseframe.design import DiscreteLQR, PolePlacement, _check_poles, _to_poles
 from coarseframe.errors import InputError
 from coarseframe.feedback import FeedbackCorrector
 from coarseframe.folds import FoldDetector
@@ -235,6 +235,10 @@ class FeedbackContinuator(ArclengthContinuator):
         "the default designer, with fewer poles than modes, redoes a whole-spectrum "
         "placement that misses on the slow modes alone, leaving the fast ones in place "
         "(false: the miss is a design failure)"))
+    noisy_lqr: bool = switch(True, doc=(
+        "with no designer and no poles given, a stochastic model's loop is designed by LQR "
+        "with default weights (dlqr), an exact model's by pole placement at the default "
+        "poles (false: pole placement for every model)"))
 
     kind = "feedback"
 
@@ -249,8 +253,11 @@ class FeedbackContinuator(ArclengthContinuator):
     def corrector(self) -> Corrector:
         designer = self.designer or PolePlacement(poles=self.poles or DEFAULT_POLES,
                                                   slow_fallback=self.slow_fallback)
+        default = self.designer is None and self.poles is None
         return FeedbackCorrector(designer, fast=self.fast, finish=self.finish,
-                                 secant_memory=self.secant_memory)
+                                 secant_memory=self.secant_memory,
+                                 noisy_designer=DiscreteLQR() if default and self.noisy_lqr
+                                 else None)
 
 
 @attrs.frozen(kw_only=True)

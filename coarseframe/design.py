@@ -407,3 +407,41 @@ def design_feedback(designer: Designer, A: ArrayLike, B: ArrayLike, a: ArrayLike
     if observers is not None:
         observers.notify("design", design)
     return design
+
+
+def noise_amplification(design: Design, noise: ArrayLike) -> NDArray[np.float64]:
+    """How much the closed loop amplifies the coarse step's noise in the steady-state residual.
+
+    The settling rule (:mod:`coarseframe.settle`) expects each residual ``y_k - x_k`` of a
+    settled loop within a few ``hypot(s_k, s_{k-1})``: the noise of the step and of the lifted
+    state. In the loop on the design's model (dense: its state is the scaled state), with
+    ``eps_k`` the step's noise (standard errors ``noise``, independent components)::
+
+        z(k+1) = (A - B K) z(k) + [eps_k; 0],   r(k+1) = ([A - I, 0] - B K) z(k+1) + eps(k+1)
+
+    (``x(k+1)`` is the last step's noisy mean, ``p(k+1)`` the gains' answer to it), so the
+    residual's stationary covariance is ``C P C^T + S`` with ``P`` the closed loop's
+    stationary covariance (a discrete Lyapunov equation) and ``S = diag(noise^2)``. Returned:
+    each component's residual standard deviation over ``sqrt(2) noise`` (the rule's own
+    allowance); about 1 for a loop that only relays the noise, large where the gains turn
+    it into parameter moves that the model's ``B`` carries into every residual. Infinite for
+    an unstable closed loop, NaN components where the noise is zero.
+    """
+    A, B, K = design.A, design.B, design.K
+    n = A.shape[0]
+    noise = np.asarray(noise, dtype=np.float64).reshape(-1)
+    m = noise.size
+    if m != n - 1:
+        raise InputError(f"noise must have m = {n - 1} entries to match the design, got {m}")
+    closed = A - B @ K
+    if np.max(np.abs(scipy.linalg.eigvals(closed))) >= 1:
+        return np.full(m, math.inf)
+    S = np.diag(noise ** 2)
+    G = np.zeros((n, m))
+    G[:m] = np.eye(m)
+    P = scipy.linalg.solve_discrete_lyapunov(closed, G @ S @ G.T)
+    C = np.hstack([A[:m, :m] - np.eye(m), np.zeros((m, 1))]) - B[:m] @ K
+    variance = np.diag(C @ P @ C.T) + noise ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.sqrt(variance / 2.0) / np.where(noise > 0, noise, np.nan)
+

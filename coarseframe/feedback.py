@@ -64,6 +64,12 @@ class FeedbackCorrector:
     secant_memory: int = 1
     """Secants a carried model is fitted to after each iteration (1: Broyden's rank-one
     rule on the last move; see :class:`~coarseframe.correct.CorrectorRun`)."""
+    noisy_designer: Designer | None = None
+    """The designer of a stochastic model's loop (one whose coarse steps have standard
+    errors), in place of ``designer`` (None: ``designer`` for every model). Gains that place
+    slow modes of weak authority far inside the circle turn the estimated model's errors
+    and the steps' noise into parameter moves that no settling test accepts
+    (:func:`~coarseframe.design.noise_amplification`); LQR keeps such gains small."""
 
     def _designer_for(self, A: np.ndarray, B: np.ndarray, a: np.ndarray, arc: Arc,
                       floor: float) -> Designer:
@@ -113,6 +119,9 @@ class FeedbackCorrector:
 
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
+        if self.noisy_designer is not None and np.any(model.base.stderr > 0):
+            noisy = attrs.evolve(self, designer=self.noisy_designer, noisy_designer=None)
+            return noisy.correct(phi, arc, model, rule, max_iterations, observers)
         noise = model.base.stderr / arc.scaling.scales[:-1]
         A, B, a = model.control_model(arc)
 
