@@ -203,15 +203,24 @@ class FeedbackContinuator(ArclengthContinuator):
     point, stable or unstable.
 
     The gains come from ``designer`` (a registry name or object; default: pole placement at
-    ``poles``). The default poles are nearly deadbeat (the paper used 0.93 and 0.91): the loop
+    ``poles`` for exact models, LQR with default weights for stochastic ones, ``noisy_lqr``).
+    The default poles are nearly deadbeat (the paper used 0.93 and 0.91): the loop
     then reaches the point in two or three coarse steps, and the settling rule's window does
-    the rest; every coarse step of a microscopic simulator is costly. On deterministic models
-    the loop steps to its model's one-step estimate wherever that model has been checked
+    the rest; every coarse step of a microscopic simulator is costly. On a stochastic model
+    they can cost more than they save: where a slow mode the parameter hardly reaches must
+    be moved (the CO-oxidation KMC's unstable focus, PBH margins 0.05-0.08), placing it near
+    0 takes gains of 40-170 that turn the noise of the steps and the errors of the estimated
+    A and B into parameter moves that show in every residual (13-28 times the noise by
+    :func:`~coarseframe.design.noise_amplification`): no loop settles. LQR keeps the gains
+    on such modes small (1.3-3 there) and lets them relax at their own pace. On
+    deterministic models the loop steps to its model's one-step estimate wherever that model has been checked
     (``finish``, ``secant_memory``; see :mod:`coarseframe.feedback`).
     """
 
     designer: Designer | None = component_field(
-        "designer", lambda: None, doc="controller designer; None: pole placement at poles",
+        "designer", lambda: None,
+        doc="controller designer; None: pole placement at poles (stochastic models: dlqr, "
+            "see noisy_lqr)",
         accepted="a designer (registry name or object), or None")
     poles: tuple[complex | float, ...] | None = attrs.field(
         default=None, converter=attrs.converters.optional(_to_poles),

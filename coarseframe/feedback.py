@@ -71,6 +71,13 @@ class FeedbackCorrector:
     and the steps' noise into parameter moves that no settling test accepts
     (:func:`~coarseframe.design.noise_amplification`); LQR keeps such gains small."""
 
+    def for_noisy(self) -> FeedbackCorrector:
+        """The corrector a stochastic model's loop runs: ``noisy_designer`` in place of
+        ``designer`` (this one where there is none)."""
+        if self.noisy_designer is None:
+            return self
+        return attrs.evolve(self, designer=self.noisy_designer, noisy_designer=None)
+
     def _designer_for(self, A: np.ndarray, B: np.ndarray, a: np.ndarray, arc: Arc,
                       floor: float) -> Designer:
         """The designer placing the modes with |mu| >= floor (and no more poles than that)."""
@@ -120,8 +127,7 @@ class FeedbackCorrector:
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
         if self.noisy_designer is not None and np.any(model.base.stderr > 0):
-            noisy = attrs.evolve(self, designer=self.noisy_designer, noisy_designer=None)
-            return noisy.correct(phi, arc, model, rule, max_iterations, observers)
+            return self.for_noisy().correct(phi, arc, model, rule, max_iterations, observers)
         noise = model.base.stderr / arc.scaling.scales[:-1]
         A, B, a = model.control_model(arc)
 

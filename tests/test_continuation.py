@@ -407,3 +407,24 @@ def test_a_point_its_noise_leaves_unresolved_is_refused():
     assert judged(0.1) is None
     assert "not resolved: its standard error is 0.28" in judged(0.2)
     assert judged(0.2, max_point_noise=0.0) is None
+
+
+def test_lqr_designs_stochastic_loops_and_exact_ones_are_unchanged(registry):
+    """``noisy_lqr`` (the default): a KMC trace's loops are designed by LQR, an exact model's
+    by pole placement, its branch identical to the one traced with the option off."""
+    cubic = registry.create("timestepper", "cubic")
+    seen = Collect()
+    lo, hi = cubic.trace_range
+    branch = FeedbackContinuator(p_range=(lo, hi)).trace(CoarseTimestepper(cubic),
+                                                         observers=[seen])
+    assert seen.of("design") and {d.method for d in seen.of("design")} <= {"place", "acker",
+                                                                             "place-slow"}
+    off = FeedbackContinuator(p_range=(lo, hi), noisy_lqr=False).trace(CoarseTimestepper(cubic))
+    assert off == branch and len(branch.folds) == 2
+    kmc = registry.create("timestepper", "no-oxidation-kmc", sites=2500, realizations=20)
+    noisy = Collect()
+    with CoarseTimestepper(kmc, seed=3) as phi:
+        FeedbackContinuator(max_points=4, p_range=(2.0, 30.0)).trace(phi, observers=[noisy])
+    assert noisy.of("design") and {d.method for d in noisy.of("design")} == {"dlqr"}
+    chosen = FeedbackContinuator(poles=(0.5, 0.4)).corrector()
+    assert chosen.noisy_designer is None and chosen.for_noisy() is chosen

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import attrs
 import numpy as np
 import pytest
 import scipy.linalg
@@ -306,3 +307,87 @@ def test_slow_modes_are_placed_where_the_whole_spectrum_placement_misses():
     acted = np.abs(design.K @ vectors[:, fast]) / np.linalg.norm(design.K)
     assert fast.sum() == len(kept) and acted.max() < 1e-10
     assert design.spectral_radius == pytest.approx(0.30, abs=1e-8)
+
+
+def _weak_unstable_focus():
+    """A scaled 3-state model like the CO-oxidation KMC past its first Hopf point: an
+    unstable focus 1.02 e^{+-0.127i} the parameter reaches with PBH margins ~0.05, a fast
+    mode 0.3, and its arc (unit scales, unit step)."""
+    from coarseframe.arc import Arc, Scaling
+
+    r, w = 1.02, 0.127
+    A = np.array([[r * np.cos(w), -r * np.sin(w), 0.0], [r * np.sin(w), r * np.cos(w), 0.0],
+                  [0.0, 0.0, 0.3]])
+    B = np.array([0.3, 0.15, 0.5])
+    tangent = np.array([0.3, 0.2, 0.1, 0.9])
+    arc = Arc(np.zeros(4), tangent / np.linalg.norm(tangent), 1.0, Scaling(np.ones(4)))
+    return A, B, arc
+
+
+def test_default_feedback_designs_a_noisy_loop_by_lqr_that_tolerates_model_error() -> None:
+    """The default continuator's corrector on a stochastic model (``for_noisy``) designs by
+    LQR; pole placement at the default poles (format 6's default) needs gains ~130 to move
+    a weakly reachable unstable focus to 0.05, 0.02: the loop on the exact model then spreads
+    each residual over 200 times its noise, and with A and B estimated to 0.003 (multipliers
+    off by about as much, as the CO KMC's) most true loops are unstable. LQR's gains (~0.6)
+    keep every one of the same 200 draws stable and the residuals at their noise."""
+    from coarseframe.continuators import FeedbackContinuator
+    from coarseframe.design import noise_amplification
+
+    A, B, arc = _weak_unstable_focus()
+    noise = np.full(3, 0.01)
+    default = FeedbackContinuator().corrector()
+    assert isinstance(default.designer, PolePlacement)
+    placed, lqr = default, default.for_noisy()
+    assert isinstance(lqr.designer, DiscreteLQR)
+    true_A, true_B = augment(A, B, arc.a, arc.beta)
+    rng = np.random.default_rng(7)
+    draws = [(A + rng.normal(0, 0.003, A.shape), B + rng.normal(0, 0.003, 3))
+             for _ in range(200)]
+    outcome = {}
+    for name, corrector in (("place", placed), ("dlqr", lqr)):
+        exact = corrector._design(A, B, arc, noise, Broadcast())
+        assert exact.method == name
+        radii = []
+        for A_hat, B_hat in draws:
+            K = corrector._design(A_hat, B_hat, arc, noise, Broadcast()).K
+            radii.append(np.max(np.abs(np.linalg.eigvals(true_A - true_B @ K))))
+        outcome[name] = (np.abs(exact.K).max(), np.nanmax(noise_amplification(exact, noise)),
+                         np.mean(np.array(radii) >= 1), max(radii))
+    gain, spread, unstable, _ = outcome["place"]
+    assert gain > 100 and spread > 100 and unstable > 0.5
+    gain, spread, unstable, radius = outcome["dlqr"]
+    assert gain < 1 and spread < 1.1 and unstable == 0 and radius < 0.97
+
+
+def test_noise_amplification_of_a_loop_that_relays_its_noise() -> None:
+    """m = 1, A = 0 (no memory) and no gain on x: the residual y_k - x_k = eps_k - eps_{k-1}
+    plus the integrator's slow part, about the settling rule's own allowance sqrt(2) s;
+    gains on x add B k times the last noise. Each figure is checked against a simulation of
+    the same loop (50,000 iterations); an unstable loop is infinite, zero noise NaN."""
+    from coarseframe.design import noise_amplification
+
+    def design(A, B, poles):
+        A_aug, B_aug = augment(np.array([[A]]), np.array([B]), np.array([0.5]), 1.0)
+        return PolePlacement(poles=poles).design(A_aug, B_aug)
+
+    rng = np.random.default_rng(3)
+    figures = []
+    for A, B, poles in ((0.0, 1.0, (0.5, 0.2)), (0.5, 0.8, (0.05, 0.02)),
+                        (0.9, 0.2, (0.05, 0.02))):
+        d = design(A, B, poles)
+        A_cl = d.A - d.B @ d.K
+        z, residuals = np.zeros(2), []
+        for _ in range(50_000):
+            eps = rng.normal(0, 0.1)
+            y = A * z[0] - B * float(d.K[0] @ z) + eps
+            residuals.append(y - z[0])
+            z = A_cl @ z + np.array([eps, 0.0])
+        simulated = np.std(residuals[100:]) / (np.sqrt(2) * 0.1)
+        figures.append(noise_amplification(d, [0.1])[0])
+        assert figures[-1] == pytest.approx(simulated, rel=0.02)
+    assert figures[0] < 1.2 < figures[2]
+    d = design(0.0, 1.0, (0.5, 0.2))
+    unstable = attrs.evolve(d, K=np.zeros((1, 2)))  # the integrator's 1 left in place
+    assert np.isinf(noise_amplification(unstable, [0.1])).all()
+    assert np.isnan(noise_amplification(d, [0.0])).all()

@@ -78,7 +78,7 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
         "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
-    assert record(config, 6) == config
+    assert record(config, 7) == config
 
 
 def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap() -> None:
@@ -105,3 +105,30 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     assert record(named, 5)["estimator"]["params"] == {"max_step": 0.2}
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 5) == other
+
+
+def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None:
+    """Format 7 made LQR the design of a stochastic model's loop where a ``feedback`` trace
+    gives no designer and no poles (``noisy_lqr``): a format-6 feedback config gets the
+    option that redoes its pole placement; its own settings, other continuators' configs and
+    today's configs stay as they are."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "co-oxidation-kmc",
+              "continuator": "feedback", "continuator_params": {"step": 0.5}}
+    assert record(config, 6)["continuator_params"] == {"step": 0.5, "noisy_lqr": False}
+    chosen = {**config, "continuator_params": {"noisy_lqr": True}}
+    assert record(chosen, 6)["continuator_params"] == {"noisy_lqr": True}
+    newton = {**config, "continuator": "newton"}
+    assert record(newton, 6) == newton
+    assert record(config, 7) == config
+    assert "noisy_lqr" in record(config, 2)["continuator_params"]
+
+
+def test_the_format_2_kmc_configuration_names_pole_placement(old_log: Path) -> None:
+    """The format-2 KMC fixture is a default feedback trace of a stochastic model: read
+    today, it runs pole placement (``noisy_lqr`` false), which its replay then redoes."""
+    config = read_log(old_log).records("config")[0]
+    assert config.continuator == "feedback"
+    assert config.continuator_params["noisy_lqr"] is False

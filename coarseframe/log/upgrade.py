@@ -1,5 +1,10 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 7 (:func:`_format_6` gives older configs the option that redoes what they did): the
+``feedback`` continuator designs a stochastic model's loop by LQR with default weights where
+no designer and no poles were given (``noisy_lqr``); before, by pole placement at the
+default poles, as for exact models.
+
 Format 6 (:func:`_format_5` gives older configs the options that redo what they did): the
 retries of a rejected step leave the last point along its branch tangent
 (``retry_along_tangent``; a stochastic model's from a linearization at the point), a point
@@ -108,7 +113,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_3(data)
     if version < 5:
         data = _format_4(data)
-    return _format_5(data) if version < 6 else data
+    if version < 6:
+        data = _format_5(data)
+    return _format_6(data) if version < 7 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
@@ -318,3 +325,17 @@ def _format_5(data: Any) -> Any:
                                                  _FORMAT_5_ESTIMATOR),
             "detectors": _detectors_with(data, {"fold": _FORMAT_5_FOLD}),
             "continuator_params": params}
+
+
+_FORMAT_6_FEEDBACK = {"noisy_lqr": False}
+"""``feedback`` option added with format 7, at the value that redoes what format 6 did: pole
+placement at the default poles for stochastic models too."""
+
+
+def _format_6(data: Any) -> Any:
+    """A ``feedback`` config of format 6 or older designed a stochastic model's loop by pole
+    placement, as an exact model's: it says so explicitly (its own settings stay)."""
+    if not (_arclength_config(data) and data.get("continuator") == "feedback"):
+        return data
+    params = {**_FORMAT_6_FEEDBACK, **(data.get("continuator_params") or {})}
+    return {**data, "continuator_params": params}
