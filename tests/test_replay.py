@@ -138,19 +138,21 @@ def test_a_finished_log_resumes_to_its_branch_without_simulating(
 
 
 def test_redesign_on_recorded_models(kmc_run: Run, tmp_path: Path) -> None:
+    """The run is a default feedback trace of a stochastic model, so its designs are LQR's
+    (``noisy_lqr``): redesigned with a dearer input they change; the run's own designer
+    gives its gains back; pole placement redesigns them too."""
     designs = read_log(kmc_run.path).records("design")
-    lqr = redesign(kmc_run.path, DiscreteLQR())
-    assert [r.recorded for r in lqr] == list(designs) and [r.index for r in lqr] == list(
+    assert {d.method for d in designs} == {"dlqr"}
+    dear = redesign(kmc_run.path, DiscreteLQR(r_weight=10.0))
+    assert [r.recorded for r in dear] == list(designs) and [r.index for r in dear] == list(
         range(len(designs)))
-    assert all(r.redesigned is not None and r.redesigned.spectral_radius < 1 for r in lqr)
-    assert any(not np.allclose(r.redesigned.K, r.recorded.K) for r in lqr)
-    # the run's own designer, given the poles it placed, gives the run's gains back
-    same = [redesign(kmc_run.path, PolePlacement(poles=tuple(
-        complex(re, im) for re, im in d.requested_poles)))[i]
-        for i, d in enumerate(designs[:3])]
-    for result in same:
+    assert all(r.redesigned is not None and r.redesigned.spectral_radius < 1 for r in dear)
+    assert any(not np.allclose(r.redesigned.K, r.recorded.K) for r in dear)
+    for result in redesign(kmc_run.path, DiscreteLQR())[:3]:
         assert result.redesigned is not None
         np.testing.assert_allclose(result.redesigned.K, result.recorded.K, rtol=1e-9)
+    placed = redesign(kmc_run.path, PolePlacement(poles=(0.5, 0.4)))
+    assert any(r.redesigned is not None and r.redesigned.method != "dlqr" for r in placed)
     ode = tmp_path / "newton.mcap"
     record_trace(TraceConfig(model="no-oxidation-ode", continuator="newton",
                              continuator_params={"p_range": (2, 4), "max_points": 4}, seed=1), ode)
