@@ -38,7 +38,19 @@ def _versions(registry: Registry, names: Sequence[tuple[str, str]]) -> dict[str,
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             continue
+    versions["blas"] = blas_kernels()
     return dict(sorted(versions.items()))
+
+
+def blas_kernels() -> str:
+    """The BLAS libraries loaded (numpy's and scipy's) with the kernels they picked for this
+    CPU: kernels round differently, so a replay is bit for bit only under the same ones."""
+    import scipy.linalg  # noqa: F401  (loads scipy's BLAS too)
+    from threadpoolctl import threadpool_info
+
+    return "; ".join(sorted({f"{lib.get('internal_api')} {lib.get('version')} "
+                             f"{lib.get('architecture')}" for lib in threadpool_info()
+                             if lib.get("user_api") == "blas"}))
 
 
 @attrs.frozen

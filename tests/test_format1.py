@@ -50,12 +50,14 @@ def test_show_prints_the_old_branch(old_log: Path, tmp_path: Path,
     assert len(json.loads(capsys.readouterr().out)["points"]) == 16
 
 
+@pytest.mark.written_kernel
 def test_replay_of_the_old_log_matches_every_record(old_log: Path) -> None:
     report = check_replay(old_log)
     assert report.matched, report.mismatches
     assert report.recorded == report.replayed == COUNTS
 
 
+@pytest.mark.written_kernel
 def test_resume_of_the_old_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
     branch = read_log(old_log).records("stop")[-1].branch
     again = resume(old_log, tmp_path / "again.mcap")  # finished: nothing simulated

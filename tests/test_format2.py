@@ -33,10 +33,12 @@ def test_the_fixture_is_a_format_2_log(old_log: Path) -> None:
     assert (len(branch.points), branch.stop_reason) == FIXTURES[old_log.name]
 
 
+@pytest.mark.written_kernel
 def test_replay_matches_every_record(old_log: Path) -> None:
     assert_replays_every_record(old_log)
 
 
+@pytest.mark.written_kernel
 def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
     assert_resumes_from_its_first_half(old_log, tmp_path)
 

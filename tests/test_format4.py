@@ -41,10 +41,12 @@ def test_the_configuration_names_the_format_4_feedback(old_log: Path) -> None:
         "finish": 0.0, "secant_memory": 1, "slow_fallback": False}
 
 
+@pytest.mark.written_kernel
 def test_replay_matches_every_record(old_log: Path) -> None:
     assert_replays_every_record(old_log)
 
 
+@pytest.mark.written_kernel
 def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
     assert_resumes_from_its_first_half(old_log, tmp_path)
 

@@ -184,6 +184,14 @@ def test_replay_reports_where_it_diverges(tmp_path: Path) -> None:
     with pytest.raises(LogError, match=r"replay diverged at coarse step \d+: x = .* requested, "
                                        r".* recorded"):
         replay(tampered)
+    elsewhere = copy_log(tmp_path / "run.mcap", tmp_path / "elsewhere.mcap",
+                         lambda t, r: attrs.evolve(other, versions={
+                             **r.versions, "blas": "openblas 0.0 SomeOtherCPU"})
+                         if t == "config" else r)
+    with pytest.raises(LogError, match=r"diverged at coarse step \d+: .* \(the log was "
+                                       r"written under BLAS openblas 0.0 SomeOtherCPU, this "
+                                       r"machine runs openblas"):
+        replay(elsewhere)
     fewer = attrs.evolve(config, continuator_params={"p_range": (2, 30), "max_points": 6})
     shorter = copy_log(tmp_path / "run.mcap", tmp_path / "shorter.mcap",
                        lambda t, r: fewer if t == "config" else r)

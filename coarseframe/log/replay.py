@@ -44,7 +44,7 @@ from coarseframe.results import (
     SpecialPoint,
     Stop,
 )
-from coarseframe.run import TraceConfig, run_trace
+from coarseframe.run import TraceConfig, blas_kernels, run_trace
 
 LogSource = str | os.PathLike[str] | RunLog
 """A log file, or a log already read with :func:`~coarseframe.log.read_log`."""
@@ -167,8 +167,18 @@ def replay_timestepper(run_log: RunLog, *, live: bool = False,
 
 def _rerun(run_log: RunLog, phi: ReplayTimestepper, registry: Registry,
            observers: Sequence[Observer]) -> Branch:
-    branch = run_trace(trace_config(run_log), registry=registry, observers=observers, phi=phi)
-    phi.check_exhausted()
+    config = trace_config(run_log)
+    try:
+        branch = run_trace(config, registry=registry, observers=observers, phi=phi)
+        phi.check_exhausted()
+    except LogError as exc:
+        written, here = config.versions.get("blas"), blas_kernels()
+        if "diverged" not in str(exc) or written in (None, here):
+            raise
+        raise LogError(f"{exc} (the log was written under BLAS {written}, this machine runs "
+                       f"{here}: kernels round differently, and a trace's solves near a fold "
+                       "amplify that; replay on a machine with the log's kernels, e.g. "
+                       "OPENBLAS_CORETYPE set to them, where the CPU can run them)") from exc
     return branch
 
 
