@@ -51,6 +51,10 @@ from coarseframe.subspace import SlowSubspace
 
 log = logging.getLogger(__name__)
 
+OWN_KEPT = 4
+"""Points whose own linearization a trace keeps (``reuse_point_linearizations``): those the
+fold detector and a retry can ask for again are the last two or three."""
+
 
 @attrs.frozen
 class Stages:
@@ -160,6 +164,11 @@ class ContinuationConfig:
         "decided): a fold lies between them only if one crossed, so the step jumped to "
         "another branch (false: accept it; the fold detector's missed_turns then reports "
         "the turn)"))
+    reuse_point_linearizations: bool = switch(True, doc=(
+        "stochastic models: a point linearized at itself (by the fold detector's "
+        "relinearize, or for the tangent of a retried step) keeps that linearization for "
+        "the rest of the trace instead of being linearized again, 2m + 3 coarse steps each "
+        "time (false: each asks anew, as before log format 7)"))
     turn_from_tangent: bool = switch(True, doc=(
         "deterministic models: judge a step by the smaller of its turns from the "
         "secant and from the last point's tangent (a step that crossed a fold leaves "
@@ -219,6 +228,8 @@ class _Driver:
         ``slow_chord`` for a slow-subspace one)."""
         self.previous: Model | None = None
         """The last linear model made, a warm start for the next (slow-subspace basis)."""
+        self.own: dict[int, tuple[BranchPoint, BranchPoint]] = {}
+        """The last points linearized at themselves, by identity: (point, linearized)."""
 
     def scaling(self, points: Sequence[BranchPoint], noise: np.ndarray | None) -> Scaling:
         """Coordinate scales from the recent points (see :class:`Scaling`)."""
@@ -244,11 +255,18 @@ class _Driver:
 
     def linearized_at(self, point: BranchPoint) -> BranchPoint:
         """``point`` carrying a linearization at itself: a stochastic model's points carry
-        the one made at their predictor, so one is made there (an exact model's point has
-        its own already)."""
+        the one made at their predictor, so one is made there, once with
+        ``reuse_point_linearizations`` (an exact model's point has its own already)."""
         if not self.phi.stochastic:
             return point
-        return attrs.evolve(point, **self.linearize(stacked(point)).point_fields())
+        kept = self.own.get(id(point))
+        if kept is not None and kept[0] is point and self.config.reuse_point_linearizations:
+            return kept[1]
+        linearized = attrs.evolve(point, **self.linearize(stacked(point)).point_fields())
+        self.own[id(point)] = (point, linearized)
+        while len(self.own) > OWN_KEPT:
+            del self.own[next(iter(self.own))]
+        return linearized
 
     def corrected(self, arc: Arc, predictor: np.ndarray) -> tuple[Model, Correction]:
         """The corrector's outcome on ``arc`` and the model it steered by, at an arc's
@@ -325,7 +343,8 @@ class _Driver:
 def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                  config: ContinuationConfig, *, name: str, observers: Sequence[Observer] = (),
                  start_noise: Sequence[np.ndarray] = (), continuator: str = "") -> Branch:
-    """Continue the branch from the two points ``start`` until a stop reason.
+    """Continue the branch from the two points ``start`` (each with the linearization at
+    itself, as :meth:`~coarseframe.continuators.Start.build` makes them) until a stop reason.
 
     :param start_noise: standard errors of coarse steps taken at the start points (they
         floor the coordinate scales before the first estimate, see :class:`Scaling`).
@@ -334,6 +353,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
     broadcast = Broadcast(observers)
     driver = _Driver(phi, stages, config, broadcast)
     points = list(start)
+    driver.own.update((id(point), (point, point)) for point in points)
     for index, point in enumerate(points):
         broadcast.notify("branch_point", StepDecision(True, "start", 0.0, index,
                                                       np.append(point.x, point.p), point))

@@ -407,3 +407,25 @@ def test_a_point_its_noise_leaves_unresolved_is_refused():
     assert judged(0.1) is None
     assert "not resolved: its standard error is 0.28" in judged(0.2)
     assert judged(0.2, max_point_noise=0.0) is None
+
+
+@pytest.mark.parametrize("reuse", [True, False])
+def test_a_noisy_point_is_linearized_at_itself_once(kmc_factory, reuse):
+    """The fold detector linearizes the points around a noisy fold at themselves, and a
+    rejected step's retries ask for the last point's own linearization again: with
+    ``reuse_point_linearizations`` the second ask takes the first's (2m + 3 coarse steps
+    saved), without it this seed estimates at one point twice."""
+    from collections import Counter
+
+    from coarseframe.results import Linearization
+
+    collect = Collect()
+    kmc = kmc_factory(sites=40_000, realizations=50)
+    FeedbackContinuator(p_range=(2.0, 30.0), max_points=24,
+                        reuse_point_linearizations=reuse).trace(
+        CoarseTimestepper(kmc, seed=1), observers=[collect])
+    at = Counter((tuple(e.x), e.p) for e in collect.of("estimate")
+                 if isinstance(e, Linearization))
+    points = [d.point for d in collect.of("branch_point") if d.accepted]
+    repeats = sum(at[(tuple(pt.x), pt.p)] > 1 for pt in points)
+    assert (repeats == 0) is reuse and repeats <= 1

@@ -80,7 +80,7 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
         "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
-    assert record(config, 6) == config
+    assert record(config, 7) == config
 
 
 def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap() -> None:
@@ -98,7 +98,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
         ("fold", {"relinearize": False}), ("hopf", {})]
     assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
-        "max_point_noise": 0.0}
+        "max_point_noise": 0.0, "reuse_point_linearizations": False}
     assert (read["estimator"]["name"], read["estimator"]["params"]) == (
         "slow-subspace", {"max_step": 0.0})
     named = {**config, "estimator": {TYPE_KEY: "coarseframe.run:Choice",
@@ -107,3 +107,18 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     assert record(named, 5)["estimator"]["params"] == {"max_step": 0.2}
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 5) == other
+
+
+def test_a_format_6_config_linearizes_a_noisy_point_anew_each_time() -> None:
+    """Format 7 kept a noisy point's own linearization once made: a format-6 config of a
+    shipped continuator gets the option that redoes what it did; its own settings stay."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
+              "continuator": "feedback", "continuator_params": {"step": 0.5}}
+    assert record(config, 6)["continuator_params"] == {
+        "step": 0.5, "reuse_point_linearizations": False}
+    assert record(config, 7) == config
+    other = {**config, "continuator": "my-plugin-continuator"}
+    assert record(other, 6) == other

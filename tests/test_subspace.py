@@ -338,12 +338,12 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     assert old.continuator_params == {"slow_chord": False, "krylov": 0,
                                       "retry_along_tangent": False, "refuse_jumps": False,
                                       "detector_retries": False,
-        "max_point_noise": 0.0}
+        "max_point_noise": 0.0, "reuse_point_linearizations": False}
     assert [(d.name, d.params) for d in old.detectors] == [
         ("fold", {"relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False})]
-    assert upgrade.record(serialize.to_jsonable(config), 6) == serialize.to_jsonable(config)
+    assert upgrade.record(serialize.to_jsonable(config), 7) == serialize.to_jsonable(config)
 
 
 def test_krylov_step_recovers_the_newton_step_a_non_normal_coupling_spoils() -> None:

@@ -1,5 +1,9 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 7 (:func:`_format_6`): a stochastic model's point, once linearized at itself (by the
+fold detector or for a retry's tangent), keeps that linearization
+(``reuse_point_linearizations``).
+
 Format 6 (:func:`_format_5` gives older configs the options that redo what they did): the
 retries of a rejected step leave the last point along its branch tangent
 (``retry_along_tangent``; a stochastic model's from a linearization at the point), a point
@@ -108,7 +112,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_3(data)
     if version < 5:
         data = _format_4(data)
-    return _format_5(data) if version < 6 else data
+    if version < 6:
+        data = _format_5(data)
+    return _format_6(data) if version < 7 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
@@ -318,3 +324,17 @@ def _format_5(data: Any) -> Any:
                                                  _FORMAT_5_ESTIMATOR),
             "detectors": _detectors_with(data, {"fold": _FORMAT_5_FOLD}),
             "continuator_params": params}
+
+
+_FORMAT_6_CONTINUATION = {"reuse_point_linearizations": False}
+"""Continuation option added with format 7, at the value that redoes what format 6 did: a
+noisy point was linearized at itself anew each time the fold detector or a retry asked."""
+
+
+def _format_6(data: Any) -> Any:
+    """A config of format 6 or older linearized a noisy point at itself each time it was
+    asked to: its continuator says so explicitly."""
+    if not _arclength_config(data):
+        return data
+    return {**data, "continuator_params": {**_FORMAT_6_CONTINUATION,
+                                           **(data.get("continuator_params") or {})}}
