@@ -26,7 +26,7 @@ reported standard error.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import attrs
 import numpy as np
@@ -122,6 +122,26 @@ def _quadratic_turn(values: NDArray[np.float64]) -> Vector | None:
     return np.array([np.polyval(c, root) for c in coefficients])
 
 
+def _fitted_turn(values: NDArray[np.float64]) -> Vector | None:
+    """Extremum of p fitted by least squares, as a quadratic in the states' coordinate xi
+    along their principal direction (points on both sides of a fold spread along its null
+    vector, where p = p* - c (xi - xi*)^2), over any number of scaled points in any order;
+    the state there by a least-squares line (or quadratic, from four points) in xi. None
+    where p has no extremum within the points' span."""
+    states = values[:, :-1] - values[:, :-1].mean(axis=0)
+    xi = states @ np.linalg.svd(states, full_matrices=False)[2][0]
+    a, b, _ = np.polyfit(xi, values[:, -1], 2)
+    if a == 0:
+        return None
+    root = -b / (2 * a)
+    if not xi.min() <= root <= xi.max():
+        return None
+    degree = 2 if len(values) >= 4 else 1
+    state = [np.polyval(np.polyfit(xi, values[:, j], degree), root)
+             for j in range(values.shape[1] - 1)]
+    return np.array([*state, np.polyval([a, b, _], root)])
+
+
 def _turn(points: Sequence[BranchPoint], scaling: Scaling, by_points: bool = False
           ) -> Vector | None:
     """The scaled fold between the last two points (or around the middle of the last three,
@@ -191,26 +211,42 @@ def locate_fold(points: Sequence[BranchPoint], scaling: Scaling, seed: int = 0,
                 draws: int = DRAWS, by_points: bool = False) -> SpecialPoint | None:
     """The fold between the last two points of ``points`` (``by_points``: around the middle
     of the last three, from their quadratic), with its noise-derived stderr."""
-    centre = _turn(points, scaling, by_points)
+    return _located(list(points[-3:]), lambda pts: _turn(pts, scaling, by_points), scaling,
+                    seed, draws, after=len(points) - 2)
+
+
+def fit_fold(points: Sequence[BranchPoint], scaling: Scaling, after: int, seed: int = 0,
+             draws: int = DRAWS) -> SpecialPoint | None:
+    """The fold fitted to all of ``points`` (around it, in any order), with its
+    noise-derived stderr (:func:`_fitted_turn`)."""
+    return _located(list(points), lambda pts: _fitted_turn(np.array(
+        [scaling.to_scaled(stacked(pt)) for pt in pts])), scaling, seed, draws, after)
+
+
+def _located(local: list[BranchPoint],
+             turn: Callable[[Sequence[BranchPoint]], Vector | None], scaling: Scaling,
+             seed: int, draws: int, after: int) -> SpecialPoint | None:
+    """The fold ``turn`` finds from ``local``, its stderr the spread of the turns found
+    from draws of the points from their errors."""
+    centre = turn(local)
     if centre is None:
         return None
-    local = list(points[-3:])
     spread = np.zeros_like(centre)
     if _noisy(local):
         rng = np.random.default_rng(seed)
-        turns = [_turn([_draw(pt, rng) for pt in local], scaling, by_points)
-                 for _ in range(draws)]
+        turns = [turn([_draw(pt, rng) for pt in local]) for _ in range(draws)]
         values = np.array([t for t in turns if t is not None])
         if len(values) > 1:
             spread = np.std(values, axis=0, ddof=1) * scaling.scales
     physical = scaling.to_physical(centre)
     return SpecialPoint(kind=KIND, x=physical[:-1], x_stderr=spread[:-1], p=physical[-1],
-                        p_stderr=float(spread[-1]), after=len(points) - 2, detector=KIND)
+                        p_stderr=float(spread[-1]), after=after, detector=KIND)
 
 
 def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
                 draws: int = DRAWS, two_sided: bool = False,
-                bracket: tuple[BranchPoint, BranchPoint] | None = None) -> SpecialPoint:
+                bracket: tuple[BranchPoint, BranchPoint] | None = None,
+                by_points: bool = False) -> SpecialPoint:
     """Shrink the ``bracket`` around ``fold`` (default: the last two points): solve for the
     branch point on the hyperplane through the interpolated fold (across the bracket's
     chord), keep the half where p still turns, and interpolate again, up to ``refinements``
@@ -220,12 +256,20 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     With ``two_sided``, after the same end of the bracket has been replaced twice in a row
     (the far end stays, and the interpolation converges only linearly towards it), the next
     hyperplane is put as far beyond the fold as the moving end lies before it, so that the
-    new point lands on the far side and the bracket closes from both."""
+    new point lands on the far side and the bracket closes from both.
+
+    With ``by_points``, where the new bracket's tangents show no turn (noisy ones near the
+    fold), the fold is fitted to every point around it so far (:func:`fit_fold`), instead of
+    the refinement ending on the old location: an extra point that lies beyond that
+    location in p proves it wrong."""
     scaling = context.scaling
     left, right = bracket or context.points[-2:]
     after = fold.after
     change = math.inf
     moved: list[bool] = []  # per refinement: whether the right end was replaced
+    around = [*(pt for pt in context.points[-3:] if pt is not left and pt is not right),
+              left, right]
+    """The points near the fold: the bracket and the trace's last three."""
     for _ in range(refinements):
         z_left = scaling.to_scaled(stacked(left))
         chord = scaling.to_scaled(stacked(right)) - z_left
@@ -238,6 +282,7 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
         middle = context.solve(Arc(z_left, direction, offset, scaling))
         if middle is None:
             break
+        around.append(middle)
         moved.append(turns_between([left, middle], scaling))
         left, right = (left, middle) if moved[-1] else (middle, right)
         refined = locate_fold([left, right], scaling, draws=draws)
@@ -248,6 +293,10 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
         if change <= context.tolerance * (1.0 + abs(fold.p)):
             break
     interpolation = 0.0 if change == math.inf else change
+    fitted = fit_fold(around, scaling, after, draws=draws) if by_points else None
+    if fitted is not None:
+        interpolation = max(interpolation, abs(fitted.p - fold.p))
+        fold = fitted
     return attrs.evolve(fold, p_stderr=math.hypot(fold.p_stderr, interpolation), after=after)
 
 
@@ -350,6 +399,12 @@ class FoldDetector:
         "slow-subspace point does not change (false: det(A - I) = prod(mu - 1), the same "
         "for dense models, but flipping with that number)"))
 
+    refine_by_points: bool = switch(True, doc=(
+        "noisy models: a refinement whose new bracket's tangents show no turn locates the "
+        "fold from the quadratic through the old bracket's ends and the extra point (a "
+        "noisy Newton step can cut the corner of a fold, leaving a bracket far from its tip, "
+        "and an extra point beyond the first location in p; false: the refinement ends "
+        "with the first location)"))
     relinearize: bool = switch(True, doc=(
         "noisy models: the two points either side of a fold are linearized again at "
         "themselves before it is located, pooled with the linearization they carry where "
@@ -388,4 +443,4 @@ class FoldDetector:
         if fold is None:
             return []
         return [refine_fold(context, fold, budget, self.draws, self.two_sided and exact,
-                            bracket) if budget else fold]
+                            bracket, self.refine_by_points and not exact) if budget else fold]

@@ -204,3 +204,38 @@ def test_a_noisy_fold_is_located_with_its_points_linearized_at_themselves(reline
                                                  lambda arc: None))[0]
     assert abs(reference.p - P0) < abs(folds[0].p - P0) or relinearize
     assert (folds[0].p == pytest.approx(reference.p, abs=1e-12)) is relinearize
+
+
+@pytest.mark.parametrize("bias", [0.3, 0.6])
+@pytest.mark.parametrize("by_points", [True, False])
+def test_a_noisy_fold_is_fitted_to_the_points_around_it(bias, by_points):
+    """Points on the parabola whose A is off by ``bias`` (a noisy point's linearization, made
+    at its predictor): Hermite interpolation between the wide bracket's ends puts the fold
+    off the top, and the extra points' tangents show no turn, which ended the refinement on
+    that location, 4 and 6 of its standard errors off; with ``refine_by_points`` the fold is
+    fitted to all the points around it (exact here, their (x, p) lying on the parabola) and
+    covers the top."""
+    from scipy.optimize import brentq
+
+    from coarseframe.detect import DetectionContext
+    from coarseframe.folds import FoldDetector
+
+    def noisy(x):
+        point = on_parabola(x, sx=1e-3, sp=1e-3, sj=1e-3)
+        return attrs.evolve(point, A=point.A + bias, eigenvalues=point.eigenvalues + [bias, 0])
+
+    def on_hyperplane(arc):
+        def across(x):
+            return arc.tangent @ (np.array([x, P0 - C * (x - X0) ** 2]) - arc.z1) - arc.step
+        grid = np.linspace(X0 - 2, X0 + 2, 4001)
+        values = [across(x) for x in grid]
+        roots = [brentq(across, grid[i], grid[i + 1]) for i in range(len(grid) - 1)
+                 if values[i] * values[i + 1] < 0]
+        aim = arc.z1[0] + arc.step * arc.tangent[0]
+        return noisy(min(roots, key=lambda r: abs(r - aim))) if roots else None
+
+    points = tuple(noisy(x) for x in (X0 - 0.6, X0 - 0.2, X0 + 0.5))
+    detector = FoldDetector(refinements=3, relinearize=False, refine_by_points=by_points)
+    (fold,) = detector.detect(DetectionContext(None, points, UNIT, 1e-12, on_hyperplane))
+    z = (fold.p - P0) / fold.p_stderr
+    assert (abs(z) < 1.0) is by_points and (abs(z) > 4.0) is not by_points

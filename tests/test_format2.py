@@ -59,7 +59,7 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
     assert config.detectors[0].params == {"two_sided": False, "missed_turns": False,
-                                          "parity": False, "relinearize": False}
+                                          "parity": False, "refine_by_points": False, "relinearize": False}
 
 
 def test_a_format_4_config_names_the_default_detectors_with_their_old_options() -> None:
@@ -73,13 +73,13 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
-        ("fold", {"relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
-        "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
+        "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
     assert record(config, 7) == config
 
 
@@ -95,7 +95,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"relinearize": False}), ("hopf", {})]
+        ("fold", {"refine_by_points": False, "relinearize": False}), ("hopf", {})]
     assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False}
@@ -109,16 +109,19 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     assert record(other, 5) == other
 
 
-def test_a_format_6_config_linearizes_a_noisy_point_anew_each_time() -> None:
-    """Format 7 kept a noisy point's own linearization once made: a format-6 config of a
-    shipped continuator gets the option that redoes what it did; its own settings stay."""
+def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> None:
+    """Format 7 kept a noisy point's own linearization once made, and fitted a noisy fold to
+    the points around it where its refinement's tangents fail: a format-6 config of a
+    shipped continuator gets the options that redo what it did; its own settings stay."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
-    assert record(config, 6)["continuator_params"] == {
-        "step": 0.5, "reuse_point_linearizations": False}
+    read = record(config, 6)
+    assert read["continuator_params"] == {"step": 0.5, "reuse_point_linearizations": False}
+    assert [(d["name"], d["params"]) for d in read["detectors"]] == [
+        ("fold", {"refine_by_points": False}), ("hopf", {})]
     assert record(config, 7) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 6) == other

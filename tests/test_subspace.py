@@ -340,7 +340,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
                                       "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False}
     assert [(d.name, d.params) for d in old.detectors] == [
-        ("fold", {"relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False})]
     assert upgrade.record(serialize.to_jsonable(config), 7) == serialize.to_jsonable(config)

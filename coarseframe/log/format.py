@@ -27,7 +27,9 @@ point's tangent (``retry_along_tangent``), jumps to another branch are refused
 (``refuse_jumps``), a detector's failed solve is retried (``detector_retries``), unresolved
 points refused (``max_point_noise``), noisy folds located on linearizations at their
 bracket's points (``relinearize``), the stochastic perturbation is capped (``max_step``);
-7: a noisy point linearized at itself keeps that linearization (``reuse_point_linearizations``)
+7: a noisy point linearized at itself keeps that linearization (``reuse_point_linearizations``),
+a noisy fold's refinement fits all the points around it where its bracket's tangents fail
+(``refine_by_points``)
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

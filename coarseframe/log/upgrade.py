@@ -2,7 +2,8 @@
 
 Format 7 (:func:`_format_6`): a stochastic model's point, once linearized at itself (by the
 fold detector or for a retry's tangent), keeps that linearization
-(``reuse_point_linearizations``).
+(``reuse_point_linearizations``), and a noisy fold whose refinement leaves a bracket whose
+tangents show no turn is fitted to all the points around it (``refine_by_points``).
 
 Format 6 (:func:`_format_5` gives older configs the options that redo what they did): the
 retries of a rejected step leave the last point along its branch tangent
@@ -331,10 +332,17 @@ _FORMAT_6_CONTINUATION = {"reuse_point_linearizations": False}
 noisy point was linearized at itself anew each time the fold detector or a retry asked."""
 
 
+_FORMAT_6_FOLD = {"refine_by_points": False}
+"""Fold detector option added with format 7, likewise: a noisy fold's refinement ended on
+its first location where the new bracket's tangents showed no turn."""
+
+
 def _format_6(data: Any) -> Any:
     """A config of format 6 or older linearized a noisy point at itself each time it was
-    asked to: its continuator says so explicitly."""
+    asked to, and ended a noisy fold's refinement where the new bracket's tangents showed no
+    turn: its continuator and its fold detector say so explicitly."""
     if not _arclength_config(data):
         return data
     return {**data, "continuator_params": {**_FORMAT_6_CONTINUATION,
-                                           **(data.get("continuator_params") or {})}}
+                                           **(data.get("continuator_params") or {})},
+            "detectors": _detectors_with(data, {"fold": _FORMAT_6_FOLD})}
