@@ -40,7 +40,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Sequence
-from typing import Any, ClassVar, Self
+from typing import TYPE_CHECKING, Any, ClassVar, Self
 
 import attrs
 import numpy as np
@@ -50,11 +50,15 @@ from coarseframe.arc import stacked
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
+from coarseframe.fields import vector_field
 from coarseframe.folds import FoldDetector
 from coarseframe.observe import Observer
 from coarseframe.params import bounded
 from coarseframe.protocols import Timestepper
 from coarseframe.results import Branch, BranchPoint, SpecialPoint
+
+if TYPE_CHECKING:
+    from coarseframe.continuators import Start
 
 Vector = NDArray[np.float64]
 
@@ -118,6 +122,8 @@ class _Curve:
 
     stochastic = False
     realizations = 1
+    kind: ClassVar[str] = ""
+    """The :class:`CurveMap` kind ("fold", "hopf") that rebuilds the curve."""
     title: ClassVar[str] = "special point"
     """The kind of curve, for messages ("fold curves are ...")."""
     points_name: ClassVar[str] = "special points"
@@ -144,6 +150,14 @@ class _Curve:
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
         u, _, vt = np.linalg.svd(cls.singular(_jacobian(model, x, p)))
         return cls(model, second, u[:, -1], vt[-1])
+
+    def describe(self) -> CurveMap:
+        """The curve as plain data (a run config's ``curve``), which rebuilds it exactly."""
+        return CurveMap(self.kind, self.second, self.column, self.row)
+
+    def detectors(self) -> tuple[Any, ...]:
+        """The detectors a trace of the curve runs (the special points of its kind)."""
+        raise NotImplementedError
 
     @property
     def coarse_names(self) -> tuple[str, ...]:
@@ -191,12 +205,21 @@ class FoldCurve(_Curve):
     """The folds of a deterministic ``model`` as the fixed points of a coarse map in its
     option ``second`` (test matrix A - I; see the module docstring)."""
 
+    kind: ClassVar[str] = "fold"
     title: ClassVar[str] = "fold"
     points_name: ClassVar[str] = "folds"
 
     @staticmethod
     def singular(A: Vector) -> Vector:
         return A - np.eye(A.shape[0])
+
+    def detectors(self) -> tuple[Any, ...]:
+        """Its turns in p2 (cusps where the quadratic coefficient changes sign) and the
+        Bogdanov-Takens points where a second multiplier reaches 1; not the hopf detector: a
+        complex pair of Psi's own multipliers is no Hopf point of the model (it reported
+        some on the CO-oxidation fold curve in k)."""
+        bt = _ModelTest(self.model, self.second, second_unit_multiplier)
+        return (CuspDetector(self), ZeroDetector(BOGDANOV_TAKENS, bt))
 
 
 @attrs.frozen
@@ -205,6 +228,7 @@ class HopfCurve(_Curve):
     deterministic ``model`` as the fixed points of a coarse map in its option ``second``
     (test matrix A (.) A - I; see the module docstring)."""
 
+    kind: ClassVar[str] = "hopf"
     title: ClassVar[str] = "Hopf"
     points_name: ClassVar[str] = "Hopf points"
 
@@ -212,6 +236,12 @@ class HopfCurve(_Curve):
     def singular(A: Vector) -> Vector:
         C = compound(A)
         return C - np.eye(C.shape[0])
+
+    def detectors(self) -> tuple[Any, ...]:
+        """Its turns in p2 (folds of the curve) and its Bogdanov-Takens points, where its
+        pair's sum mu_1 + mu_2 - 2 changes sign."""
+        bt = _ModelTest(self.model, self.second, pair_sum_excess)
+        return (FoldDetector(), ZeroDetector(BOGDANOV_TAKENS, bt))
 
     @classmethod
     def check(cls, model: Timestepper, second: str) -> None:
@@ -225,6 +255,34 @@ class HopfCurve(_Curve):
                              f"for 2 to {MAX_HOPF_VARIABLES} (the test matrix A (.) A is "
                              f"m(m-1)/2 = {m * (m - 1) // 2} square and dense, solved in every "
                              "step of the curve's map); choose a coarser model")
+
+
+def _curve_kinds() -> dict[str, type[_Curve]]:
+    return {"fold": FoldCurve, "hopf": HopfCurve}
+
+
+@attrs.frozen
+class CurveMap:
+    """A curve's map Psi as plain data: what a run's config (``TraceConfig.curve``) holds so
+    that, with the model the config names, the log rebuilds the timestepper and the detectors
+    the run traced the curve with, exactly.
+
+    Attributes:
+        kind: ``"fold"`` (:class:`FoldCurve`) or ``"hopf"`` (:class:`HopfCurve`).
+        second: the model option the curve is continued in.
+        column, row: the borders b and c of the curve's bordered test function.
+    """
+
+    kind: str = attrs.field(validator=attrs.validators.in_(("fold", "hopf")))
+    second: str
+    column: Vector = vector_field()
+    row: Vector = vector_field()
+
+    def build(self, model: Timestepper) -> _Curve:
+        """The curve's map for ``model`` (refused as :meth:`_Curve.check` refuses)."""
+        curve = _curve_kinds()[self.kind]
+        curve.check(model, self.second)
+        return curve(model, self.second, self.column, self.row)
 
 
 def _step(model: Any, x: Vector, p: float, horizon: float | None = None) -> Vector:
@@ -263,19 +321,28 @@ def quadratic_coefficient(curve: FoldCurve, z: Vector, p2: float) -> float:
     return float(w @ second) / h**2
 
 
-def _relabel_cusps(curve: FoldCurve, branch: Branch) -> Branch:
-    """A turn of the fold curve in p2 across which the quadratic coefficient changes sign is
-    a cusp (elsewhere the curve is merely tangent to p2 = constant there)."""
-    special = []
-    for point in branch.special_points:
-        k = point.after
-        if point.kind == "fold" and 0 <= k < len(branch.points) - 1:
-            ends = branch.points[k], branch.points[k + 1]
-            signs = [np.sign(quadratic_coefficient(curve, pt.x, pt.p)) for pt in ends]
-            if signs[0] * signs[1] < 0:
-                point = attrs.evolve(point, kind="cusp")
-        special.append(point)
-    return attrs.evolve(branch, special_points=special)
+@attrs.frozen
+class CuspDetector:
+    """The fold detector on a fold curve, reporting a turn of the curve in p2 across which
+    the quadratic coefficient changes sign as a ``cusp`` (elsewhere the curve is merely
+    tangent to p2 = constant there): decided as the turn is found, so that the special point
+    the run announces, and its log records, carries its kind."""
+
+    curve: FoldCurve
+    folds: FoldDetector = attrs.field(factory=FoldDetector)
+
+    def detect(self, context: DetectionContext) -> list[SpecialPoint]:
+        points = context.points
+        found = []
+        for point in self.folds.detect(context):
+            k = point.after
+            if point.kind == "fold" and 0 <= k < len(points) - 1:
+                signs = [np.sign(quadratic_coefficient(self.curve, pt.x, pt.p))
+                         for pt in (points[k], points[k + 1])]
+                if signs[0] * signs[1] < 0:
+                    point = attrs.evolve(point, kind="cusp")
+            found.append(point)
+        return found
 
 
 # -- the multipliers of the model at a point of a curve ------------------------------------
@@ -391,17 +458,34 @@ def _zero_between(ends: Sequence[BranchPoint], values: Sequence[float]) -> Vecto
     return (1 - t) * stacked(ends[0]) + t * stacked(ends[1])
 
 
-def _trace(curve: _Curve, start: SpecialPoint, p_range: tuple[float, float] | None,
-           first_step: float, observers: Sequence[Observer], options: dict[str, Any]
-           ) -> Branch:
-    """The branch of the curve's map Psi from ``start``: the point as located, solved again
-    on Psi at ``second``'s value and one ``first_step`` (relative) on, then continued by
-    Newton (``options`` go to the continuator; the noise floor ``tolerance`` defaults to
-    :data:`NESTED_TOLERANCE`)."""
-    from coarseframe.continuators import NewtonContinuator, Start
+@attrs.frozen
+class CurveStart:
+    """What a trace of a curve starts from: its map, its two starting points (as located,
+    solved again on Psi) and the Newton continuator's options; all plain data but the map
+    (:meth:`_Curve.describe`), so that a run config can hold it."""
+
+    curve: _Curve
+    start: Start
+    options: dict[str, Any]
+
+    @property
+    def name(self) -> str:
+        """The traced branch's name."""
+        return f"{self.curve.points_name} of {type(self.curve.model).__name__}"
+
+
+def start_curve(kind: str, model: Timestepper, start: SpecialPoint, second: str, *,
+                p_range: tuple[float, float] | None = None, first_step: float = 1e-3,
+                **options: Any) -> CurveStart:
+    """The curve of ``kind`` (``"fold"``, ``"hopf"``) through ``start`` in ``second``, ready
+    to trace: ``start`` as located, solved again by Newton on Psi at ``second``'s value and
+    one ``first_step`` (relative) on; ``options`` for the Newton continuator (the noise floor
+    ``tolerance`` defaults to :data:`NESTED_TOLERANCE`, its window to ``p_range``, by default
+    the accepted range of ``second``)."""
+    from coarseframe.continuators import Start
     from coarseframe.steady import coarse_newton
 
-    model = curve.model
+    curve = _curve_kinds()[kind].at(model, second, start.x, start.p)
     p2 = curve.parameter_default
     lo, hi = p_range or curve.parameter_bounds
     if not lo <= p2 <= hi:
@@ -429,14 +513,27 @@ def _trace(curve: _Curve, start: SpecialPoint, p_range: tuple[float, float] | No
                                  f"precise location, from a one-parameter trace with a "
                                  f"smaller step, may converge): {failure}")
             ends.append(solved.x)
-        options.setdefault("tolerance", NESTED_TOLERANCE)
-        # the map's own linearization (differences of a map noisy at NESTED_TOLERANCE) is too
-        # poor to settle a point on its prediction: each point settles on its residuals
-        options.setdefault("settle_once", False)
-        continuator = NewtonContinuator(p_range=(lo, hi), **options)
-        return continuator.trace(phi, Start.from_points(ends[0], p2, ends[1], p2_next),
-                                 observers=observers,
-                                 name=f"{curve.points_name} of {type(model).__name__}")
+    options = {"p_range": (float(lo), float(hi)), "tolerance": NESTED_TOLERANCE,
+               # the map's own linearization (differences of a map noisy at NESTED_TOLERANCE)
+               # is too poor to settle a point on its prediction: each point settles on its
+               # residuals
+               "settle_once": False, **options}
+    return CurveStart(curve, Start.from_points(ends[0], p2, ends[1], p2_next), options)
+
+
+def _trace(kind: str, model: Timestepper, start: SpecialPoint, second: str,
+           p_range: tuple[float, float] | None, first_step: float,
+           observers: Sequence[Observer], options: dict[str, Any]) -> Branch:
+    """The branch of the curve's map Psi from ``start`` (:func:`start_curve`), continued by
+    Newton with the curve's detectors unless ``options`` names others."""
+    from coarseframe.continuators import NewtonContinuator
+
+    begun = start_curve(kind, model, start, second, p_range=p_range, first_step=first_step,
+                        **options)
+    options = {"detectors": begun.curve.detectors(), **begun.options}
+    with CoarseTimestepper(begun.curve, executor="serial") as phi:
+        return NewtonContinuator(**options).trace(phi, begun.start, observers=observers,
+                                                  name=begun.name)
 
 
 def trace_fold_curve(model: Timestepper, fold: SpecialPoint, second: str, *,
@@ -454,12 +551,7 @@ def trace_fold_curve(model: Timestepper, fold: SpecialPoint, second: str, *,
     :param options: further options of the Newton continuator (``max_points``, ...; the
         noise floor ``tolerance`` defaults to :data:`NESTED_TOLERANCE`).
     """
-    curve = FoldCurve.at(model, second, fold.x, fold.p)
-    bt = _ModelTest(model, second, second_unit_multiplier)
-    # not the hopf detector: a complex pair of Psi's own multipliers is no Hopf point of the
-    # model (it reported some on the CO-oxidation fold curve in k)
-    options.setdefault("detectors", (FoldDetector(), ZeroDetector(BOGDANOV_TAKENS, bt)))
-    return _relabel_cusps(curve, _trace(curve, fold, p_range, first_step, observers, options))
+    return _trace("fold", model, fold, second, p_range, first_step, observers, options)
 
 
 def trace_hopf_curve(model: Timestepper, hopf: SpecialPoint, second: str, *,
@@ -473,7 +565,4 @@ def trace_hopf_curve(model: Timestepper, hopf: SpecialPoint, second: str, *,
     :func:`pair_frequencies`), which the trace follows on until its window or ``max_points``
     ends it; a turn of the curve in p2 is a ``fold`` of it.
     """
-    curve = HopfCurve.at(model, second, hopf.x, hopf.p)
-    bt = _ModelTest(model, second, pair_sum_excess)
-    options.setdefault("detectors", (FoldDetector(), ZeroDetector(BOGDANOV_TAKENS, bt)))
-    return _trace(curve, hopf, p_range, first_step, observers, options)
+    return _trace("hopf", model, hopf, second, p_range, first_step, observers, options)
