@@ -278,6 +278,11 @@ class CurveMap:
     column: Vector = vector_field()
     row: Vector = vector_field()
 
+    @staticmethod
+    def points_name(kind: str) -> str:
+        """What the points of a curve of ``kind`` are ("folds")."""
+        return _curve_kinds()[kind].points_name
+
     def build(self, model: Timestepper) -> _Curve:
         """The curve's map for ``model`` (refused as :meth:`_Curve.check` refuses)."""
         curve = _curve_kinds()[self.kind]

@@ -17,6 +17,7 @@ import attrs
 import numpy as np
 
 from coarseframe import serialize
+from coarseframe.codim2 import CurveMap
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.continuators import Start
 from coarseframe.errors import CoarseframeError, InputError
@@ -84,6 +85,9 @@ class TraceConfig:
             Dask scheduler's address is not part of the config (it is given to
             :func:`run_trace`): where the realizations ran never changes a result, and a log
             resumes on any executor.
+        curve: the run traces a two-parameter curve of the model (:mod:`coarseframe.codim2`):
+            its timestepper is the curve's map Psi of the model, rebuilt from this, and its
+            detectors (when ``detectors`` is None) the curve's own; None: the model itself.
         versions: package versions (provenance; not used to rebuild the run).
     """
 
@@ -99,6 +103,7 @@ class TraceConfig:
                             converter=int)
     start: Start | None = None
     executor: str = "auto"
+    curve: CurveMap | None = None
     versions: Mapping[str, str] = attrs.field(factory=dict, converter=dict)
 
     def __hash__(self) -> int:
@@ -116,9 +121,18 @@ class TraceConfig:
     def with_versions(self, registry: Registry) -> TraceConfig:
         return attrs.evolve(self, versions=_versions(registry, self.components()))
 
+    @property
+    def name(self) -> str:
+        """The traced branch's name: the model's, or its curve's (``folds of MODEL``)."""
+        if self.curve is None:
+            return self.model
+        return f"{CurveMap.points_name(self.curve.kind)} of {self.model}"
+
     def build_model(self, registry: Registry) -> Any:
-        """The plugin timestepper the config names, with its parameters."""
-        return registry.create("timestepper", self.model, **self.model_params)
+        """The timestepper the run steps: the plugin the config names, with its parameters,
+        or the map of its curve."""
+        model = registry.create("timestepper", self.model, **self.model_params)
+        return model if self.curve is None else self.curve.build(model)
 
     def timestepper(self, registry: Registry, observers: Sequence[Observer] = (),
                     scheduler: str | None = None) -> CoarseTimestepper:
@@ -135,6 +149,8 @@ class TraceConfig:
             parts["designer"] = self.designer.build(registry, "designer")
         if self.detectors is not None:
             parts["detectors"] = tuple(d.build(registry, "detector") for d in self.detectors)
+        elif self.curve is not None:
+            parts["detectors"] = self.build_model(registry).detectors()
         component = registry.get("continuator", self.continuator)
         accepted = accepted_parameters(component.factory)
         for part in parts:
@@ -147,6 +163,23 @@ class TraceConfig:
                              "continuator option; give it once")
         return registry.create("continuator", self.continuator,
                                **{**self.continuator_params, **parts})
+
+
+@attrs.frozen
+class Command:
+    """The command that made a log of several runs (``fold-curve``, ``hopf-curve``): its name
+    and the arguments that decide which runs it makes, announced on the ``config`` topic
+    before its first run, so that ``resume`` can redo the command (the runs the log holds
+    replayed, the rest run).
+
+    Attributes:
+        name: the subcommand (``"fold-curve"``).
+        arguments: its parsed arguments, outputs (``--out``, ``--json``, ``--plot``) left
+            out.
+    """
+
+    name: str
+    arguments: Mapping[str, Any] = attrs.field(factory=dict, converter=dict)
 
 
 def run_trace(config: TraceConfig, *, registry: Registry | None = None,
@@ -168,7 +201,7 @@ def run_trace(config: TraceConfig, *, registry: Registry | None = None,
     try:
         broadcast.notify("config", config)
         try:
-            return continuator.trace(phi, config.start, observers=observers, name=config.model)
+            return continuator.trace(phi, config.start, observers=observers, name=config.name)
         except CoarseframeError as exc:  # leave the reason in the log before it propagates
             broadcast.notify("error", Stop("error", f"{type(exc).__name__}: {exc}"))
             raise

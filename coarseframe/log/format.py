@@ -15,7 +15,7 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 7
+FORMAT_VERSION = 8
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
@@ -27,7 +27,10 @@ point's tangent (``retry_along_tangent``), jumps to another branch are refused
 (``refuse_jumps``), a detector's failed solve is retried (``detector_retries``), unresolved
 points refused (``max_point_noise``), noisy folds located on linearizations at their
 bracket's points (``relinearize``), the stochastic perturbation is capped (``max_step``);
-7: a noisy point linearized at itself keeps that linearization (``reuse_point_linearizations``)
+7: a noisy point linearized at itself keeps that linearization (``reuse_point_linearizations``);
+8: several runs in one log, each from its ``config`` record (the two-parameter commands'
+trace and curves, after a ``Command`` record), and a config's ``curve`` (the timestepper is a
+two-parameter curve's map)
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

@@ -31,7 +31,7 @@ from coarseframe.errors import ControllabilityError, InputError, SimulatorError
 from coarseframe.log.format import LogError
 from coarseframe.log.reader import RunLog, read_log
 from coarseframe.log.recorder import Recorder
-from coarseframe.log.show import final_stop, trace_config
+from coarseframe.log.show import final_stop, split_runs, trace_config
 from coarseframe.observe import TOPICS, Collect, Observer
 from coarseframe.plugins import Registry
 from coarseframe.protocols import Designer, Timestepper, Vector
@@ -270,6 +270,16 @@ def check_replay(source: LogSource, *, registry: Registry | None = None) -> Repl
                         mismatches=mismatches)
 
 
+def check_replays(source: LogSource, *, registry: Registry | None = None
+                  ) -> tuple[ReplayReport, ...]:
+    """:func:`check_replay` for each run of a log (one report per run, in order: a
+    two-parameter command's log holds its trace and its curves).
+
+    :raises LogError: as :func:`replay`, for the first run that fails.
+    """
+    return tuple(check_replay(run, registry=registry) for run in split_runs(_read(source)))
+
+
 def _same_file(a: Path, b: Path) -> bool:
     return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
 
@@ -294,18 +304,33 @@ def resume(source: LogSource, out: str | os.PathLike[str] | Recorder, *,
     """
     run_log = _read(source)
     target = out.path if isinstance(out, Recorder) else Path(out)
+    check_target(run_log, target)
+    trace_config(run_log)  # refused before the new log is created
+    with out if isinstance(out, Recorder) else Recorder(out) as recorder:
+        return resume_run(run_log, [*observers, recorder], registry=registry,
+                          executor=executor, scheduler=scheduler)
+
+
+def check_target(run_log: RunLog, target: Path) -> None:
+    """Refuse to write a resumed run over the log it resumes (:class:`LogError`)."""
     if _same_file(Path(run_log.path), target):
         raise LogError(f"out = {str(target)!r} is the log being resumed; write the resumed "
                        "run to another file")
+
+
+def resume_run(run_log: RunLog, observers: Sequence[Observer], *,
+               registry: Registry | None = None, executor: str | None = None,
+               scheduler: str | None = None) -> Branch:
+    """Continue the one run ``run_log`` holds (a log of one run, or one of
+    :func:`~coarseframe.log.show.split_runs`) as :func:`resume` does, announcing every record
+    to ``observers`` (a recorder among them, last: the others see what it failed on)."""
     registry = registry or Registry()
     live = final_stop(run_log) is None
-    with (replay_timestepper(run_log, live=live, registry=registry, executor=executor,
-                             scheduler=scheduler) as phi,
-          out if isinstance(out, Recorder) else Recorder(out) as recorder):
-        everyone = [*observers, recorder]  # observers first: they see what the log failed on
-        for observer in everyone:
+    with replay_timestepper(run_log, live=live, registry=registry, executor=executor,
+                            scheduler=scheduler) as phi:
+        for observer in observers:
             phi.observers.attach(observer)
-        return _rerun(run_log, phi, registry, everyone)
+        return _rerun(run_log, phi, registry, observers)
 
 
 @attrs.frozen

@@ -1,5 +1,11 @@
 """The branch a trace's log holds: the finished one, or what a killed run had converged.
 
+A log may hold several runs (``fold-curve`` and ``hopf-curve`` log their one-parameter trace
+and every curve in one file): each run begins at its configuration record (a
+:class:`~coarseframe.run.TraceConfig` on topic ``config``) and holds the records up to the
+next; :func:`split_runs` gives them one by one, each as a log of one run, which everything
+below reads as it reads a one-run log.
+
 A finished trace's ``stop`` record carries its :class:`~coarseframe.results.Branch`. A run
 that was killed or crashed has no ``stop`` record, but every accepted point and every fold
 was flushed to disk as it was announced, so the branch up to the kill is rebuilt from the
@@ -11,31 +17,56 @@ from __future__ import annotations
 import os
 import warnings
 
+import attrs
+
 from coarseframe.results import StepDecision, Stop
 from coarseframe.errors import CoarseframeError
 from coarseframe.log.format import LogError
 from coarseframe.log.reader import RunLog, TruncatedLogWarning, read_log
 from coarseframe.plugins import Registry
 from coarseframe.results import Branch, SpecialPoint
-from coarseframe.run import TraceConfig
+from coarseframe.run import Command, TraceConfig
 
 INTERRUPTED = "interrupted"
 """Stop reason of a branch rebuilt from a log whose run never reached its stop."""
 
 
+def split_runs(run_log: RunLog) -> tuple[RunLog, ...]:
+    """The runs of a log, in order, each as a log of its own records (from its configuration
+    record to the next run's); a log of one run (every log of format 6 and older) is itself.
+    Records before the first configuration (a :class:`~coarseframe.run.Command`) belong to no
+    run. Only the last run can be cut short (``truncated``, ``damage``)."""
+    starts = [i for i, entry in enumerate(run_log.entries)
+              if entry.topic == "config" and isinstance(entry.record, TraceConfig)]
+    if len(starts) < 2:
+        return (run_log,)
+    ends = [*starts[1:], len(run_log.entries)]
+    last = len(starts) - 1
+    return tuple(attrs.evolve(run_log, entries=run_log.entries[start:end],
+                              truncated=run_log.truncated and i == last,
+                              damage=run_log.damage if i == last else ())
+                 for i, (start, end) in enumerate(zip(starts, ends, strict=True)))
+
+
+def log_command(run_log: RunLog) -> Command | None:
+    """The command that made a log of several runs, if the log says (None: a trace's log)."""
+    commands = [r for r in run_log.records("config") if isinstance(r, Command)]
+    return commands[0] if commands else None
+
+
 def trace_config(run_log: RunLog) -> TraceConfig:
-    """The configuration of the trace a log recorded.
+    """The configuration of the run a log (or one of :func:`split_runs`) recorded.
 
     :raises LogError: the log holds no trace configuration (it records something else, such
-        as bare coarse steps) or more than one.
+        as bare coarse steps) or more than one (a log of several runs: split it first).
     """
     configs = [r for r in run_log.records("config") if isinstance(r, TraceConfig)]
     if not configs:
         raise LogError(f"{run_log.path!r} holds no trace configuration (no TraceConfig record on "
                        "topic 'config'): it is not the log of a trace")
     if len(configs) > 1:
-        raise LogError(f"{run_log.path!r} holds {len(configs)} trace configurations; a trace "
-                       "log holds one")
+        raise LogError(f"{run_log.path!r} holds {len(configs)} runs; read them one at a time "
+                       "(coarseframe.log.show.split_runs)")
     return configs[0]
 
 
@@ -78,7 +109,7 @@ def rebuild_branch(run_log: RunLog, *, registry: Registry | None = None) -> Bran
     coarse_steps = 0 if last_start is None else sum(
         1 for e in run_log.entries if e.topic == "coarse_step" and e.sequence > last_start)
     special = [s for s in run_log.records("special_point") if isinstance(s, SpecialPoint)]
-    return Branch(model=config.model, parameter=_parameter_name(config, registry), points=points,
+    return Branch(model=config.name, parameter=_parameter_name(config, registry), points=points,
                   special_points=special, stop_reason=INTERRUPTED, coarse_steps=coarse_steps,
                   rejected_steps=rejected, continuator=config.continuator)
 

@@ -1,5 +1,11 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 8 lets a log hold several runs, each from its ``config`` record to the next (the
+one-parameter trace and the curves of ``fold-curve`` and ``hopf-curve``, after a ``Command``
+record naming the command), and a run's config describe a two-parameter curve's map
+(``TraceConfig.curve``). Older records need no translation: an older log holds one run, and
+a config without ``curve`` is a one-parameter trace's (its default, None).
+
 Format 7 (:func:`_format_6`): a stochastic model's point, once linearized at itself (by the
 fold detector or for a retry's tangent), keeps that linearization
 (``reuse_point_linearizations``).
