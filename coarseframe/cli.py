@@ -404,7 +404,7 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.observable import Observable
 
     observable = Observable.of_model(model, len(model.coarse_names), args.observable)
-    out = args.out or f"trace-{args.model}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+    out = log_path(args)
     check_outputs([_output("--out", out, "log"), _output("--json", args.json, "json"),
                    _output("--plot", args.plot, "png"),
                    _output("--plot-eigenvalues", args.plot_eigenvalues, "png")],
@@ -449,17 +449,38 @@ def _report(branch: Any, names: Sequence[str], json_path: str | None,
         write_text("--json", json_path, json.dumps(serialize.to_plain(branch), indent=1))
 
 
-def _traced_branch(args: argparse.Namespace, registry: Registry,
-                   curve: type[Any]) -> tuple[Any, Branch]:
-    """The model of ``args`` and its branch (Newton, over the model's trace range), once
-    ``curve`` (a :mod:`coarseframe.codim2` curve class) accepts the model and --second."""
-    from coarseframe.continuators import NewtonContinuator
-
+def _curve_model(args: argparse.Namespace, registry: Registry, curve: type[Any]) -> Any:
+    """The model of ``args``, once ``curve`` (a :mod:`coarseframe.codim2` curve class)
+    accepts it and --second: before anything runs or a log is created."""
     model = registry.create("timestepper", args.model, **parse_assignments(args.params))
     curve.check(model, args.second)
+    return model
+
+
+def _branch_config(args: argparse.Namespace, model: Any) -> Any:
+    """The one-parameter trace a curve starts from: Newton over the model's trace range
+    (serially: the curves are traced for deterministic models only, where the seed changes
+    nothing, so it is 0 unless --seed says)."""
+    from coarseframe.run import TraceConfig
+
     window = tuple(getattr(model, "trace_range", model.parameter_bounds))
-    with CoarseTimestepper(model, executor="serial", name=args.model) as phi:
-        return model, NewtonContinuator(p_range=window).trace(phi)
+    return TraceConfig(model=args.model, model_params=parse_assignments(args.params),
+                       continuator="newton", continuator_params={"p_range": window},
+                       executor="serial", seed=0 if args.seed is None else args.seed)
+
+
+def _curve_config(args: argparse.Namespace, model: Any, kind: str, start: SpecialPoint,
+                  direction: int = 1, **options: Any) -> Any:
+    """The run that traces the curve of ``kind`` through ``start`` in --second, within
+    --p-range, up (``direction`` 1) or down: the curve's map, its starting points (solved
+    here, by Newton on the map) and the Newton continuator's options, as the run's config."""
+    from coarseframe.codim2 import start_curve
+
+    begun = start_curve(kind, model, start, args.second,
+                        p_range=tuple(args.p_range) if args.p_range else None,
+                        first_step=direction * 1e-3, **options)
+    return attrs.evolve(_branch_config(args, model), continuator_params=begun.options,
+                        start=begun.start, curve=begun.curve.describe())
 
 
 def _nearest(branch: Branch, kind: str, near: float | None, what: str) -> SpecialPoint:
@@ -475,19 +496,25 @@ def _nearest(branch: Branch, kind: str, near: float | None, what: str) -> Specia
 
 def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
     """Trace the branch (Newton, the model's trace range), take its fold nearest --near and
-    continue it in --second through its cusp."""
-    from coarseframe.codim2 import FoldCurve, trace_fold_curve
+    continue it in --second through its cusp; both runs go to the log --out."""
+    from coarseframe.codim2 import FoldCurve
+    from coarseframe.log.commands import record_runs
     from coarseframe.log.outputs import check_outputs, writing
 
-    check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
-    model, branch = _traced_branch(args, registry, FoldCurve)
-    fold = _nearest(branch, "fold", args.near, args.model)
+    out = log_path(args)
+    check_outputs([_output("--out", out, "log"), _output("--json", args.json, "json"),
+                   _output("--plot", args.plot, "png")], force=args.force)
+    model = _curve_model(args, registry, FoldCurve)
     names = (*model.coarse_names, model.parameter)
-    curve = trace_fold_curve(model, fold, args.second,
-                             p_range=tuple(args.p_range) if args.p_range else None)
+
+    def traced(run: Callable[[Any], Branch]) -> tuple[SpecialPoint, Branch]:
+        fold = _nearest(run(_branch_config(args, model)), "fold", args.near, args.model)
+        return fold, run(_curve_config(args, model, "fold", fold))
+
+    fold, curve = record_runs(args, registry, out, traced)
     print(f"{args.model}: the fold at {model.parameter} = {fold.p:.8g} continued in "
           f"{args.second}: {len(curve.points)} points, stopped: {curve.stop_reason}; "
-          f"{curve.coarse_steps} coarse steps", file=sys.stderr)
+          f"{curve.coarse_steps} coarse steps; log: {out}", file=sys.stderr)
     _report(curve, names, args.json)
     if args.plot:
         from coarseframe import plot
@@ -502,38 +529,39 @@ def cmd_hopf_curve(args: argparse.Namespace, registry: Registry) -> int:
     """Trace the branch, take its Hopf point nearest --near and continue it in --second both
     ways (to Bogdanov-Takens points, then on as neutral saddles); with --folds the fold
     curve through the branch's fold nearest that point too, both ways."""
-    from coarseframe.codim2 import (
-        HopfCurve,
-        pair_frequencies,
-        trace_fold_curve,
-        trace_hopf_curve,
-    )
+    from coarseframe.codim2 import HopfCurve, pair_frequencies
+    from coarseframe.continuators import NewtonContinuator
+    from coarseframe.log.commands import record_runs
     from coarseframe.log.outputs import check_outputs, write_text, writing
 
-    from coarseframe.continuators import NewtonContinuator
-
-    check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
+    out = log_path(args)
+    check_outputs([_output("--out", out, "log"), _output("--json", args.json, "json"),
+                   _output("--plot", args.plot, "png")], force=args.force)
     NewtonContinuator(max_points=args.max_points)  # refused before the branch is traced
-    model, branch = _traced_branch(args, registry, HopfCurve)
-    hopf = _nearest(branch, "hopf", args.near, args.model)
+    model = _curve_model(args, registry, HopfCurve)
     names = (*model.coarse_names, model.parameter)
-    window = tuple(args.p_range) if args.p_range else None
-    options = {"max_points": args.max_points}
     traced: dict[str, list[Any]] = {"hopf": [], "fold": []}
-    starts = [("hopf", hopf, trace_hopf_curve)]
-    if args.folds:
-        starts.append(("fold", _nearest(branch, "fold", hopf.p, args.model), trace_fold_curve))
-    for kind, start, trace in starts:
-        for direction in (1, -1):
-            curve = trace(model, start, args.second, p_range=window,
-                          first_step=direction * 1e-3, **options)
-            print(f"{args.model}: the {'Hopf point' if kind == 'hopf' else kind} at "
-                  f"{model.parameter} = {start.p:.8g} "
-                  f"continued in {args.second}, {'up' if direction > 0 else 'down'}: "
-                  f"{len(curve.points)} points, stopped: {curve.stop_reason}; "
-                  f"{curve.coarse_steps} coarse steps", file=sys.stderr)
-            _report(curve, names, None)
-            traced[kind].append(curve)
+
+    def trace_all(run: Callable[[Any], Branch]) -> None:
+        branch = run(_branch_config(args, model))
+        hopf = _nearest(branch, "hopf", args.near, args.model)
+        starts = [("hopf", hopf)]
+        if args.folds:
+            starts.append(("fold", _nearest(branch, "fold", hopf.p, args.model)))
+        for kind, start in starts:
+            for direction in (1, -1):
+                curve = run(_curve_config(args, model, kind, start, direction,
+                                          max_points=args.max_points))
+                print(f"{args.model}: the {'Hopf point' if kind == 'hopf' else kind} at "
+                      f"{model.parameter} = {start.p:.8g} "
+                      f"continued in {args.second}, {'up' if direction > 0 else 'down'}: "
+                      f"{len(curve.points)} points, stopped: {curve.stop_reason}; "
+                      f"{curve.coarse_steps} coarse steps", file=sys.stderr)
+                _report(curve, names, None)
+                traced[kind].append(curve)
+
+    record_runs(args, registry, out, trace_all)
+    print(f"{args.model}: log: {out}", file=sys.stderr)
     frequencies = [pair_frequencies(model, args.second, c) for c in traced["hopf"]]
     for curve, frequency in zip(traced["hopf"], frequencies, strict=True):
         hopf_part = np.isfinite(frequency)
@@ -561,6 +589,12 @@ def cmd_hopf_curve(args: argparse.Namespace, registry: Registry) -> int:
                                               title=f"{args.model}: two-parameter diagram"),
                       args.plot)
     return 0
+
+
+RECORDED_COMMANDS: dict[str, Command] = {"fold-curve": cmd_fold_curve,
+                                         "hopf-curve": cmd_hopf_curve}
+"""The commands whose logs hold several runs and a :class:`~coarseframe.run.Command` record,
+by name: ``resume`` redoes them from their logs."""
 
 
 def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
@@ -683,10 +717,24 @@ def _pair(text: str) -> list[float]:
     return values
 
 
+def add_log_arguments(parser: argparse.ArgumentParser, command: str) -> None:
+    """--out and --force: the MCAP log of every command that runs a continuation."""
+    parser.add_argument("--out", help=f"MCAP log (default: {command}-MODEL-TIME.mcap); an "
+                                      "existing log is refused unless --force")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an existing log at --out (never a file of another kind)")
+
+
+def log_path(args: argparse.Namespace) -> str:
+    """--out, or the default ``COMMAND-MODEL-TIME.mcap`` in the current directory."""
+    return args.out or f"{args.command}-{args.model}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+
+
 def _add_curve_arguments(parser: argparse.ArgumentParser, what: str) -> None:
-    """The model, --second, --near and --p-range of the two-parameter commands (``what``:
-    the kind of point continued)."""
+    """The model, --second, --near, --p-range, --out and --force of the two-parameter
+    commands (``what``: the kind of point continued)."""
     add_model_arguments(parser)
+    add_log_arguments(parser, parser.prog.split()[-1])
     parser.add_argument("--second", required=True, metavar="NAME",
                         help=f"the model option to continue the {what} in (`coarseframe "
                              "plugins --options MODEL` lists them)")
@@ -763,10 +811,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "component's with its prefix: estimator.NAME=, designer.NAME=, "
                             "DETECTOR.NAME= (repeatable; `coarseframe plugins --options NAME` "
                             "lists them)")
-    trace.add_argument("--out", help="MCAP log (default: trace-MODEL-TIME.mcap); an existing "
-                                     "log is refused unless --force")
-    trace.add_argument("--force", action="store_true",
-                       help="replace an existing log at --out (never a file of another kind)")
+    add_log_arguments(trace, "trace")
     trace.add_argument("--json", metavar="FILE", help="write the branch as JSON")
     trace.add_argument("--plot", type=png_argument, metavar="FILE.png",
                        help="write the bifurcation diagram")

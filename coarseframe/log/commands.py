@@ -5,7 +5,10 @@ not a readable trace log raises :class:`~coarseframe.log.LogError`, which the CL
 one line (exit status 2); warnings (a truncated or damaged log, an interrupted run, a topic
 this version does not know) are printed as ``coarseframe: warning: ...`` lines on stderr.
 :func:`recorded_run` is how ``trace`` and ``resume`` run with a log: a write failure or Ctrl-C
-ends them with one line saying how far the log got.
+ends them with one line saying how far the log got. :func:`record_runs` is how a command of
+several runs (``fold-curve``, ``hopf-curve``) logs them all in one file, after a
+:class:`~coarseframe.run.Command` record with which ``resume`` redoes the command: the runs
+the log holds resumed from it (replayed, the interrupted one continued), the rest run.
 """
 
 from __future__ import annotations
@@ -15,9 +18,9 @@ import contextlib
 import json
 import sys
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -28,17 +31,33 @@ from coarseframe.log.format import LogWriteFailed
 from coarseframe.log.outputs import Output, OutputError, check_outputs, writing
 from coarseframe.log.reader import read_log
 from coarseframe.log.recorder import Recorder
-from coarseframe.log.replay import ReplayReport, check_replay, resume
-from coarseframe.log.show import INTERRUPTED, branch_from_run_log, rebuild_branch, trace_config
+from coarseframe.log.reader import RunLog
+from coarseframe.log.replay import (
+    ReplayReport,
+    check_replays,
+    check_target,
+    comparable,
+    resume,
+    resume_run,
+)
+from coarseframe.log.show import (
+    INTERRUPTED,
+    branch_from_run_log,
+    log_command,
+    rebuild_branch,
+    split_runs,
+    trace_config,
+)
 from coarseframe.observable import Observable, default_names
 from coarseframe.observe import Observer
 from coarseframe.plugins import Registry
 from coarseframe.progress import SHOWN, summarize_state
 from coarseframe.results import STOP_REASONS, Branch, BranchPoint
 from coarseframe.plot import png_argument
-from coarseframe.run import TraceConfig, plot_with_reference
+from coarseframe.run import Command, TraceConfig, plot_with_reference, run_trace
 
-Command = Callable[[argparse.Namespace, Registry], int]
+CommandFunction = Callable[[argparse.Namespace, Registry], int]
+T = TypeVar("T")
 
 
 @contextlib.contextmanager
@@ -53,7 +72,7 @@ def _warnings_as_lines() -> Iterator[None]:
         yield
 
 
-def _quietly_warned(command: Command) -> Command:
+def _quietly_warned(command: CommandFunction) -> CommandFunction:
     def run(args: argparse.Namespace, registry: Registry) -> int:
         with _warnings_as_lines():
             return command(args, registry)
@@ -92,8 +111,11 @@ def _summary(branch: Branch) -> str:
         f"stopped: {branch.stop_reason} ({STOP_REASONS.get(branch.stop_reason, '')})"
         if branch.stop_reason in STOP_REASONS else f"stopped: {branch.stop_reason}")
     how = f", {branch.continuator} continuation" if branch.continuator else ""
+    kinds = dict.fromkeys(s.kind for s in branch.special_points if s.kind != "fold")
+    others = "".join(f", {sum(s.kind == kind for s in branch.special_points)} {kind}"
+                     for kind in kinds)  # cusps, Hopf and Bogdanov-Takens points
     return (f"{branch.model}{how}: {_plural(len(branch.points), 'point')}, "
-            f"{_plural(len(branch.folds), 'fold')}; {why}; "
+            f"{_plural(len(branch.folds), 'fold')}{others}; {why}; "
             f"{_plural(branch.coarse_steps, 'coarse step')}, "
             f"{_plural(branch.rejected_steps, 'rejected step')}")
 
@@ -141,19 +163,21 @@ class _Announced:
 
 
 def _held(out: str, announced: int, registry: Registry) -> str:
-    """How far the log ``out`` got, read back from the file itself."""
+    """How far the log ``out`` got, read back from the file itself (every run it holds)."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            points = len(rebuild_branch(read_log(out), registry=registry).points)
+            runs = split_runs(read_log(out))
+            points = sum(len(rebuild_branch(run, registry=registry).points) for run in runs)
     except CoarseframeError as exc:
         return f"log {out} holds no readable branch ({exc})"
-    return (f"log {out} holds {points} of the {_plural(announced, 'branch point')} the run "
+    whose = "the run" if len(runs) == 1 else f"its {len(runs)} runs"
+    return (f"log {out} holds {points} of the {_plural(announced, 'branch point')} {whose} "
             f"announced (`coarseframe resume {out}` continues from there)")
 
 
 def recorded_run(out: str, recorder: Recorder, registry: Registry,
-                 run: Callable[[list[Observer]], Branch]) -> Branch:
+                 run: Callable[[list[Observer]], T]) -> T:
     """``run(observers)``, which records with ``recorder`` (made with
     ``stop_run_on_failure``) and tells ``observers`` too; the log is closed whatever happens.
 
@@ -164,7 +188,7 @@ def recorded_run(out: str, recorder: Recorder, registry: Registry,
     announced = _Announced()
     try:
         with recorder:
-            branch = run([announced])
+            result = run([announced])
     except LogWriteFailed as exc:
         raise OutputError(f"{exc}; the run stopped; {_held(out, announced.points, registry)}"
                           ) from None
@@ -172,7 +196,68 @@ def recorded_run(out: str, recorder: Recorder, registry: Registry,
         raise KeyboardInterrupt(_held(out, announced.points, registry)) from None
     if recorder.failed:  # the run finished; writing the log's summary failed
         raise OutputError(f"{recorder.failure()}; {_held(out, announced.points, registry)}")
-    return branch
+    return result
+
+
+_NOT_ARGUMENTS = frozenset({"run", "command", "out", "force", "json", "plot", "verbose",
+                            "resumed"})
+"""What of a command's parsed arguments a :class:`~coarseframe.run.Command` record leaves
+out: the outputs, which ``resume`` chooses afresh, and argparse's own."""
+
+
+class Runs:
+    """Runs one command's runs, each announced to ``observers`` (the log's recorder last);
+    with ``resumed`` (the runs of an earlier log of the same command), run ``k`` that log
+    holds is resumed from it instead (replayed without simulating, and continued where it
+    was interrupted), once its configuration is checked to be the one the command makes now.
+    """
+
+    def __init__(self, observers: Sequence[Observer], registry: Registry,
+                 resumed: Sequence[RunLog] = ()) -> None:
+        self.observers = list(observers)
+        self.registry = registry
+        self.resumed = tuple(resumed)
+        self.made = 0
+        """Runs made so far."""
+
+    def __call__(self, config: TraceConfig) -> Branch:
+        """Make the next run, of ``config``; its branch."""
+        self.made += 1
+        if self.made > len(self.resumed):
+            return run_trace(config, registry=self.registry, observers=self.observers)
+        recorded = self.resumed[self.made - 1]
+        if comparable(trace_config(recorded)) != comparable(config):
+            raise LogError(f"resume diverged at run {self.made} of {recorded.path!r}: the "
+                           "command now makes a run of another configuration than the one "
+                           "the log recorded (a changed model or coarseframe)")
+        return resume_run(recorded, self.observers, registry=self.registry)
+
+    def check_exhausted(self) -> None:
+        """Refuse a resumed command that made fewer runs than its log holds."""
+        if self.made < len(self.resumed):
+            raise LogError(f"resume diverged: the command made {self.made} run(s), the log "
+                           f"{self.resumed[0].path!r} holds {len(self.resumed)}")
+
+
+def record_runs(args: argparse.Namespace, registry: Registry, out: str,
+                body: Callable[[Runs], T]) -> T:
+    """``body(run)`` with every run it makes (``run(config)``) logged in ``out`` after the
+    command's :class:`~coarseframe.run.Command` record (``args.command`` and its arguments);
+    with ``args.resumed`` (a log of the same command, read) the runs it holds are resumed
+    from it. A write failure or Ctrl-C ends the command as :func:`recorded_run` says."""
+    resumed: RunLog | None = getattr(args, "resumed", None)
+    recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True)
+
+    def everything(counting: list[Observer]) -> T:
+        arguments = {k: v for k, v in vars(args).items() if k not in _NOT_ARGUMENTS}
+        recorder.notify("config", Command(args.command, arguments))
+        runs = Runs([*counting, recorder], registry,
+                    split_runs(resumed) if resumed is not None else ())
+        result = body(runs)
+        runs.check_exhausted()
+        return result
+
+    return recorded_run(out, recorder, registry, everything)
 
 
 def _input(option: str, path: str) -> tuple[str, str]:
@@ -183,19 +268,29 @@ def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
     if args.plot:
         check_outputs([Output("--plot", args.plot, "png")], inputs=[_input("log", args.log)])
     run_log = read_log(args.log)
-    config = trace_config(run_log)
-    branch = branch_from_run_log(run_log, registry=registry)
-    model = _model(config, registry)
-    dim = len(branch.points[0].x) if branch.points else 1
-    observable = Observable.of_model(model, dim, args.observable)
-    if args.plot:
-        with writing("--plot", args.plot):
-            plot_with_reference(branch, model, registry, args.plot, args.observable)
-    if args.json:
-        print(json.dumps(serialize.to_plain(branch), indent=1))
-        return 0
-    print(f"{args.log}: {_summary(branch)}")
-    _print_branch(branch, _coarse_names(model, dim), observable)
+    runs = split_runs(run_log)
+    if args.plot and len(runs) > 1:
+        raise InputError(f"--plot: {args.log} holds {len(runs)} runs (a two-parameter "
+                         "command's log); its figure is the command's own --plot")
+    shown = []
+    for number, run in enumerate(runs, start=1):
+        config = trace_config(run)
+        branch = branch_from_run_log(run, registry=registry)
+        model = _model(config, registry)
+        dim = len(branch.points[0].x) if branch.points else 1
+        shown.append(branch)
+        if args.plot:
+            with writing("--plot", args.plot):
+                plot_with_reference(branch, model, registry, args.plot, args.observable)
+        if args.json:
+            continue
+        which = "" if len(runs) == 1 else f" run {number} of {len(runs)}"
+        print(f"{args.log}{which}: {_summary(branch)}")
+        _print_branch(branch, _coarse_names(model, dim),
+                      Observable.of_model(model, dim, args.observable))
+    if args.json:  # a trace's branch; a list of them for a log of several runs
+        plain = [serialize.to_plain(branch) for branch in shown]
+        print(json.dumps(plain[0] if len(plain) == 1 else plain, indent=1))
     return 0
 
 
@@ -206,26 +301,45 @@ def _report_json(report: ReplayReport) -> dict[str, Any]:
 
 
 def cmd_replay(args: argparse.Namespace, registry: Registry) -> int:
-    report = check_replay(args.log, registry=registry)
-    if args.json:
-        print(json.dumps(_report_json(report), indent=1))
-        return 0 if report.matched else 1
-    verdict = ("decisions match the log: every record identical" if report.matched
-               else "the replay DIFFERS from the log")
-    print(f"{args.log}: replayed without simulating; {verdict}")
-    width = max(len(topic) for topic in report.recorded | report.replayed)
-    print(f"  {'topic'.ljust(width)}  recorded  replayed")
-    for topic in report.recorded | report.replayed:
-        print(f"  {topic.ljust(width)}  {report.recorded.get(topic, 0):8d}  "
-              f"{report.replayed.get(topic, 0):8d}")
-    for mismatch in report.mismatches:
-        print(f"  mismatch: {mismatch}")
-    print(f"  {_summary(report.branch)}")
-    return 0 if report.matched else 1
+    reports = check_replays(args.log, registry=registry)
+    matched = all(report.matched for report in reports)
+    if args.json:  # one report; a list of them for a log of several runs
+        plain = [_report_json(report) for report in reports]
+        print(json.dumps(plain[0] if len(plain) == 1 else plain, indent=1))
+        return 0 if matched else 1
+    for number, report in enumerate(reports, start=1):
+        verdict = ("decisions match the log: every record identical" if report.matched
+                   else "the replay DIFFERS from the log")
+        which = "" if len(reports) == 1 else f" run {number} of {len(reports)}"
+        print(f"{args.log}{which}: replayed without simulating; {verdict}")
+        width = max(len(topic) for topic in report.recorded | report.replayed)
+        print(f"  {'topic'.ljust(width)}  recorded  replayed")
+        for topic in report.recorded | report.replayed:
+            print(f"  {topic.ljust(width)}  {report.recorded.get(topic, 0):8d}  "
+                  f"{report.replayed.get(topic, 0):8d}")
+        for mismatch in report.mismatches:
+            print(f"  mismatch: {mismatch}")
+        print(f"  {_summary(report.branch)}")
+    return 0 if matched else 1
 
 
 def _resumed_name(log: str) -> str:
     return f"{Path(log).stem}-resumed.mcap"
+
+
+def _resume_command(args: argparse.Namespace, registry: Registry, run_log: RunLog,
+                    command: Command, out: str) -> None:
+    """Redo the command that made ``run_log`` (its runs resumed from it), logging to ``out``."""
+    from coarseframe.cli import RECORDED_COMMANDS
+
+    if command.name not in RECORDED_COMMANDS:
+        raise LogError(f"{run_log.path!r} was made by `coarseframe {command.name}`, which "
+                       f"this version cannot redo (it redoes "
+                       f"{', '.join(RECORDED_COMMANDS)})")
+    check_target(run_log, Path(out))
+    redo = argparse.Namespace(**command.arguments, command=command.name, out=out,
+                              force=args.force, json=None, plot=None, resumed=run_log)
+    RECORDED_COMMANDS[command.name](redo, registry)
 
 
 def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
@@ -235,20 +349,29 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
     check_outputs([Output("--out", out, "log")], force=args.force,
                   inputs=[_input("log", args.log)])
     run_log = read_log(args.log)
-    model = _model(trace_config(run_log), registry)
-    observers = [] if model is None else [Progress(model.parameter, model.coarse_names)]
-    recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True)
-    branch = recorded_run(out, recorder, registry, lambda counting: resume(
-        run_log, recorder, registry=registry, observers=[*counting, *observers],
-        executor=executor_choice(args), scheduler=args.scheduler))
+    command = log_command(run_log)
+    if command is not None:
+        _resume_command(args, registry, run_log, command, out)
+        branches = [branch_from_run_log(run, registry=registry)
+                    for run in split_runs(read_log(out))]
+    else:
+        model = _model(trace_config(run_log), registry)
+        observers = [] if model is None else [Progress(model.parameter, model.coarse_names)]
+        recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True)
+        branches = [recorded_run(out, recorder, registry, lambda counting: resume(
+            run_log, recorder, registry=registry, observers=[*counting, *observers],
+            executor=executor_choice(args), scheduler=args.scheduler))]
     recorded = len(run_log.records("coarse_step"))
     simulated = read_log(out).counts().get("coarse_step", 0) - recorded
     print(f"{args.log}: replayed {_plural(recorded, 'recorded coarse step')}, simulated "
           f"{simulated} more; the whole run is in {out}", file=sys.stderr)
-    if args.json:
-        print(json.dumps(serialize.to_plain(branch), indent=1))
-    else:
-        print(f"{out}: {_summary(branch)}")
+    if args.json:  # the branch; a list of them for a log of several runs
+        plain = [serialize.to_plain(branch) for branch in branches]
+        print(json.dumps(plain[0] if len(plain) == 1 else plain, indent=1))
+        return 0
+    for number, branch in enumerate(branches, start=1):
+        which = "" if len(branches) == 1 else f" run {number} of {len(branches)}"
+        print(f"{out}{which}: {_summary(branch)}")
     return 0
 
 

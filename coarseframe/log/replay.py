@@ -220,7 +220,7 @@ class ReplayReport:
         return not self.mismatches
 
 
-def _comparable(record: Any) -> Any:
+def comparable(record: Any) -> Any:
     """Package versions are provenance of the machine, not a decision: left out."""
     return attrs.evolve(record, versions={}) if isinstance(record, TraceConfig) else record
 
@@ -241,8 +241,8 @@ def as_recorded(new: Any, old: Any) -> Any:
 
 
 def _mismatch(topic: str, recorded: Sequence[Any], replayed: Sequence[Any]) -> str | None:
-    recorded = [_comparable(r) for r in recorded]
-    replayed = [_comparable(r) for r in replayed]
+    recorded = [comparable(r) for r in recorded]
+    replayed = [comparable(r) for r in replayed]
     for number, (old, new) in enumerate(zip(recorded, replayed, strict=False), start=1):
         if old != as_recorded(new, old):
             return f"{topic}: record {number} differs ({type(old).__name__})"
