@@ -27,7 +27,7 @@ import numpy as np
 from coarseframe import serialize
 from coarseframe.cli import executor_choice
 from coarseframe.errors import CoarseframeError, InputError
-from coarseframe.log.format import LogWriteFailed
+from coarseframe.log.format import LogError, LogWriteFailed
 from coarseframe.log.outputs import Output, OutputError, check_outputs, writing
 from coarseframe.log.reader import read_log
 from coarseframe.log.recorder import Recorder
