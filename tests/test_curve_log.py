@@ -207,8 +207,9 @@ def test_an_existing_file_is_refused_without_force(tmp_path: Path, fold_log,
                  "--force"]) == 2
     assert notes.read_text() == "not a log\n"  # never a file of another kind
     capsys.readouterr()
-    assert main([*FOLD, "--out", str(log), "--force", "--near", "4"]) == 0
-    assert branches(log)[-1].points[0].x[1] == pytest.approx(3.95959, rel=1e-5)
+    log.write_bytes(before[:len(before) // 2])  # a killed run's log: replaced with --force
+    assert main([*FOLD, "--out", str(log), "--force"]) == 0
+    assert not read_log(log).truncated and branches(log) == branches(fold_log[0])
 
 
 def test_refusals_before_anything_runs_leave_no_log(tmp_path: Path,
