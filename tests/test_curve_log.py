@@ -49,20 +49,22 @@ def as_plain(branch: Branch) -> object:
     return json.loads(json.dumps(serialize.to_plain(branch)))
 
 
+def _logged(factory: pytest.TempPathFactory, argv: list[str]) -> tuple[Path, object]:
+    """The log of the command ``argv`` and what its --json wrote."""
+    where = factory.mktemp(argv[0])
+    log, written = where / "run.mcap", where / "run.json"
+    assert main([*argv, "--out", str(log), "--json", str(written)]) == 0
+    return log, json.loads(written.read_text())
+
+
 @pytest.fixture(scope="module")
 def fold_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
-    where = tmp_path_factory.mktemp("fold")
-    log, curve = where / "fold.mcap", where / "fold.json"
-    assert main([*FOLD, "--out", str(log), "--json", str(curve)]) == 0
-    return log, json.loads(curve.read_text())
+    return _logged(tmp_path_factory, FOLD)
 
 
 @pytest.fixture(scope="module")
 def hopf_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
-    where = tmp_path_factory.mktemp("hopf")
-    log, curves = where / "hopf.mcap", where / "hopf.json"
-    assert main([*HOPF, "--out", str(log), "--json", str(curves)]) == 0
-    return log, json.loads(curves.read_text())
+    return _logged(tmp_path_factory, HOPF)
 
 
 def test_a_fold_curve_log_holds_the_trace_and_the_curve_with_its_cusp(fold_log) -> None:
