@@ -272,3 +272,40 @@ def test_resume_of_a_one_run_api_call_refuses_a_curve_log(fold_log, tmp_path: Pa
     with pytest.raises(LogError, match="holds 2 runs; read them one at a time"):
         resume(fold_log[0], tmp_path / "out.mcap")
     assert not (tmp_path / "out.mcap").exists()
+
+
+def test_curves_stopped_by_max_points_resume_to_more_points(hopf_log, tmp_path: Path,
+                                                            capsys) -> None:
+    """`resume --max-points 16` of a `--max-points 8` log: every curve goes on to the curves
+    of an uninterrupted `--max-points 16` command (the one-parameter trace is unchanged)."""
+    short = tmp_path / "short.mcap"
+    argv = [*HOPF[:-1], "8"]
+    assert main([*argv, "--out", str(short)]) == 0
+    assert [len(b.points) for b in branches(short)[1:]] == [8, 8]
+    longer = tmp_path / "longer.mcap"
+    assert main(["resume", str(short), "--max-points", "16", "--out", str(longer)]) == 0
+    assert branches(longer) == branches(hopf_log[0])
+    assert log_command(read_log(longer)).arguments["max_points"] == 16
+    capsys.readouterr()
+    assert main(["resume", str(longer), "--max-points", "10", "--out",
+                 str(tmp_path / "fewer.mcap")]) == 2
+    assert capsys.readouterr().err == ("coarseframe: error: max_points = 10: the log's run "
+                                       "already holds 14 points; give 14 or more\n")
+    assert not (tmp_path / "fewer.mcap").exists()
+
+
+def test_a_trace_stopped_by_max_points_resumes_to_more_points(tmp_path: Path, capsys) -> None:
+    trace = ["trace", "no-oxidation-ode", "--seed", "1", "--quiet", "--option"]
+    assert main([*trace, "max_points=5", "--out", str(tmp_path / "5.mcap")]) == 0
+    assert main([*trace, "max_points=12", "--out", str(tmp_path / "12.mcap")]) == 0
+    assert main(["resume", str(tmp_path / "5.mcap"), "--max-points", "12", "--out",
+                 str(tmp_path / "resumed.mcap")]) == 0
+    assert branches(tmp_path / "resumed.mcap") == branches(tmp_path / "12.mcap")
+    assert check_replays(tmp_path / "resumed.mcap")[0].matched
+    assert main(["resume", str(tmp_path / "5.mcap"), "--max-points", "2", "--out",
+                 str(tmp_path / "two.mcap")]) == 2
+    assert "max_points = 2 is outside the accepted range" in capsys.readouterr().err
+    assert main(["resume", str(tmp_path / "12.mcap"), "--max-points", "5", "--out",
+                 str(tmp_path / "five.mcap")]) == 2
+    assert "already holds 12 points; give 12 or more" in capsys.readouterr().err
+    assert not (tmp_path / "two.mcap").exists() and not (tmp_path / "five.mcap").exists()

@@ -35,10 +35,12 @@ from coarseframe.log.reader import RunLog
 from coarseframe.log.replay import (
     ReplayReport,
     check_replays,
+    check_max_points,
     check_target,
-    comparable,
     resume,
     resume_run,
+    with_max_points,
+    without_max_points,
 )
 from coarseframe.log.show import (
     INTERRUPTED,
@@ -226,11 +228,12 @@ class Runs:
         if self.made > len(self.resumed):
             return run_trace(config, registry=self.registry, observers=self.observers)
         recorded = self.resumed[self.made - 1]
-        if comparable(trace_config(recorded)) != comparable(config):
+        if without_max_points(trace_config(recorded)) != without_max_points(config):
             raise LogError(f"resume diverged at run {self.made} of {recorded.path!r}: the "
                            "command now makes a run of another configuration than the one "
                            "the log recorded (a changed model or coarseframe)")
-        return resume_run(recorded, self.observers, registry=self.registry)
+        # the same run, or (resume --max-points) the same run continued to more points
+        return resume_run(recorded, self.observers, registry=self.registry, config=config)
 
     def check_exhausted(self) -> None:
         """Refuse a resumed command that made fewer runs than its log holds."""
@@ -337,7 +340,17 @@ def _resume_command(args: argparse.Namespace, registry: Registry, run_log: RunLo
                        f"this version cannot redo (it redoes "
                        f"{', '.join(RECORDED_COMMANDS)})")
     check_target(run_log, Path(out))
-    redo = argparse.Namespace(**command.arguments, command=command.name, out=out,
+    arguments = dict(command.arguments)
+    if args.max_points is not None:
+        if "max_points" not in arguments:
+            raise InputError(f"--max-points: {run_log.path!r} was made by `coarseframe "
+                             f"{command.name}`, which has no --max-points to continue its "
+                             "runs to")
+        arguments["max_points"] = args.max_points
+        for run in split_runs(run_log):  # refused before the new log is created
+            if "max_points" in trace_config(run).continuator_params:
+                check_max_points(run, args.max_points)
+    redo = argparse.Namespace(**arguments, command=command.name, out=out,
                               force=args.force, json=None, plot=None, resumed=run_log)
     RECORDED_COMMANDS[command.name](redo, registry)
 
@@ -355,12 +368,16 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
         branches = [branch_from_run_log(run, registry=registry)
                     for run in split_runs(read_log(out))]
     else:
+        if args.max_points is not None:  # refused before the new log is created
+            with_max_points(trace_config(run_log), args.max_points)
+            check_max_points(run_log, args.max_points)
         model = _model(trace_config(run_log), registry)
         observers = [] if model is None else [Progress(model.parameter, model.coarse_names)]
         recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True)
         branches = [recorded_run(out, recorder, registry, lambda counting: resume(
             run_log, recorder, registry=registry, observers=[*counting, *observers],
-            executor=executor_choice(args), scheduler=args.scheduler))]
+            executor=executor_choice(args), scheduler=args.scheduler,
+            max_points=args.max_points))]
     recorded = len(run_log.records("coarse_step"))
     simulated = read_log(out).counts().get("coarse_step", 0) - recorded
     print(f"{args.log}: replayed {_plural(recorded, 'recorded coarse step')}, simulated "
@@ -402,4 +419,8 @@ def register(commands: Any) -> None:
     resume_.add_argument("--force", action="store_true",
                          help="replace an existing log at --out (never a file of another kind)")
     resume_.add_argument("--json", action="store_true", help="print the branch as JSON")
+    resume_.add_argument("--max-points", type=int, metavar="N",
+                         help="continue to N points a run that stopped at its max_points "
+                              "(the new log is the uninterrupted run's with max_points N; a "
+                              "hopf-curve log: every curve)")
     resume_.set_defaults(run=_quietly_warned(cmd_resume))

@@ -17,6 +17,7 @@ uninterrupted run would have, and the resumed branch equals the uninterrupted on
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -27,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.errors import ControllabilityError, InputError, SimulatorError
+from coarseframe.errors import ControllabilityError, InputError, SimulatorError, check_range
 from coarseframe.log.format import LogError
 from coarseframe.log.reader import RunLog, read_log
 from coarseframe.log.recorder import Recorder
@@ -166,8 +167,8 @@ def replay_timestepper(run_log: RunLog, *, live: bool = False,
 
 
 def _rerun(run_log: RunLog, phi: ReplayTimestepper, registry: Registry,
-           observers: Sequence[Observer]) -> Branch:
-    config = trace_config(run_log)
+           observers: Sequence[Observer], config: TraceConfig | None = None) -> Branch:
+    config = config or trace_config(run_log)
     try:
         branch = run_trace(config, registry=registry, observers=observers, phi=phi)
         phi.check_exhausted()
@@ -286,7 +287,8 @@ def _same_file(a: Path, b: Path) -> bool:
 
 def resume(source: LogSource, out: str | os.PathLike[str] | Recorder, *,
            registry: Registry | None = None, observers: Sequence[Observer] = (),
-           executor: str | None = None, scheduler: str | None = None) -> Branch:
+           executor: str | None = None, scheduler: str | None = None,
+           max_points: int | None = None) -> Branch:
     """Continue an interrupted trace from its log, writing the whole run to the log ``out``
     (a path, or a :class:`Recorder` made with the options wanted; it is closed at the end).
 
@@ -299,16 +301,45 @@ def resume(source: LogSource, out: str | os.PathLike[str] | Recorder, *,
     The simulated part runs on ``executor`` (None: the one the log's run used) or on the
     Dask cluster at ``scheduler``; neither changes a result.
 
+    :param max_points: continue the run to this many points (a run that stopped at its
+        ``max_points`` goes on): the resumed run is the uninterrupted run of the log's
+        configuration with this ``max_points``, which ``out``'s configuration says.
     :raises LogError: the log is unreadable or not a trace's, the replay diverged from it,
         or ``out`` is the log itself.
+    :raises InputError: ``max_points`` out of range, or fewer than the log's run reached.
     """
     run_log = _read(source)
     target = out.path if isinstance(out, Recorder) else Path(out)
     check_target(run_log, target)
-    trace_config(run_log)  # refused before the new log is created
+    config = trace_config(run_log)  # refused before the new log is created
+    if max_points is not None:
+        config = with_max_points(config, max_points)
+        check_max_points(run_log, max_points)
     with out if isinstance(out, Recorder) else Recorder(out) as recorder:
         return resume_run(run_log, [*observers, recorder], registry=registry,
-                          executor=executor, scheduler=scheduler)
+                          executor=executor, scheduler=scheduler, config=config)
+
+
+def with_max_points(config: TraceConfig, max_points: int) -> TraceConfig:
+    """``config`` with the continuator's ``max_points`` (checked against its range)."""
+    check_range("max_points", max_points, 3, math.inf)
+    return attrs.evolve(config, continuator_params={**config.continuator_params,
+                                                    "max_points": max_points})
+
+
+def check_max_points(run_log: RunLog, max_points: int) -> None:
+    """Refuse to resume a run to fewer points than its log holds (an InputError)."""
+    reached = sum(1 for r in run_log.records("branch_point") if getattr(r, "accepted", False))
+    if max_points < reached:
+        raise InputError(f"max_points = {max_points}: the log's run already holds {reached} "
+                         f"points; give {reached} or more")
+
+
+def without_max_points(config: TraceConfig) -> TraceConfig:
+    """``config`` as :func:`comparable` compares it, ``max_points`` left out (what a resume
+    to more points may change)."""
+    params = {k: v for k, v in config.continuator_params.items() if k != "max_points"}
+    return comparable(attrs.evolve(config, continuator_params=params))
 
 
 def check_target(run_log: RunLog, target: Path) -> None:
@@ -320,17 +351,30 @@ def check_target(run_log: RunLog, target: Path) -> None:
 
 def resume_run(run_log: RunLog, observers: Sequence[Observer], *,
                registry: Registry | None = None, executor: str | None = None,
-               scheduler: str | None = None) -> Branch:
+               scheduler: str | None = None, config: TraceConfig | None = None) -> Branch:
     """Continue the one run ``run_log`` holds (a log of one run, or one of
     :func:`~coarseframe.log.show.split_runs`) as :func:`resume` does, announcing every record
-    to ``observers`` (a recorder among them, last: the others see what it failed on)."""
+    to ``observers`` (a recorder among them, last: the others see what it failed on).
+
+    :param config: the configuration to run (default: the log's); one that differs from it
+        in ``max_points`` only continues a run that stopped there.
+    :raises InputError: ``config`` asks for fewer points than the log's run reached.
+    """
     registry = registry or Registry()
-    live = final_stop(run_log) is None
+    recorded = trace_config(run_log)
+    config = attrs.evolve(config or recorded, versions=recorded.versions)  # whose kernels
+    if without_max_points(config) != without_max_points(recorded):
+        raise LogError(f"{run_log.path!r}: resume can change only max_points of its run's "
+                       "configuration")
+    wanted = config.continuator_params.get("max_points")
+    if comparable(config) != comparable(recorded) and wanted is not None:
+        check_max_points(run_log, wanted)
+    live = final_stop(run_log) is None or comparable(config) != comparable(recorded)
     with replay_timestepper(run_log, live=live, registry=registry, executor=executor,
                             scheduler=scheduler) as phi:
         for observer in observers:
             phi.observers.attach(observer)
-        return _rerun(run_log, phi, registry, observers)
+        return _rerun(run_log, phi, registry, observers, config)
 
 
 @attrs.frozen
