@@ -309,3 +309,24 @@ def test_a_trace_stopped_by_max_points_resumes_to_more_points(tmp_path: Path, ca
                  str(tmp_path / "five.mcap")]) == 2
     assert "already holds 12 points; give 12 or more" in capsys.readouterr().err
     assert not (tmp_path / "two.mcap").exists() and not (tmp_path / "five.mcap").exists()
+
+
+def test_every_record_of_a_curve_log_conforms_to_its_channels_schema(fold_log) -> None:
+    """Foxglove opens a curve log as it opens a trace's: the config channel's schema covers
+    both the Command and the runs' TraceConfig records (with their curve)."""
+    from mcap.reader import make_reader
+    from test_serialize import assert_conforms, assert_foxglove_readable
+
+    with open(fold_log[0], "rb") as stream:
+        reader = make_reader(stream)
+        schemas = {c.topic: json.loads(reader.get_summary().schemas[c.schema_id].data)
+                   for c in reader.get_summary().channels.values()}
+        configs = [json.loads(m.data) for _, c, m in reader.iter_messages(topics=["config"])]
+    for schema in schemas.values():
+        assert_foxglove_readable(schema)
+    assert {"name", "curve", "model", "continuator"} <= set(
+        schemas["config"]["properties"])
+    assert [c["__type__"].rpartition(":")[2] for c in configs] == [
+        "Command", "TraceConfig", "TraceConfig"]
+    assert_conforms(configs[0], schemas["config"])  # (a TraceConfig's None fields do not)
+    assert_conforms(configs[2]["curve"], schemas["config"]["properties"]["curve"])

@@ -249,7 +249,8 @@ def record_runs(args: argparse.Namespace, registry: Registry, out: str,
     with ``args.resumed`` (a log of the same command, read) the runs it holds are resumed
     from it. A write failure or Ctrl-C ends the command as :func:`recorded_run` says."""
     resumed: RunLog | None = getattr(args, "resumed", None)
-    recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True)
+    recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True,
+                        topic_classes={"config": [Command, TraceConfig]})  # both in its schema
 
     def everything(counting: list[Observer]) -> T:
         arguments = {k: v for k, v in vars(args).items() if k not in _NOT_ARGUMENTS}
@@ -333,7 +334,7 @@ def _resumed_name(log: str) -> str:
 def _resume_command(args: argparse.Namespace, registry: Registry, run_log: RunLog,
                     command: Command, out: str) -> None:
     """Redo the command that made ``run_log`` (its runs resumed from it), logging to ``out``."""
-    from coarseframe.cli import RECORDED_COMMANDS
+    from coarseframe.cli import RECORDED_COMMANDS, build_parser
 
     if command.name not in RECORDED_COMMANDS:
         raise LogError(f"{run_log.path!r} was made by `coarseframe {command.name}`, which "
@@ -350,8 +351,16 @@ def _resume_command(args: argparse.Namespace, registry: Registry, run_log: RunLo
         for run in split_runs(run_log):  # refused before the new log is created
             if "max_points" in trace_config(run).continuator_params:
                 check_max_points(run, args.max_points)
-    redo = argparse.Namespace(**arguments, command=command.name, out=out,
-                              force=args.force, json=None, plot=None, resumed=run_log)
+    # the command's defaults first: an argument the log's version did not have takes its
+    # default, as it would have on the command line
+    try:
+        redo = build_parser().parse_args([command.name, str(arguments["model"]), "--second",
+                                          str(arguments["second"])])
+    except (KeyError, SystemExit):
+        raise LogError(f"{run_log.path!r}: its {command.name} record lacks the model or "
+                       "--second; it cannot be redone") from None
+    vars(redo).update(arguments, out=out, force=args.force, json=None, plot=None,
+                      resumed=run_log)
     RECORDED_COMMANDS[command.name](redo, registry)
 
 
