@@ -114,8 +114,9 @@ def test_show_summarises_every_run(fold_log, capsys: pytest.CaptureFixture[str])
     shown = json.loads(capsys.readouterr().out)
     assert [b["model"] for b in shown] == ["no-oxidation-ode", "folds of no-oxidation-ode"]
     assert shown[1] == fold_log[1]
-    assert main(["show", str(log), "--plot", str(log.with_suffix(".png"))]) == 2
-    assert "holds 2 runs" in capsys.readouterr().err
+    figure = log.with_suffix(".png")
+    assert main(["show", str(log), "--plot", str(figure)]) == 0  # the two-parameter diagram
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_a_hopf_curve_log_keeps_its_bogdanov_takens_point(hopf_log, registry) -> None:

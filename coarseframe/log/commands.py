@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
+import attrs
 import numpy as np
 
 from coarseframe import serialize
@@ -273,9 +274,6 @@ def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
         check_outputs([Output("--plot", args.plot, "png")], inputs=[_input("log", args.log)])
     run_log = read_log(args.log)
     runs = split_runs(run_log)
-    if args.plot and len(runs) > 1:
-        raise InputError(f"--plot: {args.log} holds {len(runs)} runs (a two-parameter "
-                         "command's log); its figure is the command's own --plot")
     shown = []
     for number, run in enumerate(runs, start=1):
         config = trace_config(run)
@@ -283,7 +281,7 @@ def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
         model = _model(config, registry)
         dim = len(branch.points[0].x) if branch.points else 1
         shown.append(branch)
-        if args.plot:
+        if args.plot and len(runs) == 1:
             with writing("--plot", args.plot):
                 plot_with_reference(branch, model, registry, args.plot, args.observable)
         if args.json:
@@ -292,10 +290,33 @@ def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
         print(f"{args.log}{which}: {_summary(branch)}")
         _print_branch(branch, _coarse_names(model, dim),
                       Observable.of_model(model, dim, args.observable))
+    if args.plot and len(runs) > 1:
+        _plot_curves(args.log, [trace_config(run) for run in runs], shown, registry, args.plot)
     if args.json:  # a trace's branch; a list of them for a log of several runs
         plain = [serialize.to_plain(branch) for branch in shown]
         print(json.dumps(plain[0] if len(plain) == 1 else plain, indent=1))
     return 0
+
+
+def _plot_curves(log: str, configs: Sequence[TraceConfig], branches: Sequence[Branch],
+                 registry: Registry, path: str) -> None:
+    """The two-parameter diagram of a log's curve runs, as `hopf-curve --plot` draws it
+    (the Hopf curves' neutral saddles, where the model's pair is real, dotted)."""
+    from coarseframe import plot
+    from coarseframe.codim2 import pair_frequencies
+
+    curves = [(c.curve, b) for c, b in zip(configs, branches, strict=True)
+              if c.curve is not None]
+    if not curves:
+        raise InputError(f"--plot: {log} holds {len(configs)} runs and no curve to draw")
+    model = attrs.evolve(configs[0], curve=None).build_model(registry)
+    hopf = [b for curve, b in curves if curve.kind == "hopf"]
+    folds = [b for curve, b in curves if curve.kind == "fold"]
+    second = curves[0][0].second
+    with writing("--plot", path):
+        plot.save(plot.plot_two_parameter(
+            hopf, folds, hopf_frequencies=[pair_frequencies(model, second, b) for b in hopf],
+            first=model.parameter, title=f"{Path(log).name}: two-parameter diagram"), path)
 
 
 def _report_json(report: ReplayReport) -> dict[str, Any]:
