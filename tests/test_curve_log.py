@@ -160,6 +160,12 @@ def test_a_killed_fold_curve_resumes_to_the_uninterrupted_curve(
     err = capsys.readouterr().err
     assert "simulated" in err and "cusp: gamma = 0.125" in err
     assert check_replays(tmp_path / "resumed.mcap")[-1].matched
+    if fraction > 0.5:  # the cut is in the curve: replay redoes the trace, then says where
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with pytest.raises(LogError, match=r"^run 2 of 2: the log ends after \d+ coarse "
+                                               r"step\(s\), before its run did"):
+                check_replays(killed)
 
 
 def test_a_killed_hopf_curve_resumes_to_the_uninterrupted_curves(hopf_log,

@@ -278,7 +278,16 @@ def check_replays(source: LogSource, *, registry: Registry | None = None
 
     :raises LogError: as :func:`replay`, for the first run that fails.
     """
-    return tuple(check_replay(run, registry=registry) for run in split_runs(_read(source)))
+    runs = split_runs(_read(source))
+    reports = []
+    for number, run in enumerate(runs, start=1):
+        try:
+            reports.append(check_replay(run, registry=registry))
+        except LogError as exc:
+            if len(runs) == 1:
+                raise
+            raise LogError(f"run {number} of {len(runs)}: {exc}") from None
+    return tuple(reports)
 
 
 def _same_file(a: Path, b: Path) -> bool:
