@@ -123,6 +123,17 @@ def _summary(branch: Branch) -> str:
             f"{_plural(branch.rejected_steps, 'rejected step')}")
 
 
+def _which(number: int, count: int) -> str:
+    """`` run K of N`` for one of several runs of a log, nothing for a log of one."""
+    return "" if count == 1 else f" run {number} of {count}"
+
+
+def _print_one_or_list(items: Sequence[Any]) -> None:
+    """A log of one run's item as JSON, a list of them for a log of several runs."""
+    plain = [serialize.to_plain(item) for item in items]
+    print(json.dumps(plain[0] if len(plain) == 1 else plain, indent=1))
+
+
 def _state_cells(point: BranchPoint, observable: Observable | None) -> list[str]:
     if observable is None:
         return [f"{v:.6g} ± {e:.2g}" for v, e in zip(point.x, point.x_stderr, strict=True)]
@@ -286,15 +297,13 @@ def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
                 plot_with_reference(branch, model, registry, args.plot, args.observable)
         if args.json:
             continue
-        which = "" if len(runs) == 1 else f" run {number} of {len(runs)}"
-        print(f"{args.log}{which}: {_summary(branch)}")
+        print(f"{args.log}{_which(number, len(runs))}: {_summary(branch)}")
         _print_branch(branch, _coarse_names(model, dim),
                       Observable.of_model(model, dim, args.observable))
     if args.plot and len(runs) > 1:
         _plot_curves(args.log, [trace_config(run) for run in runs], shown, registry, args.plot)
-    if args.json:  # a trace's branch; a list of them for a log of several runs
-        plain = [serialize.to_plain(branch) for branch in shown]
-        print(json.dumps(plain[0] if len(plain) == 1 else plain, indent=1))
+    if args.json:  # the schema of `trace --json`
+        _print_one_or_list(shown)
     return 0
 
 
@@ -328,15 +337,14 @@ def _report_json(report: ReplayReport) -> dict[str, Any]:
 def cmd_replay(args: argparse.Namespace, registry: Registry) -> int:
     reports = check_replays(args.log, registry=registry)
     matched = all(report.matched for report in reports)
-    if args.json:  # one report; a list of them for a log of several runs
-        plain = [_report_json(report) for report in reports]
-        print(json.dumps(plain[0] if len(plain) == 1 else plain, indent=1))
+    if args.json:
+        _print_one_or_list([_report_json(report) for report in reports])
         return 0 if matched else 1
     for number, report in enumerate(reports, start=1):
         verdict = ("decisions match the log: every record identical" if report.matched
                    else "the replay DIFFERS from the log")
-        which = "" if len(reports) == 1 else f" run {number} of {len(reports)}"
-        print(f"{args.log}{which}: replayed without simulating; {verdict}")
+        print(f"{args.log}{_which(number, len(reports))}: replayed without simulating; "
+              f"{verdict}")
         width = max(len(topic) for topic in report.recorded | report.replayed)
         print(f"  {'topic'.ljust(width)}  recorded  replayed")
         for topic in report.recorded | report.replayed:
@@ -412,13 +420,11 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
     simulated = read_log(out).counts().get("coarse_step", 0) - recorded
     print(f"{args.log}: replayed {_plural(recorded, 'recorded coarse step')}, simulated "
           f"{simulated} more; the whole run is in {out}", file=sys.stderr)
-    if args.json:  # the branch; a list of them for a log of several runs
-        plain = [serialize.to_plain(branch) for branch in branches]
-        print(json.dumps(plain[0] if len(plain) == 1 else plain, indent=1))
+    if args.json:
+        _print_one_or_list(branches)
         return 0
     for number, branch in enumerate(branches, start=1):
-        which = "" if len(branches) == 1 else f" run {number} of {len(branches)}"
-        print(f"{out}{which}: {_summary(branch)}")
+        print(f"{out}{_which(number, len(branches))}: {_summary(branch)}")
     return 0
 
 
