@@ -70,7 +70,7 @@ def hopf_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
 def test_a_fold_curve_log_holds_the_trace_and_the_curve_with_its_cusp(fold_log) -> None:
     log, written = fold_log
     run_log = read_log(log)
-    assert not run_log.truncated and run_log.format["format_version"] == "7"
+    assert not run_log.truncated and run_log.format["format_version"] == "8"
     command = log_command(run_log)
     assert isinstance(command, Command) and command.name == "fold-curve"
     assert command.arguments["second"] == "gamma" and "out" not in command.arguments
