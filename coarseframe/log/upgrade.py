@@ -3,7 +3,12 @@
 Format 7 (:func:`_format_6`): a stochastic model's point, once linearized at itself (by the
 fold detector or for a retry's tangent), keeps that linearization
 (``reuse_point_linearizations``), and a noisy fold whose refinement leaves a bracket whose
-tangents show no turn is fitted to all the points around it (``refine_by_points``).
+tangents show no turn is fitted to all the points around it (``refine_by_points``). A log
+may hold several runs, each from its ``config`` record to the next (the one-parameter trace
+and the curves of ``fold-curve`` and ``hopf-curve``, after a ``Command`` record naming the
+command), and a run's config describe a two-parameter curve's map (``TraceConfig.curve``);
+older logs need no translation for that: they hold one run, and a config without ``curve``
+is a one-parameter trace's (its default, None).
 
 Format 6 (:func:`_format_5` gives older configs the options that redo what they did): the
 retries of a rejected step leave the last point along its branch tangent
