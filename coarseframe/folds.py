@@ -215,6 +215,23 @@ def locate_fold(points: Sequence[BranchPoint], scaling: Scaling, seed: int = 0,
                     seed, draws, after=len(points) - 2)
 
 
+OVERTAKEN = 1.0
+"""Standard errors by which a point near a fold must lie beyond it in p to call the
+location into question (:func:`_overtaken`): a fit where none was needed only widens the
+error bar, and at 2 the corner-cut folds of a Newton trace at 4 standard errors went
+unnoticed (tests/test_folds.py; toggle switch, benchmarks/toggle_trace.md)."""
+
+
+def _overtaken(fold: SpecialPoint, points: Sequence[BranchPoint]) -> bool:
+    """Whether one of the points around ``fold`` lies beyond it in p, in the direction p
+    turns there (the side the points' median is not on), by more than :data:`OVERTAKEN`
+    standard errors of the two: p is extremal at a fold, so the location is wrong."""
+    ps = np.array([pt.p for pt in points])
+    side = 1.0 if fold.p >= np.median(ps) else -1.0
+    errors = np.hypot([pt.p_stderr for pt in points], fold.p_stderr)
+    return bool(np.any(side * (ps - fold.p) > OVERTAKEN * errors))
+
+
 def fit_fold(points: Sequence[BranchPoint], scaling: Scaling, after: int, seed: int = 0,
              draws: int = DRAWS) -> SpecialPoint | None:
     """The fold fitted to all of ``points`` (around it, in any order), with its
@@ -258,10 +275,10 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     hyperplane is put as far beyond the fold as the moving end lies before it, so that the
     new point lands on the far side and the bracket closes from both.
 
-    With ``by_points``, where the new bracket's tangents show no turn (noisy ones near the
-    fold), the fold is fitted to every point around it so far (:func:`fit_fold`), instead of
-    the refinement ending on the old location: an extra point that lies beyond that
-    location in p proves it wrong."""
+    With ``by_points``, where a point around the fold (the bracket, the trace's last three,
+    the extra ones) lies beyond the location in p (:func:`_overtaken`: noisy tangents, a
+    bracket far from the tip), the fold is fitted to all of them (:func:`fit_fold`), its
+    error bar including the distance between the two locations."""
     scaling = context.scaling
     left, right = bracket or context.points[-2:]
     after = fold.after
@@ -293,7 +310,8 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
         if change <= context.tolerance * (1.0 + abs(fold.p)):
             break
     interpolation = 0.0 if change == math.inf else change
-    fitted = fit_fold(around, scaling, after, draws=draws) if by_points else None
+    fitted = fit_fold(around, scaling, after, draws=draws) \
+        if by_points and _overtaken(fold, around) else None
     if fitted is not None:
         interpolation = max(interpolation, abs(fitted.p - fold.p))
         fold = fitted
