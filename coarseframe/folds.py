@@ -26,6 +26,7 @@ reported standard error.
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Callable, Sequence
 
 import attrs
@@ -215,21 +216,22 @@ def locate_fold(points: Sequence[BranchPoint], scaling: Scaling, seed: int = 0,
                     seed, draws, after=len(points) - 2)
 
 
-OVERTAKEN = 1.0
-"""Standard errors by which a point near a fold must lie beyond it in p to call the
-location into question (:func:`_overtaken`): a fit where none was needed only widens the
-error bar, and at 2 the corner-cut folds of a Newton trace at 4 standard errors went
-unnoticed (tests/test_folds.py; toggle switch, benchmarks/toggle_trace.md)."""
+OVERTAKEN_ALPHA = 0.05
+"""Family-wise level of the test that a point around a fold lies beyond its location in p
+(:func:`_overtaken`)."""
 
 
 def _overtaken(fold: SpecialPoint, points: Sequence[BranchPoint]) -> bool:
-    """Whether one of the points around ``fold`` lies beyond it in p, in the direction p
-    turns there (the side the points' median is not on), by more than :data:`OVERTAKEN`
-    standard errors of the two: p is extremal at a fold, so the location is wrong."""
+    """Whether a point around ``fold`` lies beyond it in p, in the direction p turns there
+    (the side the points' median is not on), by more than their noise allows: p is
+    extremal at a fold, so the location is wrong. A one-sided test of each point's excess
+    in the standard errors of the two, at the Bonferroni level OVERTAKEN_ALPHA / n (a point
+    at the tip itself exceeds a right location by noise alone half the time)."""
     ps = np.array([pt.p for pt in points])
     side = 1.0 if fold.p >= np.median(ps) else -1.0
     errors = np.hypot([pt.p_stderr for pt in points], fold.p_stderr)
-    return bool(np.any(side * (ps - fold.p) > OVERTAKEN * errors))
+    limit = statistics.NormalDist().inv_cdf(1 - OVERTAKEN_ALPHA / len(points))
+    return bool(np.any(side * (ps - fold.p) > limit * errors))
 
 
 def fit_fold(points: Sequence[BranchPoint], scaling: Scaling, after: int, seed: int = 0,
@@ -260,6 +262,11 @@ def _located(local: list[BranchPoint],
                         p_stderr=float(spread[-1]), after=after, detector=KIND)
 
 
+def _same_place(a: BranchPoint, b: BranchPoint) -> bool:
+    """Whether two points are one (a bracket's end may be a copy, linearized again)."""
+    return a.p == b.p and np.array_equal(a.x, b.x)
+
+
 def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
                 draws: int = DRAWS, two_sided: bool = False,
                 bracket: tuple[BranchPoint, BranchPoint] | None = None,
@@ -284,8 +291,8 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     after = fold.after
     change = math.inf
     moved: list[bool] = []  # per refinement: whether the right end was replaced
-    around = [*(pt for pt in context.points[-3:] if pt is not left and pt is not right),
-              left, right]
+    around = [*(pt for pt in context.points[-3:]
+                if not any(_same_place(pt, end) for end in (left, right))), left, right]
     """The points near the fold: the bracket and the trace's last three."""
     for _ in range(refinements):
         z_left = scaling.to_scaled(stacked(left))
@@ -418,11 +425,12 @@ class FoldDetector:
         "for dense models, but flipping with that number)"))
 
     refine_by_points: bool = switch(True, doc=(
-        "noisy models: a refinement whose new bracket's tangents show no turn locates the "
-        "fold from the quadratic through the old bracket's ends and the extra point (a "
-        "noisy Newton step can cut the corner of a fold, leaving a bracket far from its tip, "
-        "and an extra point beyond the first location in p; false: the refinement ends "
-        "with the first location)"))
+        "noisy models: where a point around a refined fold (its bracket, the trace's last "
+        "three, the extra points) lies beyond it in p by more than the noise allows "
+        "(one-sided, 5% family-wise), the fold is fitted by least squares to all of them, "
+        "its error bar including the distance between the two locations (a noisy Newton "
+        "step can cut the corner of a fold, leaving a bracket far from its tip; false: "
+        "the refined location stands)"))
     relinearize: bool = switch(True, doc=(
         "noisy models: the two points either side of a fold are linearized again at "
         "themselves before it is located, pooled with the linearization they carry where "

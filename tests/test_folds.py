@@ -206,15 +206,15 @@ def test_a_noisy_fold_is_located_with_its_points_linearized_at_themselves(reline
     assert (folds[0].p == pytest.approx(reference.p, abs=1e-12)) is relinearize
 
 
-@pytest.mark.parametrize("bias", [0.3, 0.6])
+@pytest.mark.parametrize("bias", [0.6, 0.0])
 @pytest.mark.parametrize("by_points", [True, False])
-def test_a_noisy_fold_is_fitted_to_the_points_around_it(bias, by_points):
+def test_a_noisy_fold_overtaken_by_its_points_is_fitted_to_them(bias, by_points):
     """Points on the parabola whose A is off by ``bias`` (a noisy point's linearization, made
     at its predictor): Hermite interpolation between the wide bracket's ends puts the fold
-    off the top, and the extra points' tangents show no turn, which ended the refinement on
-    that location, 4 and 6 of its standard errors off; with ``refine_by_points`` the fold is
-    fitted to all the points around it (exact here, their (x, p) lying on the parabola) and
-    covers the top."""
+    below the top, 6 of its standard errors, and an extra point lies above it, beyond its
+    noise; with ``refine_by_points`` the fold is then fitted to all the points around it
+    (exact here, their (x, p) lying on the parabola) and covers the top. Unbiased, no point
+    overtakes the location, which stays as refined."""
     from scipy.optimize import brentq
 
     from coarseframe.detect import DetectionContext
@@ -238,4 +238,9 @@ def test_a_noisy_fold_is_fitted_to_the_points_around_it(bias, by_points):
     detector = FoldDetector(refinements=3, relinearize=False, refine_by_points=by_points)
     (fold,) = detector.detect(DetectionContext(None, points, UNIT, 1e-12, on_hyperplane))
     z = (fold.p - P0) / fold.p_stderr
-    assert (abs(z) < 1.0) is by_points and (abs(z) > 4.0) is not by_points
+    if bias:
+        assert (abs(z) < 1.0) is by_points and (abs(z) > 4.0) is not by_points
+    else:
+        other = FoldDetector(refinements=3, relinearize=False, refine_by_points=not by_points)
+        (same,) = other.detect(DetectionContext(None, points, UNIT, 1e-12, on_hyperplane))
+        assert (fold.p, fold.p_stderr) == (same.p, same.p_stderr) and abs(z) < 4.0

@@ -28,8 +28,7 @@ point's tangent (``retry_along_tangent``), jumps to another branch are refused
 points refused (``max_point_noise``), noisy folds located on linearizations at their
 bracket's points (``relinearize``), the stochastic perturbation is capped (``max_step``);
 7: a noisy point linearized at itself keeps that linearization (``reuse_point_linearizations``),
-a noisy fold's refinement fits all the points around it where its bracket's tangents fail
-(``refine_by_points``), several runs in one log, each from its ``config`` record (the
+a noisy fold that a point around it overtakes in p is fitted to them (``refine_by_points``), several runs in one log, each from its ``config`` record (the
 two-parameter commands' trace and curves, after a ``Command`` record), and a config's
 ``curve`` (the timestepper is a two-parameter curve's map)
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""

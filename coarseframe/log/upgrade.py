@@ -2,8 +2,8 @@
 
 Format 7 (:func:`_format_6`): a stochastic model's point, once linearized at itself (by the
 fold detector or for a retry's tangent), keeps that linearization
-(``reuse_point_linearizations``), and a noisy fold whose refinement leaves a bracket whose
-tangents show no turn is fitted to all the points around it (``refine_by_points``). A log
+(``reuse_point_linearizations``), and a noisy fold that a point around it overtakes in p
+is fitted to all those points (``refine_by_points``). A log
 may hold several runs, each from its ``config`` record to the next (the one-parameter trace
 and the curves of ``fold-curve`` and ``hopf-curve``, after a ``Command`` record naming the
 command), and a run's config describe a two-parameter curve's map (``TraceConfig.curve``);
@@ -338,14 +338,14 @@ noisy point was linearized at itself anew each time the fold detector or a retry
 
 
 _FORMAT_6_FOLD = {"refine_by_points": False}
-"""Fold detector option added with format 7, likewise: a noisy fold's refinement ended on
-its first location where the new bracket's tangents showed no turn."""
+"""Fold detector option added with format 7, likewise: a noisy fold stood as refined, however
+far a point around it lay beyond it in p."""
 
 
 def _format_6(data: Any) -> Any:
     """A config of format 6 or older linearized a noisy point at itself each time it was
-    asked to, and ended a noisy fold's refinement where the new bracket's tangents showed no
-    turn: its continuator and its fold detector say so explicitly."""
+    asked to, and kept a noisy fold as refined: its continuator and its fold detector say so
+    explicitly."""
     if not _arclength_config(data):
         return data
     return {**data, "continuator_params": {**_FORMAT_6_CONTINUATION,
