@@ -33,10 +33,12 @@ def test_the_fixture_is_a_format_2_log(old_log: Path) -> None:
     assert (len(branch.points), branch.stop_reason) == FIXTURES[old_log.name]
 
 
+@pytest.mark.written_kernel
 def test_replay_matches_every_record(old_log: Path) -> None:
     assert_replays_every_record(old_log)
 
 
+@pytest.mark.written_kernel
 def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
     assert_resumes_from_its_first_half(old_log, tmp_path)
 
@@ -57,7 +59,7 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
     assert config.detectors[0].params == {"two_sided": False, "missed_turns": False,
-                                          "parity": False, "relinearize": False}
+                                          "parity": False, "refine_by_points": False, "relinearize": False}
 
 
 def test_a_format_4_config_names_the_default_detectors_with_their_old_options() -> None:
@@ -71,14 +73,14 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
-        ("fold", {"relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
-        "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
-    assert record(config, 7) == config
+        "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
+    assert record(config, 8) == config
 
 
 def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap() -> None:
@@ -93,10 +95,10 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"relinearize": False}), ("hopf", {})]
+        ("fold", {"refine_by_points": False, "relinearize": False}), ("hopf", {})]
     assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
-        "max_point_noise": 0.0}
+        "max_point_noise": 0.0, "reuse_point_linearizations": False}
     assert (read["estimator"]["name"], read["estimator"]["params"]) == (
         "slow-subspace", {"max_step": 0.0})
     named = {**config, "estimator": {TYPE_KEY: "coarseframe.run:Choice",
@@ -107,9 +109,28 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     assert record(other, 5) == other
 
 
-def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None:
-    """Format 7 made LQR the design of a stochastic model's loop where a ``feedback`` trace
-    gives no designer and no poles (``noisy_lqr``): a format-6 feedback config gets the
+def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> None:
+    """Format 7 kept a noisy point's own linearization once made, and fitted a noisy fold to
+    the points around it where its refinement's tangents fail: a format-6 config of a
+    shipped continuator gets the options that redo what it did; its own settings stay."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
+              "continuator": "feedback", "continuator_params": {"step": 0.5}}
+    read = record(config, 6)
+    assert read["continuator_params"] == {"step": 0.5, "reuse_point_linearizations": False,
+                                          "noisy_lqr": False}
+    assert [(d["name"], d["params"]) for d in read["detectors"]] == [
+        ("fold", {"refine_by_points": False}), ("hopf", {})]
+    assert record(config, 8) == config
+    other = {**config, "continuator": "my-plugin-continuator"}
+    assert record(other, 6) == other
+
+
+def test_a_format_7_feedback_config_places_poles_for_stochastic_models() -> None:
+    """Format 8 made LQR the design of a stochastic model's loop where a ``feedback`` trace
+    gives no designer and no poles (``noisy_lqr``): a format-7 feedback config gets the
     option that redoes its pole placement; its own settings, other continuators' configs and
     today's configs stay as they are."""
     from coarseframe.log.upgrade import record
@@ -117,12 +138,12 @@ def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "co-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
-    assert record(config, 6)["continuator_params"] == {"step": 0.5, "noisy_lqr": False}
+    assert record(config, 7)["continuator_params"] == {"step": 0.5, "noisy_lqr": False}
     chosen = {**config, "continuator_params": {"noisy_lqr": True}}
-    assert record(chosen, 6)["continuator_params"] == {"noisy_lqr": True}
+    assert record(chosen, 7)["continuator_params"] == {"noisy_lqr": True}
     newton = {**config, "continuator": "newton"}
-    assert record(newton, 6) == newton
-    assert record(config, 7) == config
+    assert record(newton, 7) == newton
+    assert record(config, 8) == config
     assert "noisy_lqr" in record(config, 2)["continuator_params"]
 
 

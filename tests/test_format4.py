@@ -41,10 +41,12 @@ def test_the_configuration_names_the_format_4_feedback(old_log: Path) -> None:
         "finish": 0.0, "secant_memory": 1, "slow_fallback": False}
 
 
+@pytest.mark.written_kernel
 def test_replay_matches_every_record(old_log: Path) -> None:
     assert_replays_every_record(old_log)
 
 
+@pytest.mark.written_kernel
 def test_resume_of_a_cut_log_gives_its_branch(old_log: Path, tmp_path: Path) -> None:
     assert_resumes_from_its_first_half(old_log, tmp_path)
 
@@ -64,10 +66,11 @@ def test_a_format_4_feedback_config_with_a_chosen_designer_reads_back_as_it_ran(
                                           "slow_fallback": False, "slow_chord": False,
                                           "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
-                                          "max_point_noise": 0.0, "noisy_lqr": False}
+        "max_point_noise": 0.0, "reuse_point_linearizations": False,
+        "noisy_lqr": False}
     assert read["designer"]["params"] == {"poles": [0.5, 0.4], "slow_fallback": False}
     newton = serialize.to_jsonable(TraceConfig(model="cubic", continuator="newton", seed=1))
     assert record(newton, 4)["continuator_params"] == {
         "slow_chord": False, "krylov": 0, "retry_along_tangent": False, "refuse_jumps": False,
         "detector_retries": False,
-        "max_point_noise": 0.0}
+        "max_point_noise": 0.0, "reuse_point_linearizations": False}

@@ -17,6 +17,7 @@ uninterrupted run would have, and the resumed branch equals the uninterrupted on
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -27,11 +28,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.errors import ControllabilityError, InputError, SimulatorError
+from coarseframe.errors import ControllabilityError, InputError, SimulatorError, check_range
 from coarseframe.log.format import LogError
 from coarseframe.log.reader import RunLog, read_log
 from coarseframe.log.recorder import Recorder
-from coarseframe.log.show import final_stop, trace_config
+from coarseframe.log.show import final_stop, split_runs, trace_config
 from coarseframe.observe import TOPICS, Collect, Observer
 from coarseframe.plugins import Registry
 from coarseframe.protocols import Designer, Timestepper, Vector
@@ -44,7 +45,7 @@ from coarseframe.results import (
     SpecialPoint,
     Stop,
 )
-from coarseframe.run import TraceConfig, run_trace
+from coarseframe.run import TraceConfig, blas_kernels, run_trace
 
 LogSource = str | os.PathLike[str] | RunLog
 """A log file, or a log already read with :func:`~coarseframe.log.read_log`."""
@@ -166,9 +167,19 @@ def replay_timestepper(run_log: RunLog, *, live: bool = False,
 
 
 def _rerun(run_log: RunLog, phi: ReplayTimestepper, registry: Registry,
-           observers: Sequence[Observer]) -> Branch:
-    branch = run_trace(trace_config(run_log), registry=registry, observers=observers, phi=phi)
-    phi.check_exhausted()
+           observers: Sequence[Observer], config: TraceConfig | None = None) -> Branch:
+    config = config or trace_config(run_log)
+    try:
+        branch = run_trace(config, registry=registry, observers=observers, phi=phi)
+        phi.check_exhausted()
+    except LogError as exc:
+        written, here = config.versions.get("blas"), blas_kernels()
+        if "diverged" not in str(exc) or written in (None, here):
+            raise
+        raise LogError(f"{exc} (the log was written under BLAS {written}, this machine runs "
+                       f"{here}: kernels round differently, and a trace's solves near a fold "
+                       "amplify that; replay on a machine with the log's kernels, e.g. "
+                       "OPENBLAS_CORETYPE set to them, where the CPU can run them)") from exc
     return branch
 
 
@@ -210,7 +221,7 @@ class ReplayReport:
         return not self.mismatches
 
 
-def _comparable(record: Any) -> Any:
+def comparable(record: Any) -> Any:
     """Package versions are provenance of the machine, not a decision: left out."""
     return attrs.evolve(record, versions={}) if isinstance(record, TraceConfig) else record
 
@@ -231,8 +242,8 @@ def as_recorded(new: Any, old: Any) -> Any:
 
 
 def _mismatch(topic: str, recorded: Sequence[Any], replayed: Sequence[Any]) -> str | None:
-    recorded = [_comparable(r) for r in recorded]
-    replayed = [_comparable(r) for r in replayed]
+    recorded = [comparable(r) for r in recorded]
+    replayed = [comparable(r) for r in replayed]
     for number, (old, new) in enumerate(zip(recorded, replayed, strict=False), start=1):
         if old != as_recorded(new, old):
             return f"{topic}: record {number} differs ({type(old).__name__})"
@@ -260,13 +271,33 @@ def check_replay(source: LogSource, *, registry: Registry | None = None) -> Repl
                         mismatches=mismatches)
 
 
+def check_replays(source: LogSource, *, registry: Registry | None = None
+                  ) -> tuple[ReplayReport, ...]:
+    """:func:`check_replay` for each run of a log (one report per run, in order: a
+    two-parameter command's log holds its trace and its curves).
+
+    :raises LogError: as :func:`replay`, for the first run that fails.
+    """
+    runs = split_runs(_read(source))
+    reports = []
+    for number, run in enumerate(runs, start=1):
+        try:
+            reports.append(check_replay(run, registry=registry))
+        except LogError as exc:
+            if len(runs) == 1:
+                raise
+            raise LogError(f"run {number} of {len(runs)}: {exc}") from None
+    return tuple(reports)
+
+
 def _same_file(a: Path, b: Path) -> bool:
     return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
 
 
 def resume(source: LogSource, out: str | os.PathLike[str] | Recorder, *,
            registry: Registry | None = None, observers: Sequence[Observer] = (),
-           executor: str | None = None, scheduler: str | None = None) -> Branch:
+           executor: str | None = None, scheduler: str | None = None,
+           max_points: int | None = None) -> Branch:
     """Continue an interrupted trace from its log, writing the whole run to the log ``out``
     (a path, or a :class:`Recorder` made with the options wanted; it is closed at the end).
 
@@ -279,23 +310,80 @@ def resume(source: LogSource, out: str | os.PathLike[str] | Recorder, *,
     The simulated part runs on ``executor`` (None: the one the log's run used) or on the
     Dask cluster at ``scheduler``; neither changes a result.
 
+    :param max_points: continue the run to this many points (a run that stopped at its
+        ``max_points`` goes on): the resumed run is the uninterrupted run of the log's
+        configuration with this ``max_points``, which ``out``'s configuration says.
     :raises LogError: the log is unreadable or not a trace's, the replay diverged from it,
         or ``out`` is the log itself.
+    :raises InputError: ``max_points`` out of range, or fewer than the log's run reached.
     """
     run_log = _read(source)
     target = out.path if isinstance(out, Recorder) else Path(out)
+    check_target(run_log, target)
+    config = trace_config(run_log)  # refused before the new log is created
+    if max_points is not None:
+        config = with_max_points(config, max_points)
+        check_max_points(run_log, max_points)
+    with out if isinstance(out, Recorder) else Recorder(out) as recorder:
+        return resume_run(run_log, [*observers, recorder], registry=registry,
+                          executor=executor, scheduler=scheduler, config=config)
+
+
+def with_max_points(config: TraceConfig, max_points: int) -> TraceConfig:
+    """``config`` with the continuator's ``max_points`` (checked against its range)."""
+    check_range("max_points", max_points, 3, math.inf)
+    return attrs.evolve(config, continuator_params={**config.continuator_params,
+                                                    "max_points": max_points})
+
+
+def check_max_points(run_log: RunLog, max_points: int) -> None:
+    """Refuse to resume a run to fewer points than its log holds (an InputError)."""
+    reached = sum(1 for r in run_log.records("branch_point") if getattr(r, "accepted", False))
+    if max_points < reached:
+        raise InputError(f"max_points = {max_points}: the log's run already holds {reached} "
+                         f"points; give {reached} or more")
+
+
+def without_max_points(config: TraceConfig) -> TraceConfig:
+    """``config`` as :func:`comparable` compares it, ``max_points`` left out (what a resume
+    to more points may change)."""
+    params = {k: v for k, v in config.continuator_params.items() if k != "max_points"}
+    return comparable(attrs.evolve(config, continuator_params=params))
+
+
+def check_target(run_log: RunLog, target: Path) -> None:
+    """Refuse to write a resumed run over the log it resumes (:class:`LogError`)."""
     if _same_file(Path(run_log.path), target):
         raise LogError(f"out = {str(target)!r} is the log being resumed; write the resumed "
                        "run to another file")
+
+
+def resume_run(run_log: RunLog, observers: Sequence[Observer], *,
+               registry: Registry | None = None, executor: str | None = None,
+               scheduler: str | None = None, config: TraceConfig | None = None) -> Branch:
+    """Continue the one run ``run_log`` holds (a log of one run, or one of
+    :func:`~coarseframe.log.show.split_runs`) as :func:`resume` does, announcing every record
+    to ``observers`` (a recorder among them, last: the others see what it failed on).
+
+    :param config: the configuration to run (default: the log's); one that differs from it
+        in ``max_points`` only continues a run that stopped there.
+    :raises InputError: ``config`` asks for fewer points than the log's run reached.
+    """
     registry = registry or Registry()
-    live = final_stop(run_log) is None
-    with (replay_timestepper(run_log, live=live, registry=registry, executor=executor,
-                             scheduler=scheduler) as phi,
-          out if isinstance(out, Recorder) else Recorder(out) as recorder):
-        everyone = [*observers, recorder]  # observers first: they see what the log failed on
-        for observer in everyone:
+    recorded = trace_config(run_log)
+    config = attrs.evolve(config or recorded, versions=recorded.versions)  # whose kernels
+    if without_max_points(config) != without_max_points(recorded):
+        raise LogError(f"{run_log.path!r}: resume can change only max_points of its run's "
+                       "configuration")
+    wanted = config.continuator_params.get("max_points")
+    if comparable(config) != comparable(recorded) and wanted is not None:
+        check_max_points(run_log, wanted)
+    live = final_stop(run_log) is None or comparable(config) != comparable(recorded)
+    with replay_timestepper(run_log, live=live, registry=registry, executor=executor,
+                            scheduler=scheduler) as phi:
+        for observer in observers:
             phi.observers.attach(observer)
-        return _rerun(run_log, phi, registry, everyone)
+        return _rerun(run_log, phi, registry, observers, config)
 
 
 @attrs.frozen

@@ -1,9 +1,19 @@
 """Logs of older format versions, read in today's record vocabulary.
 
-Format 7 (:func:`_format_6` gives older configs the option that redoes what they did): the
+Format 8 (:func:`_format_7` gives older configs the option that redoes what they did): the
 ``feedback`` continuator designs a stochastic model's loop by LQR with default weights where
 no designer and no poles were given (``noisy_lqr``); before, by pole placement at the
 default poles, as for exact models.
+
+Format 7 (:func:`_format_6`): a stochastic model's point, once linearized at itself (by the
+fold detector or for a retry's tangent), keeps that linearization
+(``reuse_point_linearizations``), and a noisy fold that a point around it overtakes in p
+is fitted to all those points (``refine_by_points``). A log
+may hold several runs, each from its ``config`` record to the next (the one-parameter trace
+and the curves of ``fold-curve`` and ``hopf-curve``, after a ``Command`` record naming the
+command), and a run's config describe a two-parameter curve's map (``TraceConfig.curve``);
+older logs need no translation for that: they hold one run, and a config without ``curve``
+is a one-parameter trace's (its default, None).
 
 Format 6 (:func:`_format_5` gives older configs the options that redo what they did): the
 retries of a rejected step leave the last point along its branch tangent
@@ -115,7 +125,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_4(data)
     if version < 6:
         data = _format_5(data)
-    return _format_6(data) if version < 7 else data
+    if version < 7:
+        data = _format_6(data)
+    return _format_7(data) if version < 8 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
@@ -327,15 +339,36 @@ def _format_5(data: Any) -> Any:
             "continuator_params": params}
 
 
-_FORMAT_6_FEEDBACK = {"noisy_lqr": False}
-"""``feedback`` option added with format 7, at the value that redoes what format 6 did: pole
-placement at the default poles for stochastic models too."""
+_FORMAT_6_CONTINUATION = {"reuse_point_linearizations": False}
+"""Continuation option added with format 7, at the value that redoes what format 6 did: a
+noisy point was linearized at itself anew each time the fold detector or a retry asked."""
+
+
+_FORMAT_6_FOLD = {"refine_by_points": False}
+"""Fold detector option added with format 7, likewise: a noisy fold stood as refined, however
+far a point around it lay beyond it in p."""
 
 
 def _format_6(data: Any) -> Any:
-    """A ``feedback`` config of format 6 or older designed a stochastic model's loop by pole
+    """A config of format 6 or older linearized a noisy point at itself each time it was
+    asked to, and kept a noisy fold as refined: its continuator and its fold detector say so
+    explicitly."""
+    if not _arclength_config(data):
+        return data
+    return {**data, "continuator_params": {**_FORMAT_6_CONTINUATION,
+                                           **(data.get("continuator_params") or {})},
+            "detectors": _detectors_with(data, {"fold": _FORMAT_6_FOLD})}
+
+
+_FORMAT_7_FEEDBACK = {"noisy_lqr": False}
+"""``feedback`` option added with format 8, at the value that redoes what format 7 did: pole
+placement at the default poles for stochastic models too."""
+
+
+def _format_7(data: Any) -> Any:
+    """A ``feedback`` config of format 7 or older designed a stochastic model's loop by pole
     placement, as an exact model's: it says so explicitly (its own settings stay)."""
     if not (_arclength_config(data) and data.get("continuator") == "feedback"):
         return data
-    params = {**_FORMAT_6_FEEDBACK, **(data.get("continuator_params") or {})}
+    params = {**_FORMAT_7_FEEDBACK, **(data.get("continuator_params") or {})}
     return {**data, "continuator_params": params}
