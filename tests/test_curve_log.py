@@ -21,6 +21,7 @@ from coarseframe.cli import main
 from coarseframe.codim2 import CurveMap, FoldCurve, HopfCurve
 from coarseframe.errors import InputError
 from coarseframe.log import LogError, read_log
+from coarseframe.log.format import FORMAT_VERSION
 from coarseframe.log.replay import check_replays, resume
 from coarseframe.log.show import branch_from_run_log, log_command, split_runs, trace_config
 from coarseframe.results import Branch, SpecialPoint
@@ -70,7 +71,7 @@ def hopf_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
 def test_a_fold_curve_log_holds_the_trace_and_the_curve_with_its_cusp(fold_log) -> None:
     log, written = fold_log
     run_log = read_log(log)
-    assert not run_log.truncated and run_log.format["format_version"] == "7"
+    assert not run_log.truncated and run_log.format["format_version"] == str(FORMAT_VERSION)
     command = log_command(run_log)
     assert isinstance(command, Command) and command.name == "fold-curve"
     assert command.arguments["second"] == "gamma" and "out" not in command.arguments
