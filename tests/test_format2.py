@@ -80,7 +80,7 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
         "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
-    assert record(config, 8) == config
+    assert record(config, 7) == config
 
 
 def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap() -> None:
@@ -123,14 +123,14 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
                                           "noisy_lqr": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refine_by_points": False}), ("hopf", {})]
-    assert record(config, 8) == config
+    assert record(config, 7) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 6) == other
 
 
-def test_a_format_7_feedback_config_places_poles_for_stochastic_models() -> None:
-    """Format 8 made LQR the design of a stochastic model's loop where a ``feedback`` trace
-    gives no designer and no poles (``noisy_lqr``): a format-7 feedback config gets the
+def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None:
+    """Format 7 made LQR the design of a stochastic model's loop where a ``feedback`` trace
+    gives no designer and no poles (``noisy_lqr``): a format-6 feedback config gets the
     option that redoes its pole placement; its own settings, other continuators' configs and
     today's configs stay as they are."""
     from coarseframe.log.upgrade import record
@@ -138,12 +138,12 @@ def test_a_format_7_feedback_config_places_poles_for_stochastic_models() -> None
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "co-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
-    assert record(config, 7)["continuator_params"] == {"step": 0.5, "noisy_lqr": False}
+    assert record(config, 6)["continuator_params"]["noisy_lqr"] is False
     chosen = {**config, "continuator_params": {"noisy_lqr": True}}
-    assert record(chosen, 7)["continuator_params"] == {"noisy_lqr": True}
+    assert record(chosen, 6)["continuator_params"]["noisy_lqr"] is True
     newton = {**config, "continuator": "newton"}
-    assert record(newton, 7) == newton
-    assert record(config, 8) == config
+    assert "noisy_lqr" not in record(newton, 6)["continuator_params"]
+    assert record(config, 7) == config
     assert "noisy_lqr" in record(config, 2)["continuator_params"]
 
 

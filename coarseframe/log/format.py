@@ -15,7 +15,7 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 8
+FORMAT_VERSION = 7
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
@@ -28,11 +28,12 @@ point's tangent (``retry_along_tangent``), jumps to another branch are refused
 points refused (``max_point_noise``), noisy folds located on linearizations at their
 bracket's points (``relinearize``), the stochastic perturbation is capped (``max_step``);
 7: a noisy point linearized at itself keeps that linearization (``reuse_point_linearizations``),
-a noisy fold that a point around it overtakes in p is fitted to them (``refine_by_points``), several runs in one log, each from its ``config`` record (the
-two-parameter commands' trace and curves, after a ``Command`` record), and a config's
-``curve`` (the timestepper is a two-parameter curve's map); 8: the ``feedback`` continuator
-designs a stochastic model's loop by LQR where no designer or poles are given
-(``noisy_lqr``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+a noisy fold that a point around it overtakes in p is fitted to them (``refine_by_points``),
+the ``feedback`` continuator designs a stochastic model's loop by LQR where no designer or
+poles are given (``noisy_lqr``), several runs in one log, each from its ``config`` record
+(the two-parameter commands' trace and curves, after a ``Command`` record), and a config's
+``curve`` (the timestepper is a two-parameter curve's map)
+(see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

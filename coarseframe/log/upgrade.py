@@ -1,15 +1,12 @@
 """Logs of older format versions, read in today's record vocabulary.
 
-Format 8 (:func:`_format_7` gives older configs the option that redoes what they did): the
-``feedback`` continuator designs a stochastic model's loop by LQR with default weights where
-no designer and no poles were given (``noisy_lqr``); before, by pole placement at the
-default poles, as for exact models.
-
 Format 7 (:func:`_format_6`): a stochastic model's point, once linearized at itself (by the
 fold detector or for a retry's tangent), keeps that linearization
 (``reuse_point_linearizations``), and a noisy fold that a point around it overtakes in p
-is fitted to all those points (``refine_by_points``). A log
-may hold several runs, each from its ``config`` record to the next (the one-parameter trace
+is fitted to all those points (``refine_by_points``); the ``feedback`` continuator designs a
+stochastic model's loop by LQR with default weights where no designer and no poles were
+given (``noisy_lqr``; before, by pole placement at the default poles). A log may hold
+several runs, each from its ``config`` record to the next (the one-parameter trace
 and the curves of ``fold-curve`` and ``hopf-curve``, after a ``Command`` record naming the
 command), and a run's config describe a two-parameter curve's map (``TraceConfig.curve``);
 older logs need no translation for that: they hold one run, and a config without ``curve``
@@ -125,9 +122,7 @@ def record(data: Any, version: int) -> Any:
         data = _format_4(data)
     if version < 6:
         data = _format_5(data)
-    if version < 7:
-        data = _format_6(data)
-    return _format_7(data) if version < 8 else data
+    return _format_6(data) if version < 7 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
@@ -349,26 +344,20 @@ _FORMAT_6_FOLD = {"refine_by_points": False}
 far a point around it lay beyond it in p."""
 
 
+_FORMAT_6_FEEDBACK = {"noisy_lqr": False}
+"""``feedback`` option added with format 7, likewise: pole placement at the default poles
+for stochastic models too."""
+
+
 def _format_6(data: Any) -> Any:
     """A config of format 6 or older linearized a noisy point at itself each time it was
-    asked to, and kept a noisy fold as refined: its continuator and its fold detector say so
-    explicitly."""
+    asked to, kept a noisy fold as refined, and (``feedback``) designed a stochastic model's
+    loop by pole placement, as an exact model's: its continuator and its fold detector say so
+    explicitly (its own settings stay)."""
     if not _arclength_config(data):
         return data
-    return {**data, "continuator_params": {**_FORMAT_6_CONTINUATION,
+    options = {**_FORMAT_6_CONTINUATION,
+               **(_FORMAT_6_FEEDBACK if data.get("continuator") == "feedback" else {})}
+    return {**data, "continuator_params": {**options,
                                            **(data.get("continuator_params") or {})},
             "detectors": _detectors_with(data, {"fold": _FORMAT_6_FOLD})}
-
-
-_FORMAT_7_FEEDBACK = {"noisy_lqr": False}
-"""``feedback`` option added with format 8, at the value that redoes what format 7 did: pole
-placement at the default poles for stochastic models too."""
-
-
-def _format_7(data: Any) -> Any:
-    """A ``feedback`` config of format 7 or older designed a stochastic model's loop by pole
-    placement, as an exact model's: it says so explicitly (its own settings stay)."""
-    if not (_arclength_config(data) and data.get("continuator") == "feedback"):
-        return data
-    params = {**_FORMAT_7_FEEDBACK, **(data.get("continuator_params") or {})}
-    return {**data, "continuator_params": params}
