@@ -79,6 +79,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _nonzero(text: str) -> float:
+    value = _finite(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError("expected a nonzero number")
+    return value
+
+
 def _timeout(text: str) -> float | None:
     """``--timeout``: positive seconds, or ``none`` to lift the model's own timeout."""
     return None if text.strip().lower() == "none" else _positive(text)
@@ -494,9 +501,46 @@ def _nearest(branch: Branch, kind: str, near: float | None, what: str) -> Specia
     return min(found, key=lambda f: abs(f.p - (found[0].p if near is None else near)))
 
 
+def cmd_fold_sweep(args: argparse.Namespace, registry: Registry) -> int:
+    """Trace the branch, then sweep its two folds in --second to their cusp (stochastic
+    models, or --sweep): fold points with standard errors, the cusp fitted."""
+    from coarseframe.log.outputs import check_outputs, writing
+    from coarseframe.sweep import FoldSweep, sweep_fold_curve
+
+    check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
+    model = registry.create("timestepper", args.model, **parse_assignments(args.params))
+    options = parse_assignments(args.options, flag="--option")
+    sweep = FoldSweep.from_options(step=args.step, **options)
+    branch, result = sweep_fold_curve(
+        model, args.second, p_range=tuple(args.p_range) if args.p_range else None,
+        near=args.near, seed=args.seed, executor=executor_choice(args),
+        scheduler=args.scheduler, sweep=sweep)
+    curve = result.curve
+    names = (*model.coarse_names, model.parameter)
+    start = ", ".join(f"{f[0].p:.6g}" for f in result.folds)
+    print(f"{args.model}: the fold(s) at {model.parameter} = {start} swept in {args.second}: "
+          f"{len(curve.points)} fold points at {len(result.values)} values "
+          f"({len(result.tried)} local traces' values tried), stopped: {curve.stop_reason}; "
+          f"{branch.coarse_steps} + {curve.coarse_steps} coarse steps (branch + sweep); "
+          f"seed entropy {result.entropy}", file=sys.stderr)
+    _report(curve, names, args.json)
+    if args.plot:
+        from coarseframe import plot
+
+        with writing("--plot", args.plot):
+            plot.save(plot.plot_branch(curve, observable=model.parameter, coarse_names=names),
+                      args.plot)
+    return 0
+
+
 def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
     """Trace the branch (Newton, the model's trace range), take its fold nearest --near and
-    continue it in --second through its cusp; both runs go to the log --out."""
+    continue it in --second through its cusp; both runs go to the log --out. A stochastic
+    model's (or with --sweep, --step or --option) by the sweep of :mod:`coarseframe.sweep`,
+    which writes no log."""
+    if args.sweep or args.step is not None or args.options or registry.create(
+            "timestepper", args.model, **parse_assignments(args.params)).stochastic:
+        return cmd_fold_sweep(args, registry)
     from coarseframe.codim2 import FoldCurve
     from coarseframe.log.commands import record_runs
     from coarseframe.log.outputs import check_outputs, writing
@@ -824,9 +868,21 @@ def build_parser() -> argparse.ArgumentParser:
     trace.set_defaults(run=cmd_trace)
 
     curve = commands.add_parser(
-        "fold-curve", help="a fold continued in a second parameter, through its cusp "
-                           "(deterministic models)")
+        "fold-curve", help="a fold continued in a second parameter, through its cusp: "
+                           "exactly for deterministic models, by a sweep with confidence "
+                           "bands for stochastic ones")
     _add_curve_arguments(curve, "fold")
+    curve.add_argument("--sweep", action="store_true",
+                       help="sweep the second parameter, locating both folds by local traces "
+                            "(the default for stochastic models; docs/two-parameter.md)")
+    curve.add_argument("--step", type=_nonzero, metavar="D",
+                       help="sweep: change of the second parameter between local traces, its "
+                            "sign the direction (implies --sweep; default: automatic)")
+    curve.add_argument("--option", dest="options", action="append", default=[],
+                       metavar="NAME=VALUE",
+                       help="sweep option (implies --sweep): steps, first_step, approach, "
+                            "spread, max_points, halvings, max_values, fit_values, cusp_terms, "
+                            "polish, polish_iterations (docs/two-parameter.md), repeatable")
     curve.add_argument("--json", metavar="FILE", help="write the fold curve as JSON")
     curve.add_argument("--plot", type=png_argument, metavar="FILE.png",
                        help="write the fold curve: the bifurcation parameter against the "

@@ -169,6 +169,14 @@ class ContinuationConfig:
         "relinearize, or for the tangent of a retried step) keeps that linearization for "
         "the rest of the trace instead of being linearized again, 2m + 3 coarse steps each "
         "time (false: each asks anew, as before log format 7)"))
+    stop_on: tuple[str, ...] = attrs.field(
+        default=(), converter=lambda kinds: tuple(
+            k.strip() for k in (kinds.split(",") if isinstance(kinds, str) else kinds)
+            if k.strip()),
+        metadata={"doc": "kinds of special points (fold, hopf, ...) whose detection ends the "
+                         "trace, stop reason special_point: a short local trace that only "
+                         "has to locate one (empty: the trace goes on)",
+                  "accepted": "special-point kinds, comma-separated"})
     turn_from_tangent: bool = switch(True, doc=(
         "deterministic models: judge a step by the smaller of its turns from the "
         "secant and from the last point's tangent (a step that crossed a fold leaves "
@@ -423,6 +431,10 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                     reason, message = "simulator_error", str(failure)
                     break
                 log.info("a detector's solve failed, the trace goes on: %s", failure)
+            stops = [s.kind for s in found if s.kind in config.stop_on]
+            if stops:
+                reason, message = "special_point", f"{stops[0]} found (stop_on)"
+                break
             step = _next_step(step, turn, config)
             rejected, retry_from = False, None
             continue

@@ -501,6 +501,8 @@ STOP_REASONS: Mapping[str, str] = {
     "simulator_error": "the simulator failed",
     "error": "the run failed (the message says why)",
     "interrupted": "the run was interrupted",
+    "special_point": "a special point of a kind in stop_on was found",
+    "vanished": "the special points followed were found no more (past a cusp, or lost)",
 }
 """The closed set of reasons a trace stops for."""
 

@@ -1,0 +1,574 @@
+"""Fold curves of stochastic models: a sweep in the second parameter, with confidence bands.
+
+The deterministic path (:mod:`coarseframe.codim2`) continues a fold as a fixed point of a
+map whose test function is a difference quotient of A - I estimated inside each step: on a
+noisy model that nested estimate drowns. The sweep instead steps the second parameter p2 and,
+at each value, locates the fold(s) in p1 by a short local one-parameter trace of the ordinary
+continuator and fold detector, which give each fold its location and standard error (the
+band). The local trace stops once it has found the fold (``stop_on``).
+
+Each local trace starts from the previous p2's located fold and its own points: two points
+on the fold's outer side (the side away from the other fold), interpolated along the
+previous local trace at scaled distances 2h and h from the fold (h a fraction ``spread`` of
+the two folds' scaled separation), then shifted along the fold curve's slope estimated from
+the last two folds. So the sweep depends neither on the spacing of the original branch nor
+on that of its own traces. At the first value the previous trace is the one-parameter
+branch the folds were found on.
+
+Both folds of an S-curve are followed. When a local trace finds no fold, the step is halved
+(``halvings`` times) from the last value where all were found; past that the folds have
+vanished: the cusp has been passed. The cusp is then located by a weighted least-squares fit
+of its normal form to the fold pairs nearest it (:func:`fit_cusp`): the folds' p1 separation
+grows as t^(3/2) and their mid-point is smooth in t = |p2c - p2|, their state separation as
+t^(1/2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import attrs
+import numpy as np
+from numpy.typing import NDArray
+
+from coarseframe.coarse import CoarseTimestepper, ExecutorChoice
+from coarseframe.continuators import ArclengthContinuator, NewtonContinuator, Start
+from coarseframe.errors import InputError, SimulatorError
+from coarseframe.folds import FoldDetector
+from coarseframe.params import bounded, switch
+from coarseframe.steady import coarse_newton
+from coarseframe.protocols import Timestepper
+from coarseframe.results import Branch, BranchPoint, SpecialPoint
+
+Vector = NDArray[np.float64]
+
+FOLD = "fold"
+CUSP = "cusp"
+EXACT_FLOOR = 1e-9
+"""A fold's p1 standard error in the cusp fit is at least this times (1 + |p1|): the
+refinement of an exact model's fold reports its last change, which may be 0."""
+
+
+def _optional_step(value: Any) -> float | None:
+    if value is None:
+        return None
+    step = float(value)
+    if not math.isfinite(step) or step == 0:
+        raise InputError(f"step = {value!r}: a nonzero finite step of the second parameter "
+                         "(its sign sets the direction), or None for the automatic step")
+    return step
+
+
+@attrs.frozen
+class CuspFit:
+    """The cusp from the normal-form fit: p2c, p1c and the state there, with standard errors.
+
+    Attributes:
+        p2, p2_stderr: the second parameter at the cusp.
+        p1, p1_stderr: the bifurcation parameter at the cusp.
+        x, x_stderr: the state at the cusp.
+        chi2, dof: the fit's weighted residual sum of squares and its degrees of freedom (the
+            covariance is scaled by chi2 / dof where that exceeds 1).
+        values: the p2 values whose folds were fitted.
+    """
+
+    p2: float
+    p2_stderr: float
+    p1: float
+    p1_stderr: float
+    x: Vector = attrs.field(converter=lambda v: np.asarray(v, dtype=np.float64))
+    x_stderr: Vector = attrs.field(converter=lambda v: np.asarray(v, dtype=np.float64))
+    chi2: float
+    dof: int
+    values: tuple[float, ...]
+
+    def special_point(self, after: int) -> SpecialPoint:
+        """The cusp as a special point of a fold curve (x = (state, p1), p = p2)."""
+        return SpecialPoint(kind=CUSP, x=np.append(self.x, self.p1),
+                            x_stderr=np.append(self.x_stderr, self.p1_stderr), p=self.p2,
+                            p_stderr=self.p2_stderr, after=after, detector="sweep")
+
+
+@attrs.frozen
+class SweepResult:
+    """A sweep's outcome.
+
+    Attributes:
+        curve: the fold points as a branch in p2 (x = (state, p1), x_stderr their standard
+            errors, p = p2): the first fold's points in the sweep's direction, then the
+            second's back, so that the curve runs through the cusp (its special point).
+        folds: per fold followed, its located folds (x = state, p = p1) at ``values``.
+        values: the p2 values where every fold was found, in sweep order.
+        tried: every p2 value a local trace ran at.
+        cusp: the fitted cusp (None with one fold, or too few pairs).
+        entropy: the root seed the local traces' seeds were drawn from.
+    """
+
+    curve: Branch
+    folds: tuple[tuple[SpecialPoint, ...], ...]
+    values: tuple[float, ...]
+    tried: tuple[float, ...]
+    cusp: CuspFit | None
+    entropy: int
+
+
+@attrs.frozen
+class _Track:
+    """One fold followed: its located folds so far and the path leading to the last one (the
+    points of the trace that found it on its outer side, far to near, then the fold)."""
+
+    folds: tuple[SpecialPoint, ...]
+    values: tuple[float, ...]
+    path: Vector
+
+    def shift(self, p2: float) -> Vector:
+        """How far the fold moves from its last value to ``p2``, along the curve's slope
+        from its last two folds (none known at the first value: no shift)."""
+        if len(self.folds) < 2:
+            return np.zeros(len(self.path[-1]))
+        slope = (_stacked(self.folds[-1]) - _stacked(self.folds[-2])) / (
+            self.values[-1] - self.values[-2])
+        return slope * (p2 - self.values[-1])
+
+
+def _stacked(fold: SpecialPoint) -> Vector:
+    return np.append(fold.x, fold.p)
+
+
+def _along(path: Vector, distance: float, scales: Vector) -> Vector:
+    """The point at scaled arclength ``distance`` back from the path's last point (the fold),
+    linear between its points and beyond its far end along its far segment."""
+    z = path[::-1] / scales
+    walked = 0.0
+    for k in range(len(z) - 1):
+        near, far = z[k], z[k + 1]
+        length = float(np.linalg.norm(far - near))
+        if length == 0:
+            continue
+        if walked + length >= distance or k == len(z) - 2:
+            return (near + (far - near) * (distance - walked) / length) * scales
+        walked += length
+    raise InputError("a fold's path has no extent to start a local trace from")
+
+
+def _extent(path: Vector, scales: Vector) -> float:
+    """The scaled arclength of a path."""
+    return float(np.sum(np.linalg.norm(np.diff(path / scales, axis=0), axis=1)))
+
+
+def _first_tracks(branch: Branch, folds: Sequence[SpecialPoint], p2: float) -> list[_Track]:
+    """The tracks at the branch's own p2: each fold's outer side of the branch (away from the
+    other fold; with one fold, the side of its stable neighbour), far to near."""
+    points = np.array([np.append(pt.x, pt.p) for pt in branch.points])
+    tracks = []
+    for fold in folds:
+        k = fold.after
+        before, after = points[:k + 1], points[k + 1:][::-1]
+        if len(folds) == 2:
+            other = folds[1] if fold is folds[0] else folds[0]
+            outer = before if other.after > k else after
+        else:
+            outer = before if branch.points[k].stable or not len(after) else after
+        if len(outer) < 1:
+            raise InputError(f"the fold at {branch.parameter} = {fold.p:.6g} is the branch's "
+                             "end: no points on its outer side to start a sweep from")
+        tracks.append(_Track((fold,), (p2,), np.vstack([outer, _stacked(fold)])))
+    return tracks
+
+
+def _pair_key(folds: Sequence[SpecialPoint], scales: Vector) -> Vector:
+    """The two folds' scaled difference (orientation: a fold that swapped sides is another)."""
+    return (_stacked(folds[0]) - _stacked(folds[1])) / scales
+
+
+@attrs.frozen(kw_only=True)
+class FoldSweep:
+    """Fold curves by sweeping the second parameter, each fold located by a local trace (the
+    module docstring); works for stochastic and deterministic models alike."""
+
+    step: float | None = attrs.field(default=None, converter=_optional_step, metadata={
+        "doc": "change of the second parameter between local traces, its sign the direction "
+               "(None: automatic, steps toward the cusp predicted from the folds' approach)",
+        "accepted": "a nonzero number, or None"})
+    steps: int = bounded(10, 2, 1000, integer=True, doc=(
+        "automatic step: the predicted cusp is this many steps from the start"))
+    first_step: float = bounded(0.005, 0.0, 1.0, lo_open=True, doc=(
+        "automatic step: the first, as a fraction of the window ahead (or of max(1, |p2|) "
+        "when it is unbounded)"))
+    approach: float = bounded(0.5, 0.0, 1.0, lo_open=True, doc=(
+        "automatic step: at most this fraction of the distance to the predicted cusp, so "
+        "that the pairs nearest it, which the cusp fit uses, crowd toward it (down to the "
+        "uniform step / 2^halvings)"))
+    spread: float = bounded(0.25, 0.0, 0.5, lo_open=True, doc=(
+        "local traces start 2h and h before their fold on its outer side, h this fraction "
+        "of the two folds' scaled separation (of the branch's extent with one fold)"))
+    max_points: int = bounded(12, 4, 1000, integer=True, doc=(
+        "points of a local trace (it stops at its fold; none by then: the fold is lost)"))
+    halvings: int = bounded(3, 0, 20, integer=True, doc=(
+        "where a fold is not found, the step is halved this many times before the folds "
+        "count as vanished (past the cusp)"))
+    max_values: int = bounded(60, 1, 10_000, integer=True, doc=(
+        "most values of the second parameter tried"))
+    fit_values: int = bounded(6, 2, 1000, integer=True, doc=(
+        "the cusp is fitted to the fold pairs at this many values nearest it"))
+    cusp_terms: int = bounded(4, 4, 6, integer=True, doc=(
+        "parameters of the cusp's normal-form fit: 4 = p2c, p1c, the mid-point's slope and "
+        "the separation's amplitude; 5 adds the mid-point's curvature; 6 the separation's "
+        "next order (fewer where the pairs cannot determine them)"))
+    polish: bool = switch(True, doc=(
+        "each local trace's two start points, interpolated along the last trace and shifted, "
+        "are solved at their p by coarse Newton first (false: taken as they are; an "
+        "interpolated point is off the branch where the branch curves, and a start off the "
+        "branch may fail)"))
+    polish_iterations: int = bounded(8, 1, 100, integer=True, doc=(
+        "Newton updates allowed to a start point's polish"))
+    continuator: ArclengthContinuator = attrs.field(factory=NewtonContinuator, metadata={
+        "doc": "the continuator of the local traces (its p_range, max_points, stop_on and "
+               "detectors are set by the sweep)", "accepted": "an arclength continuator"})
+    detector: FoldDetector = attrs.field(factory=FoldDetector, metadata={
+        "doc": "the fold detector of the local traces", "accepted": "a fold detector"})
+
+    @classmethod
+    def from_options(cls, **options: Any) -> FoldSweep:
+        """A sweep from user options (numbers and switches; the components are Python-only),
+        an InputError naming an unknown one."""
+        accepted = [f.name for f in attrs.fields(cls) if f.name not in ("continuator",
+                                                                          "detector")]
+        unknown = sorted(set(options) - set(accepted))
+        if unknown:
+            raise InputError(f"{unknown[0]!r} is not a sweep option; accepted: "
+                             f"{', '.join(accepted)}")
+        return cls(**options)
+
+    def run(self, model: Timestepper, branch: Branch, second: str, *,
+            p_range: tuple[float, float] | None = None, window: tuple[float, float] | None = None,
+            folds: Sequence[SpecialPoint] | None = None, seed: int | None = None,
+            executor: ExecutorChoice = "serial", scheduler: str | None = None) -> SweepResult:
+        """Sweep the folds of ``branch`` (``model``'s, at its value of ``second``) in
+        ``second`` over ``p_range`` (default: its accepted range); local traces in p1 stay
+        in ``window`` (default: the branch's p extent widened by half of it, within the
+        model's bounds). ``folds``: the one or two to follow (default: the branch's first
+        two). Same ``seed``, same result."""
+        from coarseframe.codim2 import _second_bounds
+
+        lo, hi = p_range or _second_bounds(model, second)
+        p2_start = float(getattr(model, second))
+        if not lo <= p2_start <= hi:
+            raise InputError(f"p_range = [{lo:g}, {hi:g}] does not contain {second} = "
+                             f"{p2_start:g}, the model's value, where the sweep starts")
+        chosen = list(branch.folds[:2] if folds is None else folds)
+        if not 1 <= len(chosen) <= 2:
+            raise InputError(f"a sweep follows one or two folds; the branch has "
+                             f"{len(branch.folds)} (give folds=)")
+        chosen.sort(key=lambda f: f.after)
+        points = np.array([np.append(pt.x, pt.p) for pt in branch.points])
+        scales = np.ptp(points, axis=0)
+        scales = np.where(scales > 0, scales, 1.0)
+        if window is None:
+            p_lo, p_hi = model.parameter_bounds
+            span = float(points[:, -1].max() - points[:, -1].min())
+            window = (max(p_lo, float(points[:, -1].min()) - span / 2),
+                      min(p_hi, float(points[:, -1].max()) + span / 2))
+        tracks = _first_tracks(branch, chosen, p2_start)
+        entropy = int(np.random.SeedSequence(seed).entropy)
+        direction = 1.0 if self.step is None or self.step > 0 else -1.0
+        ahead = hi - p2_start if direction > 0 else p2_start - lo
+        step = abs(self.step) if self.step is not None else self.first_step * (
+            ahead if math.isfinite(ahead) else max(1.0, abs(p2_start)))
+        values, tried, coarse_steps = [p2_start], [], 0
+        h = min([self._spacing(tracks, scales)] + [_extent(t.path, scales) / 2
+                                                   for t in tracks])
+        failures, beyond, resolution, reason = 0, math.nan, 0.0, "max_points"
+        for index in range(self.max_values):
+            p2 = values[-1] + direction * step
+            if not lo <= p2 <= hi:
+                if not (lo < values[-1] < hi):
+                    reason = "p_range"
+                    break
+                p2 = min(max(p2, lo), hi)  # the window's end itself, once
+            tried.append(p2)
+            found, spent = self._locate(model, second, p2, tracks, scales, window, h,
+                                        (entropy, index), (executor, scheduler))
+            coarse_steps += spent
+            if found is not None and len(found) == 2 and _pair_key(
+                    [f for f, _ in found], scales) @ _pair_key(
+                    [t.folds[-1] for t in tracks], scales) <= 0:
+                found = None  # the two traces found the folds swapped: not these folds
+            if found is None:
+                failures += 1
+                resolution = resolution or step / 2**self.halvings
+                if failures > self.halvings or step / 2 < resolution:
+                    reason = "vanished"
+                    break
+                beyond = p2
+                step /= 2
+                continue
+            failures = 0
+            tracks = [_Track((*t.folds, fold), (*t.values, p2), path) for t, (fold, path)
+                      in zip(tracks, found, strict=True)]
+            values.append(p2)
+            if p2 in (lo, hi):
+                reason = "p_range"
+                break
+            h = min(h, self._spacing(tracks, scales))
+            if self.step is None:
+                step = self._auto_step(step, values, tracks, p2_start, direction, h, scales)
+            if not math.isnan(beyond):  # bisect toward where the folds were not found
+                step = min(step, abs(beyond - p2) / 2)
+                if step < resolution:
+                    reason = "vanished"
+                    break
+        cusp = None
+        if len(tracks) == 2:
+            cusp = fit_cusp(values[1:], [t.folds[1:] for t in tracks],
+                            terms=self.cusp_terms, last=self.fit_values)
+        curve = _curve(model, branch, second, values, tracks, cusp, reason, coarse_steps)
+        return SweepResult(curve=curve, folds=tuple(t.folds for t in tracks),
+                           values=tuple(values), tried=tuple(tried), cusp=cusp,
+                           entropy=entropy)
+
+    def _spacing(self, tracks: Sequence[_Track], scales: Vector) -> float:
+        """h: ``spread`` times the two folds' scaled separation (of the box's diagonal,
+        sqrt(m + 1) in scaled units, with one fold)."""
+        if len(tracks) == 2:
+            return self.spread * float(np.linalg.norm(_pair_key([t.folds[-1] for t in tracks],
+                                                                 scales)))
+        return self.spread * math.sqrt(len(scales))
+
+    def _auto_step(self, step: float, values: Sequence[float], tracks: Sequence[_Track],
+                   p2_start: float, direction: float, h: float, scales: Vector) -> float:
+        """The next automatic step: at most the one over which the fastest fold moves by h
+        (scaled; its slope from its last two folds), so that the shifted start stays in its
+        margin; with two folds also at most (predicted cusp - start) / ``steps``, the cusp
+        predicted from the last two pairs' p1 separations by their t^(3/2) law; at most twice
+        the last step."""
+        slope = max(float(np.linalg.norm(t.shift(t.values[-1] + 1.0) / scales))
+                    for t in tracks)
+        wanted = 2 * step if slope == 0 else h / slope
+        if len(tracks) == 2 and len(values) >= 3:
+            separations = [abs(tracks[0].folds[k].p - tracks[1].folds[k].p) for k in (-2, -1)]
+            if 0 < separations[1] < separations[0]:
+                ratio = (separations[1] / separations[0]) ** (2 / 3)
+                cusp = (values[-1] - ratio * values[-2]) / (1 - ratio)
+                uniform = direction * (cusp - p2_start) / self.steps
+                floor = uniform / 2**self.halvings
+                remaining = direction * (cusp - values[-1])
+                # halfway to the predicted cusp (pairs for the fit near it), never below the
+                # floor, from which a step past the cusp is bisected back
+                wanted = min(wanted, uniform, max(self.approach * remaining, floor))
+        return float(min(max(wanted, step / 4), 2 * step))
+
+    def _locate(self, model: Timestepper, second: str, p2: float, tracks: Sequence[_Track],
+                scales: Vector, window: tuple[float, float], h: float, seed: tuple[int, int],
+                executor: tuple[ExecutorChoice, str | None]
+                ) -> tuple[list[tuple[SpecialPoint, Vector]] | None, int]:
+        """Each track's fold at ``p2`` and its new path, by a local trace each (None when one
+        finds none), and the coarse steps spent. ``seed``: (root entropy, value index)."""
+        at = attrs.evolve(model, **{second: p2})
+        continuator = attrs.evolve(self.continuator, p_range=window,
+                                   max_points=self.max_points, stop_on=(FOLD,),
+                                   detectors=(self.detector,))
+        found, spent = [], 0
+        for number, track in enumerate(tracks):
+            shift = track.shift(p2)
+            start = [_along(track.path, d * h, scales) + shift for d in (2.0, 1.0)]
+            child = np.random.SeedSequence(seed[0], spawn_key=(seed[1], number))
+            with CoarseTimestepper(at, seed=int(child.generate_state(1)[0]),
+                                   executor=executor[0], scheduler=executor[1]) as phi:
+                try:
+                    x0, x1 = (self._polished(phi, z) for z in start)
+                    trace = continuator.trace(phi, Start.from_points(
+                        x0, start[0][-1], x1, start[1][-1]))
+                except (SimulatorError, InputError):
+                    return None, spent + phi.calls
+                finally:
+                    spent += phi.calls
+            folds = [s for s in trace.special_points if s.kind == FOLD]
+            if trace.stop_reason != "special_point" or not folds:
+                return None, spent
+            fold = folds[0]
+            path = np.array([np.append(pt.x, pt.p) for pt in trace.points[:fold.after + 1]])
+            found.append((fold, np.vstack([path, _stacked(fold)])))
+        return found, spent
+
+
+    def _polished(self, phi: CoarseTimestepper, z: Vector) -> Vector:
+        """A start point's state, solved at its p by coarse Newton with ``polish`` (an
+        interpolated point is off the branch where it curves; kept as it is where Newton
+        fails)."""
+        x = phi.clip(z[:-1])
+        if not self.polish:
+            return x
+        lo, hi = phi.model.parameter_bounds
+        if not lo <= z[-1] <= hi:
+            raise InputError(f"a local trace's start, {phi.model.parameter} = {z[-1]:.6g}, "
+                             "lies outside the parameter's bounds")
+        solved = coarse_newton(phi, x, float(z[-1]), max_iter=self.polish_iterations)
+        return phi.clip(solved.x) if solved.success else x
+
+
+def _curve(model: Timestepper, branch: Branch, second: str, values: Sequence[float],
+           tracks: Sequence[_Track], cusp: CuspFit | None, reason: str,
+           coarse_steps: int) -> Branch:
+    """The fold points as one branch in p2: the first fold's in sweep order, the second's
+    back, the cusp between them."""
+    runs = []
+    for number, track in enumerate(tracks):
+        run = [BranchPoint(x=_stacked(fold), x_stderr=np.append(fold.x_stderr, fold.p_stderr),
+                           p=p2, p_stderr=0.0, eigenvalues=np.empty((0, 2)), stable=False,
+                           coarse_steps=0)
+               for fold, p2 in zip(track.folds, track.values, strict=True)]
+        runs.append(run if number == 0 else run[::-1])
+    points = [pt for run in runs for pt in run]
+    special = [] if cusp is None else [cusp.special_point(len(runs[0]) - 1)]
+    return Branch(model=f"folds of {type(model).__name__}", parameter=second, points=points,
+                  special_points=special, stop_reason=reason, coarse_steps=coarse_steps,
+                  continuator="sweep")
+
+
+def _cusp_model(params: Vector, p2: Vector, side: Vector, direction: float,
+                terms: int) -> Vector:
+    """p1 of the folds at ``p2`` (``side`` +1 / -1: which fold) by the cusp's normal form:
+    mid-point p1c + c1 t (+ c2 t^2), separation a t^(3/2) (1 + e t), t = direction (p2c - p2)."""
+    p2c, p1c, c1, a = params[:4]
+    c2 = params[4] if terms >= 5 else 0.0
+    e = params[5] if terms >= 6 else 0.0
+    t = np.maximum(direction * (p2c - p2), 0.0)
+    return p1c + c1 * t + c2 * t**2 + side * a * t**1.5 * (1 + e * t) / 2
+
+
+def fit_cusp(values: Sequence[float], folds: Sequence[Sequence[SpecialPoint]], *,
+             terms: int = 4, last: int = 6) -> CuspFit | None:
+    """The cusp of two fold sequences (``folds[0][k]``, ``folds[1][k]`` at ``values[k]``, in
+    sweep order) by weighted least squares of the cusp's normal form (:func:`_cusp_model`)
+    to the pairs at the ``last`` values, weights 1/stderr^2 of the folds' p1; the state at
+    the cusp from a linear fit of mid-point + s sqrt(t) to the folds' states at that p2c.
+    None with fewer than two pairs. Standard errors from the fit's covariance, scaled by
+    chi2/dof where above 1; the state's also carries p2c's."""
+    from scipy.optimize import least_squares
+
+    n = min(last, len(values))
+    if n < 2:
+        return None
+    p2 = np.asarray(values[-n:], dtype=np.float64)
+    direction = 1.0 if len(values) < 2 or values[-1] >= values[0] else -1.0
+    pairs = [(fa, fb) for fa, fb in zip(folds[0][-n:], folds[1][-n:], strict=True)]
+    p1 = np.array([[fa.p, fb.p] for fa, fb in pairs])
+    sigma = np.array([[max(fa.p_stderr, EXACT_FLOOR * (1 + abs(fa.p))),
+                       max(fb.p_stderr, EXACT_FLOOR * (1 + abs(fb.p)))] for fa, fb in pairs])
+    terms = min(terms, 2 * n - 2) if 2 * n - 2 >= 4 else 4
+    x2 = np.repeat(p2, 2)
+    side = np.tile([1.0, -1.0], n)
+    data, weights = p1.ravel(), 1 / sigma.ravel()
+    separation = p1[:, 0] - p1[:, 1]
+    mid = p1.mean(axis=1)
+    # start: the cusp where the last two separations' t^(3/2) law puts it
+    d = np.abs(separation[-2:])
+    ratio = (d[1] / d[0]) ** (2 / 3) if d[0] > d[1] > 0 else 0.5
+    p2c0 = (p2[-1] - ratio * p2[-2]) / (1 - ratio)
+    t_last = max(direction * (p2c0 - p2[-1]), 1e-12)
+    c10 = (mid[-2] - mid[-1]) / (direction * (p2[-1] - p2[-2]))
+    guess = np.array([p2c0, mid[-1] - c10 * t_last, c10,
+                      separation[-1] / t_last**1.5, 0.0, 0.0][:terms])
+    bound = p2[-1]  # the cusp lies beyond the last pair
+    lower = np.full(terms, -np.inf)
+    upper = np.full(terms, np.inf)
+    if direction > 0:
+        lower[0] = bound
+        guess[0] = max(guess[0], bound + 1e-9 * (1 + abs(bound)))
+    else:
+        upper[0] = bound
+        guess[0] = min(guess[0], bound - 1e-9 * (1 + abs(bound)))
+
+    def residuals(params: Vector) -> Vector:
+        return (_cusp_model(params, x2, side, direction, terms) - data) * weights
+
+    solved = least_squares(residuals, guess, bounds=(lower, upper), x_scale="jac",
+                           xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
+    chi2 = float(np.sum(solved.fun**2))
+    dof = data.size - terms
+    covariance = np.linalg.pinv(solved.jac.T @ solved.jac)
+    if dof > 0:
+        covariance *= max(1.0, chi2 / dof)
+    p2c, p1c = solved.x[:2]
+    stderr = np.sqrt(np.clip(np.diag(covariance), 0, None))
+    x, x_stderr = _cusp_state(p2, [[fa.x, fb.x] for fa, fb in pairs],
+                              [[fa.x_stderr, fb.x_stderr] for fa, fb in pairs],
+                              float(p2c), float(stderr[0]), direction)
+    return CuspFit(p2=float(p2c), p2_stderr=float(stderr[0]), p1=float(p1c),
+                   p1_stderr=float(stderr[1]), x=x, x_stderr=x_stderr, chi2=chi2, dof=dof,
+                   values=tuple(float(v) for v in p2))
+
+
+def _state_fit(p2: Vector, x: NDArray[np.float64], sigma: NDArray[np.float64], p2c: float,
+               direction: float) -> tuple[Vector, Vector]:
+    """The state at the cusp p2c, per coordinate, from folds a, b: x = x_c + e t +/- s sqrt(t)
+    / 2 (weighted linear least squares), and its standard error."""
+    t = np.maximum(direction * (p2c - p2), 0.0)
+    design = np.vstack([np.column_stack([np.ones_like(t), t, sign * np.sqrt(t) / 2])
+                        for sign in (1.0, -1.0)])
+    centre, error = [], []
+    for j in range(x.shape[2]):
+        y = np.concatenate([x[:, 0, j], x[:, 1, j]])
+        s = np.concatenate([sigma[:, 0, j], sigma[:, 1, j]])
+        s = np.maximum(s, EXACT_FLOOR * (1 + np.abs(y)))
+        w = 1 / s
+        coefficients, *_ = np.linalg.lstsq(design * w[:, None], y * w, rcond=None)
+        residual = (design @ coefficients - y) * w
+        dof = len(y) - 3
+        covariance = np.linalg.pinv((design * w[:, None]).T @ (design * w[:, None]))
+        if dof > 0:
+            covariance *= max(1.0, float(residual @ residual) / dof)
+        centre.append(coefficients[0])
+        error.append(math.sqrt(max(covariance[0, 0], 0.0)))
+    return np.array(centre), np.array(error)
+
+
+def _cusp_state(p2: Vector, x: Any, sigma: Any, p2c: float, p2c_stderr: float,
+                direction: float) -> tuple[Vector, Vector]:
+    """:func:`_state_fit` at p2c, its error combined with the change p2c's error makes."""
+    x, sigma = np.asarray(x, dtype=np.float64), np.asarray(sigma, dtype=np.float64)
+    if sigma.shape != x.shape:
+        sigma = np.zeros_like(x)
+    centre, error = _state_fit(p2, x, sigma, p2c, direction)
+    if p2c_stderr > 0:
+        moved, _ = _state_fit(p2, x, sigma, p2c + p2c_stderr, direction)
+        error = np.hypot(error, moved - centre)
+    return centre, error
+
+
+def child_seed(entropy: int, *key: int) -> int:
+    """A seed for one part of a run, drawn from its root entropy (same root, same seeds)."""
+    return int(np.random.SeedSequence(entropy, spawn_key=key).generate_state(1)[0])
+
+
+def sweep_fold_curve(model: Timestepper, second: str, *, p_range: tuple[float, float] | None
+                     = None, near: float | None = None, seed: int | None = None,
+                     executor: ExecutorChoice = "auto", scheduler: str | None = None,
+                     sweep: FoldSweep | None = None) -> tuple[Branch, SweepResult]:
+    """Trace ``model``'s branch (Newton, over its ``trace_range``), then sweep its folds in
+    ``second``: the two first folds, or the fold nearest ``near`` and its neighbour along
+    the branch. Returns the branch and the sweep; the branch's trace draws its seed from
+    the same root as the sweep's local traces."""
+    from coarseframe.codim2 import _second_bounds
+
+    _second_bounds(model, second)
+    entropy = int(np.random.SeedSequence(seed).entropy)
+    window = tuple(getattr(model, "trace_range", None) or model.parameter_bounds)
+    with CoarseTimestepper(model, seed=child_seed(entropy, 1 << 20), executor=executor,
+                           scheduler=scheduler) as phi:
+        branch = NewtonContinuator(p_range=window).trace(phi)
+    folds = list(branch.folds)
+    if not folds:
+        raise InputError(f"the branch over {model.parameter} in [{min(branch.p):g}, "
+                         f"{max(branch.p):g}] has no fold to sweep")
+    if near is not None and len(folds) > 2:
+        first = min(range(len(folds)), key=lambda k: abs(folds[k].p - near))
+        pair = [k for k in (first - 1, first + 1) if 0 <= k < len(folds)]
+        folds = sorted([folds[first], folds[min(pair, key=lambda k: abs(k - first))]],
+                       key=lambda f: f.after)
+    return branch, (sweep or FoldSweep()).run(model, branch, second, p_range=p_range,
+                                              folds=folds[:2], seed=entropy,
+                                              executor=executor, scheduler=scheduler)
