@@ -25,6 +25,7 @@ t^(1/2).
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -204,6 +205,10 @@ class FoldSweep:
     spread: float = bounded(0.25, 0.0, 0.5, lo_open=True, doc=(
         "local traces start 2h and h before their fold on its outer side, h this fraction "
         "of the two folds' scaled separation (of the branch's extent with one fold)"))
+    radius: float = bounded(3.0, 0.0, math.inf, lo_open=True, doc=(
+        "a fold found farther than this many h (plus 4 of its standard errors) from where "
+        "its track's slope predicts it, or nearer the other track's prediction, is not "
+        "taken (a turn of the noise, or the other fold): a failure at that value"))
     max_points: int = bounded(12, 4, 1000, integer=True, doc=(
         "points of a local trace (it stops at its fold; none by then: the fold is lost)"))
     halvings: int = bounded(3, 0, 20, integer=True, doc=(
@@ -391,7 +396,26 @@ class FoldSweep:
             fold = folds[0]
             path = np.array([np.append(pt.x, pt.p) for pt in trace.points[:fold.after + 1]])
             found.append((fold, np.vstack([path, _stacked(fold)])))
+        if not self._plausible([f for f, _ in found], tracks, p2, h, scales):
+            return None, spent
         return found, spent
+
+    def _plausible(self, found: Sequence[SpecialPoint], tracks: Sequence[_Track], p2: float,
+                   h: float, scales: Vector) -> bool:
+        """Whether each fold found is its track's: within ``radius`` h (plus 4 of its scaled
+        standard errors) of where the track's slope predicts it, and nearer that than the
+        other track's prediction (a noisy trace may turn on noise, or run on to the other
+        fold)."""
+        predicted = [_stacked(t.folds[-1]) + t.shift(p2) for t in tracks]
+        for number, fold in enumerate(found):
+            z = _stacked(fold)
+            noise = 4 * float(np.linalg.norm(np.append(fold.x_stderr, fold.p_stderr) / scales))
+            distances = [float(np.linalg.norm((z - q) / scales)) for q in predicted]
+            if distances[number] > self.radius * h + noise:
+                return False
+            if len(found) == 2 and distances[1 - number] < distances[number]:
+                return False
+        return True
 
 
     def _polished(self, phi: CoarseTimestepper, z: Vector) -> Vector:
@@ -405,7 +429,13 @@ class FoldSweep:
         if not lo <= z[-1] <= hi:
             raise InputError(f"a local trace's start, {phi.model.parameter} = {z[-1]:.6g}, "
                              "lies outside the parameter's bounds")
-        solved = coarse_newton(phi, x, float(z[-1]), max_iter=self.polish_iterations)
+        steady = logging.getLogger("coarseframe.steady")
+        level = steady.level
+        steady.setLevel(logging.ERROR)  # a failed polish is expected, and handled
+        try:
+            solved = coarse_newton(phi, x, float(z[-1]), max_iter=self.polish_iterations)
+        finally:
+            steady.setLevel(level)
         return phi.clip(solved.x) if solved.success else x
 
 
