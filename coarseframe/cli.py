@@ -528,9 +528,36 @@ def cmd_fold_sweep(args: argparse.Namespace, registry: Registry) -> int:
         from coarseframe import plot
 
         with writing("--plot", args.plot):
-            plot.save(plot.plot_branch(curve, observable=model.parameter, coarse_names=names),
-                      args.plot)
+            plot.save(plot.plot_fold_band(curve, first=model.parameter,
+                                          reference=_reference_fold_curve(
+                                              registry, model, args, curve)), args.plot)
     return 0
+
+
+def _reference_fold_curve(registry: Registry, model: Any, args: argparse.Namespace,
+                          curve: Branch) -> Branch | None:
+    """The exact fold curve of a stochastic model's ``reference_model`` (its mean field) over
+    the swept window, for the figure (None for a deterministic model, or where the exact
+    continuation fails: the figure goes without it)."""
+    from coarseframe.codim2 import trace_fold_curve
+    from coarseframe.testing import reference_for
+
+    if not model.stochastic or getattr(model, "reference_model", None) is None:
+        return None
+    try:
+        exact = reference_for(registry, model)
+        window = tuple(getattr(exact, "trace_range", exact.parameter_bounds))
+        with CoarseTimestepper(exact, executor="serial") as phi:
+            from coarseframe.continuators import NewtonContinuator
+
+            branch = NewtonContinuator(p_range=window).trace(phi)
+        values = [pt.p for pt in curve.points]
+        span = max(values) - min(values)
+        return trace_fold_curve(exact, branch.folds[0], args.second,
+                                p_range=(min(values) - 0.05 * span, max(values) + span))
+    except (CoarseframeError, IndexError) as exc:
+        logging.getLogger(__name__).warning("no reference fold curve for the figure: %s", exc)
+        return None
 
 
 def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:

@@ -754,3 +754,58 @@ def plot_two_parameter(hopf_curves: Sequence[Branch] = (), fold_curves: Sequence
                               label="cusp" if kind == "cusp" else "Bogdanov-Takens"))
     _legend(fig, ax, handles, own_figure)
     return fig
+
+
+BAND = "#1f77b4"
+
+
+def plot_fold_band(curve: Branch, *, first: str = "p1", reference: Branch | None = None,
+                   sigmas: float = 2.0, ax: Axes | None = None) -> Figure:
+    """A swept fold curve (:mod:`coarseframe.sweep`) with its confidence band: the second
+    parameter across, the first (the last coordinate of the points' x) up; each fold point
+    with its error bar, a band of ``sigmas`` standard errors along each fold's run (the two
+    halves of the curve either side of its cusp), the cusp with its error bars in both
+    parameters; ``reference`` (an exact fold curve, say the mean field's) as a thin grey
+    line."""
+    from matplotlib.patches import Patch
+
+    if not curve.points:
+        raise InputError("no fold points to plot")
+    own_figure = ax is None
+    if ax is None:
+        fig = _new_figure(7.5, 5.6)
+        ax = fig.subplots()
+    else:
+        fig = ax.figure
+    cusp = next((s for s in curve.special_points if s.kind == "cusp"), None)
+    split = cusp.after + 1 if cusp is not None else len(curve.points)
+    handles = []
+    if reference is not None and reference.points:
+        ax.plot([pt.p for pt in reference.points], [pt.x[-1] for pt in reference.points],
+                color=REFERENCE, lw=1.0, zorder=1)
+        handles.append(_proxy(color=REFERENCE, lw=1.0, label="reference (exact) fold curve"))
+    for run in (curve.points[:split], curve.points[split:]):
+        if not run:
+            continue
+        order = np.argsort([pt.p for pt in run])
+        p2 = np.array([run[k].p for k in order])
+        p1 = np.array([run[k].x[-1] for k in order])
+        err = np.array([run[k].x_stderr[-1] if len(run[k].x_stderr) else 0.0 for k in order])
+        ax.fill_between(p2, p1 - sigmas * err, p1 + sigmas * err, color=BAND, alpha=0.25,
+                        lw=0, zorder=2)
+        ax.errorbar(p2, p1, yerr=err, color=BAND, marker="o", ms=3.5, lw=1.0, capsize=2,
+                    zorder=3)
+    handles.append(_proxy(color=BAND, marker="o", ms=3.5, lw=1.0, label="folds ± s.e."))
+    handles.append(Patch(color=BAND, alpha=0.25, label=f"± {sigmas:g} s.e. band"))
+    name, second = display_name(first), display_name(curve.parameter)
+    if cusp is not None:
+        p1_err = float(cusp.x_stderr[-1]) if len(cusp.x_stderr) else 0.0
+        ax.errorbar([cusp.p], [cusp.x[-1]], xerr=[cusp.p_stderr], yerr=[p1_err],
+                    color="black", marker="^", ms=7, capsize=3, ls="none", zorder=5)
+        handles.append(_proxy(color="black", marker="^", ms=7, ls="none",
+                              label=f"cusp: {second} = {cusp.p:.5g} ± {cusp.p_stderr:.2g}, "
+                                    f"{name} = {cusp.x[-1]:.5g} ± {p1_err:.2g}"))
+    _style(ax, second, name)
+    ax.set_title(f"{curve.model}: fold curve swept in {second}", fontsize=TITLE_SIZE)
+    _legend(fig, ax, handles, own_figure)
+    return fig

@@ -62,6 +62,11 @@ def _optional_step(value: Any) -> float | None:
     return step
 
 
+def _check_direction(value: Any) -> None:
+    if value not in (1, -1):
+        raise InputError(f"direction = {value!r}; accepted: 1 (up) or -1 (down)")
+
+
 @attrs.frozen
 class CuspFit:
     """The cusp from the normal-form fit: p2c, p1c and the state there, with standard errors.
@@ -193,6 +198,10 @@ class FoldSweep:
         "doc": "change of the second parameter between local traces, its sign the direction "
                "(None: automatic, steps toward the cusp predicted from the folds' approach)",
         "accepted": "a nonzero number, or None"})
+    direction: int = attrs.field(default=1, validator=lambda _, a, v: _check_direction(v),
+                                 metadata={"doc": "automatic step: +1 sweeps up in the second "
+                                                  "parameter, -1 down",
+                                           "accepted": "1 or -1"})
     steps: int = bounded(10, 2, 1000, integer=True, doc=(
         "automatic step: the predicted cusp is this many steps from the start"))
     first_step: float = bounded(0.005, 0.0, 1.0, lo_open=True, doc=(
@@ -278,7 +287,7 @@ class FoldSweep:
                       min(p_hi, float(points[:, -1].max()) + span / 2))
         tracks = _first_tracks(branch, chosen, p2_start)
         entropy = int(np.random.SeedSequence(seed).entropy)
-        direction = 1.0 if self.step is None or self.step > 0 else -1.0
+        direction = float(self.direction if self.step is None else np.sign(self.step))
         ahead = hi - p2_start if direction > 0 else p2_start - lo
         step = abs(self.step) if self.step is not None else self.first_step * (
             ahead if math.isfinite(ahead) else max(1.0, abs(p2_start)))
@@ -496,10 +505,11 @@ def fit_cusp(values: Sequence[float], folds: Sequence[Sequence[SpecialPoint]], *
     mid = p1.mean(axis=1)
     # start: the cusp where the last two separations' t^(3/2) law puts it
     d = np.abs(separation[-2:])
-    ratio = (d[1] / d[0]) ** (2 / 3) if d[0] > d[1] > 0 else 0.5
+    ratio = min((d[1] / d[0]) ** (2 / 3), 0.9) if d[0] > d[1] > 0 else 0.5
     p2c0 = (p2[-1] - ratio * p2[-2]) / (1 - ratio)
     t_last = max(direction * (p2c0 - p2[-1]), 1e-12)
-    c10 = (mid[-2] - mid[-1]) / (direction * (p2[-1] - p2[-2]))
+    gap = direction * (p2[-1] - p2[-2])
+    c10 = (mid[-2] - mid[-1]) / gap if gap > 0 else 0.0
     guess = np.array([p2c0, mid[-1] - c10 * t_last, c10,
                       separation[-1] / t_last**1.5, 0.0, 0.0][:terms])
     bound = p2[-1]  # the cusp lies beyond the last pair

@@ -1,0 +1,177 @@
+"""The sweep of fold curves (coarseframe.sweep): on the NO ODE it follows the analytic fold
+curve of equation (7) to its cusp; on a noisy cusp normal form its fold points and fitted cusp
+lie within their standard errors of the exact ones; the cusp fit alone is honest on synthetic
+data; the command line dispatches to it."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import attrs
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from coarseframe import CoarseTimestepper
+from coarseframe.cli import main
+from coarseframe.continuators import NewtonContinuator
+from coarseframe.errors import InputError
+from coarseframe.folds import FoldDetector
+from coarseframe.params import bounded
+from coarseframe.results import SpecialPoint
+from coarseframe.sweep import FoldSweep, fit_cusp
+from test_codim2 import CuspNormalForm, rk4
+
+
+def no_fold_kr(gamma: float, theta: float, alpha: float = 1.0) -> float:
+    """The analytic fold of equation (7) nearest ``theta`` at ``gamma``: the extremum of the
+    branch kr(theta) = (alpha (1 - t) - gamma t) / ((1 - t)^2 t)."""
+    def slope(t: float) -> float:  # d kr / d theta, times (1 - t)^3 t^2 (same zeros)
+        return (-(alpha + gamma) * (1 - t) * t
+                - (alpha * (1 - t) - gamma * t) * ((1 - t) - 2 * t))
+
+    grid = np.linspace(0.3, 0.9999, 3000)
+    values = slope(grid)
+    roots = [brentq(slope, grid[k], grid[k + 1])
+             for k in np.nonzero(np.diff(np.sign(values)))[0]]
+    t = min(roots, key=lambda r: abs(r - theta))
+    return (alpha * (1 - t) - gamma * t) / ((1 - t) ** 2 * t)
+
+
+def test_the_sweep_follows_the_no_odes_exact_fold_curve_through_its_cusp(ode):
+    branch = NewtonContinuator(p_range=(2.0, 30.0)).trace(CoarseTimestepper(ode))
+    result = FoldSweep(cusp_terms=6).run(ode, branch, "gamma", p_range=(0.0, 0.2))
+    assert result.curve.stop_reason == "vanished"
+    assert len(result.values) >= 15 and max(result.values) > 0.124
+    for gamma, *folds in zip(result.values, *result.folds, strict=True):
+        for fold in folds:
+            exact = no_fold_kr(gamma, float(fold.x[0]))
+            # a located fold's precision: its refinement's last change (floored at 1e-9)
+            assert abs(fold.p - exact) <= max(5 * fold.p_stderr, 1e-9 * exact), gamma
+    cusp = result.cusp
+    assert abs(cusp.p2 - 0.125) <= max(5 * cusp.p2_stderr, 1e-7) and cusp.p2_stderr < 1e-4
+    assert abs(cusp.p1 - 3.375) <= max(5 * cusp.p1_stderr, 1e-6) and cusp.p1_stderr < 1e-3
+    assert abs(cusp.x[0] - 2 / 3) <= max(5 * cusp.x_stderr[0], 1e-6)
+    # the curve runs from the first fold up to the cusp and back down the second
+    curve = result.curve
+    assert len(curve.points) == 2 * len(result.values)
+    (special,) = curve.special_points
+    assert special.kind == "cusp" and special.after == len(result.values) - 1
+    p2 = [pt.p for pt in curve.points]
+    assert p2[:len(result.values)] == sorted(p2[:len(result.values)])
+
+
+@attrs.frozen
+class NoisyCusp(CuspNormalForm):
+    """The cusp normal form's RK4 map plus Gaussian noise of ``noise`` per realization: the
+    coarse mean is the exact map, so the folds are exactly p = -/+ 2 (b/3)^(3/2) at
+    x = +/- sqrt(b/3), meeting in the cusp b = p = 0."""
+
+    noise: float = bounded(0.005, 0.0, math.inf, doc="noise of one realization")
+    realizations: int = bounded(8, 1, math.inf, integer=True, doc="ensemble size")
+    stochastic = True
+
+    def run_realizations(self, x, p, horizon, seed, indices):
+        mean = rk4(lambda v: self.rate(v, p), x, horizon)
+        draws = [np.random.default_rng(seed.realization(i)).standard_normal(len(x))
+                 for i in indices]
+        return mean + self.noise * np.array(draws)
+
+
+def noisy_sweep(**options):
+    """A sweep of the noisy cusp down in b from 1, from the exact model's branch (its folds
+    are the first values'; a noisy trace would cost seconds), the fold detector's error bars
+    from 100 noise draws (from 400: time)."""
+    branch = NewtonContinuator(p_range=(-1.0, 1.0)).trace(CoarseTimestepper(CuspNormalForm()))
+    assert len(branch.folds) == 2
+    return FoldSweep(direction=-1, detector=FoldDetector(draws=100), **options), branch
+
+
+def test_a_noisy_cusps_fold_points_and_cusp_are_within_their_errors():
+    model = NoisyCusp(b=1.0)
+    sweep, branch = noisy_sweep()
+    result = sweep.run(model, branch, "b", p_range=(0.0, 1.0), seed=5)
+    assert len(result.values) >= 6
+    exact = lambda b, x: -np.sign(x) * 2 * (b / 3) ** 1.5  # noqa: E731
+    for b, *folds in zip(result.values[1:], *[f[1:] for f in result.folds], strict=True):
+        for fold in folds:
+            assert fold.p_stderr > 0
+            assert abs(fold.p - exact(b, fold.x[0])) <= 5 * fold.p_stderr, (b, fold)
+    cusp = result.cusp
+    assert cusp is not None and 0 < cusp.p2_stderr < 0.2
+    assert abs(cusp.p2) <= 5 * cusp.p2_stderr
+    assert abs(cusp.p1) <= 5 * cusp.p1_stderr
+
+
+def test_the_cusp_fit_is_within_its_errors_on_synthetic_folds():
+    """Exact normal-form folds p1 = m(t) +/- a t^(3/2) / 2 (t = p2c - p2, mid-point linear)
+    plus Gaussian noise of their stated errors: over 200 data sets the fitted cusp's
+    z-scores have mean 0 and standard deviation 1 (within 4 of their standard errors)."""
+    rng = np.random.default_rng(11)
+    p2 = np.array([0.05, 0.07, 0.085, 0.093, 0.097, 0.099])
+    p2c, p1c, slope, a = 0.1, 3.0, 2.0, 40.0
+    t = p2c - p2
+    sigma = 0.002
+    z = []
+    for _ in range(200):
+        folds = [[SpecialPoint(kind="fold", x=[sign * math.sqrt(ti)], p=p1c + slope * ti
+                               + sign * a * ti**1.5 / 2 + sigma * rng.standard_normal(),
+                               p_stderr=sigma, x_stderr=[1e-3]) for ti in t]
+                 for sign in (1.0, -1.0)]
+        fit = fit_cusp(list(p2), folds)
+        z.append([(fit.p2 - p2c) / fit.p2_stderr, (fit.p1 - p1c) / fit.p1_stderr])
+    z = np.array(z)
+    assert np.all(np.abs(z.mean(axis=0)) < 4 / math.sqrt(len(z)))
+    # the sd of n normal draws has standard error about 1/sqrt(2n)
+    assert np.all(np.abs(z.std(axis=0) - 1) < 4 / math.sqrt(2 * len(z)) + 0.1)
+
+
+def test_same_seed_same_sweep():
+    model = NoisyCusp(b=1.0)
+    sweep, branch = noisy_sweep(max_values=2)
+    first, second = (sweep.run(model, branch, "b", p_range=(0.0, 1.0), seed=8)
+                     for _ in range(2))
+    assert first.curve == second.curve and len(first.values) >= 2
+
+
+def test_bad_sweep_options_are_refused(ode):
+    with pytest.raises(InputError, match="direction"):
+        FoldSweep(direction=0)
+    with pytest.raises(InputError, match="step"):
+        FoldSweep(step=0.0)
+    with pytest.raises(InputError, match="spread"):
+        FoldSweep(spread=0.9)
+    with pytest.raises(InputError, match="not a sweep option"):
+        FoldSweep.from_options(bogus=1)
+
+
+def test_a_trace_stops_at_the_first_fold_with_stop_on(ode):
+    branch = NewtonContinuator(p_range=(2.0, 30.0), stop_on="fold").trace(
+        CoarseTimestepper(ode))
+    assert branch.stop_reason == "special_point"
+    assert [s.kind for s in branch.special_points] == ["fold"]
+    assert branch.special_points[0].p == pytest.approx(26.020412504, rel=1e-8)
+
+
+def test_the_command_line_sweeps_the_fold_curve(tmp_path, capsys):
+    out = tmp_path / "folds.json"
+    code = main(["fold-curve", "no-oxidation-ode", "--second", "gamma", "--p-range", "0",
+                 "0.2", "--sweep", "--option", "cusp_terms=6", "--json", str(out),
+                 "--plot", str(tmp_path / "folds.png")])
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "swept in gamma" in err and "cusp: gamma = 0.125" in err
+    data = json.loads(out.read_text())
+    assert data["stop_reason"] == "vanished" and data["continuator"] == "sweep"
+    (cusp,) = data["special_points"]
+    assert cusp["kind"] == "cusp" and cusp["p"] == pytest.approx(0.125, abs=1e-5)
+    assert (tmp_path / "folds.png").stat().st_size > 0
+
+
+def test_the_command_line_refuses_bad_sweep_options(capsys):
+    assert main(["fold-curve", "no-oxidation-ode", "--second", "gamma", "--option",
+                 "bogus=1"]) == 2
+    assert "not a sweep option" in capsys.readouterr().err
+    assert main(["fold-curve", "no-oxidation-ode", "--second", "gamma", "--step", "0"]) == 2
+    assert "nonzero" in capsys.readouterr().err
