@@ -31,8 +31,10 @@ reports that as a ``bogdanov-takens`` point and labels the points beyond as neut
 where a second multiplier reaches 1: the sum of the principal (m-1)-minors of I - A, which is
 prod(1 - mu_i) over the multipliers other than the fold's, changes sign.
 
-Only deterministic models for now: the confidence bands of a stochastic model's curves need
-the noise of g propagated through the nested estimate.
+Deterministic models only: on a noisy model the nested estimate of g drowns. A stochastic
+model's fold curves, with confidence bands, come from the sweep of :mod:`coarseframe.sweep`
+(local one-parameter traces at a sequence of values of the second parameter, the cusp fitted
+to the folds near it).
 """
 
 from __future__ import annotations
@@ -128,6 +130,8 @@ class _Curve:
     """The kind of curve, for messages ("fold curves are ...")."""
     points_name: ClassVar[str] = "special points"
     """What its points are, for the branch's name ("folds of ...")."""
+    stochastic_hint: ClassVar[str] = ""
+    """Where a stochastic model's curves of this kind come from instead, for the refusal."""
 
     @staticmethod
     def singular(A: Vector) -> Vector:
@@ -139,8 +143,8 @@ class _Curve:
         """Refuse a model or a ``second`` the curve cannot be traced for (an InputError
         naming them): before a one-parameter trace, so that the refusal costs nothing."""
         if model.stochastic:
-            raise InputError(f"{cls.title} curves are traced for deterministic models only "
-                             "(a stochastic model's bands are not implemented yet)")
+            raise InputError(f"{cls.title} curves are continued for deterministic models only"
+                             f"{cls.stochastic_hint}")
         _second_bounds(model, second)
 
     @classmethod
@@ -208,6 +212,9 @@ class FoldCurve(_Curve):
     kind: ClassVar[str] = "fold"
     title: ClassVar[str] = "fold"
     points_name: ClassVar[str] = "folds"
+    stochastic_hint: ClassVar[str] = (" (a stochastic model's are swept, with confidence "
+                                      "bands: coarseframe.sweep.FoldSweep, or `coarseframe "
+                                      "fold-curve`)")
 
     @staticmethod
     def singular(A: Vector) -> Vector:

@@ -142,6 +142,14 @@ def _legend(fig: Figure, ax: Axes, handles: list[Any], own_figure: bool) -> None
         ax.legend(handles=handles, loc="best", fontsize=NOTE_SIZE)
 
 
+def _figure_with(ax: Axes | None, width: float, height: float) -> tuple[Figure, Axes]:
+    """The figure of ``ax``, or a new one of that size with one axes when ``ax`` is None."""
+    if ax is None:
+        fig = _new_figure(width, height)
+        return fig, fig.subplots()
+    return ax.figure, ax
+
+
 def _proxy(**style: Any) -> Line2D:
     from matplotlib.lines import Line2D
 
@@ -703,11 +711,7 @@ def plot_two_parameter(hopf_curves: Sequence[Branch] = (), fold_curves: Sequence
         raise InputError(f"hopf_frequencies: {len(hopf_frequencies)} arrays for "
                          f"{len(hopf_curves)} Hopf curves; give one per curve or none")
     own_figure = ax is None
-    if ax is None:
-        fig = _new_figure(7.5, 5.8)
-        ax = fig.subplots()
-    else:
-        fig = ax.figure
+    fig, ax = _figure_with(ax, 7.5, 5.8)
     drawn: list[Array] = []
     styles = {True: {"color": HOPF, "lw": 1.8}, False: {"color": NEUTRAL, "lw": 1.4, "ls": ":"}}
     for index, curve in enumerate(hopf_curves):
@@ -772,11 +776,7 @@ def plot_fold_band(curve: Branch, *, first: str = "p1", reference: Branch | None
     if not curve.points:
         raise InputError("no fold points to plot")
     own_figure = ax is None
-    if ax is None:
-        fig = _new_figure(7.5, 5.6)
-        ax = fig.subplots()
-    else:
-        fig = ax.figure
+    fig, ax = _figure_with(ax, 7.5, 5.6)
     cusp = next((s for s in curve.special_points if s.kind == "cusp"), None)
     split = cusp.after + 1 if cusp is not None else len(curve.points)
     handles = []
