@@ -205,8 +205,8 @@ class FoldSweep:
     steps: int = bounded(10, 2, 1000, integer=True, doc=(
         "automatic step: the predicted cusp is this many steps from the start"))
     first_step: float = bounded(0.005, 0.0, 1.0, lo_open=True, doc=(
-        "automatic step: the first, as a fraction of the window ahead (or of max(1, |p2|) "
-        "when it is unbounded)"))
+        "automatic step: the first, as a fraction of the window ahead (of |p2|, or 1 at "
+        "p2 = 0, when it is unbounded)"))
     approach: float = bounded(0.5, 0.0, 1.0, lo_open=True, doc=(
         "automatic step: at most this fraction of the distance to the predicted cusp, so "
         "that the pairs nearest it, which the cusp fit uses, crowd toward it (down to the "
@@ -290,7 +290,7 @@ class FoldSweep:
         direction = float(self.direction if self.step is None else np.sign(self.step))
         ahead = hi - p2_start if direction > 0 else p2_start - lo
         step = abs(self.step) if self.step is not None else self.first_step * (
-            ahead if math.isfinite(ahead) else max(1.0, abs(p2_start)))
+            ahead if math.isfinite(ahead) else abs(p2_start) or 1.0)
         values, tried, coarse_steps = [p2_start], [], 0
         h = min([self._spacing(tracks, scales)] + [_extent(t.path, scales) / 2
                                                    for t in tracks])

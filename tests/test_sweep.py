@@ -175,3 +175,21 @@ def test_the_command_line_refuses_bad_sweep_options(capsys):
     assert "not a sweep option" in capsys.readouterr().err
     assert main(["fold-curve", "no-oxidation-ode", "--second", "gamma", "--step", "0"]) == 2
     assert "nonzero" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_kmcs_fold_band_covers_the_mean_field_fold_curve(kmc_factory):
+    """The KMC at 40,000 sites from gamma = 0.1 (about 2 minutes on one core): every swept
+    fold within 5 of its standard errors of the mean-field fold at its gamma, the fitted cusp
+    within 5 of its own of the analytic one (benchmarks/fold_curve_kmc.py: paper scale)."""
+    from coarseframe.sweep import sweep_fold_curve
+
+    kmc = kmc_factory(sites=40_000, gamma=0.1)
+    _, result = sweep_fold_curve(kmc, "gamma", p_range=(0.1, 0.15), seed=1)
+    assert len(result.values) >= 6
+    for gamma, *folds in zip(result.values[1:], *[f[1:] for f in result.folds], strict=True):
+        for fold in folds:
+            assert abs(fold.p - no_fold_kr(gamma, float(fold.x[0]))) <= 5 * fold.p_stderr
+    cusp = result.cusp
+    assert abs(cusp.p2 - 0.125) <= 5 * cusp.p2_stderr and cusp.p2_stderr < 0.005
+    assert abs(cusp.p1 - 3.375) <= 5 * cusp.p1_stderr and cusp.p1_stderr < 0.05
