@@ -388,17 +388,15 @@ class FoldSweep:
         for number, track in enumerate(tracks):
             shift = track.shift(p2)
             start = [_along(track.path, d * h, scales) + shift for d in (2.0, 1.0)]
-            child = np.random.SeedSequence(seed[0], spawn_key=(seed[1], number))
-            with CoarseTimestepper(at, seed=int(child.generate_state(1)[0]),
+            with CoarseTimestepper(at, seed=child_seed(seed[0], seed[1], number),
                                    executor=executor[0], scheduler=executor[1]) as phi:
                 try:
                     x0, x1 = (self._polished(phi, z) for z in start)
                     trace = continuator.trace(phi, Start.from_points(
                         x0, start[0][-1], x1, start[1][-1]))
-                except (SimulatorError, InputError):
+                except (SimulatorError, InputError):  # the start failed, or the model
                     return None, spent + phi.calls
-                finally:
-                    spent += phi.calls
+                spent += phi.calls
             folds = [s for s in trace.special_points if s.kind == FOLD]
             if trace.stop_reason != "special_point" or not folds:
                 return None, spent
@@ -425,7 +423,6 @@ class FoldSweep:
             if len(found) == 2 and distances[1 - number] < distances[number]:
                 return False
         return True
-
 
     def _polished(self, phi: CoarseTimestepper, z: Vector) -> Vector:
         """A start point's state, solved at its p by coarse Newton with ``polish`` (an
