@@ -410,17 +410,21 @@ class FoldSweep:
     def _plausible(self, found: Sequence[SpecialPoint], tracks: Sequence[_Track], p2: float,
                    h: float, scales: Vector) -> bool:
         """Whether each fold found is its track's: within ``radius`` h (plus 4 of its scaled
-        standard errors) of where the track's slope predicts it, and nearer that than the
-        other track's prediction (a noisy trace may turn on noise, or run on to the other
-        fold)."""
+        standard errors) of where the track's slope predicts it, nearer that than the other
+        track's prediction (a noisy trace may turn on noise, or run on to the other fold),
+        and resolved: 4 of its scaled standard errors less than the two folds' distance
+        (near the cusp a noisy fold's location can no longer tell the two apart)."""
         predicted = [_stacked(t.folds[-1]) + t.shift(p2) for t in tracks]
+        apart = (float(np.linalg.norm(_pair_key(found, scales))) if len(found) == 2
+                 else math.inf)
         for number, fold in enumerate(found):
             z = _stacked(fold)
             noise = 4 * float(np.linalg.norm(np.append(fold.x_stderr, fold.p_stderr) / scales))
             distances = [float(np.linalg.norm((z - q) / scales)) for q in predicted]
             if distances[number] > self.radius * h + noise:
                 return False
-            if len(found) == 2 and distances[1 - number] < distances[number]:
+            if len(found) == 2 and (distances[1 - number] < distances[number]
+                                    or noise >= apart):
                 return False
         return True
 
