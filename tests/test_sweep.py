@@ -85,7 +85,8 @@ def noisy_sweep(**options):
     from 100 noise draws (from 400: time)."""
     branch = NewtonContinuator(p_range=(-1.0, 1.0)).trace(CoarseTimestepper(CuspNormalForm()))
     assert len(branch.folds) == 2
-    return FoldSweep(direction=-1, detector=FoldDetector(draws=100), **options), branch
+    sweep = FoldSweep(direction=-1, steps=6, detector=FoldDetector(draws=100), **options)
+    return sweep, branch
 
 
 def test_a_noisy_cusps_fold_points_and_cusp_are_within_their_errors():
