@@ -15,9 +15,12 @@ the last two folds. So the sweep depends neither on the spacing of the original 
 on that of its own traces. At the first value the previous trace is the one-parameter
 branch the folds were found on.
 
-Both folds of an S-curve are followed. When a local trace finds no fold, the step is halved
-(``halvings`` times) from the last value where all were found; past that the folds have
-vanished: the cusp has been passed. The cusp is then located by a weighted least-squares fit
+Both folds of an S-curve are followed. A fold found far from where its track's slope puts
+it, nearer the other track's, or not resolved from the other fold by its errors, is not
+taken. When a local trace finds no fold (or none taken), the step is halved back from the
+last value where all were found, and later steps bisect toward the failed value; after
+``halvings`` failures in a row, or once the bisection is finer than the step of the first
+failure / 2^``halvings``, the folds have vanished: the cusp has been passed. The cusp is then located by a weighted least-squares fit
 of its normal form to the fold pairs nearest it (:func:`fit_cusp`): the folds' p1 separation
 grows as t^(3/2) and their mid-point is smooth in t = |p2c - p2|, their state separation as
 t^(1/2).
@@ -39,9 +42,9 @@ from coarseframe.continuators import ArclengthContinuator, NewtonContinuator, St
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.folds import FoldDetector
 from coarseframe.params import bounded, switch
-from coarseframe.steady import coarse_newton
 from coarseframe.protocols import Timestepper
 from coarseframe.results import Branch, BranchPoint, SpecialPoint
+from coarseframe.steady import coarse_newton
 
 Vector = NDArray[np.float64]
 
