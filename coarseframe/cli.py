@@ -523,6 +523,9 @@ def cmd_fold_sweep(args: argparse.Namespace, registry: Registry) -> int:
           f"({len(result.tried)} local traces' values tried), stopped: {curve.stop_reason}; "
           f"{branch.coarse_steps} + {curve.coarse_steps} coarse steps (branch + sweep); "
           f"seed entropy {result.entropy}", file=sys.stderr)
+    if result.cusp is None and len(result.folds) == 2:
+        print(f"  no cusp fitted: folds were found at {len(result.values) - 1} swept value(s), "
+              "the fit needs 3", file=sys.stderr)
     _report(curve, names, args.json)
     if args.plot:
         from coarseframe import plot

@@ -111,7 +111,7 @@ class SweepResult:
         folds: per fold followed, its located folds (x = state, p = p1) at ``values``.
         values: the p2 values where every fold was found, in sweep order.
         tried: every p2 value a local trace ran at.
-        cusp: the fitted cusp (None with one fold, or too few pairs).
+        cusp: the fitted cusp (None with one fold, or fewer than three pairs).
         entropy: the root seed the local traces' seeds were drawn from.
     """
 
@@ -488,12 +488,12 @@ def fit_cusp(values: Sequence[float], folds: Sequence[Sequence[SpecialPoint]], *
     sweep order) by weighted least squares of the cusp's normal form (:func:`_cusp_model`)
     to the pairs at the ``last`` values, weights 1/stderr^2 of the folds' p1; the state at
     the cusp from a linear fit of mid-point + s sqrt(t) to the folds' states at that p2c.
-    None with fewer than two pairs. Standard errors from the fit's covariance, scaled by
+    None with fewer than three pairs. Standard errors from the fit's covariance, scaled by
     chi2/dof where above 1; the state's also carries p2c's."""
     from scipy.optimize import least_squares
 
     n = min(last, len(values))
-    if n < 2:
+    if n < 3:  # two pairs fix the 4 leading terms exactly: no error estimate
         return None
     p2 = np.asarray(values[-n:], dtype=np.float64)
     direction = 1.0 if len(values) < 2 or values[-1] >= values[0] else -1.0
@@ -501,7 +501,7 @@ def fit_cusp(values: Sequence[float], folds: Sequence[Sequence[SpecialPoint]], *
     p1 = np.array([[fa.p, fb.p] for fa, fb in pairs])
     sigma = np.array([[max(fa.p_stderr, EXACT_FLOOR * (1 + abs(fa.p))),
                        max(fb.p_stderr, EXACT_FLOOR * (1 + abs(fb.p)))] for fa, fb in pairs])
-    terms = min(terms, 2 * n - 2) if 2 * n - 2 >= 4 else 4
+    terms = min(terms, 2 * n - 2)  # at least 2 degrees of freedom
     x2 = np.repeat(p2, 2)
     side = np.tile([1.0, -1.0], n)
     data, weights = p1.ravel(), 1 / sigma.ravel()

@@ -122,6 +122,7 @@ def test_the_cusp_fit_is_within_its_errors_on_synthetic_folds():
                  for sign in (1.0, -1.0)]
         fit = fit_cusp(list(p2), folds)
         z.append([(fit.p2 - p2c) / fit.p2_stderr, (fit.p1 - p1c) / fit.p1_stderr])
+    assert fit_cusp(list(p2[-2:]), [f[-2:] for f in folds]) is None  # no error estimate
     z = np.array(z)
     assert np.all(np.abs(z.mean(axis=0)) < 4 / math.sqrt(len(z)))
     # the sd of n normal draws has standard error about 1/sqrt(2n)
