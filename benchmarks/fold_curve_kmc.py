@@ -62,6 +62,7 @@ def main() -> None:
           f"{seconds:.0f} s; branch {len(branch.points)} points, {branch.coarse_steps} coarse "
           f"steps; sweep {curve.coarse_steps} coarse steps, {len(result.tried)} values tried, "
           f"stopped: {curve.stop_reason}")
+    print("values tried: " + ", ".join(f"{v:.6g}" for v in result.tried))
     print("| gamma | fold | kr ± stderr | kr (ODE) | z | theta ± stderr |")
     print("|---|---|---|---|---|---|")
     worst, count = 0.0, 0
