@@ -181,12 +181,14 @@ def test_the_command_line_refuses_bad_sweep_options(capsys):
 
 @pytest.mark.slow
 def test_the_kmcs_fold_band_covers_the_mean_field_fold_curve(kmc_factory):
-    """The KMC at 40,000 sites from gamma = 0.1 (about 2 minutes on one core): every swept
-    fold within 5 of its standard errors of the mean-field fold at its gamma, the fitted cusp
-    within 5 of its own of the analytic one (benchmarks/fold_curve_kmc.py: paper scale)."""
+    """The paper-scale KMC from gamma = 0.1 (25 minutes on the 2-core machine, loaded;
+    benchmarks/fold_curve_kmc.md): every swept fold within 5 of its standard errors of the
+    mean-field fold at its gamma, the fitted cusp within 5 of its own of the analytic one.
+    (At 40,000 sites the lower fold's local trace at gamma = 0.103 runs past it unseen, on to
+    the upper fold, and the sweep stops there.)"""
     from coarseframe.sweep import sweep_fold_curve
 
-    kmc = kmc_factory(sites=40_000, gamma=0.1)
+    kmc = kmc_factory(gamma=0.1)
     _, result = sweep_fold_curve(kmc, "gamma", p_range=(0.1, 0.15), seed=1)
     assert len(result.values) >= 6
     for gamma, *folds in zip(result.values[1:], *[f[1:] for f in result.folds], strict=True):
