@@ -575,10 +575,10 @@ def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.log.commands import record_runs
     from coarseframe.log.outputs import check_outputs, writing
 
+    model = _curve_model(args, registry, FoldCurve)  # a mistake in them first, then outputs
     out = log_path(args)
     check_outputs([_output("--out", out, "log"), _output("--json", args.json, "json"),
                    _output("--plot", args.plot, "png")], force=args.force)
-    model = _curve_model(args, registry, FoldCurve)
     names = (*model.coarse_names, model.parameter)
 
     def traced(run: Callable[[Any], Branch]) -> tuple[SpecialPoint, Branch]:
@@ -608,11 +608,11 @@ def cmd_hopf_curve(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.log.commands import record_runs
     from coarseframe.log.outputs import check_outputs, write_text, writing
 
+    NewtonContinuator(max_points=args.max_points)  # refused before the branch is traced
+    model = _curve_model(args, registry, HopfCurve)  # a mistake in them first, then outputs
     out = log_path(args)
     check_outputs([_output("--out", out, "log"), _output("--json", args.json, "json"),
                    _output("--plot", args.plot, "png")], force=args.force)
-    NewtonContinuator(max_points=args.max_points)  # refused before the branch is traced
-    model = _curve_model(args, registry, HopfCurve)
     names = (*model.coarse_names, model.parameter)
     traced: dict[str, list[Any]] = {"hopf": [], "fold": []}
 
