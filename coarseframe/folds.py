@@ -131,7 +131,7 @@ def _fitted_turn(values: NDArray[np.float64]) -> Vector | None:
     where p has no extremum within the points' span."""
     states = values[:, :-1] - values[:, :-1].mean(axis=0)
     xi = states @ np.linalg.svd(states, full_matrices=False)[2][0]
-    a, b, _ = np.polyfit(xi, values[:, -1], 2)
+    a, b, c = np.polyfit(xi, values[:, -1], 2)
     if a == 0:
         return None
     root = -b / (2 * a)
@@ -140,7 +140,7 @@ def _fitted_turn(values: NDArray[np.float64]) -> Vector | None:
     degree = 2 if len(values) >= 4 else 1
     state = [np.polyval(np.polyfit(xi, values[:, j], degree), root)
              for j in range(values.shape[1] - 1)]
-    return np.array([*state, np.polyval([a, b, _], root)])
+    return np.array([*state, np.polyval([a, b, c], root)])
 
 
 def _turn(points: Sequence[BranchPoint], scaling: Scaling, by_points: bool = False

@@ -43,15 +43,21 @@ def _versions(registry: Registry, names: Sequence[tuple[str, str]]) -> dict[str,
     return dict(sorted(versions.items()))
 
 
-def blas_kernels() -> str:
-    """The BLAS libraries loaded (numpy's and scipy's) with the kernels they picked for this
-    CPU: kernels round differently, so a replay is bit for bit only under the same ones."""
+def blas_libraries() -> set[tuple[str, str, str]]:
+    """(library, version, kernels) of each BLAS loaded (numpy's and scipy's), the kernels
+    those it picked for this CPU: kernels round differently, so a replay is bit for bit only
+    under the same ones."""
     import scipy.linalg  # noqa: F401  (loads scipy's BLAS too)
     from threadpoolctl import threadpool_info
 
-    return "; ".join(sorted({f"{lib.get('internal_api')} {lib.get('version')} "
-                             f"{lib.get('architecture')}" for lib in threadpool_info()
-                             if lib.get("user_api") == "blas"}))
+    return {(str(lib.get("internal_api")), str(lib.get("version")),
+             str(lib.get("architecture"))) for lib in threadpool_info()
+            if lib.get("user_api") == "blas"}
+
+
+def blas_kernels() -> str:
+    """:func:`blas_libraries` in one line, as a log's provenance records it."""
+    return "; ".join(sorted(" ".join(lib) for lib in blas_libraries()))
 
 
 @attrs.frozen

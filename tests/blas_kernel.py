@@ -30,11 +30,9 @@ CHILD = "COARSEFRAME_TEST_KERNEL"
 
 def openblas_kernels() -> set[str]:
     """The kernels the loaded OpenBLAS libraries (numpy's and scipy's) use."""
-    import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS too)
-    from threadpoolctl import threadpool_info
+    from coarseframe.run import blas_libraries
 
-    return {str(lib.get("architecture")) for lib in threadpool_info()
-            if lib.get("internal_api") == "openblas"}
+    return {kernels for library, _, kernels in blas_libraries() if library == "openblas"}
 
 
 def _cpu_flags() -> set[str]:
