@@ -218,6 +218,12 @@ class HopfDetector:
     bridge: bool = switch(True, doc="compare a point with the last one whose side of the "
                                     "circle the noise decides, over points within the noise of "
                                     "|mu| = 1 (a crossing that lands on one is not missed)")
+    solve_crossing: bool = switch(True, doc=(
+        "deterministic models: one more point is solved at the located crossing; its pair's "
+        "angle is the frequency (an interpolation across the bracket is off by 1e-3 where "
+        "the frequency changes fast), and a crossing where that pair is real is a neutral "
+        "saddle, not reported (near a Bogdanov-Takens point the pair collides inside the "
+        "bracket)"))
 
     def _bracket(self, points: tuple[BranchPoint, ...]) -> int | None:
         """Index of the point a crossing ends the branch at, from the newest point back:
@@ -271,6 +277,12 @@ class HopfDetector:
         if not any(pair.complex for pair in pairs):
             return []  # mu_1 mu_2 = 1 of a real pair: a neutral saddle
         z, angle = _located(left, right, pairs)
+        if self.solve_crossing and not noisy:
+            at = context.solve_between(left, right, _fraction(pairs))
+            mu = None if at is None else leading_pair(at)
+            if at is not None and mu is None:
+                return []
+            angle = abs(float(np.angle(mu))) if mu is not None else angle
         spread, angle_spread = _noise(left, right, pairs, np.random.default_rng(0), self.draws,
                                       self.angle_noise)
         horizon = context.phi.horizon

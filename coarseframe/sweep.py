@@ -17,8 +17,9 @@ branch the folds were found on.
 
 Both folds of an S-curve are followed. A fold found far from where its track's slope puts
 it, nearer the other track's, or not resolved from the other fold by its errors, is not
-taken. When a local trace finds no fold (or none taken), the step is halved back from the
-last value where all were found, and later steps bisect toward the failed value; after
+taken. On a stochastic model a value where no fold is taken is tried again with fresh seeds
+(``retries``): a noisy trace misses its fold by chance. When it still finds none, the step is
+halved back from the last value where all were found, and later steps bisect toward the failed value; after
 ``halvings`` failures in a row, or once the bisection is finer than the step of the first
 failure / 2^``halvings``, the folds have vanished: the cusp has been passed. The cusp is then located by a weighted least-squares fit
 of its normal form to the fold pairs nearest it (:func:`fit_cusp`): the folds' p1 separation
@@ -31,7 +32,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import attrs
 import numpy as np
@@ -41,14 +42,17 @@ from coarseframe.coarse import CoarseTimestepper, ExecutorChoice
 from coarseframe.continuators import ArclengthContinuator, NewtonContinuator, Start
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.folds import FoldDetector
+from coarseframe.hopf import HopfDetector
 from coarseframe.params import bounded, switch
 from coarseframe.protocols import Timestepper
 from coarseframe.results import Branch, BranchPoint, SpecialPoint
 from coarseframe.steady import coarse_newton
 
 Vector = NDArray[np.float64]
+log = logging.getLogger(__name__)
 
 FOLD = "fold"
+HOPF = "hopf"
 CUSP = "cusp"
 EXACT_FLOOR = 1e-9
 """A fold's p1 standard error in the cusp fit is at least this times (1 + |p1|): the
@@ -162,6 +166,11 @@ def _along(path: Vector, distance: float, scales: Vector) -> Vector:
     raise InputError("a fold's path has no extent to start a local trace from")
 
 
+def _around(p1: float, span: float, bounds: tuple[float, float]) -> tuple[float, float]:
+    """A local trace's window: ``span`` either side of its predicted ``p1``, within bounds."""
+    return max(bounds[0], p1 - span), min(bounds[1], p1 + span)
+
+
 def _extent(path: Vector, scales: Vector) -> float:
     """The scaled arclength of a path."""
     return float(np.sum(np.linalg.norm(np.diff(path / scales, axis=0), axis=1)))
@@ -197,6 +206,11 @@ class FoldSweep:
     """Fold curves by sweeping the second parameter, each fold located by a local trace (the
     module docstring); works for stochastic and deterministic models alike."""
 
+    kind: ClassVar[str] = FOLD
+    """The kind of special point followed, which stops the local traces."""
+    most: ClassVar[int] = 2
+    """How many of them a sweep follows at most."""
+
     step: float | None = attrs.field(default=None, converter=_optional_step, metadata={
         "doc": "change of the second parameter between local traces, its sign the direction "
                "(None: automatic, steps toward the cusp predicted from the folds' approach)",
@@ -226,6 +240,11 @@ class FoldSweep:
     halvings: int = bounded(3, 0, 20, integer=True, doc=(
         "where a fold is not found, the step is halved this many times before the folds "
         "count as vanished (past the cusp)"))
+    retries: int = bounded(2, 0, 20, integer=True, doc=(
+        "stochastic models: a value where a local trace finds no fold it can take is tried "
+        "again this many times, with fresh seeds, before it counts as a failure (a noisy "
+        "trace misses its fold by chance, and a failure far from the cusp ends the sweep "
+        "there; a deterministic model's trace would fail again the same way)"))
     max_values: int = bounded(60, 1, 10_000, integer=True, doc=(
         "most values of the second parameter tried"))
     fit_values: int = bounded(6, 2, 1000, integer=True, doc=(
@@ -265,9 +284,10 @@ class FoldSweep:
             executor: ExecutorChoice = "serial", scheduler: str | None = None) -> SweepResult:
         """Sweep the folds of ``branch`` (``model``'s, at its value of ``second``) in
         ``second`` over ``p_range`` (default: its accepted range); local traces in p1 stay
-        in ``window`` (default: the branch's p extent widened by half of it, within the
-        model's bounds). ``folds``: the one or two to follow (default: the branch's first
-        two). Same ``seed``, same result."""
+        in ``window`` (default: each within the branch's p extent either side of where its
+        track's slope predicts its point, within the model's bounds: a Hopf curve may travel
+        far in p1). ``folds``: the one or two to follow (a HopfSweep's: the one Hopf
+        point; default: the branch's first). Same ``seed``, same result."""
         from coarseframe.codim2 import _second_bounds
 
         lo, hi = p_range or _second_bounds(model, second)
@@ -275,19 +295,18 @@ class FoldSweep:
         if not lo <= p2_start <= hi:
             raise InputError(f"p_range = [{lo:g}, {hi:g}] does not contain {second} = "
                              f"{p2_start:g}, the model's value, where the sweep starts")
-        chosen = list(branch.folds[:2] if folds is None else folds)
-        if not 1 <= len(chosen) <= 2:
-            raise InputError(f"a sweep follows one or two folds; the branch has "
-                             f"{len(branch.folds)} (give folds=)")
+        found = [s for s in branch.special_points if s.kind == self.kind]
+        chosen = list(found[:self.most] if folds is None else folds)
+        if not 1 <= len(chosen) <= self.most or any(s.kind != self.kind for s in chosen):
+            raise InputError(f"a {type(self).__name__} follows one "
+                             f"{'or two ' if self.most == 2 else ''}{self.kind} point"
+                             f"{'s' if self.most == 2 else ''}; the branch has {len(found)} "
+                             f"(give folds=)")
         chosen.sort(key=lambda f: f.after)
         points = np.array([np.append(pt.x, pt.p) for pt in branch.points])
         scales = np.ptp(points, axis=0)
         scales = np.where(scales > 0, scales, 1.0)
-        if window is None:
-            p_lo, p_hi = model.parameter_bounds
-            span = float(points[:, -1].max() - points[:, -1].min())
-            window = (max(p_lo, float(points[:, -1].min()) - span / 2),
-                      min(p_hi, float(points[:, -1].max()) + span / 2))
+        span = float(np.ptp(points[:, -1]))
         tracks = _first_tracks(branch, chosen, p2_start)
         entropy = int(np.random.SeedSequence(seed).entropy)
         direction = float(self.direction if self.step is None else np.sign(self.step))
@@ -306,13 +325,11 @@ class FoldSweep:
                     break
                 p2 = min(max(p2, lo), hi)  # the window's end itself, once
             tried.append(p2)
-            found, spent = self._locate(model, second, p2, tracks, scales, window, h,
-                                        (entropy, index), (executor, scheduler))
+            windows = [window or _around(float((_stacked(t.folds[-1]) + t.shift(p2))[-1]),
+                                         span, model.parameter_bounds) for t in tracks]
+            found, spent = self._attempts(model, second, p2, tracks, scales, windows, h,
+                                          (entropy, index), (executor, scheduler))
             coarse_steps += spent
-            if found is not None and len(found) == 2 and _pair_key(
-                    [f for f, _ in found], scales) @ _pair_key(
-                    [t.folds[-1] for t in tracks], scales) <= 0:
-                found = None  # the two traces found the folds swapped: not these folds
             if found is None:
                 failures += 1
                 resolution = resolution or step / 2**self.halvings
@@ -341,7 +358,8 @@ class FoldSweep:
         if len(tracks) == 2:
             cusp = fit_cusp(values[1:], [t.folds[1:] for t in tracks],
                             terms=self.cusp_terms, last=self.fit_values)
-        curve = _curve(model, branch, second, values, tracks, cusp, reason, coarse_steps)
+        curve = _curve(model, branch, second, values, tracks, cusp, reason, coarse_steps,
+                       self.kind)
         return SweepResult(curve=curve, folds=tuple(t.folds for t in tracks),
                            values=tuple(values), tried=tuple(tried), cusp=cusp,
                            entropy=entropy)
@@ -377,21 +395,48 @@ class FoldSweep:
                 wanted = min(wanted, uniform, max(self.approach * remaining, floor))
         return float(min(max(wanted, step / 4), 2 * step))
 
+    def _attempts(self, model: Timestepper, second: str, p2: float, tracks: Sequence[_Track],
+                  scales: Vector, windows: Sequence[tuple[float, float]], h: float,
+                  seed: tuple[int, int],
+                  executor: tuple[ExecutorChoice, str | None]
+                  ) -> tuple[list[tuple[SpecialPoint, Vector]] | None, int]:
+        """:meth:`_locate` at ``p2``, tried again with fresh seeds up to ``retries`` times
+        on a stochastic model; the folds found (None: every attempt failed) and the coarse
+        steps all attempts spent. A pair found swapped is not these folds: a failure."""
+        attempts = 1 + (self.retries if model.stochastic else 0)
+        spent = 0
+        for attempt in range(attempts):
+            found, cost = self._locate(model, second, p2, tracks, scales, windows, h,
+                                       (*seed, attempt), executor)
+            spent += cost
+            if found is not None and len(found) == 2 and _pair_key(
+                    [f for f, _ in found], scales) @ _pair_key(
+                    [t.folds[-1] for t in tracks], scales) <= 0:
+                found = None
+            if found is not None:
+                return found, spent
+            if attempt + 1 < attempts:
+                log.info("sweep: no fold taken at %s = %.6g (attempt %d of %d); again with "
+                         "fresh seeds", second, p2, attempt + 1, attempts)
+        return None, spent
+
     def _locate(self, model: Timestepper, second: str, p2: float, tracks: Sequence[_Track],
-                scales: Vector, window: tuple[float, float], h: float, seed: tuple[int, int],
-                executor: tuple[ExecutorChoice, str | None]
+                scales: Vector, windows: Sequence[tuple[float, float]], h: float,
+                seed: tuple[int, int, int], executor: tuple[ExecutorChoice, str | None]
                 ) -> tuple[list[tuple[SpecialPoint, Vector]] | None, int]:
         """Each track's fold at ``p2`` and its new path, by a local trace each (None when one
-        finds none), and the coarse steps spent. ``seed``: (root entropy, value index)."""
+        finds none), and the coarse steps spent. ``seed``: (root entropy, value index,
+        attempt); the first attempt's seeds do not depend on the retries."""
         at = attrs.evolve(model, **{second: p2})
-        continuator = attrs.evolve(self.continuator, p_range=window,
-                                   max_points=self.max_points, stop_on=(FOLD,),
-                                   detectors=(self.detector,))
         found, spent = [], 0
-        for number, track in enumerate(tracks):
+        for number, (track, window) in enumerate(zip(tracks, windows, strict=True)):
+            continuator = attrs.evolve(self.continuator, p_range=window,
+                                       max_points=self.max_points, stop_on=(self.kind,),
+                                       detectors=(self.detector,))
             shift = track.shift(p2)
             start = [_along(track.path, d * h, scales) + shift for d in (2.0, 1.0)]
-            with CoarseTimestepper(at, seed=child_seed(seed[0], seed[1], number),
+            key = (seed[1], number) + ((seed[2],) if seed[2] else ())
+            with CoarseTimestepper(at, seed=child_seed(seed[0], *key),
                                    executor=executor[0], scheduler=executor[1]) as phi:
                 try:
                     x0, x1 = (self._polished(phi, z) for z in start)
@@ -400,7 +445,7 @@ class FoldSweep:
                 except (SimulatorError, InputError):  # the start failed, or the model
                     return None, spent + phi.calls
                 spent += phi.calls
-            folds = [s for s in trace.special_points if s.kind == FOLD]
+            folds = [s for s in trace.special_points if s.kind == self.kind]
             if trace.stop_reason != "special_point" or not folds:
                 return None, spent
             fold = folds[0]
@@ -452,11 +497,25 @@ class FoldSweep:
         return phi.clip(solved.x) if solved.success else x
 
 
+@attrs.frozen(kw_only=True)
+class HopfSweep(FoldSweep):
+    """A Hopf curve by sweeping the second parameter: the one Hopf point of a branch, located
+    at each value by a local trace through it from the side of its stable neighbour, with its
+    frequency and standard errors (the Hopf detector's); the Hopf points vanish where the curve
+    ends (on a fold curve, at a Bogdanov–Takens point) or leaves the window. The cusp options
+    (``steps``, ``approach``, ``fit_values``, ``cusp_terms``) do not apply."""
+
+    kind: ClassVar[str] = HOPF
+    most: ClassVar[int] = 1
+    detector: HopfDetector = attrs.field(factory=HopfDetector, metadata={  # type: ignore[assignment]
+        "doc": "the Hopf detector of the local traces", "accepted": "a Hopf detector"})
+
+
 def _curve(model: Timestepper, branch: Branch, second: str, values: Sequence[float],
            tracks: Sequence[_Track], cusp: CuspFit | None, reason: str,
-           coarse_steps: int) -> Branch:
-    """The fold points as one branch in p2: the first fold's in sweep order, the second's
-    back, the cusp between them."""
+           coarse_steps: int, kind: str) -> Branch:
+    """The ``kind`` points as one branch in p2: the first track's in sweep order, the
+    second's back, the cusp between them."""
     runs = []
     for number, track in enumerate(tracks):
         run = [BranchPoint(x=_stacked(fold), x_stderr=np.append(fold.x_stderr, fold.p_stderr),
@@ -466,7 +525,7 @@ def _curve(model: Timestepper, branch: Branch, second: str, values: Sequence[flo
         runs.append(run if number == 0 else run[::-1])
     points = [pt for run in runs for pt in run]
     special = [] if cusp is None else [cusp.special_point(len(runs[0]) - 1)]
-    return Branch(model=f"folds of {type(model).__name__}", parameter=second, points=points,
+    return Branch(model=f"{kind}s of {type(model).__name__}", parameter=second, points=points,
                   special_points=special, stop_reason=reason, coarse_steps=coarse_steps,
                   continuator="sweep")
 
@@ -592,27 +651,31 @@ def sweep_fold_curve(model: Timestepper, second: str, *, p_range: tuple[float, f
                      = None, near: float | None = None, seed: int | None = None,
                      executor: ExecutorChoice = "auto", scheduler: str | None = None,
                      sweep: FoldSweep | None = None) -> tuple[Branch, SweepResult]:
-    """Trace ``model``'s branch (Newton, over its ``trace_range``), then sweep its folds in
-    ``second``: the two first folds, or the fold nearest ``near`` and its neighbour along
-    the branch. Returns the branch and the sweep; the branch's trace draws its seed from
-    the same root as the sweep's local traces."""
+    """Trace ``model``'s branch (Newton, over its ``trace_range``), then sweep its points of
+    ``sweep``'s kind in ``second`` (default :class:`FoldSweep`: the two first folds, or the
+    fold nearest ``near`` and its neighbour along the branch; a :class:`HopfSweep`: the first
+    Hopf point, or the one nearest ``near``). Returns the branch and the sweep; the branch's
+    trace draws its seed from the same root as the sweep's local traces."""
     from coarseframe.codim2 import _second_bounds
 
+    sweep = sweep or FoldSweep()
     _second_bounds(model, second)
     entropy = int(np.random.SeedSequence(seed).entropy)
     window = tuple(getattr(model, "trace_range", None) or model.parameter_bounds)
     with CoarseTimestepper(model, seed=child_seed(entropy, 1 << 20), executor=executor,
                            scheduler=scheduler) as phi:
         branch = NewtonContinuator(p_range=window).trace(phi)
-    folds = list(branch.folds)
-    if not folds:
+    found = [s for s in branch.special_points if s.kind == sweep.kind]
+    if not found:
         raise InputError(f"the branch over {model.parameter} in [{min(branch.p):g}, "
-                         f"{max(branch.p):g}] has no fold to sweep")
-    if near is not None and len(folds) > 2:
-        first = min(range(len(folds)), key=lambda k: abs(folds[k].p - near))
-        pair = [k for k in (first - 1, first + 1) if 0 <= k < len(folds)]
-        folds = sorted([folds[first], folds[min(pair, key=lambda k: abs(k - first))]],
-                       key=lambda f: f.after)
-    return branch, (sweep or FoldSweep()).run(model, branch, second, p_range=p_range,
-                                              folds=folds[:2], seed=entropy,
-                                              executor=executor, scheduler=scheduler)
+                         f"{max(branch.p):g}] has no {sweep.kind} point to sweep")
+    chosen = found
+    if near is not None and len(found) > sweep.most:
+        first = min(range(len(found)), key=lambda k: abs(found[k].p - near))
+        pair = [k for k in (first - 1, first + 1) if 0 <= k < len(found)]
+        chosen = [found[first]] if sweep.most == 1 else sorted(
+            [found[first], found[min(pair, key=lambda k: abs(k - first))]],
+            key=lambda f: f.after)
+    return branch, sweep.run(model, branch, second, p_range=p_range,
+                             folds=chosen[:sweep.most], seed=entropy, executor=executor,
+                             scheduler=scheduler)

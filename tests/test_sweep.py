@@ -20,8 +20,8 @@ from coarseframe.errors import InputError
 from coarseframe.folds import FoldDetector
 from coarseframe.params import bounded
 from coarseframe.results import SpecialPoint
-from coarseframe.sweep import FoldSweep, fit_cusp
-from test_codim2 import CuspNormalForm, rk4
+from coarseframe.sweep import FoldSweep, HopfSweep, child_seed, fit_cusp, sweep_fold_curve
+from test_codim2 import CuspNormalForm, NormalForm, rk4
 
 
 def no_fold_kr(gamma: float, theta: float, alpha: float = 1.0) -> float:
@@ -103,6 +103,97 @@ def test_a_noisy_cusps_fold_points_and_cusp_are_within_their_errors():
     assert cusp is not None and 0 < cusp.p2_stderr < 0.2
     assert abs(cusp.p2) <= 5 * cusp.p2_stderr
     assert abs(cusp.p1) <= 5 * cusp.p1_stderr
+
+
+@attrs.frozen
+class FailingCusp(NoisyCusp):
+    """The noisy cusp, whose simulator fails on every call of the coarse timestepper seeded
+    ``failing_seed`` (one local trace of a sweep, chosen by its seed)."""
+
+    failing_seed: int = bounded(0, 0, math.inf, integer=True, doc="the failing seed")
+
+    def run_realizations(self, x, p, horizon, seed, indices):
+        if seed.entropy == self.failing_seed:
+            raise RuntimeError("the simulator crashed")
+        return super().run_realizations(x, p, horizon, seed, indices)
+
+
+def test_a_value_whose_trace_fails_by_chance_is_tried_again_with_fresh_seeds():
+    """The first local trace at the third value fails (its seed's simulator crashes): with
+    retries, the sweep tries the value again and goes on as if nothing failed; without, the
+    value counts as a failure and the step is halved."""
+    sweep, branch = noisy_sweep(max_values=4)
+    run = lambda model, sweep: sweep.run(model, branch, "b", p_range=(0.0, 1.0),  # noqa: E731
+                                         seed=5)
+    clean = run(NoisyCusp(b=1.0), sweep)
+    failing = FailingCusp(b=1.0, failing_seed=child_seed(5, 2, 0))
+    retried = run(failing, sweep)
+    assert len(clean.values) == 5 and retried.tried[:3] == clean.tried[:3]
+    assert retried.values[:4] == clean.values[:4]
+    assert retried.curve.coarse_steps > clean.curve.coarse_steps
+    counted = run(failing, attrs.evolve(sweep, retries=0))
+    assert counted.tried[:3] == clean.tried[:3] and clean.tried[2] not in counted.values
+    # the next value halfway back toward the last value found (the sweep runs down in b)
+    assert counted.values[:3] == clean.values[:3]
+    assert clean.tried[2] < counted.tried[3] < clean.values[2]
+
+
+@attrs.frozen
+class HopfCurveNormalForm(NormalForm):
+    """du/dt = (p - b + i (1 + b)) u - |u|^2 u, u = z - (p, 0): the focus at (p, 0) loses its
+    stability at p = b, with angular frequency 1 + b (the Hopf curve p = b, no fold)."""
+
+    b: float = bounded(0.0, -1.0, 1.0, doc="the second parameter")
+    coarse_names = ("x", "y")
+    coarse_bounds = ((-3.0, 3.0), (-3.0, 3.0))
+    parameter = "p"
+    parameter_bounds = (-1.0, 1.0)
+    trace_range = (-0.5, 0.5)
+
+    def rate(self, x, p):
+        u = complex(x[0] - p, x[1])
+        du = (p - self.b + 1j * (1 + self.b)) * u - abs(u) ** 2 * u
+        return np.array([du.real, du.imag])
+
+
+@attrs.frozen
+class NoisyHopfCurve(HopfCurveNormalForm):
+    """The Hopf curve's normal form plus Gaussian noise per realization (its mean the exact
+    map)."""
+
+    noise: float = bounded(0.005, 0.0, math.inf, doc="noise of one realization")
+    realizations: int = bounded(8, 1, math.inf, integer=True, doc="ensemble size")
+    stochastic = True
+    run_realizations = NoisyCusp.run_realizations
+
+
+@pytest.mark.parametrize("noisy", [False, True])
+def test_the_hopf_sweep_follows_the_normal_forms_hopf_curve_with_its_frequency(noisy):
+    """The Hopf points at each b lie on p = b with frequency 1 + b: to 1e-6 exactly, within
+    5 of their standard errors with noise (plus the RK4 map's own 1e-6: the noise is
+    additive, so common random numbers cancel it from A, and the frequency's error is tiny)."""
+    model = NoisyHopfCurve() if noisy else HopfCurveNormalForm()
+    sweep = HopfSweep(step=0.1, detector=attrs.evolve(HopfSweep().detector, draws=100))
+    branch, result = sweep_fold_curve(model, "b", p_range=(0.0, 0.35), seed=3,
+                                      executor="serial", sweep=sweep)
+    assert [s.kind for s in branch.special_points] == ["hopf"]
+    assert result.curve.stop_reason == "p_range" and result.values[-1] == 0.35
+    assert len(result.values) == 5 and result.cusp is None
+    (track,) = result.folds
+    for b, hopf in zip(result.values, track, strict=True):
+        if noisy:
+            assert 0 < hopf.p_stderr and 0 < hopf.frequency_stderr
+            assert abs(hopf.p - b) <= 5 * hopf.p_stderr, (b, hopf)
+            assert abs(hopf.frequency - (1 + b)) <= 5 * hopf.frequency_stderr + 1e-6, (b, hopf)
+        else:
+            assert hopf.p == pytest.approx(b, abs=1e-6)
+            assert hopf.frequency == pytest.approx(1 + b, rel=1e-6)
+
+
+def test_a_hopf_sweep_needs_a_hopf_point():
+    sweep, branch = noisy_sweep()
+    with pytest.raises(InputError, match="HopfSweep follows one hopf point; the branch has 0"):
+        HopfSweep().run(NoisyCusp(b=1.0), branch, "b")
 
 
 def test_the_cusp_fit_is_within_its_errors_on_synthetic_folds():

@@ -15,7 +15,7 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 7
+FORMAT_VERSION = 8
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond

@@ -1,5 +1,9 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 8 (:func:`_format_7`): the Hopf detector solves one more point at an exact model's
+located crossing, whose pair gives the frequency and, where it is real, shows the crossing
+a neutral saddle (``solve_crossing``).
+
 Format 7 (:func:`_format_6`): a stochastic model's point, once linearized at itself (by the
 fold detector or for a retry's tangent), keeps that linearization
 (``reuse_point_linearizations``), and a noisy fold that a point around it overtakes in p
@@ -110,6 +114,20 @@ def topic(name: str, version: int) -> str:
     return _FORMAT_1_TOPICS.get(name, name) if version < 2 else name
 
 
+_FORMAT_7_HOPF = {"solve_crossing": False}
+"""Hopf detector option added with format 8, at the value that redoes what format 7 did: an
+exact model's frequency interpolated across the refined bracket, and a crossing reported
+wherever a pair at one end of it was complex."""
+
+
+def _format_7(data: Any) -> Any:
+    """A config of format 7 or older interpolated an exact model's Hopf point between its
+    bracket's ends: its Hopf detector says so explicitly."""
+    if not _arclength_config(data):
+        return data
+    return {**data, "detectors": _detectors_with(data, {"hopf": _FORMAT_7_HOPF})}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -122,7 +140,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_4(data)
     if version < 6:
         data = _format_5(data)
-    return _format_6(data) if version < 7 else data
+    if version < 7:
+        data = _format_6(data)
+    return _format_7(data) if version < 8 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")

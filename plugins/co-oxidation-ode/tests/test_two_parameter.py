@@ -141,3 +141,23 @@ def test_in_q4_the_hopf_curve_runs_between_two_bt_points_as_neutral_saddles(bran
     assert np.all(np.isnan(frequency[between])) and np.all(np.isfinite(frequency[~between]))
     hopf_points, neutral = check_against_the_ode(curve, "q4")
     assert neutral == np.sum(between) >= 1 and hopf_points >= 15
+
+
+def test_the_hopf_sweep_agrees_with_the_odes_hopf_points_up_to_the_bt_point(branch):
+    """The sweep of the first Hopf point in k (``HopfSweep``, the stochastic models' way,
+    here exact) finds at each k the ODE's Hopf point (analytic, at that k) to 1e-6 relative,
+    its frequency too away from the BT point (at k = 0.97140; within 0.06 of it the pair is
+    nearly a Jordan block and the frequency is off by up to 1.2e-3), and ends there: past it,
+    the pair collides inside the local trace's bracket and no Hopf point is taken."""
+    from coarseframe.sweep import HopfSweep
+
+    hopf = next(s for s in branch.special_points if s.kind == "hopf")
+    result = HopfSweep().run(MODEL, branch, "k", p_range=(0.4, 1.0), folds=[hopf], seed=1)
+    assert result.curve.stop_reason == "vanished"
+    assert 0.95 < result.values[-1] < 0.971398 < max(result.tried)
+    for k, point in zip(result.values, result.folds[0], strict=True):
+        u, q2, omega = min(attrs.evolve(MODEL, k=k).hopf_points(),
+                           key=lambda e: abs(e[1] - point.p))
+        assert point.p == pytest.approx(q2, rel=1e-6)
+        np.testing.assert_allclose(point.x, u[:len(point.x)], rtol=1e-6, atol=1e-8)
+        assert point.frequency == pytest.approx(omega, rel=1e-6 if k < 0.91 else 2e-3)
