@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.coarse import CoarseTimestepper, ExecutorChoice
+from coarseframe.arc import ABSOLUTE_FLOOR
 from coarseframe.continuators import ArclengthContinuator, NewtonContinuator, Start
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.folds import FoldDetector
@@ -54,6 +55,7 @@ log = logging.getLogger(__name__)
 FOLD = "fold"
 HOPF = "hopf"
 CUSP = "cusp"
+BOGDANOV_TAKENS = "bogdanov-takens"
 EXACT_FLOOR = 1e-9
 """A fold's p1 standard error in the cusp fit is at least this times (1 + |p1|): the
 refinement of an exact model's fold reports its last change, which may be 0."""
@@ -76,7 +78,9 @@ def _check_direction(value: Any) -> None:
 
 @attrs.frozen
 class CuspFit:
-    """The cusp from the normal-form fit: p2c, p1c and the state there, with standard errors.
+    """The cusp from the normal-form fit (or, ``kind`` bogdanov-takens, the end of a swept
+    Hopf curve, :func:`fit_bogdanov_takens`): p2c, p1c and the state there, with standard
+    errors.
 
     Attributes:
         p2, p2_stderr: the second parameter at the cusp.
@@ -85,6 +89,7 @@ class CuspFit:
         chi2, dof: the fit's weighted residual sum of squares and its degrees of freedom (the
             covariance is scaled by chi2 / dof where that exceeds 1).
         values: the p2 values whose folds were fitted.
+        kind: the special point it is.
     """
 
     p2: float
@@ -96,10 +101,11 @@ class CuspFit:
     chi2: float
     dof: int
     values: tuple[float, ...]
+    kind: str = CUSP
 
     def special_point(self, after: int) -> SpecialPoint:
-        """The cusp as a special point of a fold curve (x = (state, p1), p = p2)."""
-        return SpecialPoint(kind=CUSP, x=np.append(self.x, self.p1),
+        """The fitted point as a special point of the curve (x = (state, p1), p = p2)."""
+        return SpecialPoint(kind=self.kind, x=np.append(self.x, self.p1),
                             x_stderr=np.append(self.x_stderr, self.p1_stderr), p=self.p2,
                             p_stderr=self.p2_stderr, after=after, detector="sweep")
 
@@ -148,6 +154,19 @@ class _Track:
 
 def _stacked(fold: SpecialPoint) -> Vector:
     return np.append(fold.x, fold.p)
+
+
+def _branch_scales(model: Timestepper, points: Vector) -> Vector:
+    """Per-coordinate scales of (x, p1): the branch's extent; a coordinate the branch has not
+    moved beyond roundoff (a symmetric state's zero) gets the width of its declared bounds
+    instead (1 where they are unbounded), not a scale of roundoff that would blow its
+    differences up."""
+    extent = np.ptp(points, axis=0)
+    bounds = np.vstack([np.reshape(np.asarray(model.coarse_bounds, dtype=np.float64), (-1, 2)),
+                        [model.parameter_bounds]])
+    widths = bounds[:, 1] - bounds[:, 0]
+    still = extent <= ABSOLUTE_FLOOR * (1 + np.abs(points).max(axis=0))
+    return np.where(still, np.where(np.isfinite(widths), widths, 1.0), extent)
 
 
 def _along(path: Vector, distance: float, scales: Vector) -> Vector:
@@ -241,10 +260,12 @@ class FoldSweep:
         "where a fold is not found, the step is halved this many times before the folds "
         "count as vanished (past the cusp)"))
     retries: int = bounded(2, 0, 20, integer=True, doc=(
-        "stochastic models: a value where a local trace finds no fold it can take is tried "
-        "again this many times, with fresh seeds, before it counts as a failure (a noisy "
-        "trace misses its fold by chance, and a failure far from the cusp ends the sweep "
-        "there; a deterministic model's trace would fail again the same way)"))
+        "a value where a local trace finds no point it can take is tried again this many "
+        "times before it counts as a failure, each time from start points half as far from "
+        "the predicted point (a start beyond where the branch turns, near a cusp or a "
+        "Bogdanov-Takens point, has no steady state) and, on a stochastic model, with fresh "
+        "seeds (a noisy trace misses its point by chance): a failure far from the curve's "
+        "end would end the sweep there"))
     max_values: int = bounded(60, 1, 10_000, integer=True, doc=(
         "most values of the second parameter tried"))
     fit_values: int = bounded(6, 2, 1000, integer=True, doc=(
@@ -304,8 +325,7 @@ class FoldSweep:
                              f"(give folds=)")
         chosen.sort(key=lambda f: f.after)
         points = np.array([np.append(pt.x, pt.p) for pt in branch.points])
-        scales = np.ptp(points, axis=0)
-        scales = np.where(scales > 0, scales, 1.0)
+        scales = _branch_scales(model, points)
         span = float(np.ptp(points[:, -1]))
         tracks = _first_tracks(branch, chosen, p2_start)
         entropy = int(np.random.SeedSequence(seed).entropy)
@@ -354,15 +374,20 @@ class FoldSweep:
                 if step < resolution:
                     reason = "vanished"
                     break
-        cusp = None
-        if len(tracks) == 2:
-            cusp = fit_cusp(values[1:], [t.folds[1:] for t in tracks],
-                            terms=self.cusp_terms, last=self.fit_values)
+        cusp = self._end(values, tracks, reason)
         curve = _curve(model, branch, second, values, tracks, cusp, reason, coarse_steps,
                        self.kind)
         return SweepResult(curve=curve, folds=tuple(t.folds for t in tracks),
                            values=tuple(values), tried=tuple(tried), cusp=cusp,
                            entropy=entropy)
+
+    def _end(self, values: Sequence[float], tracks: Sequence[_Track],
+             reason: str) -> CuspFit | None:
+        """Where the curve ends: the cusp the two folds' pairs fit (None with one fold)."""
+        if len(tracks) != 2:
+            return None
+        return fit_cusp(values[1:], [t.folds[1:] for t in tracks], terms=self.cusp_terms,
+                        last=self.fit_values)
 
     def _spacing(self, tracks: Sequence[_Track], scales: Vector) -> float:
         """h: ``spread`` times the two folds' scaled separation (of the box's diagonal,
@@ -382,28 +407,37 @@ class FoldSweep:
         slope = max(float(np.linalg.norm(t.shift(t.values[-1] + 1.0) / scales))
                     for t in tracks)
         wanted = 2 * step if slope == 0 else h / slope
-        if len(tracks) == 2 and len(values) >= 3:
-            separations = [abs(tracks[0].folds[k].p - tracks[1].folds[k].p) for k in (-2, -1)]
-            if 0 < separations[1] < separations[0]:
-                ratio = (separations[1] / separations[0]) ** (2 / 3)
-                cusp = (values[-1] - ratio * values[-2]) / (1 - ratio)
-                uniform = direction * (cusp - p2_start) / self.steps
-                floor = uniform / 2**self.halvings
-                remaining = direction * (cusp - values[-1])
-                # halfway to the predicted cusp (pairs for the fit near it), never below the
-                # floor, from which a step past the cusp is bisected back
-                wanted = min(wanted, uniform, max(self.approach * remaining, floor))
+        end = self._predicted_end(values, tracks) if len(values) >= 3 else None
+        if end is not None:
+            uniform = direction * (end - p2_start) / self.steps
+            floor = uniform / 2**self.halvings
+            remaining = direction * (end - values[-1])
+            # halfway to the predicted end (points for its fit near it), never below the
+            # floor, from which a step past it is bisected back
+            wanted = min(wanted, uniform, max(self.approach * remaining, floor))
         return float(min(max(wanted, step / 4), 2 * step))
+
+    def _predicted_end(self, values: Sequence[float],
+                       tracks: Sequence[_Track]) -> float | None:
+        """The cusp, predicted from the last two pairs' p1 separations by their t^(3/2) law
+        (None with one fold, or where they do not close)."""
+        if len(tracks) != 2:
+            return None
+        separations = [abs(tracks[0].folds[k].p - tracks[1].folds[k].p) for k in (-2, -1)]
+        if not 0 < separations[1] < separations[0]:
+            return None
+        ratio = (separations[1] / separations[0]) ** (2 / 3)
+        return (values[-1] - ratio * values[-2]) / (1 - ratio)
 
     def _attempts(self, model: Timestepper, second: str, p2: float, tracks: Sequence[_Track],
                   scales: Vector, windows: Sequence[tuple[float, float]], h: float,
                   seed: tuple[int, int],
                   executor: tuple[ExecutorChoice, str | None]
                   ) -> tuple[list[tuple[SpecialPoint, Vector]] | None, int]:
-        """:meth:`_locate` at ``p2``, tried again with fresh seeds up to ``retries`` times
-        on a stochastic model; the folds found (None: every attempt failed) and the coarse
-        steps all attempts spent. A pair found swapped is not these folds: a failure."""
-        attempts = 1 + (self.retries if model.stochastic else 0)
+        """:meth:`_locate` at ``p2``, tried again up to ``retries`` times (closer starts,
+        fresh seeds); the folds found (None: every attempt failed) and the coarse steps all
+        attempts spent. A pair found swapped is not these folds: a failure."""
+        attempts = 1 + self.retries
         spent = 0
         for attempt in range(attempts):
             found, cost = self._locate(model, second, p2, tracks, scales, windows, h,
@@ -416,8 +450,8 @@ class FoldSweep:
             if found is not None:
                 return found, spent
             if attempt + 1 < attempts:
-                log.info("sweep: no fold taken at %s = %.6g (attempt %d of %d); again with "
-                         "fresh seeds", second, p2, attempt + 1, attempts)
+                log.info("sweep: no %s point taken at %s = %.6g (attempt %d of %d); again, "
+                         "closer", self.kind, second, p2, attempt + 1, attempts)
         return None, spent
 
     def _locate(self, model: Timestepper, second: str, p2: float, tracks: Sequence[_Track],
@@ -426,7 +460,8 @@ class FoldSweep:
                 ) -> tuple[list[tuple[SpecialPoint, Vector]] | None, int]:
         """Each track's fold at ``p2`` and its new path, by a local trace each (None when one
         finds none), and the coarse steps spent. ``seed``: (root entropy, value index,
-        attempt); the first attempt's seeds do not depend on the retries."""
+        attempt); the first attempt's seeds do not depend on the retries, and attempt k
+        starts 2h / 2^k and h / 2^k from the predicted point."""
         at = attrs.evolve(model, **{second: p2})
         found, spent = [], 0
         for number, (track, window) in enumerate(zip(tracks, windows, strict=True)):
@@ -434,7 +469,8 @@ class FoldSweep:
                                        max_points=self.max_points, stop_on=(self.kind,),
                                        detectors=(self.detector,))
             shift = track.shift(p2)
-            start = [_along(track.path, d * h, scales) + shift for d in (2.0, 1.0)]
+            start = [_along(track.path, d * h / 2**seed[2], scales) + shift
+                     for d in (2.0, 1.0)]
             key = (seed[1], number) + ((seed[2],) if seed[2] else ())
             with CoarseTimestepper(at, seed=child_seed(seed[0], *key),
                                    executor=executor[0], scheduler=executor[1]) as phi:
@@ -509,6 +545,23 @@ class HopfSweep(FoldSweep):
     most: ClassVar[int] = 1
     detector: HopfDetector = attrs.field(factory=HopfDetector, metadata={  # type: ignore[assignment]
         "doc": "the Hopf detector of the local traces", "accepted": "a Hopf detector"})
+
+    def _predicted_end(self, values: Sequence[float],
+                       tracks: Sequence[_Track]) -> float | None:
+        """The Bogdanov–Takens point, predicted from the last two frequencies by omega^2
+        linear in p2 (None where they do not fall)."""
+        w2 = [tracks[0].folds[k].frequency ** 2 for k in (-2, -1)]
+        if not 0 < w2[1] < w2[0]:
+            return None
+        return values[-1] + (values[-1] - values[-2]) * w2[1] / (w2[0] - w2[1])
+
+    def _end(self, values: Sequence[float], tracks: Sequence[_Track],
+             reason: str) -> CuspFit | None:
+        """The Bogdanov–Takens point the last ``fit_values`` Hopf points' frequencies fit,
+        where the Hopf points vanished (elsewhere the curve ran out of its window or range)."""
+        if reason != "vanished":
+            return None
+        return fit_bogdanov_takens(values[1:], tracks[0].folds[1:], last=self.fit_values)
 
 
 def _curve(model: Timestepper, branch: Branch, second: str, values: Sequence[float],
@@ -603,6 +656,77 @@ def fit_cusp(values: Sequence[float], folds: Sequence[Sequence[SpecialPoint]], *
     return CuspFit(p2=float(p2c), p2_stderr=float(stderr[0]), p1=float(p1c),
                    p1_stderr=float(stderr[1]), x=x, x_stderr=x_stderr, chi2=chi2, dof=dof,
                    values=tuple(float(v) for v in p2))
+
+
+def fit_bogdanov_takens(values: Sequence[float], points: Sequence[SpecialPoint], *,
+                        last: int = 6) -> CuspFit | None:
+    """The Bogdanov–Takens point where a swept Hopf curve ends (``points[k]`` at
+    ``values[k]``, in sweep order): the frequency vanishes there like the square root of the
+    distance, so omega^2 is fitted by a polynomial in p2 (linear; quadratic from five
+    values, for the curvature of the values farther out) over the ``last`` values, weights
+    from the frequencies' standard errors (floored at 1e-9 relative for exact ones), and its
+    root beyond the last value is p2c; p1 and the state at p2c from linear fits of the Hopf
+    points' over the last three values. Standard errors from the fits' covariances, scaled
+    by chi2/dof where above 1, p2c's carried into the others. None with fewer than three
+    values, or where omega^2 does not fall toward the sweep's end."""
+    n = min(last, len(values))
+    if n < 3:
+        return None
+    p2 = np.asarray(values[-n:], dtype=np.float64)
+    chosen = points[-n:]
+    omega = np.array([pt.frequency for pt in chosen])
+    if not np.all(np.isfinite(omega)):
+        return None
+    sigma = np.array([max(2 * abs(w) * pt.frequency_stderr if math.isfinite(
+        pt.frequency_stderr) else 0.0, EXACT_FLOOR * (1 + w * w))
+        for w, pt in zip(omega, chosen, strict=True)])
+    t = p2 - p2[-1]
+    coefficients, covariance, chi2 = _weighted_polynomial(t, omega**2, sigma,
+                                                          2 if n >= 5 else 1)
+    direction = 1.0 if p2[-1] >= p2[0] else -1.0
+    derivative = np.polynomial.polynomial.polyder(coefficients)
+    roots = [float(r.real) for r in np.polynomial.polynomial.polyroots(coefficients)
+             if abs(r.imag) < 1e-12 and direction * r.real >= 0
+             and direction * np.polynomial.polynomial.polyval(r.real, derivative) < 0]
+    if not roots:
+        return None  # omega^2 does not fall to 0 beyond the end: no BT point ahead
+    root = min(roots, key=abs)
+    # the root's sensitivity to the coefficients: -t^k / (d omega^2 / dt)
+    gradient = -root ** np.arange(len(coefficients)) / np.polynomial.polynomial.polyval(
+        root, derivative)
+    p2c, p2c_stderr = p2[-1] + root, math.sqrt(max(float(gradient @ covariance @ gradient), 0))
+    near = slice(-min(3, n), None)
+
+    def at_p2c(y: Vector, error: Vector) -> tuple[float, float]:
+        error = np.maximum(error, EXACT_FLOOR * (1 + np.abs(y)))
+        (a, b), cov, _ = _weighted_polynomial(t[near], y[near], error[near], 1)
+        spread = math.sqrt(max(float(np.array([1, root]) @ cov @ np.array([1, root])), 0))
+        return float(a + b * root), math.hypot(spread, b * p2c_stderr)
+
+    p1, p1_stderr = at_p2c(np.array([pt.p for pt in chosen]),
+                           np.array([pt.p_stderr for pt in chosen]))
+    state = [at_p2c(np.array([pt.x[j] for pt in chosen]),
+                    np.array([pt.x_stderr[j] if len(pt.x_stderr) else 0.0 for pt in chosen]))
+             for j in range(len(chosen[0].x))]
+    return CuspFit(p2=float(p2c), p2_stderr=p2c_stderr, p1=p1, p1_stderr=p1_stderr,
+                   x=[c for c, _ in state], x_stderr=[e for _, e in state], chi2=chi2,
+                   dof=n - len(coefficients), values=tuple(float(v) for v in p2),
+                   kind=BOGDANOV_TAKENS)
+
+
+def _weighted_polynomial(x: Vector, y: Vector, sigma: Vector,
+                         degree: int) -> tuple[Vector, Vector, float]:
+    """y = sum c_k x^k (k <= degree) by weighted least squares: the coefficients, their
+    covariance (scaled by chi2/dof where above 1) and chi2."""
+    design = np.vander(x, degree + 1, increasing=True) / sigma[:, None]
+    coefficients, *_ = np.linalg.lstsq(design, y / sigma, rcond=None)
+    residual = design @ coefficients - y / sigma
+    chi2 = float(residual @ residual)
+    covariance = np.linalg.pinv(design.T @ design)
+    dof = len(x) - degree - 1
+    if dof > 0:
+        covariance *= max(1.0, chi2 / dof)
+    return coefficients, covariance, chi2
 
 
 def _state_fit(p2: Vector, x: NDArray[np.float64], sigma: NDArray[np.float64], p2c: float,

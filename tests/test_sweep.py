@@ -15,13 +15,13 @@ from scipy.optimize import brentq
 
 from coarseframe import CoarseTimestepper
 from coarseframe.cli import main
-from coarseframe.continuators import NewtonContinuator
+from coarseframe.continuators import NewtonContinuator, Start
 from coarseframe.errors import InputError
 from coarseframe.folds import FoldDetector
 from coarseframe.params import bounded
 from coarseframe.results import SpecialPoint
 from coarseframe.sweep import FoldSweep, HopfSweep, child_seed, fit_cusp, sweep_fold_curve
-from test_codim2 import CuspNormalForm, NormalForm, rk4
+from test_codim2 import BogdanovTakensNormalForm, CuspNormalForm, NormalForm, rk4
 
 
 def no_fold_kr(gamma: float, theta: float, alpha: float = 1.0) -> float:
@@ -188,6 +188,34 @@ def test_the_hopf_sweep_follows_the_normal_forms_hopf_curve_with_its_frequency(n
         else:
             assert hopf.p == pytest.approx(b, abs=1e-6)
             assert hopf.frequency == pytest.approx(1 + b, rel=1e-6)
+
+
+def test_the_hopf_sweep_ends_in_the_bt_normal_forms_bogdanov_takens_point():
+    """The BT normal form's Hopf points (b1 = 0, frequency sqrt(-b2)) swept up in b2 from -1
+    to where they end, on the fold b1 = b2^2 / 4 at the BT point b1 = b2 = 0: the sweep
+    closes in on it (its local traces' starts halved where they would cross the fold,
+    ``retries``), and the BT point fitted to the last frequencies is the origin within 5 of
+    its standard errors (plus 1e-6)."""
+    model = BogdanovTakensNormalForm(b2=-1.0)
+
+    def state(b1):  # the stable equilibrium below the fold, x^2 - x + b1 = 0
+        return np.array([(1 - math.sqrt(1 - 4 * b1)) / 2, 0.0])
+
+    with CoarseTimestepper(model, executor="serial") as phi:
+        branch = NewtonContinuator(p_range=(-0.3, 0.2)).trace(
+            phi, Start.from_points(state(0.2), 0.2, state(0.19), 0.19))
+    result = HopfSweep().run(model, branch, "b2", p_range=(-1.0, 0.5), seed=2)
+    assert result.curve.stop_reason == "vanished" and -0.01 < result.values[-1] < 0
+    for b2, hopf in zip(result.values, result.folds[0], strict=True):
+        # near the BT point the pair is nearly a Jordan block: its angle is sensitive to A
+        assert abs(hopf.p) < 1e-6 and hopf.frequency == pytest.approx(
+            math.sqrt(-b2), rel=1e-6 if b2 < -0.5 else 1e-3)
+    bt = result.cusp
+    assert bt is not None and bt.kind == "bogdanov-takens" and bt.p2_stderr > 0
+    for value, error in [(bt.p2, bt.p2_stderr), (bt.p1, bt.p1_stderr),
+                         *zip(bt.x, bt.x_stderr, strict=True)]:
+        assert abs(value) <= 5 * error + 1e-6
+    assert [s.kind for s in result.curve.special_points] == ["bogdanov-takens"]
 
 
 def test_a_hopf_sweep_needs_a_hopf_point():

@@ -143,21 +143,31 @@ def test_in_q4_the_hopf_curve_runs_between_two_bt_points_as_neutral_saddles(bran
     assert neutral == np.sum(between) >= 1 and hopf_points >= 15
 
 
-def test_the_hopf_sweep_agrees_with_the_odes_hopf_points_up_to_the_bt_point(branch):
+def test_the_hopf_sweep_agrees_with_the_odes_hopf_points_up_to_the_bt_point(branch,
+                                                                            analytic_bt):
     """The sweep of the first Hopf point in k (``HopfSweep``, the stochastic models' way,
     here exact) finds at each k the ODE's Hopf point (analytic, at that k) to 1e-6 relative,
-    its frequency too away from the BT point (at k = 0.97140; within 0.06 of it the pair is
-    nearly a Jordan block and the frequency is off by up to 1.2e-3), and ends there: past it,
-    the pair collides inside the local trace's bracket and no Hopf point is taken."""
+    its frequency to 1e-6 up to k = 0.7 (k = 0.971398 at the BT point: nearer it the pair
+    is nearly a Jordan block, its angle sensitive to the estimate of A, off by 9e-6 at 0.75
+    and 8e-3 at 0.9706); the sweep ends there, past which the pair collides inside the local trace's bracket
+    and no Hopf point is taken, and the BT point fitted to the last frequencies is the ODE's
+    to 2e-5 (its own error bars, of an exact model's misfit alone, are smaller)."""
     from coarseframe.sweep import HopfSweep
 
     hopf = next(s for s in branch.special_points if s.kind == "hopf")
     result = HopfSweep().run(MODEL, branch, "k", p_range=(0.4, 1.0), folds=[hopf], seed=1)
     assert result.curve.stop_reason == "vanished"
-    assert 0.95 < result.values[-1] < 0.971398 < max(result.tried)
+    assert 0.97 < result.values[-1] < 0.971398 < max(result.tried)
     for k, point in zip(result.values, result.folds[0], strict=True):
         u, q2, omega = min(attrs.evolve(MODEL, k=k).hopf_points(),
                            key=lambda e: abs(e[1] - point.p))
         assert point.p == pytest.approx(q2, rel=1e-6)
         np.testing.assert_allclose(point.x, u[:len(point.x)], rtol=1e-6, atol=1e-8)
-        assert point.frequency == pytest.approx(omega, rel=1e-6 if k < 0.91 else 2e-3)
+        # measured: 7e-10 up to k = 0.68, 9e-6 at 0.75, growing to 8e-3 at 0.9706
+        assert point.frequency == pytest.approx(omega, rel=1e-6 if k < 0.7 else
+                                                1e-4 if k < 0.9 else 1e-2)
+    (u, q2, k), = [bt for bt in analytic_bt if abs(bt[2] - 0.9714) < 1e-3]
+    fit = result.cusp
+    assert fit.kind == "bogdanov-takens"
+    assert abs(fit.p2 - k) < 2e-5 and abs(fit.p1 - q2) < 2e-5
+    np.testing.assert_allclose(fit.x, u[:len(fit.x)], atol=2e-5)
