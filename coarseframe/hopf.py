@@ -220,10 +220,10 @@ class HopfDetector:
                                     "|mu| = 1 (a crossing that lands on one is not missed)")
     solve_crossing: bool = switch(True, doc=(
         "deterministic models: one more point is solved at the located crossing; its pair's "
-        "angle is the frequency (an interpolation across the bracket is off by 1e-3 where "
-        "the frequency changes fast), and a crossing where that pair is real is a neutral "
-        "saddle, not reported (near a Bogdanov-Takens point the pair collides inside the "
-        "bracket)"))
+        "angle is the frequency (an interpolation across the bracket is off where the angle "
+        "curves along it: 5.6e-7 on the CO model, solved 6.8e-8), and a crossing where that "
+        "pair is real is a neutral saddle, not reported (near a Bogdanov-Takens point the "
+        "pair collides inside the bracket)"))
 
     def _bracket(self, points: tuple[BranchPoint, ...]) -> int | None:
         """Index of the point a crossing ends the branch at, from the newest point back:
