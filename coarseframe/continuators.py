@@ -14,6 +14,7 @@ any object with the :class:`~coarseframe.protocols.Continuator` protocol.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -35,7 +36,7 @@ from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, component_field, switch
 from coarseframe.protocols import Designer, Detector, Linearizer
 from coarseframe.results import Branch, BranchPoint, SteadyState
-from coarseframe.steady import approach, relax
+from coarseframe.steady import approach, coarse_newton, relax
 from coarseframe.subspace import SlowSubspace
 
 
@@ -60,6 +61,23 @@ def _steady_state(phi: CoarseTimestepper, x: np.ndarray, p: float, transient: fl
     return steady
 
 
+def _polished(phi: CoarseTimestepper, x: np.ndarray, p: float, iterations: int) -> np.ndarray:
+    """A known start point's state solved at ``p`` by coarse Newton (an interpolated point is
+    off the branch where the branch curves); kept as given where Newton fails."""
+    lo, hi = phi.model.parameter_bounds
+    if not lo <= p <= hi:
+        raise InputError(f"a start point's {phi.model.parameter} = {p:.6g} lies outside the "
+                         "parameter's bounds")
+    steady = logging.getLogger("coarseframe.steady")
+    level = steady.level
+    steady.setLevel(logging.ERROR)  # a failed polish is expected, and handled
+    try:
+        solved = coarse_newton(phi, x, p, max_iter=iterations)
+    finally:
+        steady.setLevel(level)
+    return phi.clip(solved.x) if solved.success else x
+
+
 def default_start_state(model: Any) -> np.ndarray:
     """Where a start simulates from when it names no state: the model's optional
     ``start_state`` (for a model whose box holds states it refuses, e.g. coverages that must
@@ -75,6 +93,11 @@ def default_start_state(model: Any) -> np.ndarray:
 class Start:
     """Where a trace begins: two known points, or a parameter value to simulate at (None: the
     continuator's default, the lower end of its p_range).
+
+    Known points may be approximate (interpolated, as a fold sweep's local traces start):
+    with ``polish`` each is first solved at its p by that many coarse Newton updates at most
+    (kept as given where Newton fails), on the trace's own timestepper, so that the polish
+    is part of the run and its log.
 
     From a parameter value the first point is the stable steady state reached by simulation
     from ``x`` (default: :func:`default_start_state`), the second the one reached at
@@ -92,11 +115,16 @@ class Start:
     transient: float = bounded(1000.0, 0.0, math.inf,
                                doc="simulated time, in horizons T, the start may spend on a "
                                    "transient with growing horizons (0: none)")
+    polish: int = bounded(0, 0, 1000, integer=True,
+                          doc="coarse Newton updates allowed to solve each known point at its "
+                              "p before the trace (0: taken as given)")
 
     @classmethod
-    def from_points(cls, x0: ArrayLike, p0: float, x1: ArrayLike, p1: float) -> Start:
+    def from_points(cls, x0: ArrayLike, p0: float, x1: ArrayLike, p1: float, *,
+                    polish: int = 0) -> Start:
         return cls(points=((tuple(np.atleast_1d(x0).astype(float)), float(p0)),
-                           (tuple(np.atleast_1d(x1).astype(float)), float(p1))))
+                           (tuple(np.atleast_1d(x1).astype(float)), float(p1))),
+                   polish=polish)
 
     @classmethod
     def at_parameter(cls, p: float, x: ArrayLike | None = None, direction: int = 1,
@@ -111,9 +139,11 @@ class Start:
         """The two starting points (with eigenvalues) and the coarse-step noise at each;
         ``default_p`` is where to simulate when the start names no parameter value."""
         if self.points is not None:
-            described = [describe_point(phi, x, p, linearizer, broadcast)
-                         for x, p in self.points]
-            if np.allclose(np.append(*self.points[0]), np.append(*self.points[1])):
+            known = [(np.asarray(x, dtype=np.float64), p) for x, p in self.points]
+            if self.polish:
+                known = [(_polished(phi, x, p, self.polish), p) for x, p in known]
+            described = [describe_point(phi, x, p, linearizer, broadcast) for x, p in known]
+            if np.allclose(np.append(*known[0]), np.append(*known[1])):
                 raise InputError("the two starting points coincide; give two distinct points")
             return [d[0] for d in described], [d[1] for d in described]
         x = default_start_state(phi.model) if self.x is None else self.x

@@ -25,13 +25,18 @@ failure / 2^``halvings``, the folds have vanished: the cusp has been passed. The
 of its normal form to the fold pairs nearest it (:func:`fit_cusp`): the folds' p1 separation
 grows as t^(3/2) and their mid-point is smooth in t = |p2c - p2|, their state separation as
 t^(1/2).
+
+The sweep announces its own records to its observers on topic :data:`SWEEP` (what it
+follows, :class:`SweepStart`; each attempt at a value, :class:`SweepValue`; the outcome,
+:class:`SweepResult`), and runs each local trace through a :data:`Tracer`: by default on a
+coarse timestepper of its own; :mod:`coarseframe.log.sweep` runs them as runs of a log.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
 import attrs
@@ -44,10 +49,10 @@ from coarseframe.continuators import ArclengthContinuator, NewtonContinuator, St
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.folds import FoldDetector
 from coarseframe.hopf import HopfDetector
+from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, switch
 from coarseframe.protocols import Timestepper
 from coarseframe.results import Branch, BranchPoint, SpecialPoint
-from coarseframe.steady import coarse_newton
 
 Vector = NDArray[np.float64]
 log = logging.getLogger(__name__)
@@ -56,6 +61,10 @@ FOLD = "fold"
 HOPF = "hopf"
 CUSP = "cusp"
 BOGDANOV_TAKENS = "bogdanov-takens"
+SWEEP = "sweep"
+"""The topic of a sweep's own records."""
+COMPONENTS = ("continuator", "detector")
+"""The sweep fields that are components (Python objects), not options."""
 EXACT_FLOOR = 1e-9
 """A fold's p1 standard error in the cusp fit is at least this times (1 + |p1|): the
 refinement of an exact model's fold reports its last change, which may be 0."""
@@ -131,6 +140,87 @@ class SweepResult:
     tried: tuple[float, ...]
     cusp: CuspFit | None
     entropy: int
+
+
+@attrs.frozen
+class SweepStart:
+    """What a sweep follows, announced before its first local trace: with the sweep's
+    options, all a reader needs to rebuild it.
+
+    Attributes:
+        kind: the kind of point followed (``fold``: a :class:`FoldSweep`; ``hopf``: a
+            :class:`HopfSweep`).
+        second: the swept parameter p2; ``value`` its value at the start (the branch's).
+        p_range: the window of p2; ``window`` that of the local traces in p1 (None: each
+            trace's own, around its track's prediction).
+        folds: the points of the branch followed.
+        options: the sweep's options (:meth:`FoldSweep.options`).
+        entropy: the root seed of the local traces.
+    """
+
+    kind: str
+    second: str
+    value: float
+    p_range: tuple[float, float] = attrs.field(converter=tuple)
+    window: tuple[float, float] | None = attrs.field(
+        converter=attrs.converters.optional(tuple))
+    folds: tuple[SpecialPoint, ...] = attrs.field(converter=tuple)
+    options: Mapping[str, Any] = attrs.field(converter=dict)
+    entropy: int
+
+
+@attrs.frozen
+class SweepValue:
+    """One attempt at a value of p2 (``index``: its place among the values tried;
+    ``attempt``: 0, then the retries with fresh seeds), announced after its local traces:
+    the points taken there, one per track (none: a trace found none, or what they found was
+    not taken)."""
+
+    index: int
+    value: float
+    attempt: int
+    folds: tuple[SpecialPoint, ...] = attrs.field(converter=tuple)
+
+
+@attrs.frozen
+class LocalTrace:
+    """A trace the sweep runs: ``continuator`` on ``model`` (at its value of p2) from
+    ``start`` (None: the continuator's default), its coarse timestepper seeded by ``seed``."""
+
+    model: Timestepper
+    seed: int
+    start: Start | None
+    continuator: ArclengthContinuator
+
+
+Tracer = Callable[[LocalTrace, Sequence[Observer]], Branch | None]
+"""Runs a :class:`LocalTrace`, its coarse timestepper telling the observers given (the sweep
+counts its coarse steps so): its branch, or None where the start or the model failed
+(:class:`SimulatorError`, :class:`InputError`), which the sweep counts as a lost point."""
+
+
+def simulated(executor: ExecutorChoice = "serial", scheduler: str | None = None) -> Tracer:
+    """The default :data:`Tracer`: each trace on a coarse timestepper of its own."""
+    def trace(local: LocalTrace, observers: Sequence[Observer]) -> Branch | None:
+        with CoarseTimestepper(local.model, seed=local.seed, executor=executor,
+                               scheduler=scheduler, observers=observers) as phi:
+            try:
+                return local.continuator.trace(phi, local.start)
+            except (SimulatorError, InputError):  # the start failed, or the model
+                return None
+    return trace
+
+
+class _Spent:
+    """Counts the coarse steps of a trace (failed ones too) as its timestepper announces
+    them."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def notify(self, topic: str, record: Any) -> None:
+        if topic in ("coarse_step", "failed_step"):
+            self.calls += 1
 
 
 @attrs.frozen
@@ -291,24 +381,32 @@ class FoldSweep:
     def from_options(cls, **options: Any) -> FoldSweep:
         """A sweep from user options (numbers and switches; the components are Python-only),
         an InputError naming an unknown one."""
-        accepted = [f.name for f in attrs.fields(cls) if f.name not in ("continuator",
-                                                                          "detector")]
+        accepted = [f.name for f in attrs.fields(cls) if f.name not in COMPONENTS]
         unknown = sorted(set(options) - set(accepted))
         if unknown:
             raise InputError(f"{unknown[0]!r} is not a sweep option; accepted: "
                              f"{', '.join(accepted)}")
         return cls(**options)
 
+    def options(self) -> dict[str, Any]:
+        """The sweep's options, which :meth:`from_options` rebuilds it from (with the
+        default components)."""
+        return {f.name: getattr(self, f.name) for f in attrs.fields(type(self))
+                if f.name not in COMPONENTS}
+
     def run(self, model: Timestepper, branch: Branch, second: str, *,
             p_range: tuple[float, float] | None = None, window: tuple[float, float] | None = None,
             folds: Sequence[SpecialPoint] | None = None, seed: int | None = None,
-            executor: ExecutorChoice = "serial", scheduler: str | None = None) -> SweepResult:
+            executor: ExecutorChoice = "serial", scheduler: str | None = None,
+            tracer: Tracer | None = None, observers: Sequence[Observer] = ()) -> SweepResult:
         """Sweep the folds of ``branch`` (``model``'s, at its value of ``second``) in
         ``second`` over ``p_range`` (default: its accepted range); local traces in p1 stay
         in ``window`` (default: each within the branch's p extent either side of where its
         track's slope predicts its point, within the model's bounds: a Hopf curve may travel
         far in p1). ``folds``: the one or two to follow (a HopfSweep's: the one Hopf
-        point; default: the branch's first). Same ``seed``, same result."""
+        point; default: the branch's first). Same ``seed``, same result. ``tracer`` runs
+        the local traces (default: :func:`simulated` on ``executor``); ``observers`` get
+        the sweep's records on :data:`SWEEP`."""
         from coarseframe.codim2 import _second_bounds
 
         lo, hi = p_range or _second_bounds(model, second)
@@ -329,6 +427,10 @@ class FoldSweep:
         span = float(np.ptp(points[:, -1]))
         tracks = _first_tracks(branch, chosen, p2_start)
         entropy = int(np.random.SeedSequence(seed).entropy)
+        tracer = tracer or simulated(executor, scheduler)
+        broadcast = Broadcast(observers)
+        broadcast.notify(SWEEP, SweepStart(self.kind, second, p2_start, (lo, hi), window,
+                                           chosen, self.options(), entropy))
         direction = float(self.direction if self.step is None else np.sign(self.step))
         ahead = hi - p2_start if direction > 0 else p2_start - lo
         step = abs(self.step) if self.step is not None else self.first_step * (
@@ -348,7 +450,7 @@ class FoldSweep:
             windows = [window or _around(float((_stacked(t.folds[-1]) + t.shift(p2))[-1]),
                                          span, model.parameter_bounds) for t in tracks]
             found, spent = self._attempts(model, second, p2, tracks, scales, windows, h,
-                                          (entropy, index), (executor, scheduler))
+                                          (entropy, index), tracer, broadcast)
             coarse_steps += spent
             if found is None:
                 failures += 1
@@ -377,9 +479,11 @@ class FoldSweep:
         cusp = self._end(values, tracks, reason)
         curve = _curve(model, branch, second, values, tracks, cusp, reason, coarse_steps,
                        self.kind)
-        return SweepResult(curve=curve, folds=tuple(t.folds for t in tracks),
-                           values=tuple(values), tried=tuple(tried), cusp=cusp,
-                           entropy=entropy)
+        result = SweepResult(curve=curve, folds=tuple(t.folds for t in tracks),
+                             values=tuple(values), tried=tuple(tried), cusp=cusp,
+                             entropy=entropy)
+        broadcast.notify(SWEEP, result)
+        return result
 
     def _end(self, values: Sequence[float], tracks: Sequence[_Track],
              reason: str) -> CuspFit | None:
@@ -431,22 +535,24 @@ class FoldSweep:
 
     def _attempts(self, model: Timestepper, second: str, p2: float, tracks: Sequence[_Track],
                   scales: Vector, windows: Sequence[tuple[float, float]], h: float,
-                  seed: tuple[int, int],
-                  executor: tuple[ExecutorChoice, str | None]
+                  seed: tuple[int, int], tracer: Tracer, broadcast: Broadcast
                   ) -> tuple[list[tuple[SpecialPoint, Vector]] | None, int]:
         """:meth:`_locate` at ``p2``, tried again up to ``retries`` times (closer starts,
         fresh seeds); the folds found (None: every attempt failed) and the coarse steps all
-        attempts spent. A pair found swapped is not these folds: a failure."""
+        attempts spent. A pair found swapped is not these folds: a failure. Each attempt is
+        announced (:class:`SweepValue`)."""
         attempts = 1 + self.retries
         spent = 0
         for attempt in range(attempts):
             found, cost = self._locate(model, second, p2, tracks, scales, windows, h,
-                                       (*seed, attempt), executor)
+                                       (*seed, attempt), tracer)
             spent += cost
             if found is not None and len(found) == 2 and _pair_key(
                     [f for f, _ in found], scales) @ _pair_key(
                     [t.folds[-1] for t in tracks], scales) <= 0:
                 found = None
+            broadcast.notify(SWEEP, SweepValue(seed[1], p2, attempt,
+                                               [f for f, _ in found or ()]))
             if found is not None:
                 return found, spent
             if attempt + 1 < attempts:
@@ -456,13 +562,16 @@ class FoldSweep:
 
     def _locate(self, model: Timestepper, second: str, p2: float, tracks: Sequence[_Track],
                 scales: Vector, windows: Sequence[tuple[float, float]], h: float,
-                seed: tuple[int, int, int], executor: tuple[ExecutorChoice, str | None]
+                seed: tuple[int, int, int], tracer: Tracer
                 ) -> tuple[list[tuple[SpecialPoint, Vector]] | None, int]:
         """Each track's fold at ``p2`` and its new path, by a local trace each (None when one
         finds none), and the coarse steps spent. ``seed``: (root entropy, value index,
         attempt); the first attempt's seeds do not depend on the retries, and attempt k
-        starts 2h / 2^k and h / 2^k from the predicted point."""
+        starts 2h / 2^k and h / 2^k from the predicted point. The two start points are moved
+        into the model's coarse bounds (an extrapolated one may leave them) and, with
+        ``polish``, solved by the trace's start."""
         at = attrs.evolve(model, **{second: p2})
+        lo, hi = np.array(at.coarse_bounds, dtype=np.float64).T
         found, spent = [], 0
         for number, (track, window) in enumerate(zip(tracks, windows, strict=True)):
             continuator = attrs.evolve(self.continuator, p_range=window,
@@ -472,15 +581,14 @@ class FoldSweep:
             start = [_along(track.path, d * h / 2**seed[2], scales) + shift
                      for d in (2.0, 1.0)]
             key = (seed[1], number) + ((seed[2],) if seed[2] else ())
-            with CoarseTimestepper(at, seed=child_seed(seed[0], *key),
-                                   executor=executor[0], scheduler=executor[1]) as phi:
-                try:
-                    x0, x1 = (self._polished(phi, z) for z in start)
-                    trace = continuator.trace(phi, Start.from_points(
-                        x0, start[0][-1], x1, start[1][-1]))
-                except (SimulatorError, InputError):  # the start failed, or the model
-                    return None, spent + phi.calls
-                spent += phi.calls
+            (x0, p0), (x1, p1) = ((np.clip(z[:-1], lo, hi), z[-1]) for z in start)
+            counted = _Spent()
+            trace = tracer(LocalTrace(at, child_seed(seed[0], *key), Start.from_points(
+                x0, p0, x1, p1, polish=self.polish_iterations if self.polish else 0),
+                continuator), [counted])
+            spent += counted.calls
+            if trace is None:
+                return None, spent
             folds = [s for s in trace.special_points if s.kind == self.kind]
             if trace.stop_reason != "special_point" or not folds:
                 return None, spent
@@ -511,26 +619,6 @@ class FoldSweep:
                                     or noise >= apart):
                 return False
         return True
-
-    def _polished(self, phi: CoarseTimestepper, z: Vector) -> Vector:
-        """A start point's state, solved at its p by coarse Newton with ``polish`` (an
-        interpolated point is off the branch where it curves; kept as it is where Newton
-        fails)."""
-        x = phi.clip(z[:-1])
-        if not self.polish:
-            return x
-        lo, hi = phi.model.parameter_bounds
-        if not lo <= z[-1] <= hi:
-            raise InputError(f"a local trace's start, {phi.model.parameter} = {z[-1]:.6g}, "
-                             "lies outside the parameter's bounds")
-        steady = logging.getLogger("coarseframe.steady")
-        level = steady.level
-        steady.setLevel(logging.ERROR)  # a failed polish is expected, and handled
-        try:
-            solved = coarse_newton(phi, x, float(z[-1]), max_iter=self.polish_iterations)
-        finally:
-            steady.setLevel(level)
-        return phi.clip(solved.x) if solved.success else x
 
 
 @attrs.frozen(kw_only=True)
@@ -771,27 +859,18 @@ def child_seed(entropy: int, *key: int) -> int:
     return int(np.random.SeedSequence(entropy, spawn_key=key).generate_state(1)[0])
 
 
-def sweep_fold_curve(model: Timestepper, second: str, *, p_range: tuple[float, float] | None
-                     = None, near: float | None = None, seed: int | None = None,
-                     executor: ExecutorChoice = "auto", scheduler: str | None = None,
-                     sweep: FoldSweep | None = None) -> tuple[Branch, SweepResult]:
-    """Trace ``model``'s branch (Newton, over its ``trace_range``), then sweep its points of
-    ``sweep``'s kind in ``second`` (default :class:`FoldSweep`: the two first folds, or the
-    fold nearest ``near`` and its neighbour along the branch; a :class:`HopfSweep`: the first
-    Hopf point, or the one nearest ``near``). Returns the branch and the sweep; the branch's
-    trace draws its seed from the same root as the sweep's local traces."""
-    from coarseframe.codim2 import _second_bounds
+BRANCH_KEY = 1 << 20
+"""The spawn key of the branch trace's seed (a local trace's is (value index, track))."""
 
-    sweep = sweep or FoldSweep()
-    _second_bounds(model, second)
-    entropy = int(np.random.SeedSequence(seed).entropy)
-    window = tuple(getattr(model, "trace_range", None) or model.parameter_bounds)
-    with CoarseTimestepper(model, seed=child_seed(entropy, 1 << 20), executor=executor,
-                           scheduler=scheduler) as phi:
-        branch = NewtonContinuator(p_range=window).trace(phi)
+
+def followed(branch: Branch, sweep: FoldSweep, near: float | None = None
+             ) -> list[SpecialPoint]:
+    """The points of ``branch`` a sweep of ``sweep``'s kind follows: a :class:`FoldSweep`
+    the two first folds, or the fold nearest ``near`` and its neighbour along the branch; a
+    :class:`HopfSweep` the first Hopf point, or the one nearest ``near``."""
     found = [s for s in branch.special_points if s.kind == sweep.kind]
     if not found:
-        raise InputError(f"the branch over {model.parameter} in [{min(branch.p):g}, "
+        raise InputError(f"the branch over {branch.parameter} in [{min(branch.p):g}, "
                          f"{max(branch.p):g}] has no {sweep.kind} point to sweep")
     chosen = found
     if near is not None and len(found) > sweep.most:
@@ -800,6 +879,27 @@ def sweep_fold_curve(model: Timestepper, second: str, *, p_range: tuple[float, f
         chosen = [found[first]] if sweep.most == 1 else sorted(
             [found[first], found[min(pair, key=lambda k: abs(k - first))]],
             key=lambda f: f.after)
+    return chosen[:sweep.most]
+
+
+def sweep_fold_curve(model: Timestepper, second: str, *, p_range: tuple[float, float] | None
+                     = None, near: float | None = None, seed: int | None = None,
+                     executor: ExecutorChoice = "auto", scheduler: str | None = None,
+                     sweep: FoldSweep | None = None) -> tuple[Branch, SweepResult]:
+    """Trace ``model``'s branch (Newton, over its ``trace_range``), then sweep its points of
+    ``sweep``'s kind in ``second`` (default :class:`FoldSweep`; :func:`followed`). Returns
+    the branch and the sweep; the branch's trace draws its seed from the same root as the
+    sweep's local traces (:mod:`coarseframe.log.sweep` does the same with every trace
+    logged)."""
+    from coarseframe.codim2 import _second_bounds
+
+    sweep = sweep or FoldSweep()
+    _second_bounds(model, second)
+    entropy = int(np.random.SeedSequence(seed).entropy)
+    window = tuple(getattr(model, "trace_range", None) or model.parameter_bounds)
+    with CoarseTimestepper(model, seed=child_seed(entropy, BRANCH_KEY), executor=executor,
+                           scheduler=scheduler) as phi:
+        branch = NewtonContinuator(p_range=window).trace(phi)
     return branch, sweep.run(model, branch, second, p_range=p_range,
-                             folds=chosen[:sweep.most], seed=entropy, executor=executor,
-                             scheduler=scheduler)
+                             folds=followed(branch, sweep, near), seed=entropy,
+                             executor=executor, scheduler=scheduler)
