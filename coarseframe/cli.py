@@ -503,18 +503,29 @@ def _nearest(branch: Branch, kind: str, near: float | None, what: str) -> Specia
 
 def cmd_fold_sweep(args: argparse.Namespace, registry: Registry) -> int:
     """Trace the branch, then sweep its two folds in --second to their cusp (stochastic
-    models, or --sweep): fold points with standard errors, the cusp fitted."""
+    models, or --sweep): fold points with standard errors, the cusp fitted; the branch and
+    every local trace are runs of the log --out (:mod:`coarseframe.log.sweep`), whose
+    Command record carries the seed's entropy, drawn here when --seed is not given."""
+    from coarseframe.codim2 import _second_bounds
+    from coarseframe.log.commands import record_runs
     from coarseframe.log.outputs import check_outputs, writing
-    from coarseframe.sweep import FoldSweep, sweep_fold_curve
+    from coarseframe.log.sweep import logged_sweep
+    from coarseframe.sweep import SWEEP, FoldSweep, SweepResult, SweepStart, SweepValue
 
-    check_outputs([_output("--json", args.json, "json"), _output("--plot", args.plot, "png")])
     model = registry.create("timestepper", args.model, **parse_assignments(args.params))
+    _second_bounds(model, args.second)  # a mistake in them first, then outputs
     options = parse_assignments(args.options, flag="--option")
     sweep = FoldSweep.from_options(step=args.step, **options)
-    branch, result = sweep_fold_curve(
-        model, args.second, p_range=tuple(args.p_range) if args.p_range else None,
-        near=args.near, seed=args.seed, executor=executor_choice(args),
-        scheduler=args.scheduler, sweep=sweep)
+    out = log_path(args)
+    check_outputs([_output("--out", out, "log"), _output("--json", args.json, "json"),
+                   _output("--plot", args.plot, "png")], force=args.force)
+    if args.seed is None:
+        args.seed = int(np.random.SeedSequence().entropy)
+    branch, result = record_runs(args, registry, out, lambda run: logged_sweep(
+        run, args.model, args.second, params=parse_assignments(args.params), registry=registry,
+        p_range=tuple(args.p_range) if args.p_range else None, near=args.near,
+        seed=args.seed, executor=executor_choice(args) or "auto", sweep=sweep,
+        observers=[run]), topic_classes={SWEEP: [SweepStart, SweepValue, SweepResult]})
     curve = result.curve
     names = (*model.coarse_names, model.parameter)
     start = ", ".join(f"{f[0].p:.6g}" for f in result.folds)
@@ -522,7 +533,7 @@ def cmd_fold_sweep(args: argparse.Namespace, registry: Registry) -> int:
           f"{len(curve.points)} fold points at {len(result.values)} values "
           f"({len(result.tried)} local traces' values tried), stopped: {curve.stop_reason}; "
           f"{branch.coarse_steps} + {curve.coarse_steps} coarse steps (branch + sweep); "
-          f"seed entropy {result.entropy}", file=sys.stderr)
+          f"seed entropy {result.entropy}; log: {out}", file=sys.stderr)
     if result.cusp is None and len(result.folds) == 2:
         print(f"  no cusp fitted: folds were found at {len(result.values) - 1} swept value(s), "
               "the fit needs 3", file=sys.stderr)
@@ -566,8 +577,8 @@ def _reference_fold_curve(registry: Registry, model: Any, args: argparse.Namespa
 def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
     """Trace the branch (Newton, the model's trace range), take its fold nearest --near and
     continue it in --second through its cusp; both runs go to the log --out. A stochastic
-    model's (or with --sweep, --step or --option) by the sweep of :mod:`coarseframe.sweep`,
-    which writes no log."""
+    model's (or with --sweep, --step or --option) by the sweep of :mod:`coarseframe.sweep`
+    (:func:`cmd_fold_sweep`)."""
     if args.sweep or args.step is not None or args.options or registry.create(
             "timestepper", args.model, **parse_assignments(args.params)).stochastic:
         return cmd_fold_sweep(args, registry)

@@ -28,6 +28,7 @@ TOPICS = (
     "special_point",
     "stop",
     "error",
+    "sweep",
 )
 """The core's topics, in the order a reader should expect to meet them."""
 

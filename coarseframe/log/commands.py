@@ -18,7 +18,7 @@ import contextlib
 import json
 import sys
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -52,7 +52,7 @@ from coarseframe.log.show import (
     trace_config,
 )
 from coarseframe.observable import Observable, default_names
-from coarseframe.observe import Observer
+from coarseframe.observe import Broadcast, Observer
 from coarseframe.plugins import Registry
 from coarseframe.progress import SHOWN, summarize_state
 from coarseframe.results import STOP_REASONS, Branch, BranchPoint
@@ -227,25 +227,35 @@ class Runs:
     """
 
     def __init__(self, observers: Sequence[Observer], registry: Registry,
-                 resumed: Sequence[RunLog] = ()) -> None:
+                 resumed: Sequence[RunLog] = (), scheduler: str | None = None) -> None:
         self.observers = list(observers)
         self.registry = registry
         self.resumed = tuple(resumed)
+        self.scheduler = scheduler
+        """The Dask scheduler the runs' realizations run on (None: their executor's)."""
         self.made = 0
         """Runs made so far."""
 
-    def __call__(self, config: TraceConfig) -> Branch:
-        """Make the next run, of ``config``; its branch."""
+    def __call__(self, config: TraceConfig, observers: Sequence[Observer] = ()) -> Branch:
+        """Make the next run, of ``config``, announced to ``observers`` too (before the
+        command's); its branch."""
         self.made += 1
+        everyone = [*observers, *self.observers]
         if self.made > len(self.resumed):
-            return run_trace(config, registry=self.registry, observers=self.observers)
+            return run_trace(config, registry=self.registry, observers=everyone,
+                             scheduler=self.scheduler)
         recorded = self.resumed[self.made - 1]
         if without_max_points(trace_config(recorded)) != without_max_points(config):
             raise LogError(f"resume diverged at run {self.made} of {recorded.path!r}: the "
                            "command now makes a run of another configuration than the one "
                            "the log recorded (a changed model or coarseframe)")
         # the same run, or (resume --max-points) the same run continued to more points
-        return resume_run(recorded, self.observers, registry=self.registry, config=config)
+        return resume_run(recorded, everyone, registry=self.registry, config=config,
+                          scheduler=self.scheduler)
+
+    def notify(self, topic: str, record: Any) -> None:
+        """Announce a record of the command's own (a sweep's, between its runs)."""
+        Broadcast(self.observers).notify(topic, record)
 
     def check_exhausted(self) -> None:
         """Refuse a resumed command that made fewer runs than its log holds."""
@@ -255,20 +265,25 @@ class Runs:
 
 
 def record_runs(args: argparse.Namespace, registry: Registry, out: str,
-                body: Callable[[Runs], T]) -> T:
+                body: Callable[[Runs], T],
+                topic_classes: Mapping[str, Sequence[type]] | None = None) -> T:
     """``body(run)`` with every run it makes (``run(config)``) logged in ``out`` after the
-    command's :class:`~coarseframe.run.Command` record (``args.command`` and its arguments);
-    with ``args.resumed`` (a log of the same command, read) the runs it holds are resumed
-    from it. A write failure or Ctrl-C ends the command as :func:`recorded_run` says."""
+    command's :class:`~coarseframe.run.Command` record (``args.command`` and its arguments),
+    and the command's own records (``run.notify``; ``topic_classes``: the classes whose
+    fields a topic's schema lists); with ``args.resumed`` (a log of the same command, read)
+    the runs it holds are resumed from it. A write failure or Ctrl-C ends the command as
+    :func:`recorded_run` says."""
     resumed: RunLog | None = getattr(args, "resumed", None)
     recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True,
-                        topic_classes={"config": [Command, TraceConfig]})  # both in its schema
+                        topic_classes={"config": [Command, TraceConfig],  # both in its schema
+                                       **(topic_classes or {})})
 
     def everything(counting: list[Observer]) -> T:
         arguments = {k: v for k, v in vars(args).items() if k not in _NOT_ARGUMENTS}
         recorder.notify("config", Command(args.command, arguments))
         runs = Runs([*counting, recorder], registry,
-                    split_runs(resumed) if resumed is not None else ())
+                    split_runs(resumed) if resumed is not None else (),
+                    getattr(args, "scheduler", None))
         result = body(runs)
         runs.check_exhausted()
         return result

@@ -52,7 +52,8 @@ from coarseframe.observe import check_topic
 
 log = logging.getLogger(__name__)
 
-FLUSH_TOPICS = frozenset({"config", "branch_point", "special_point", "stop", "error"})
+FLUSH_TOPICS = frozenset({"config", "branch_point", "special_point", "stop", "error",
+                          "sweep"})
 """Topics whose records are on disk before :meth:`Recorder.notify` returns."""
 
 

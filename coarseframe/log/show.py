@@ -4,7 +4,8 @@ A log may hold several runs (``fold-curve`` and ``hopf-curve`` log their one-par
 and every curve in one file): each run begins at its configuration record (a
 :class:`~coarseframe.run.TraceConfig` on topic ``config``) and holds the records up to the
 next; :func:`split_runs` gives them one by one, each as a log of one run, which everything
-below reads as it reads a one-run log.
+below reads as it reads a one-run log. Records on :data:`COMMAND_TOPICS` (a fold sweep's own,
+between its local traces) are the command's, in no run.
 
 A finished trace's ``stop`` record carries its :class:`~coarseframe.results.Branch`. A run
 that was killed or crashed has no ``stop`` record, but every accepted point and every fold
@@ -27,6 +28,8 @@ from coarseframe.plugins import Registry
 from coarseframe.results import Branch, SpecialPoint
 from coarseframe.run import Command, TraceConfig
 
+COMMAND_TOPICS = frozenset({"sweep"})
+"""Topics of a command's own records, which no run announces."""
 INTERRUPTED = "interrupted"
 """Stop reason of a branch rebuilt from a log whose run never reached its stop."""
 
@@ -35,14 +38,16 @@ def split_runs(run_log: RunLog) -> tuple[RunLog, ...]:
     """The runs of a log, in order, each as a log of its own records (from its configuration
     record to the next run's); a log of one run (every log of format 6 and older) is itself.
     Records before the first configuration (a :class:`~coarseframe.run.Command`) belong to no
-    run. Only the last run can be cut short (``truncated``, ``damage``)."""
+    run, nor do those on :data:`COMMAND_TOPICS`. Only the last run can be cut short
+    (``truncated``, ``damage``)."""
     starts = [i for i, entry in enumerate(run_log.entries)
               if entry.topic == "config" and isinstance(entry.record, TraceConfig)]
-    if len(starts) < 2:
+    if len(starts) < 2 and not any(e.topic in COMMAND_TOPICS for e in run_log.entries):
         return (run_log,)
     ends = [*starts[1:], len(run_log.entries)]
     last = len(starts) - 1
-    return tuple(attrs.evolve(run_log, entries=run_log.entries[start:end],
+    return tuple(attrs.evolve(run_log, entries=tuple(e for e in run_log.entries[start:end]
+                                                     if e.topic not in COMMAND_TOPICS),
                               truncated=run_log.truncated and i == last,
                               damage=run_log.damage if i == last else ())
                  for i, (start, end) in enumerate(zip(starts, ends, strict=True)))

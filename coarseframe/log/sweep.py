@@ -1,0 +1,194 @@
+"""A fold sweep as runs of a log: each trace it makes a run of its own, its decisions beside.
+
+:func:`logged_sweep` does what :func:`~coarseframe.sweep.sweep_fold_curve` does, with every
+trace described by a :class:`~coarseframe.run.TraceConfig` of a registered model and made by
+the ``run`` given (:func:`~coarseframe.run.run_trace` with a recorder among the observers, or
+``fold-curve``'s :class:`~coarseframe.log.commands.Runs`, which resumes the runs a log
+holds): the branch (Newton over the model's trace range, seeded by the root's
+:data:`~coarseframe.sweep.BRANCH_KEY` child), then each local trace (the model at its value
+of the second parameter, the two start points with their ``polish``, the child seed of its
+value and fold). Each run therefore replays and resumes on its own; the sweep's own records
+(topic :data:`~coarseframe.sweep.SWEEP`) say what it followed, what it took at each value
+and its outcome, and :func:`read_sweep` gives them back with the runs they belong to.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import attrs
+import numpy as np
+
+from coarseframe.continuators import NewtonContinuator
+from coarseframe.errors import InputError, SimulatorError
+from coarseframe.folds import FoldDetector
+from coarseframe.log.format import LogError
+from coarseframe.log.reader import RunLog
+from coarseframe.log.show import final_stop, split_runs
+from coarseframe.observe import Observer
+from coarseframe.plugins import Registry
+from coarseframe.results import Branch, SpecialPoint, Stop
+from coarseframe.run import Choice, TraceConfig
+from coarseframe.sweep import (
+    BRANCH_KEY,
+    FOLD,
+    SWEEP,
+    FoldSweep,
+    LocalTrace,
+    SweepResult,
+    SweepStart,
+    SweepValue,
+    Tracer,
+    child_seed,
+    followed_folds,
+)
+
+RunConfig = Callable[[TraceConfig, Sequence[Observer]], Branch]
+"""Makes the run of a configuration, its timestepper telling the observers given too."""
+
+
+def _check_components(sweep: FoldSweep) -> None:
+    if sweep.continuator != NewtonContinuator() or sweep.detector != FoldDetector():
+        raise InputError("a logged sweep names its local traces' continuator and detector "
+                         "by registry name: it runs the default newton continuator and fold "
+                         "detector (give FoldSweep no components of its own)")
+
+
+def configured(run: RunConfig, model: str, params: Mapping[str, Any], second: str,
+               executor: str) -> Tracer:
+    """A :data:`~coarseframe.sweep.Tracer` that makes each local trace the run of its
+    configuration; a run that fails in its start or its model is the sweep's lost fold (its
+    log ends on the error), a failure of the log's own (:class:`LogError`: a resume that
+    diverged) ends the sweep."""
+    def trace(local: LocalTrace, observers: Sequence[Observer]) -> Branch | None:
+        continuator = local.continuator
+        config = TraceConfig(
+            model=model, model_params={**params, second: getattr(local.model, second)},
+            continuator="newton", continuator_params={
+                "p_range": continuator.p_range, "max_points": continuator.max_points,
+                "stop_on": continuator.stop_on},
+            detectors=(Choice(FOLD),), seed=local.seed, start=local.start,
+            executor=executor)
+        try:
+            return run(config, observers)
+        except LogError:
+            raise
+        except (SimulatorError, InputError):
+            return None
+    return trace
+
+
+def logged_sweep(run: RunConfig, model: str, second: str, *,
+                 params: Mapping[str, Any] | None = None, registry: Registry | None = None,
+                 p_range: tuple[float, float] | None = None, near: float | None = None,
+                 seed: int | None = None, executor: str = "auto",
+                 sweep: FoldSweep | None = None, observers: Sequence[Observer] = ()
+                 ) -> tuple[Branch, SweepResult]:
+    """:func:`~coarseframe.sweep.sweep_fold_curve` of the registered ``model`` (with
+    ``params``), every trace made by ``run`` from its configuration (the module docstring);
+    ``observers`` (a recorder among them, last) get the sweep's own records. Same ``seed``,
+    the same runs and result as the unlogged sweep."""
+    from coarseframe.codim2 import _second_bounds
+
+    params = dict(params or {})
+    sweep = sweep or FoldSweep()
+    _check_components(sweep)
+    built = (registry or Registry()).create("timestepper", model, **params)
+    _second_bounds(built, second)
+    entropy = int(np.random.SeedSequence(seed).entropy)
+    window = tuple(getattr(built, "trace_range", None) or built.parameter_bounds)
+    branch = run(TraceConfig(model=model, model_params=params, continuator="newton",
+                             continuator_params={"p_range": window},
+                             seed=child_seed(entropy, BRANCH_KEY), executor=executor), ())
+    return branch, sweep.run(built, branch, second, p_range=p_range,
+                             folds=followed_folds(branch, near), seed=entropy,
+                             tracer=configured(run, model, params, second, executor),
+                             observers=observers)
+
+
+@attrs.frozen
+class LocalRun:
+    """A local trace's run in a sweep's log: the value of the second parameter it ran at
+    (``index`` among those tried), the fold it followed (``number``) and its log."""
+
+    index: int
+    value: float
+    number: int
+    log: RunLog
+
+    @property
+    def outcome(self) -> Branch | str:
+        """Its branch, or what ended it short of its stop (the error it recorded, or
+        ``"interrupted"`` when the log ends inside it)."""
+        stop = final_stop(self.log)
+        if stop is not None:
+            assert stop.branch is not None
+            return stop.branch
+        errors = [r.message for r in self.log.records("error") if isinstance(r, Stop)]
+        return errors[-1] if errors else "interrupted"
+
+
+@attrs.frozen
+class SweepLog:
+    """A sweep as a log holds it.
+
+    Attributes:
+        start: what it followed, with its options (:attr:`sweep` rebuilds it).
+        branch: the run of the branch the folds were found on.
+        traces: the local traces' runs, in order.
+        values: every value tried whose traces are all in the log, with the folds taken.
+        result: its outcome (None: the log ends before the sweep did).
+    """
+
+    start: SweepStart
+    branch: RunLog
+    traces: tuple[LocalRun, ...]
+    values: tuple[SweepValue, ...]
+    result: SweepResult | None
+
+    @property
+    def sweep(self) -> FoldSweep:
+        return FoldSweep.from_options(**self.start.options)
+
+    @property
+    def folds(self) -> tuple[tuple[SpecialPoint, ...], ...]:
+        """Per fold followed, its folds so far (the branch's, then each value's taken), as
+        :attr:`SweepResult.folds` holds them once the sweep is done."""
+        taken = [v.folds for v in self.values if v.folds]
+        return tuple((fold, *(folds[k] for folds in taken))
+                     for k, fold in enumerate(self.start.folds))
+
+
+def read_sweep(run_log: RunLog) -> SweepLog | None:
+    """The sweep a log holds (None: it holds none, as a trace's or a curve's).
+
+    :raises LogError: the log's sweep records are out of order (not a sweep's log).
+    """
+    records = [e for e in run_log.entries if e.topic == SWEEP]
+    if not records:
+        return None
+    starts = [e for e in records if isinstance(e.record, SweepStart)]
+    if len(starts) != 1 or records[0] is not starts[0]:
+        raise LogError(f"{run_log.path!r}: its {SWEEP!r} records do not begin with one "
+                       "SweepStart: not a sweep's log")
+    begun = starts[0].sequence
+    runs = split_runs(run_log)
+    branch = [r for r in runs if r.entries[0].sequence < begun]
+    if len(branch) != 1:
+        raise LogError(f"{run_log.path!r}: {len(branch)} runs before its sweep began, one "
+                       "(the branch) expected")
+    values = [e for e in records if isinstance(e.record, SweepValue)]
+    traces, number, index = [], 0, 0
+    for run in runs[1:]:
+        first = run.entries[0].sequence
+        while index < len(values) and values[index].sequence < first:
+            index, number = index + 1, 0
+        value = values[index].record.value if index < len(values) else float(
+            run.records("config")[0].model_params[starts[0].record.second])
+        traces.append(LocalRun(index, value, number, run))
+        number += 1
+    results = [e.record for e in records if isinstance(e.record, SweepResult)]
+    return SweepLog(start=starts[0].record, branch=branch[0], traces=tuple(traces),
+                    values=tuple(v.record for v in values),
+                    result=results[-1] if results else None)
