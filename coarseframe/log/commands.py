@@ -32,6 +32,7 @@ from coarseframe.log.format import LogError, LogWriteFailed
 from coarseframe.log.outputs import Output, OutputError, check_outputs, writing
 from coarseframe.log.reader import read_log
 from coarseframe.log.recorder import Recorder
+from coarseframe.log.sweep import LocalRun, SweepLog, read_sweep
 from coarseframe.log.reader import RunLog
 from coarseframe.log.replay import (
     ReplayReport,
@@ -58,6 +59,7 @@ from coarseframe.progress import SHOWN, summarize_state
 from coarseframe.results import STOP_REASONS, Branch, BranchPoint
 from coarseframe.plot import png_argument
 from coarseframe.run import Command, TraceConfig, plot_with_reference, run_trace
+from coarseframe.sweep import FoldSweep, SweepResult
 
 CommandFunction = Callable[[argparse.Namespace, Registry], int]
 T = TypeVar("T")
@@ -295,10 +297,89 @@ def _input(option: str, path: str) -> tuple[str, str]:
     return (f"the {option} {path}", path)
 
 
+def _unfinished(log: str, sweep: SweepLog) -> InputError:
+    return InputError(f"{log}: its sweep did not finish ({len(sweep.values)} value(s) tried "
+                      f"are in the log): no fold curve yet (`coarseframe resume {log}` "
+                      "continues it)")
+
+
+def _local_runs(runs: Sequence[LocalRun], first: str) -> str:
+    """One value's local traces in a few words each: points, the fold (or how it ended)."""
+    parts = []
+    for local in runs:
+        outcome = local.outcome
+        if isinstance(outcome, str):
+            parts.append(f"run {local.run}: {outcome}")
+            continue
+        folds = outcome.folds
+        found = (f"fold at {first} = {folds[0].p:.6g} ± {folds[0].p_stderr:.2g}" if folds
+                 else f"no fold, stopped: {outcome.stop_reason}")
+        parts.append(f"run {local.run}: {_plural(len(outcome.points), 'point')}, {found}")
+    return "; ".join(parts)
+
+
+def _curve_line(log: str, result: SweepResult) -> str:
+    curve = result.curve
+    return (f"{log}: the fold curve: {_plural(len(curve.points), 'fold point')} at "
+            f"{_plural(len(result.values), 'value')} of {curve.parameter}, stopped: "
+            f"{curve.stop_reason} ({STOP_REASONS.get(curve.stop_reason, '')}); "
+            f"{_plural(curve.coarse_steps, 'coarse step')} in the local traces")
+
+
+def _show_sweep(args: argparse.Namespace, sweep: SweepLog, registry: Registry) -> None:
+    """A sweep's log: what it followed and with which options, the branch, each value's
+    local traces briefly, the fold curve with its cusp."""
+    model = _model(trace_config(sweep.branch), registry)
+    first = model.parameter if model is not None else "p1"
+    start = sweep.start
+    if args.json or args.plot:
+        if sweep.result is None:
+            raise _unfinished(args.log, sweep)
+        if args.plot:
+            from coarseframe import plot
+
+            with writing("--plot", args.plot):
+                plot.save(plot.plot_fold_band(sweep.result.curve, first=first), args.plot)
+        if args.json:
+            print(json.dumps(serialize.to_plain(sweep.result.curve), indent=1))
+            return
+    defaults = FoldSweep().options()
+    changed = [f"{k}={v}" for k, v in start.options.items() if defaults.get(k) != v]
+    print(f"{args.log}: a fold sweep in {start.second} from {start.second} = "
+          f"{start.value:.6g} over [{start.p_range[0]:g}, {start.p_range[1]:g}], following "
+          f"{_plural(len(start.folds), 'fold')} at {first} = "
+          f"{', '.join(f'{f.p:.6g}' for f in start.folds)}; options: "
+          f"{', '.join(changed) or 'the defaults'}; seed entropy {start.entropy}")
+    branch = branch_from_run_log(sweep.branch, registry=registry)
+    print(f"{args.log} run 1 (the branch): {_summary(branch)}")
+    dim = len(branch.points[0].x) if branch.points else 1
+    _print_branch(branch, _coarse_names(model, dim),
+                  Observable.of_model(model, dim, args.observable))
+    print(f"{args.log}: {_plural(len(sweep.traces), 'local trace')} (runs 2 to "
+          f"{len(sweep.traces) + 1}) at {_plural(len(sweep.tried), 'value')} of "
+          f"{start.second}:")
+    for index, value in enumerate(sweep.tried):
+        verdict = ("" if index >= len(sweep.values) else
+                   " (taken)" if sweep.values[index].folds else " (no fold taken)")
+        print(f"  {start.second} = {value:.6g}: {_local_runs(sweep.at(index), first)}{verdict}")
+    if sweep.result is None:
+        print(f"{args.log}: the sweep was interrupted (`coarseframe resume {args.log}` "
+              "continues it)")
+        return
+    curve = sweep.result.curve
+    print(_curve_line(args.log, sweep.result))
+    names = (*_coarse_names(model, len(curve.points[0].x) - 1 if curve.points else 1), first)
+    _print_branch(curve, names)
+
+
 def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
     if args.plot:
         check_outputs([Output("--plot", args.plot, "png")], inputs=[_input("log", args.log)])
     run_log = read_log(args.log)
+    sweep = read_sweep(run_log)
+    if sweep is not None:
+        _show_sweep(args, sweep, registry)
+        return 0
     runs = split_runs(run_log)
     shown = []
     for number, run in enumerate(runs, start=1):
@@ -418,6 +499,15 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
     command = log_command(run_log)
     if command is not None:
         _resume_command(args, registry, run_log, command, out)
+        sweep = read_sweep(read_log(out))
+        if sweep is not None:  # finished: the command ends with its sweep
+            assert sweep.result is not None
+            _report_resumed(args.log, run_log, out)
+            if args.json:
+                print(json.dumps(serialize.to_plain(sweep.result.curve), indent=1))
+            else:
+                print(_curve_line(out, sweep.result))
+            return 0
         branches = [branch_from_run_log(run, registry=registry)
                     for run in split_runs(read_log(out))]
     else:
@@ -431,16 +521,20 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
             run_log, recorder, registry=registry, observers=[*counting, *observers],
             executor=executor_choice(args), scheduler=args.scheduler,
             max_points=args.max_points))]
-    recorded = len(run_log.records("coarse_step"))
-    simulated = read_log(out).counts().get("coarse_step", 0) - recorded
-    print(f"{args.log}: replayed {_plural(recorded, 'recorded coarse step')}, simulated "
-          f"{simulated} more; the whole run is in {out}", file=sys.stderr)
+    _report_resumed(args.log, run_log, out)
     if args.json:
         _print_one_or_list(branches)
         return 0
     for number, branch in enumerate(branches, start=1):
         print(f"{out}{_which(number, len(branches))}: {_summary(branch)}")
     return 0
+
+
+def _report_resumed(log: str, run_log: RunLog, out: str) -> None:
+    recorded = len(run_log.records("coarse_step"))
+    simulated = read_log(out).counts().get("coarse_step", 0) - recorded
+    print(f"{log}: replayed {_plural(recorded, 'recorded coarse step')}, simulated "
+          f"{simulated} more; the whole run is in {out}", file=sys.stderr)
 
 
 def register(commands: Any) -> None:

@@ -28,11 +28,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.errors import ControllabilityError, InputError, SimulatorError, check_range
+from coarseframe.errors import (
+    CoarseframeError,
+    ControllabilityError,
+    InputError,
+    SimulatorError,
+    check_range,
+)
 from coarseframe.log.format import LogError
 from coarseframe.log.reader import RunLog, read_log
 from coarseframe.log.recorder import Recorder
-from coarseframe.log.show import final_stop, split_runs, trace_config
+from coarseframe.log.show import final_stop, rebuild_branch, split_runs, trace_config
 from coarseframe.observe import TOPICS, Collect, Observer
 from coarseframe.plugins import Registry
 from coarseframe.protocols import Designer, Timestepper, Vector
@@ -252,14 +258,31 @@ def _mismatch(topic: str, recorded: Sequence[Any], replayed: Sequence[Any]) -> s
     return None
 
 
+def _ended_on(run_log: RunLog, exc: CoarseframeError) -> bool:
+    """Whether a run's log ends on ``exc``: the error its run raised (recorded on
+    ``error``, a fold sweep's local trace whose start failed), not a stop."""
+    raised = [r.message for r in run_log.records("error")
+              if isinstance(r, Stop) and r.reason == "error"]
+    return final_stop(run_log) is None and raised[-1:] == [f"{type(exc).__name__}: {exc}"]
+
+
 def check_replay(source: LogSource, *, registry: Registry | None = None) -> ReplayReport:
-    """Replay a finished trace and compare every replayed record with the recorded one.
+    """Replay a finished trace and compare every replayed record with the recorded one; a
+    run that ended on an error (its log's last ``error`` record, no stop) must raise it
+    again, and its report's branch is the one it had then, stop reason ``"error"``.
 
     :raises LogError: as :func:`replay`.
     """
     run_log = _read(source)
     keep = Collect()
-    branch = replay(run_log, registry=registry, observers=[keep])
+    try:
+        branch = replay(run_log, registry=registry, observers=[keep])
+    except LogError:
+        raise
+    except CoarseframeError as exc:
+        if not _ended_on(run_log, exc):
+            raise
+        branch = attrs.evolve(rebuild_branch(run_log, registry=registry), stop_reason="error")
     recorded = {topic: [e.record for e in run_log.entries if e.topic == topic]
                 for topic in TOPICS}
     replayed = {topic: [r for t, r in keep.records if t == topic] for topic in TOPICS}

@@ -110,11 +110,13 @@ def logged_sweep(run: RunConfig, model: str, second: str, *,
 @attrs.frozen
 class LocalRun:
     """A local trace's run in a sweep's log: the value of the second parameter it ran at
-    (``index`` among those tried), the fold it followed (``number``) and its log."""
+    (``index`` among those tried), the fold it followed (``number``), its place among the
+    log's runs (``run``, from 1: the branch's) and its log."""
 
     index: int
     value: float
     number: int
+    run: int
     log: RunLog
 
     @property
@@ -152,6 +154,16 @@ class SweepLog:
         return FoldSweep.from_options(**self.start.options)
 
     @property
+    def tried(self) -> tuple[float, ...]:
+        """The values of the second parameter the log has local traces at, in order (the
+        last without its :class:`SweepValue` where the log ends inside its traces)."""
+        return tuple({t.index: t.value for t in self.traces}.values())
+
+    def at(self, index: int) -> tuple[LocalRun, ...]:
+        """The local traces at the ``index``-th value tried."""
+        return tuple(t for t in self.traces if t.index == index)
+
+    @property
     def folds(self) -> tuple[tuple[SpecialPoint, ...], ...]:
         """Per fold followed, its folds so far (the branch's, then each value's taken), as
         :attr:`SweepResult.folds` holds them once the sweep is done."""
@@ -179,14 +191,15 @@ def read_sweep(run_log: RunLog) -> SweepLog | None:
         raise LogError(f"{run_log.path!r}: {len(branch)} runs before its sweep began, one "
                        "(the branch) expected")
     values = [e for e in records if isinstance(e.record, SweepValue)]
-    traces, number, index = [], 0, 0
+    traces: list[LocalRun] = []
+    number, index = 0, 0
     for run in runs[1:]:
         first = run.entries[0].sequence
         while index < len(values) and values[index].sequence < first:
             index, number = index + 1, 0
         value = values[index].record.value if index < len(values) else float(
             run.records("config")[0].model_params[starts[0].record.second])
-        traces.append(LocalRun(index, value, number, run))
+        traces.append(LocalRun(index, value, number, len(traces) + 2, run))
         number += 1
     results = [e.record for e in records if isinstance(e.record, SweepResult)]
     return SweepLog(start=starts[0].record, branch=branch[0], traces=tuple(traces),
