@@ -244,24 +244,22 @@ def _interruptible() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)  # see test_faults_io._interruptible
 
 
-def test_ctrl_c_closes_the_curve_log_with_one_line_and_it_resumes(tmp_path: Path,
-                                                                  hopf_log) -> None:
-    """SIGINT once the first curve is under way: one line, status 130, a closed log that
-    holds the trace and the curve so far, and resuming it gives the uninterrupted curves."""
-    path = tmp_path / "interrupted.mcap"
+def interrupted(argv: list[str], path: Path, runs: int) -> str:
+    """The one line the command ``argv`` logging to ``path`` prints when SIGINT comes once
+    its log holds ``runs`` runs (it exits with 130, no traceback)."""
     # the console script a user runs: through `python -m coarseframe` the same run exits
     # by SIGINT (-2) instead of 130 in about a third of tries, after the same one line and
     # closed log (not understood yet; the console script gave 130 in 25 of 25)
-    argv = [str(Path(sys.executable).with_name("coarseframe")), *HOPF, "--out", str(path)]
+    argv = [str(Path(sys.executable).with_name("coarseframe")), *argv, "--out", str(path)]
     with subprocess.Popen(argv, stderr=subprocess.PIPE, text=True,
                           preexec_fn=_interruptible) as run:
-        deadline, runs = time.monotonic() + 120, 0
-        while time.monotonic() < deadline and run.poll() is None and runs < 2:
-            time.sleep(0.1)
+        deadline, held = time.monotonic() + 120, 0
+        while time.monotonic() < deadline and run.poll() is None and held < runs:
+            time.sleep(0.05)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 try:
-                    runs = len(split_runs(read_log(path)))
+                    held = len(split_runs(read_log(path)))
                 except (LogError, InputError):
                     continue
         assert run.poll() is None, "the command must still be running"
@@ -271,7 +269,16 @@ def test_ctrl_c_closes_the_curve_log_with_one_line_and_it_resumes(tmp_path: Path
     lines = [line for line in err.strip().splitlines() if line.startswith("coarseframe:")]
     assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith(f"coarseframe: interrupted; log {path} holds ")
-    assert " runs announced (`coarseframe resume " in lines[0]
+    return lines[0]
+
+
+def test_ctrl_c_closes_the_curve_log_with_one_line_and_it_resumes(tmp_path: Path,
+                                                                  hopf_log) -> None:
+    """SIGINT once the first curve is under way: one line, status 130, a closed log that
+    holds the trace and the curve so far, and resuming it gives the uninterrupted curves."""
+    path = tmp_path / "interrupted.mcap"
+    line = interrupted(HOPF, path, 2)
+    assert " runs announced (`coarseframe resume " in line
     run_log = read_log(path)  # closed cleanly: summary and footer, no truncation warning
     assert not run_log.truncated and len(split_runs(run_log)) >= 2
     assert main(["resume", str(path), "--out", str(tmp_path / "resumed.mcap")]) == 0

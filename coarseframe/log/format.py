@@ -32,7 +32,9 @@ a noisy fold that a point around it overtakes in p is fitted to them (``refine_b
 the ``feedback`` continuator designs a stochastic model's loop by LQR where no designer or
 poles are given (``noisy_lqr``), several runs in one log, each from its ``config`` record
 (the two-parameter commands' trace and curves, after a ``Command`` record), and a config's
-``curve`` (the timestepper is a two-parameter curve's map)
+``curve`` (the timestepper is a two-parameter curve's map); 8: a start's ``polish`` (known
+points solved by coarse Newton first, on the run's timestepper), and the fold sweep's log:
+its branch and local traces as runs, its own records on topic ``sweep``
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
