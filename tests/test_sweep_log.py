@@ -267,3 +267,11 @@ def test_a_sweep_with_a_bad_second_parameter_leaves_no_log(tmp_path: Path,
     assert "not an option of the model" in capsys.readouterr().err and not out.exists()
     assert main([*SWEEP, "--option", "spread=0.9", "--out", str(out)]) == 2
     assert "spread" in capsys.readouterr().err and not out.exists()
+
+
+def test_resume_of_a_sweep_logged_from_python_says_how(noisy_log, tmp_path: Path,
+                                                       capsys) -> None:
+    out = tmp_path / "resumed.mcap"
+    assert main(["resume", str(noisy_log[0]), "--out", str(out)]) == 2
+    assert "holds a fold sweep but no Command record" in capsys.readouterr().err
+    assert not out.exists()

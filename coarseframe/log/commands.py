@@ -497,6 +497,10 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
                   inputs=[_input("log", args.log)])
     run_log = read_log(args.log)
     command = log_command(run_log)
+    if command is None and read_sweep(run_log) is not None:
+        raise LogError(f"{args.log!r} holds a fold sweep but no Command record (it was "
+                       "logged from Python): resume it from Python, logged_sweep with a "
+                       "coarseframe.log.commands.Runs of its runs (docs/logging.md)")
     if command is not None:
         _resume_command(args, registry, run_log, command, out)
         sweep = read_sweep(read_log(out))

@@ -4,6 +4,15 @@ Format 8 (:func:`_format_7`): the Hopf detector solves one more point at an exac
 located crossing, whose pair gives the frequency and, where it is real, shows the crossing
 a neutral saddle (``solve_crossing``).
 
+In the same format (neither had been released), a start of known points may first solve
+them by coarse Newton on the run's timestepper (``Start.polish``: a fold sweep's local
+traces start so), and ``fold-curve --sweep`` logs its branch and each local trace as runs,
+its own records on topic ``sweep`` (:mod:`coarseframe.log.sweep`). For these, older logs
+need no translation: a start they recorded has no ``polish``, and its default, 0, takes the
+points as given, as they ran; none holds a sweep. A format-7 reader refuses such logs
+("upgrade coarseframe") rather than calling a config whose start has a ``polish`` a damaged
+record.
+
 Format 7 (:func:`_format_6`): a stochastic model's point, once linearized at itself (by the
 fold detector or for a retry's tangent), keeps that linearization
 (``reuse_point_linearizations``), and a noisy fold that a point around it overtakes in p
