@@ -47,6 +47,7 @@ from coarseframe.coarse import CoarseTimestepper, ExecutorChoice
 from coarseframe.arc import ABSOLUTE_FLOOR
 from coarseframe.continuators import ArclengthContinuator, NewtonContinuator, Start
 from coarseframe.errors import InputError, SimulatorError
+from coarseframe.fields import vector_field
 from coarseframe.folds import FoldDetector
 from coarseframe.hopf import HopfDetector
 from coarseframe.observe import Broadcast, Observer
@@ -105,8 +106,8 @@ class CuspFit:
     p2_stderr: float
     p1: float
     p1_stderr: float
-    x: Vector = attrs.field(converter=lambda v: np.asarray(v, dtype=np.float64))
-    x_stderr: Vector = attrs.field(converter=lambda v: np.asarray(v, dtype=np.float64))
+    x: Vector = vector_field()
+    x_stderr: Vector = vector_field()
     chi2: float
     dof: int
     values: tuple[float, ...]

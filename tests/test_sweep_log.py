@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import attrs
 import pytest
 
 from coarseframe import Registry, hookimpl, serialize
@@ -23,11 +24,12 @@ from coarseframe.log.commands import Runs
 from coarseframe.log.format import FORMAT_VERSION
 from coarseframe.log.replay import check_replays
 from coarseframe.log.show import log_command, split_runs, trace_config
-from coarseframe.log.sweep import SweepLog, logged_sweep, read_sweep
+from coarseframe.log.sweep import SweepLog, check_sweep, logged_sweep, read_sweep
 from coarseframe.plugins import make_plugin_manager
 from coarseframe.run import run_trace
-from coarseframe.sweep import FoldSweep, SweepResult, child_seed, sweep_fold_curve
+from coarseframe.sweep import FoldSweep, SweepResult, SweepStart, child_seed, sweep_fold_curve
 from test_curve_log import cut, interrupted
+from test_replay import copy_log
 from test_sweep import NoisyCusp
 
 SWEEP = ["fold-curve", "no-oxidation-ode", "--second", "gamma", "--p-range", "0", "0.2",
@@ -117,10 +119,40 @@ def test_replay_redoes_every_run_alone_and_a_local_trace_reruns_to_its_log(
     log, _ = sweep_log
     reports = check_replays(log)
     assert len(reports) == 51 and all(r.matched and r.recorded == r.replayed for r in reports)
-    assert main(["replay", str(log)]) == 0
-    assert capsys.readouterr().out.count("every record identical") == 51
     local = swept(log).traces[20]
     assert run_trace(trace_config(local.log), registry=registry) == local.outcome
+    redone = check_sweep(log)  # the sweep's decisions redone from its replayed runs too
+    assert redone.matched and [r.branch for r in redone.reports] == [r.branch for r in reports]
+    assert plain(redone.result) == plain(swept(log).result)
+    assert main(["replay", str(log)]) == 0
+    text = capsys.readouterr().out
+    assert text.count("every record identical") == 51
+    assert f"{log}: the sweep redone from its replayed runs; its decisions match the log: " \
+           "every sweep record identical" in text
+
+
+def test_replay_finds_a_changed_outcome_and_a_changed_option(
+        sweep_log, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log, _ = sweep_log
+
+    def outcome(topic: str, record: Any) -> Any:
+        return attrs.evolve(record, tried=record.tried[:-1]) if isinstance(
+            record, SweepResult) else record
+
+    changed = copy_log(log, tmp_path / "outcome.mcap", outcome)
+    assert not check_sweep(changed).matched
+    assert main(["replay", str(changed)]) == 1
+    text = capsys.readouterr().out
+    assert "the sweep redone DIFFERS from the log" in text
+    assert "  mismatch: sweep: record 28 differs (SweepResult)" in text
+
+    def spread(topic: str, record: Any) -> Any:
+        return attrs.evolve(record, options={**record.options, "spread": 0.3}) if isinstance(
+            record, SweepStart) else record
+
+    with pytest.raises(LogError, match="replay diverged at run 2: the sweep asks for a local "
+                                       "trace of another configuration"):
+        check_sweep(copy_log(log, tmp_path / "spread.mcap", spread))
 
 
 @pytest.mark.parametrize("fraction", [0.02, 0.5])

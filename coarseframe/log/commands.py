@@ -32,7 +32,7 @@ from coarseframe.log.format import LogError, LogWriteFailed
 from coarseframe.log.outputs import Output, OutputError, check_outputs, writing
 from coarseframe.log.reader import read_log
 from coarseframe.log.recorder import Recorder
-from coarseframe.log.sweep import LocalRun, SweepLog, read_sweep
+from coarseframe.log.sweep import LocalRun, SweepLog, check_sweep, read_sweep
 from coarseframe.log.reader import RunLog
 from coarseframe.log.replay import (
     ReplayReport,
@@ -431,10 +431,21 @@ def _report_json(report: ReplayReport) -> dict[str, Any]:
 
 
 def cmd_replay(args: argparse.Namespace, registry: Registry) -> int:
-    reports = check_replays(args.log, registry=registry)
-    matched = all(report.matched for report in reports)
+    """Replay every run of a log; a finished sweep's is redone whole (:func:`check_sweep`:
+    its decisions too), an unfinished one's run by run."""
+    run_log = read_log(args.log)
+    sweep = read_sweep(run_log)
+    redone = check_sweep(run_log, registry=registry) if sweep and sweep.result else None
+    reports = redone.reports if redone else check_replays(run_log, registry=registry)
+    matched = all(report.matched for report in reports) and (redone is None or redone.matched)
     if args.json:
-        _print_one_or_list([_report_json(report) for report in reports])
+        plain = [_report_json(report) for report in reports]
+        if redone is None:
+            _print_one_or_list(plain)
+        else:
+            print(json.dumps({"runs": plain, "sweep": {
+                "matched": not redone.mismatches, "mismatches": list(redone.mismatches),
+                "curve": serialize.to_plain(redone.result.curve)}}, indent=1))
         return 0 if matched else 1
     for number, report in enumerate(reports, start=1):
         verdict = ("decisions match the log: every record identical" if report.matched
@@ -449,6 +460,16 @@ def cmd_replay(args: argparse.Namespace, registry: Registry) -> int:
         for mismatch in report.mismatches:
             print(f"  mismatch: {mismatch}")
         print(f"  {_summary(report.branch)}")
+    if redone is not None:
+        verdict = ("its decisions match the log: every sweep record identical"
+                   if not redone.mismatches else "the sweep redone DIFFERS from the log")
+        print(f"{args.log}: the sweep redone from its replayed runs; {verdict}")
+        for mismatch in redone.mismatches:
+            print(f"  mismatch: {mismatch}")
+        print(f"  {_curve_line(args.log, redone.result)}")
+    elif sweep is not None:
+        print(f"{args.log}: its sweep did not finish: its runs replayed, its decisions not "
+              f"redone (`coarseframe resume {args.log}` finishes it)")
     return 0 if matched else 1
 
 

@@ -247,7 +247,8 @@ def as_recorded(new: Any, old: Any) -> Any:
     return new
 
 
-def _mismatch(topic: str, recorded: Sequence[Any], replayed: Sequence[Any]) -> str | None:
+def mismatch(topic: str, recorded: Sequence[Any], replayed: Sequence[Any]) -> str | None:
+    """How a topic's replayed records differ from the recorded ones (None: they do not)."""
     recorded = [comparable(r) for r in recorded]
     replayed = [comparable(r) for r in replayed]
     for number, (old, new) in enumerate(zip(recorded, replayed, strict=False), start=1):
@@ -266,17 +267,19 @@ def _ended_on(run_log: RunLog, exc: CoarseframeError) -> bool:
     return final_stop(run_log) is None and raised[-1:] == [f"{type(exc).__name__}: {exc}"]
 
 
-def check_replay(source: LogSource, *, registry: Registry | None = None) -> ReplayReport:
+def check_replay(source: LogSource, *, registry: Registry | None = None,
+                 observers: Sequence[Observer] = ()) -> ReplayReport:
     """Replay a finished trace and compare every replayed record with the recorded one; a
     run that ended on an error (its log's last ``error`` record, no stop) must raise it
     again, and its report's branch is the one it had then, stop reason ``"error"``.
+    ``observers`` see the replayed records too.
 
     :raises LogError: as :func:`replay`.
     """
     run_log = _read(source)
     keep = Collect()
     try:
-        branch = replay(run_log, registry=registry, observers=[keep])
+        branch = replay(run_log, registry=registry, observers=[keep, *observers])
     except LogError:
         raise
     except CoarseframeError as exc:
@@ -287,7 +290,7 @@ def check_replay(source: LogSource, *, registry: Registry | None = None) -> Repl
                 for topic in TOPICS}
     replayed = {topic: [r for t, r in keep.records if t == topic] for topic in TOPICS}
     mismatches = [m for topic in TOPICS
-                  if (m := _mismatch(topic, recorded[topic], replayed[topic])) is not None]
+                  if (m := mismatch(topic, recorded[topic], replayed[topic])) is not None]
     return ReplayReport(path=run_log.path, branch=branch,
                         recorded={t: len(r) for t, r in recorded.items() if r},
                         replayed={t: len(r) for t, r in replayed.items() if r},

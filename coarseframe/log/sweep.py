@@ -10,6 +10,8 @@ of the second parameter, the two start points with their ``polish``, the child s
 value and fold). Each run therefore replays and resumes on its own; the sweep's own records
 (topic :data:`~coarseframe.sweep.SWEEP`) say what it followed, what it took at each value
 and its outcome, and :func:`read_sweep` gives them back with the runs they belong to.
+:func:`check_sweep` redoes the sweep from its log: every run replayed (without simulating)
+and compared, and the sweep's own decisions taken again from them and compared.
 """
 
 from __future__ import annotations
@@ -24,9 +26,10 @@ from coarseframe.continuators import NewtonContinuator
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.folds import FoldDetector
 from coarseframe.log.format import LogError
-from coarseframe.log.reader import RunLog
-from coarseframe.log.show import final_stop, split_runs
-from coarseframe.observe import Observer
+from coarseframe.log.reader import RunLog, read_log
+from coarseframe.log.replay import LogSource, ReplayReport, check_replay, mismatch, without_max_points
+from coarseframe.log.show import final_stop, split_runs, trace_config
+from coarseframe.observe import Collect, Observer
 from coarseframe.plugins import Registry
 from coarseframe.results import Branch, SpecialPoint, Stop
 from coarseframe.run import Choice, TraceConfig
@@ -205,3 +208,70 @@ def read_sweep(run_log: RunLog) -> SweepLog | None:
     return SweepLog(start=starts[0].record, branch=branch[0], traces=tuple(traces),
                     values=tuple(v.record for v in values),
                     result=results[-1] if results else None)
+
+
+@attrs.frozen
+class SweepReplay:
+    """How a sweep redone from its log compares with it.
+
+    Attributes:
+        reports: each run's replay (:func:`~coarseframe.log.replay.check_replay`): the
+            branch's, then each local trace's.
+        result: the sweep's result, redone.
+        mismatches: one line per difference in the sweep's own records (empty: identical).
+    """
+
+    reports: tuple[ReplayReport, ...]
+    result: SweepResult
+    mismatches: tuple[str, ...] = attrs.field(converter=tuple)
+
+    @property
+    def matched(self) -> bool:
+        return not self.mismatches and all(r.matched for r in self.reports)
+
+
+def check_sweep(source: LogSource, *, registry: Registry | None = None) -> SweepReplay:
+    """Redo a finished sweep from its log without simulating: the branch's run replayed, the
+    sweep run again on it with the recorded options, each local trace it asks for served by
+    replaying the log's next one (after checking that it asks for that configuration), and
+    its own records compared with the log's.
+
+    :raises LogError: the log holds no finished sweep, or the sweep redone asks for other
+        local traces, or more or fewer, than the log holds; as
+        :func:`~coarseframe.log.replay.check_replay` for a run.
+    """
+    run_log = source if isinstance(source, RunLog) else read_log(source)
+    sweep = read_sweep(run_log)
+    if sweep is None or sweep.result is None:
+        raise LogError(f"{run_log.path!r} holds no finished fold sweep"
+                       + ("" if sweep is None else " (resume it first)"))
+    registry = registry or Registry()
+    reports = [check_replay(sweep.branch, registry=registry)]
+    recorded = list(sweep.traces)
+
+    def replayed(config: TraceConfig, observers: Sequence[Observer]) -> Branch:
+        if not recorded:
+            raise LogError(f"replay diverged: the sweep asks for more local traces than "
+                           f"the {len(sweep.traces)} the log holds")
+        local = recorded.pop(0)
+        if without_max_points(trace_config(local.log)) != without_max_points(config):
+            raise LogError(f"replay diverged at run {local.run}: the sweep asks for a local "
+                           "trace of another configuration than the log's")
+        report = check_replay(local.log, registry=registry, observers=observers)
+        reports.append(report)
+        return report.branch
+
+    config = trace_config(sweep.branch)
+    start, keep = sweep.start, Collect()
+    result = sweep.sweep.run(
+        config.build_model(registry), reports[0].branch, start.second, p_range=start.p_range,
+        folds=start.folds, seed=start.entropy, observers=[keep],
+        tracer=configured(replayed, config.model, config.model_params, start.second,
+                          config.executor))
+    if recorded:
+        raise LogError(f"replay diverged: the sweep finished after "
+                       f"{len(sweep.traces) - len(recorded)} of the {len(sweep.traces)} local "
+                       "traces the log holds")
+    logged = [e.record for e in run_log.entries if e.topic == SWEEP]
+    found = mismatch(SWEEP, logged, keep.of(SWEEP))
+    return SweepReplay(reports, result, [] if found is None else [found])
