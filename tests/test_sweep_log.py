@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import warnings
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +75,7 @@ def test_the_log_holds_the_command_the_branch_and_each_local_trace_as_a_run(
     for local in sweep.traces:
         config = trace_config(local.log)
         assert config.model_params == {"gamma": local.value}
+        assert local.attempt == 0  # an exact model is not tried again
         assert config.seed == child_seed(entropy, local.index, local.number)
         assert len(config.start.points) == 2 and config.start.polish == 8
         assert config.continuator_params["stop_on"] == ("fold",)
@@ -234,33 +234,32 @@ def noisy() -> Registry:
     return Registry(make_plugin_manager(plugins=[_NoisyCusp()]))
 
 
-def _noisy_sweep(noisy: Registry, run: Any, observers: Any) -> SweepResult:
+def _noisy_sweep(noisy: Registry, run: Any, observers: Any, **options: Any) -> SweepResult:
     _, result = logged_sweep(run, "noisy-cusp", "b", params={"b": 1.0}, registry=noisy,
                              p_range=(0.0, 1.0), seed=5, executor="serial",
-                             sweep=FoldSweep(direction=-1, steps=6, max_values=4),
+                             sweep=FoldSweep(direction=-1, steps=6, max_values=4, **options),
                              observers=observers)
     return result
 
 
+def _recorded(noisy: Registry, path: Path, **options: Any) -> SweepResult:
+    """A logged sweep of the noisy cusp from Python: run_trace with a recorder."""
+    with Recorder(path) as recorder:
+        return _noisy_sweep(noisy, lambda config, observers: run_trace(
+            config, registry=noisy, observers=[*observers, recorder]), [recorder], **options)
+
+
 @pytest.fixture(scope="module")
 def noisy_log(noisy: Registry, tmp_path_factory: pytest.TempPathFactory
-              ) -> Iterator[tuple[Path, SweepResult]]:
-    """A logged sweep of the noisy cusp from Python: run_trace with a recorder."""
+              ) -> tuple[Path, SweepResult]:
     path = tmp_path_factory.mktemp("noisy") / "noisy.mcap"
-    with Recorder(path) as recorder:
-        result = _noisy_sweep(noisy, lambda config, observers: run_trace(
-            config, registry=noisy, observers=[*observers, recorder]), [recorder])
-    yield path, result
+    return path, _recorded(noisy, path)
 
 
-def test_a_noisy_sweep_resumed_from_its_log_draws_the_same_seeds(noisy, noisy_log,
-                                                                 tmp_path: Path) -> None:
-    """Cut among its local traces and resumed through Runs: the same fold points, errors and
-    cusp as the uninterrupted sweep (the simulated part draws the seeds it would have)."""
-    path, result = noisy_log
-    assert result.cusp is not None and len(result.values) == 5
-    assert plain(swept(path).result) == plain(result)
-    assert all(r.matched for r in check_replays(path, registry=noisy))
+def _resumes_from_half(noisy: Registry, path: Path, result: SweepResult, tmp_path: Path,
+                       **options: Any) -> None:
+    """The log cut in the middle, resumed through Runs: the uninterrupted sweep's result
+    and records (the simulated part draws the seeds it would have)."""
     killed = cut(path, tmp_path / "killed.mcap", 0.5)
     assert swept(killed).result is None
     with warnings.catch_warnings():
@@ -268,10 +267,41 @@ def test_a_noisy_sweep_resumed_from_its_log_draws_the_same_seeds(noisy, noisy_lo
         recorded = split_runs(read_log(killed))
     with Recorder(tmp_path / "resumed.mcap") as recorder:
         runs = Runs([recorder], noisy, recorded)
-        resumed = _noisy_sweep(noisy, runs, [runs])
+        resumed = _noisy_sweep(noisy, runs, [runs], **options)
         runs.check_exhausted()
     assert plain(resumed) == plain(result)
     assert read_log(tmp_path / "resumed.mcap").counts() == read_log(path).counts()
+
+
+def test_a_noisy_sweep_resumed_from_its_log_draws_the_same_seeds(noisy, noisy_log,
+                                                                 tmp_path: Path) -> None:
+    """Cut among its local traces and resumed: the same fold points, errors and cusp."""
+    path, result = noisy_log
+    assert result.cusp is not None and len(result.values) == 5
+    assert plain(swept(path).result) == plain(result)
+    assert all(r.matched for r in check_replays(path, registry=noisy))
+    _resumes_from_half(noisy, path, result, tmp_path)
+
+
+def test_a_noisy_values_retries_are_runs_of_their_own_seeds(noisy, tmp_path: Path) -> None:
+    """Local traces of 4 points miss their folds: each value is tried 3 times, every
+    attempt's traces runs of their own fresh seeds, and the sweep, cut among them, resumes
+    to its end."""
+    path = tmp_path / "retries.mcap"
+    result = _recorded(noisy, path, max_points=4)
+    assert result.values == (1.0,) and result.curve.stop_reason == "vanished"
+    logged = swept(path)
+    assert [(t.index, t.attempt) for t in logged.traces] == [
+        (i, a) for i in range(4) for a in range(3)]
+    assert [(v.index, v.attempt, v.folds) for v in logged.values] == [
+        (i, a, ()) for i in range(4) for a in range(3)]
+    for local in logged.traces:
+        assert trace_config(local.log).seed == child_seed(
+            logged.start.entropy, local.index, local.number,
+            *([local.attempt] if local.attempt else []))
+    assert [logged.taken(i) for i in range(4)] == [False] * 4
+    assert check_sweep(path, registry=noisy).matched
+    _resumes_from_half(noisy, path, result, tmp_path, max_points=4)
 
 
 def test_a_resume_whose_runs_diverge_says_so(noisy, noisy_log, tmp_path: Path) -> None:

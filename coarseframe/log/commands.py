@@ -59,7 +59,7 @@ from coarseframe.progress import SHOWN, summarize_state
 from coarseframe.results import STOP_REASONS, Branch, BranchPoint
 from coarseframe.plot import png_argument
 from coarseframe.run import Command, TraceConfig, plot_with_reference, run_trace
-from coarseframe.sweep import FoldSweep, SweepResult
+from coarseframe.sweep import SweepResult
 
 CommandFunction = Callable[[argparse.Namespace, Registry], int]
 T = TypeVar("T")
@@ -303,24 +303,25 @@ def _unfinished(log: str, sweep: SweepLog) -> InputError:
                       "continues it)")
 
 
-def _local_runs(runs: Sequence[LocalRun], first: str) -> str:
+def _local_runs(runs: Sequence[LocalRun], kind: str, first: str) -> str:
     """One value's local traces in a few words each: points, the fold (or how it ended)."""
     parts = []
     for local in runs:
+        run = f"run {local.run}" + (f" (attempt {local.attempt + 1})" if local.attempt else "")
         outcome = local.outcome
         if isinstance(outcome, str):
-            parts.append(f"run {local.run}: {outcome}")
+            parts.append(f"{run}: {outcome}")
             continue
-        folds = outcome.folds
-        found = (f"fold at {first} = {folds[0].p:.6g} ± {folds[0].p_stderr:.2g}" if folds
-                 else f"no fold, stopped: {outcome.stop_reason}")
-        parts.append(f"run {local.run}: {_plural(len(outcome.points), 'point')}, {found}")
+        found = [s for s in outcome.special_points if s.kind == kind]
+        what = (f"{kind} at {first} = {found[0].p:.6g} ± {found[0].p_stderr:.2g}" if found
+                else f"no {kind}, stopped: {outcome.stop_reason}")
+        parts.append(f"{run}: {_plural(len(outcome.points), 'point')}, {what}")
     return "; ".join(parts)
 
 
-def _curve_line(log: str, result: SweepResult) -> str:
+def _curve_line(log: str, result: SweepResult, kind: str) -> str:
     curve = result.curve
-    return (f"{log}: the fold curve: {_plural(len(curve.points), 'fold point')} at "
+    return (f"{log}: the {kind} curve: {_plural(len(curve.points), f'{kind} point')} at "
             f"{_plural(len(result.values), 'value')} of {curve.parameter}, stopped: "
             f"{curve.stop_reason} ({STOP_REASONS.get(curve.stop_reason, '')}); "
             f"{_plural(curve.coarse_steps, 'coarse step')} in the local traces")
@@ -343,11 +344,11 @@ def _show_sweep(args: argparse.Namespace, sweep: SweepLog, registry: Registry) -
         if args.json:
             print(json.dumps(serialize.to_plain(sweep.result.curve), indent=1))
             return
-    defaults = FoldSweep().options()
+    defaults = type(sweep.sweep)().options()
     changed = [f"{k}={v}" for k, v in start.options.items() if defaults.get(k) != v]
-    print(f"{args.log}: a fold sweep in {start.second} from {start.second} = "
+    print(f"{args.log}: a {start.kind} sweep in {start.second} from {start.second} = "
           f"{start.value:.6g} over [{start.p_range[0]:g}, {start.p_range[1]:g}], following "
-          f"{_plural(len(start.folds), 'fold')} at {first} = "
+          f"{_plural(len(start.folds), start.kind)} at {first} = "
           f"{', '.join(f'{f.p:.6g}' for f in start.folds)}; options: "
           f"{', '.join(changed) or 'the defaults'}; seed entropy {start.entropy}")
     branch = branch_from_run_log(sweep.branch, registry=registry)
@@ -359,15 +360,16 @@ def _show_sweep(args: argparse.Namespace, sweep: SweepLog, registry: Registry) -
           f"{len(sweep.traces) + 1}) at {_plural(len(sweep.tried), 'value')} of "
           f"{start.second}:")
     for index, value in enumerate(sweep.tried):
-        verdict = ("" if index >= len(sweep.values) else
-                   " (taken)" if sweep.values[index].folds else " (no fold taken)")
-        print(f"  {start.second} = {value:.6g}: {_local_runs(sweep.at(index), first)}{verdict}")
+        taken = sweep.taken(index)
+        verdict = "" if taken is None else " (taken)" if taken else f" (no {start.kind} taken)"
+        print(f"  {start.second} = {value:.6g}: "
+              f"{_local_runs(sweep.at(index), start.kind, first)}{verdict}")
     if sweep.result is None:
         print(f"{args.log}: the sweep was interrupted (`coarseframe resume {args.log}` "
               "continues it)")
         return
     curve = sweep.result.curve
-    print(_curve_line(args.log, sweep.result))
+    print(_curve_line(args.log, sweep.result, start.kind))
     names = (*_coarse_names(model, len(curve.points[0].x) - 1 if curve.points else 1), first)
     _print_branch(curve, names)
 
@@ -466,7 +468,7 @@ def cmd_replay(args: argparse.Namespace, registry: Registry) -> int:
         print(f"{args.log}: the sweep redone from its replayed runs; {verdict}")
         for mismatch in redone.mismatches:
             print(f"  mismatch: {mismatch}")
-        print(f"  {_curve_line(args.log, redone.result)}")
+        print(f"  {_curve_line(args.log, redone.result, sweep.start.kind)}")
     elif sweep is not None:
         print(f"{args.log}: its sweep did not finish: its runs replayed, its decisions not "
               f"redone (`coarseframe resume {args.log}` finishes it)")
@@ -531,7 +533,7 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
             if args.json:
                 print(json.dumps(serialize.to_plain(sweep.result.curve), indent=1))
             else:
-                print(_curve_line(out, sweep.result))
+                print(_curve_line(out, sweep.result, sweep.start.kind))
             return 0
         branches = [branch_from_run_log(run, registry=registry)
                     for run in split_runs(read_log(out))]

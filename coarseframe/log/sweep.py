@@ -35,33 +35,38 @@ from coarseframe.results import Branch, SpecialPoint, Stop
 from coarseframe.run import Choice, TraceConfig
 from coarseframe.sweep import (
     BRANCH_KEY,
-    FOLD,
     SWEEP,
     FoldSweep,
+    HopfSweep,
     LocalTrace,
     SweepResult,
     SweepStart,
     SweepValue,
     Tracer,
     child_seed,
-    followed_folds,
+    followed,
 )
 
 RunConfig = Callable[[TraceConfig, Sequence[Observer]], Branch]
 """Makes the run of a configuration, its timestepper telling the observers given too."""
+SWEEPS: dict[str, type[FoldSweep]] = {cls.kind: cls for cls in (FoldSweep, HopfSweep)}
+"""The sweeps by the kind of point they follow (a :class:`SweepStart` names it)."""
 
 
 def _check_components(sweep: FoldSweep) -> None:
-    if sweep.continuator != NewtonContinuator() or sweep.detector != FoldDetector():
-        raise InputError("a logged sweep names its local traces' continuator and detector "
-                         "by registry name: it runs the default newton continuator and fold "
-                         "detector (give FoldSweep no components of its own)")
+    default = type(sweep)()
+    if sweep.continuator != default.continuator or sweep.detector != default.detector:
+        raise InputError(f"a logged sweep names its local traces' continuator and detector "
+                         f"by registry name: it runs the default newton continuator and "
+                         f"{sweep.kind} detector (give {type(sweep).__name__} no components "
+                         "of its own)")
 
 
 def configured(run: RunConfig, model: str, params: Mapping[str, Any], second: str,
-               executor: str) -> Tracer:
+               executor: str, kind: str) -> Tracer:
     """A :data:`~coarseframe.sweep.Tracer` that makes each local trace the run of its
-    configuration; a run that fails in its start or its model is the sweep's lost fold (its
+    configuration (the ``newton`` continuator, the detector of ``kind``: the sweep's
+    defaults); a run that fails in its start or its model is the sweep's lost point (its
     log ends on the error), a failure of the log's own (:class:`LogError`: a resume that
     diverged) ends the sweep."""
     def trace(local: LocalTrace, observers: Sequence[Observer]) -> Branch | None:
@@ -71,7 +76,7 @@ def configured(run: RunConfig, model: str, params: Mapping[str, Any], second: st
             continuator="newton", continuator_params={
                 "p_range": continuator.p_range, "max_points": continuator.max_points,
                 "stop_on": continuator.stop_on},
-            detectors=(Choice(FOLD),), seed=local.seed, start=local.start,
+            detectors=(Choice(kind),), seed=local.seed, start=local.start,
             executor=executor)
         try:
             return run(config, observers)
@@ -105,19 +110,21 @@ def logged_sweep(run: RunConfig, model: str, second: str, *,
                              continuator_params={"p_range": window},
                              seed=child_seed(entropy, BRANCH_KEY), executor=executor), ())
     return branch, sweep.run(built, branch, second, p_range=p_range,
-                             folds=followed_folds(branch, near), seed=entropy,
-                             tracer=configured(run, model, params, second, executor),
-                             observers=observers)
+                             folds=followed(branch, sweep, near), seed=entropy,
+                             tracer=configured(run, model, params, second, executor,
+                                               sweep.kind), observers=observers)
 
 
 @attrs.frozen
 class LocalRun:
     """A local trace's run in a sweep's log: the value of the second parameter it ran at
-    (``index`` among those tried), the fold it followed (``number``), its place among the
-    log's runs (``run``, from 1: the branch's) and its log."""
+    (``index`` among those tried, ``attempt`` there: 0, then the retries with fresh seeds),
+    the track it followed (``number``), its place among the log's runs (``run``, from 1:
+    the branch's) and its log."""
 
     index: int
     value: float
+    attempt: int
     number: int
     run: int
     log: RunLog
@@ -142,7 +149,8 @@ class SweepLog:
         start: what it followed, with its options (:attr:`sweep` rebuilds it).
         branch: the run of the branch the folds were found on.
         traces: the local traces' runs, in order.
-        values: every value tried whose traces are all in the log, with the folds taken.
+        values: every attempt at a value whose traces are all in the log, with the points
+            taken.
         result: its outcome (None: the log ends before the sweep did).
     """
 
@@ -154,7 +162,7 @@ class SweepLog:
 
     @property
     def sweep(self) -> FoldSweep:
-        return FoldSweep.from_options(**self.start.options)
+        return SWEEPS[self.start.kind].from_options(**self.start.options)
 
     @property
     def tried(self) -> tuple[float, ...]:
@@ -163,8 +171,16 @@ class SweepLog:
         return tuple({t.index: t.value for t in self.traces}.values())
 
     def at(self, index: int) -> tuple[LocalRun, ...]:
-        """The local traces at the ``index``-th value tried."""
+        """The local traces at the ``index``-th value tried (every attempt's)."""
         return tuple(t for t in self.traces if t.index == index)
+
+    def taken(self, index: int) -> bool | None:
+        """Whether points were taken at the ``index``-th value tried (None: the log ends
+        before the sweep said)."""
+        if any(v.folds for v in self.values if v.index == index):
+            return True
+        past = self.result is not None or any(t.index > index for t in self.traces)
+        return False if past else None
 
     @property
     def folds(self) -> tuple[tuple[SpecialPoint, ...], ...]:
@@ -195,14 +211,21 @@ def read_sweep(run_log: RunLog) -> SweepLog | None:
                        "(the branch) expected")
     values = [e for e in records if isinstance(e.record, SweepValue)]
     traces: list[LocalRun] = []
-    number, index = 0, 0
+    number, said = 0, 0
     for run in runs[1:]:
         first = run.entries[0].sequence
-        while index < len(values) and values[index].sequence < first:
-            index, number = index + 1, 0
-        value = values[index].record.value if index < len(values) else float(
-            run.records("config")[0].model_params[starts[0].record.second])
-        traces.append(LocalRun(index, value, number, len(traces) + 2, run))
+        while said < len(values) and values[said].sequence < first:
+            said, number = said + 1, 0
+        if said < len(values):  # the attempt its SweepValue, announced after its traces, says
+            told = values[said].record
+            index, value, tries = told.index, told.value, told.attempt
+        else:  # the attempt the log ends in: a retry of the last value, or the next value
+            value = float(run.records("config")[0].model_params[starts[0].record.second])
+            last = values[-1].record if values else None
+            again = last is not None and last.value == value
+            index = (last.index if again else last.index + 1) if last else 0
+            tries = last.attempt + 1 if again else 0
+        traces.append(LocalRun(index, value, tries, number, len(traces) + 2, run))
         number += 1
     results = [e.record for e in records if isinstance(e.record, SweepResult)]
     return SweepLog(start=starts[0].record, branch=branch[0], traces=tuple(traces),
@@ -265,9 +288,9 @@ def check_sweep(source: LogSource, *, registry: Registry | None = None) -> Sweep
     start, keep = sweep.start, Collect()
     result = sweep.sweep.run(
         config.build_model(registry), reports[0].branch, start.second, p_range=start.p_range,
-        folds=start.folds, seed=start.entropy, observers=[keep],
+        window=start.window, folds=start.folds, seed=start.entropy, observers=[keep],
         tracer=configured(replayed, config.model, config.model_params, start.second,
-                          config.executor))
+                          config.executor, start.kind))
     if recorded:
         raise LogError(f"replay diverged: the sweep finished after "
                        f"{len(sweep.traces) - len(recorded)} of the {len(sweep.traces)} local "
