@@ -22,12 +22,16 @@ from typing import Any
 import attrs
 import numpy as np
 
-from coarseframe.continuators import NewtonContinuator
 from coarseframe.errors import InputError, SimulatorError
-from coarseframe.folds import FoldDetector
 from coarseframe.log.format import LogError
 from coarseframe.log.reader import RunLog, read_log
-from coarseframe.log.replay import LogSource, ReplayReport, check_replay, mismatch, without_max_points
+from coarseframe.log.replay import (
+    LogSource,
+    ReplayReport,
+    check_replay,
+    mismatch,
+    without_max_points,
+)
 from coarseframe.log.show import final_stop, split_runs, trace_config
 from coarseframe.observe import Collect, Observer
 from coarseframe.plugins import Registry
