@@ -69,20 +69,24 @@ def test_the_log_holds_the_command_the_branch_and_each_local_trace_as_a_run(
     assert [f.p for f in sweep.start.folds] == pytest.approx([26.0204125, 3.9595875])
     runs = split_runs(run_log)
     assert trace_config(runs[0]) == trace_config(sweep.branch)
-    assert len(runs) == 1 + len(sweep.traces) and len(sweep.traces) == 50
+    assert len(runs) == 1 + len(sweep.traces) and len(sweep.traces) == 55
     entropy = sweep.start.entropy
     assert trace_config(sweep.branch).seed == child_seed(entropy, 1 << 20)
     for local in sweep.traces:
         config = trace_config(local.log)
         assert config.model_params == {"gamma": local.value}
-        assert local.attempt == 0  # an exact model is not tried again
-        assert config.seed == child_seed(entropy, local.index, local.number)
+        assert config.seed == child_seed(entropy, local.index, local.number,
+                                         *([local.attempt] if local.attempt else []))
         assert len(config.start.points) == 2 and config.start.polish == 8
         assert config.continuator_params["stop_on"] == ("fold",)
         assert [d.name for d in config.detectors] == ["fold"]
     result = sweep.result
     assert serialize.to_plain(result.curve) == written  # what --json wrote
-    assert sweep.tried == result.tried and len(sweep.values) == len(result.tried)
+    assert sweep.tried == result.tried
+    # a value where no fold is taken is tried again, closer: 3 attempts at 0.125167
+    assert [(v.index, v.attempt) for v in sweep.values if v.index in (21, 22)] == [
+        (21, 0), (22, 0), (22, 1), (22, 2)]
+    assert [sweep.taken(i) for i in (21, 22)] == [True, False]
     assert sweep.folds == result.folds
     # the logged sweep is the unlogged one: same seed, same runs, same result
     _, unlogged = sweep_fold_curve(ode, "gamma", p_range=(0.0, 0.2), seed=1)
@@ -99,10 +103,12 @@ def test_show_tells_the_sweep_its_local_traces_and_the_fold_curve(
            "folds at kr = 26.0204, 3.95959; options: the defaults; seed entropy 1" in text
     assert f"{log} run 1 (the branch): no-oxidation-ode, newton continuation: 29 points, " \
            "2 folds; stopped: p_range" in text
-    assert f"{log}: 50 local traces (runs 2 to 51) at 26 values of gamma:" in text
+    assert f"{log}: 55 local traces (runs 2 to 56) at 26 values of gamma:" in text
     assert "  gamma = 0.01095: run 2: 5 points, fold at kr = 23.8534 ± 5e-12; run 3: 4 " \
            "points, fold at kr = 3.9557 ± 1.2e-13 (taken)" in text
-    assert "run 51: 12 points, no fold, stopped: max_points (no fold taken)" in text
+    assert "; run 54 (attempt 2): 6 points, fold at kr = 3.3751 ± 5.6e-13; run 55 (attempt " \
+           "2): 12 points, no fold, stopped: max_points; run 56 (attempt 3): 12 points, no " \
+           "fold, stopped: max_points (no fold taken)" in text
     assert f"{log}: the fold curve: 50 fold points at 25 values of gamma, stopped: vanished" \
         in text
     assert "  cusp: gamma = 0.124868 ± 0.00023 at theta=0.66671 kr=3.3756" in text
@@ -118,7 +124,7 @@ def test_replay_redoes_every_run_alone_and_a_local_trace_reruns_to_its_log(
         sweep_log, registry, capsys: pytest.CaptureFixture[str]) -> None:
     log, _ = sweep_log
     reports = check_replays(log)
-    assert len(reports) == 51 and all(r.matched and r.recorded == r.replayed for r in reports)
+    assert len(reports) == 56 and all(r.matched and r.recorded == r.replayed for r in reports)
     local = swept(log).traces[20]
     assert run_trace(trace_config(local.log), registry=registry) == local.outcome
     redone = check_sweep(log)  # the sweep's decisions redone from its replayed runs too
@@ -126,7 +132,7 @@ def test_replay_redoes_every_run_alone_and_a_local_trace_reruns_to_its_log(
     assert plain(redone.result) == plain(swept(log).result)
     assert main(["replay", str(log)]) == 0
     text = capsys.readouterr().out
-    assert text.count("every record identical") == 51
+    assert text.count("every record identical") == 56
     assert f"{log}: the sweep redone from its replayed runs; its decisions match the log: " \
            "every sweep record identical" in text
 
@@ -144,7 +150,7 @@ def test_replay_finds_a_changed_outcome_and_a_changed_option(
     assert main(["replay", str(changed)]) == 1
     text = capsys.readouterr().out
     assert "the sweep redone DIFFERS from the log" in text
-    assert "  mismatch: sweep: record 28 differs (SweepResult)" in text
+    assert "  mismatch: sweep: record 32 differs (SweepResult)" in text
 
     def spread(topic: str, record: Any) -> Any:
         return attrs.evolve(record, options={**record.options, "spread": 0.3}) if isinstance(
@@ -162,7 +168,7 @@ def test_a_killed_sweep_resumes_to_the_uninterrupted_sweep(
     log, written = sweep_log
     killed = cut(log, tmp_path / "killed.mcap", fraction)
     if fraction > 0.1:
-        assert swept(killed).result is None and 0 < len(swept(killed).traces) < 50
+        assert swept(killed).result is None and 0 < len(swept(killed).traces) < 55
     resumed = tmp_path / "resumed.mcap"
     assert main(["resume", str(killed), "--out", str(resumed), "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == written
@@ -194,7 +200,8 @@ def test_a_failing_simulator_leaves_a_log_that_replays_and_resumes(
     sweep = swept(log)
     failed = [t for t in sweep.traces if isinstance(t.outcome, str)]
     assert failed and all("RuntimeError: solver blew up" in t.outcome for t in failed)
-    assert not sweep.values[failed[0].index].folds  # a lost fold at that value
+    assert next(v for v in sweep.values if (v.index, v.attempt) == (
+        failed[0].index, failed[0].attempt)).folds == ()  # a lost fold at that attempt
     reports = check_replays(log)
     assert all(r.matched for r in reports)
     assert [reports[t.run - 1].branch.stop_reason for t in failed] == ["error"] * len(failed)
