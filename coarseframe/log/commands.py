@@ -8,7 +8,9 @@ this version does not know) are printed as ``coarseframe: warning: ...`` lines o
 ends them with one line saying how far the log got. :func:`record_runs` is how a command of
 several runs (``fold-curve``, ``hopf-curve``) logs them all in one file, after a
 :class:`~coarseframe.run.Command` record with which ``resume`` redoes the command: the runs
-the log holds resumed from it (replayed, the interrupted one continued), the rest run.
+the log holds resumed from it (replayed, the interrupted one continued), the rest run. A
+fold sweep's log (``fold-curve --sweep``) is read as a sweep (:mod:`coarseframe.log.sweep`):
+``show`` tells it value by value, ``replay`` redoes its decisions too.
 """
 
 from __future__ import annotations

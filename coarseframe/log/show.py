@@ -27,8 +27,9 @@ from coarseframe.log.reader import RunLog, TruncatedLogWarning, read_log
 from coarseframe.plugins import Registry
 from coarseframe.results import Branch, SpecialPoint
 from coarseframe.run import Command, TraceConfig
+from coarseframe.sweep import SWEEP
 
-COMMAND_TOPICS = frozenset({"sweep"})
+COMMAND_TOPICS = frozenset({SWEEP})
 """Topics of a command's own records, which no run announces."""
 INTERRUPTED = "interrupted"
 """Stop reason of a branch rebuilt from a log whose run never reached its stop."""
