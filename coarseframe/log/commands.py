@@ -8,7 +8,9 @@ this version does not know) are printed as ``coarseframe: warning: ...`` lines o
 ends them with one line saying how far the log got. :func:`record_runs` is how a command of
 several runs (``fold-curve``, ``hopf-curve``) logs them all in one file, after a
 :class:`~coarseframe.run.Command` record with which ``resume`` redoes the command: the runs
-the log holds resumed from it (replayed, the interrupted one continued), the rest run.
+the log holds resumed from it (replayed, the interrupted one continued), the rest run. A
+fold sweep's log (``fold-curve --sweep``) is read as a sweep (:mod:`coarseframe.log.sweep`):
+``show`` tells it value by value, ``replay`` redoes its decisions too.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import contextlib
 import json
 import sys
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -32,6 +34,7 @@ from coarseframe.log.format import LogError, LogWriteFailed
 from coarseframe.log.outputs import Output, OutputError, check_outputs, writing
 from coarseframe.log.reader import read_log
 from coarseframe.log.recorder import Recorder
+from coarseframe.log.sweep import LocalRun, SweepLog, check_sweep, read_sweep
 from coarseframe.log.reader import RunLog
 from coarseframe.log.replay import (
     ReplayReport,
@@ -52,12 +55,13 @@ from coarseframe.log.show import (
     trace_config,
 )
 from coarseframe.observable import Observable, default_names
-from coarseframe.observe import Observer
+from coarseframe.observe import Broadcast, Observer
 from coarseframe.plugins import Registry
 from coarseframe.progress import SHOWN, summarize_state
 from coarseframe.results import STOP_REASONS, Branch, BranchPoint
 from coarseframe.plot import png_argument
 from coarseframe.run import Command, TraceConfig, plot_with_reference, run_trace
+from coarseframe.sweep import SweepResult
 
 CommandFunction = Callable[[argparse.Namespace, Registry], int]
 T = TypeVar("T")
@@ -227,25 +231,35 @@ class Runs:
     """
 
     def __init__(self, observers: Sequence[Observer], registry: Registry,
-                 resumed: Sequence[RunLog] = ()) -> None:
+                 resumed: Sequence[RunLog] = (), scheduler: str | None = None) -> None:
         self.observers = list(observers)
         self.registry = registry
         self.resumed = tuple(resumed)
+        self.scheduler = scheduler
+        """The Dask scheduler the runs' realizations run on (None: their executor's)."""
         self.made = 0
         """Runs made so far."""
 
-    def __call__(self, config: TraceConfig) -> Branch:
-        """Make the next run, of ``config``; its branch."""
+    def __call__(self, config: TraceConfig, observers: Sequence[Observer] = ()) -> Branch:
+        """Make the next run, of ``config``, announced to ``observers`` too (before the
+        command's); its branch."""
         self.made += 1
+        everyone = [*observers, *self.observers]
         if self.made > len(self.resumed):
-            return run_trace(config, registry=self.registry, observers=self.observers)
+            return run_trace(config, registry=self.registry, observers=everyone,
+                             scheduler=self.scheduler)
         recorded = self.resumed[self.made - 1]
         if without_max_points(trace_config(recorded)) != without_max_points(config):
             raise LogError(f"resume diverged at run {self.made} of {recorded.path!r}: the "
                            "command now makes a run of another configuration than the one "
                            "the log recorded (a changed model or coarseframe)")
         # the same run, or (resume --max-points) the same run continued to more points
-        return resume_run(recorded, self.observers, registry=self.registry, config=config)
+        return resume_run(recorded, everyone, registry=self.registry, config=config,
+                          scheduler=self.scheduler)
+
+    def notify(self, topic: str, record: Any) -> None:
+        """Announce a record of the command's own (a sweep's, between its runs)."""
+        Broadcast(self.observers).notify(topic, record)
 
     def check_exhausted(self) -> None:
         """Refuse a resumed command that made fewer runs than its log holds."""
@@ -255,20 +269,25 @@ class Runs:
 
 
 def record_runs(args: argparse.Namespace, registry: Registry, out: str,
-                body: Callable[[Runs], T]) -> T:
+                body: Callable[[Runs], T],
+                topic_classes: Mapping[str, Sequence[type]] | None = None) -> T:
     """``body(run)`` with every run it makes (``run(config)``) logged in ``out`` after the
-    command's :class:`~coarseframe.run.Command` record (``args.command`` and its arguments);
-    with ``args.resumed`` (a log of the same command, read) the runs it holds are resumed
-    from it. A write failure or Ctrl-C ends the command as :func:`recorded_run` says."""
+    command's :class:`~coarseframe.run.Command` record (``args.command`` and its arguments),
+    and the command's own records (``run.notify``; ``topic_classes``: the classes whose
+    fields a topic's schema lists); with ``args.resumed`` (a log of the same command, read)
+    the runs it holds are resumed from it. A write failure or Ctrl-C ends the command as
+    :func:`recorded_run` says."""
     resumed: RunLog | None = getattr(args, "resumed", None)
     recorder = Recorder(out, overwrite=args.force, stop_run_on_failure=True,
-                        topic_classes={"config": [Command, TraceConfig]})  # both in its schema
+                        topic_classes={"config": [Command, TraceConfig],  # both in its schema
+                                       **(topic_classes or {})})
 
     def everything(counting: list[Observer]) -> T:
         arguments = {k: v for k, v in vars(args).items() if k not in _NOT_ARGUMENTS}
         recorder.notify("config", Command(args.command, arguments))
         runs = Runs([*counting, recorder], registry,
-                    split_runs(resumed) if resumed is not None else ())
+                    split_runs(resumed) if resumed is not None else (),
+                    getattr(args, "scheduler", None))
         result = body(runs)
         runs.check_exhausted()
         return result
@@ -280,10 +299,91 @@ def _input(option: str, path: str) -> tuple[str, str]:
     return (f"the {option} {path}", path)
 
 
+def _unfinished(log: str, sweep: SweepLog) -> InputError:
+    return InputError(f"{log}: its sweep did not finish ({len(sweep.values)} value(s) tried "
+                      f"are in the log): no fold curve yet (`coarseframe resume {log}` "
+                      "continues it)")
+
+
+def _local_runs(runs: Sequence[LocalRun], kind: str, first: str) -> str:
+    """One value's local traces in a few words each: points, the fold (or how it ended)."""
+    parts = []
+    for local in runs:
+        run = f"run {local.run}" + (f" (attempt {local.attempt + 1})" if local.attempt else "")
+        outcome = local.outcome
+        if isinstance(outcome, str):
+            parts.append(f"{run}: {outcome}")
+            continue
+        found = [s for s in outcome.special_points if s.kind == kind]
+        what = (f"{kind} at {first} = {found[0].p:.6g} ± {found[0].p_stderr:.2g}" if found
+                else f"no {kind}, stopped: {outcome.stop_reason}")
+        parts.append(f"{run}: {_plural(len(outcome.points), 'point')}, {what}")
+    return "; ".join(parts)
+
+
+def _curve_line(log: str, result: SweepResult, kind: str) -> str:
+    curve = result.curve
+    return (f"{log}: the {kind} curve: {_plural(len(curve.points), f'{kind} point')} at "
+            f"{_plural(len(result.values), 'value')} of {curve.parameter}, stopped: "
+            f"{curve.stop_reason} ({STOP_REASONS.get(curve.stop_reason, '')}); "
+            f"{_plural(curve.coarse_steps, 'coarse step')} in the local traces")
+
+
+def _show_sweep(args: argparse.Namespace, sweep: SweepLog, registry: Registry) -> None:
+    """A sweep's log: what it followed and with which options, the branch, each value's
+    local traces briefly, the fold curve with its cusp."""
+    model = _model(trace_config(sweep.branch), registry)
+    first = model.parameter if model is not None else "p1"
+    start = sweep.start
+    if args.json or args.plot:
+        if sweep.result is None:
+            raise _unfinished(args.log, sweep)
+        if args.plot:
+            from coarseframe import plot
+
+            with writing("--plot", args.plot):
+                plot.save(plot.plot_fold_band(sweep.result.curve, first=first), args.plot)
+        if args.json:
+            print(json.dumps(serialize.to_plain(sweep.result.curve), indent=1))
+            return
+    defaults = type(sweep.sweep)().options()
+    changed = [f"{k}={v}" for k, v in start.options.items() if defaults.get(k) != v]
+    print(f"{args.log}: a {start.kind} sweep in {start.second} from {start.second} = "
+          f"{start.value:.6g} over [{start.p_range[0]:g}, {start.p_range[1]:g}], following "
+          f"{_plural(len(start.folds), start.kind)} at {first} = "
+          f"{', '.join(f'{f.p:.6g}' for f in start.folds)}; options: "
+          f"{', '.join(changed) or 'the defaults'}; seed entropy {start.entropy}")
+    branch = branch_from_run_log(sweep.branch, registry=registry)
+    print(f"{args.log} run 1 (the branch): {_summary(branch)}")
+    dim = len(branch.points[0].x) if branch.points else 1
+    _print_branch(branch, _coarse_names(model, dim),
+                  Observable.of_model(model, dim, args.observable))
+    print(f"{args.log}: {_plural(len(sweep.traces), 'local trace')} (runs 2 to "
+          f"{len(sweep.traces) + 1}) at {_plural(len(sweep.tried), 'value')} of "
+          f"{start.second}:")
+    for index, value in enumerate(sweep.tried):
+        taken = sweep.taken(index)
+        verdict = "" if taken is None else " (taken)" if taken else f" (no {start.kind} taken)"
+        print(f"  {start.second} = {value:.6g}: "
+              f"{_local_runs(sweep.at(index), start.kind, first)}{verdict}")
+    if sweep.result is None:
+        print(f"{args.log}: the sweep was interrupted (`coarseframe resume {args.log}` "
+              "continues it)")
+        return
+    curve = sweep.result.curve
+    print(_curve_line(args.log, sweep.result, start.kind))
+    names = (*_coarse_names(model, len(curve.points[0].x) - 1 if curve.points else 1), first)
+    _print_branch(curve, names)
+
+
 def cmd_show(args: argparse.Namespace, registry: Registry) -> int:
     if args.plot:
         check_outputs([Output("--plot", args.plot, "png")], inputs=[_input("log", args.log)])
     run_log = read_log(args.log)
+    sweep = read_sweep(run_log)
+    if sweep is not None:
+        _show_sweep(args, sweep, registry)
+        return 0
     runs = split_runs(run_log)
     shown = []
     for number, run in enumerate(runs, start=1):
@@ -335,10 +435,21 @@ def _report_json(report: ReplayReport) -> dict[str, Any]:
 
 
 def cmd_replay(args: argparse.Namespace, registry: Registry) -> int:
-    reports = check_replays(args.log, registry=registry)
-    matched = all(report.matched for report in reports)
+    """Replay every run of a log; a finished sweep's is redone whole (:func:`check_sweep`:
+    its decisions too), an unfinished one's run by run."""
+    run_log = read_log(args.log)
+    sweep = read_sweep(run_log)
+    redone = check_sweep(run_log, registry=registry) if sweep and sweep.result else None
+    reports = redone.reports if redone else check_replays(run_log, registry=registry)
+    matched = all(report.matched for report in reports) and (redone is None or redone.matched)
     if args.json:
-        _print_one_or_list([_report_json(report) for report in reports])
+        plain = [_report_json(report) for report in reports]
+        if redone is None:
+            _print_one_or_list(plain)
+        else:
+            print(json.dumps({"runs": plain, "sweep": {
+                "matched": not redone.mismatches, "mismatches": list(redone.mismatches),
+                "curve": serialize.to_plain(redone.result.curve)}}, indent=1))
         return 0 if matched else 1
     for number, report in enumerate(reports, start=1):
         verdict = ("decisions match the log: every record identical" if report.matched
@@ -353,6 +464,16 @@ def cmd_replay(args: argparse.Namespace, registry: Registry) -> int:
         for mismatch in report.mismatches:
             print(f"  mismatch: {mismatch}")
         print(f"  {_summary(report.branch)}")
+    if redone is not None:
+        verdict = ("its decisions match the log: every sweep record identical"
+                   if not redone.mismatches else "the sweep redone DIFFERS from the log")
+        print(f"{args.log}: the sweep redone from its replayed runs; {verdict}")
+        for mismatch in redone.mismatches:
+            print(f"  mismatch: {mismatch}")
+        print(f"  {_curve_line(args.log, redone.result, sweep.start.kind)}")
+    elif sweep is not None:
+        print(f"{args.log}: its sweep did not finish: its runs replayed, its decisions not "
+              f"redone (`coarseframe resume {args.log}` finishes it)")
     return 0 if matched else 1
 
 
@@ -401,8 +522,21 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
                   inputs=[_input("log", args.log)])
     run_log = read_log(args.log)
     command = log_command(run_log)
+    if command is None and read_sweep(run_log) is not None:
+        raise LogError(f"{args.log!r} holds a fold sweep but no Command record (it was "
+                       "logged from Python): resume it from Python, logged_sweep with a "
+                       "coarseframe.log.commands.Runs of its runs (docs/logging.md)")
     if command is not None:
         _resume_command(args, registry, run_log, command, out)
+        sweep = read_sweep(read_log(out))
+        if sweep is not None:  # finished: the command ends with its sweep
+            assert sweep.result is not None
+            _report_resumed(args.log, run_log, out)
+            if args.json:
+                print(json.dumps(serialize.to_plain(sweep.result.curve), indent=1))
+            else:
+                print(_curve_line(out, sweep.result, sweep.start.kind))
+            return 0
         branches = [branch_from_run_log(run, registry=registry)
                     for run in split_runs(read_log(out))]
     else:
@@ -416,16 +550,20 @@ def cmd_resume(args: argparse.Namespace, registry: Registry) -> int:
             run_log, recorder, registry=registry, observers=[*counting, *observers],
             executor=executor_choice(args), scheduler=args.scheduler,
             max_points=args.max_points))]
-    recorded = len(run_log.records("coarse_step"))
-    simulated = read_log(out).counts().get("coarse_step", 0) - recorded
-    print(f"{args.log}: replayed {_plural(recorded, 'recorded coarse step')}, simulated "
-          f"{simulated} more; the whole run is in {out}", file=sys.stderr)
+    _report_resumed(args.log, run_log, out)
     if args.json:
         _print_one_or_list(branches)
         return 0
     for number, branch in enumerate(branches, start=1):
         print(f"{out}{_which(number, len(branches))}: {_summary(branch)}")
     return 0
+
+
+def _report_resumed(log: str, run_log: RunLog, out: str) -> None:
+    recorded = len(run_log.records("coarse_step"))
+    simulated = read_log(out).counts().get("coarse_step", 0) - recorded
+    print(f"{log}: replayed {_plural(recorded, 'recorded coarse step')}, simulated "
+          f"{simulated} more; the whole run is in {out}", file=sys.stderr)
 
 
 def register(commands: Any) -> None:
