@@ -501,21 +501,50 @@ def _nearest(branch: Branch, kind: str, near: float | None, what: str) -> Specia
     return min(found, key=lambda f: abs(f.p - (found[0].p if near is None else near)))
 
 
+def _add_sweep_arguments(parser: argparse.ArgumentParser, followed: str) -> None:
+    parser.add_argument("--sweep", action="store_true",
+                        help=f"sweep the second parameter, locating {followed} by local "
+                             "traces (the default for stochastic models; "
+                             "docs/two-parameter.md)")
+    parser.add_argument("--step", type=_nonzero, metavar="D",
+                        help="sweep: change of the second parameter between local traces, "
+                             "its sign the direction (implies --sweep; default: automatic)")
+    parser.add_argument("--option", dest="options", action="append", default=[],
+                        metavar="NAME=VALUE",
+                        help="sweep option (implies --sweep): steps, first_step, approach, "
+                             "spread, radius, max_points, halvings, retries, max_values, "
+                             "fit_values, cusp_terms, polish, polish_iterations "
+                             "(docs/two-parameter.md), repeatable")
+
+
+def _sweeps(args: argparse.Namespace, registry: Registry) -> bool:
+    """Whether a curve command sweeps: asked to, or a stochastic model's."""
+    return bool(args.sweep or args.step is not None or args.options or registry.create(
+        "timestepper", args.model, **parse_assignments(args.params)).stochastic)
+
+
 def cmd_fold_sweep(args: argparse.Namespace, registry: Registry) -> int:
-    """Trace the branch, then sweep its two folds in --second to their cusp (stochastic
-    models, or --sweep): fold points with standard errors, the cusp fitted; the branch and
-    every local trace are runs of the log --out (:mod:`coarseframe.log.sweep`), whose
-    Command record carries the seed's entropy, drawn here when --seed is not given."""
+    """Trace the branch, then sweep its two folds in --second to their cusp (``hopf-curve``:
+    its Hopf point to where it ends; stochastic models, or --sweep): points with standard
+    errors, the cusp (or Bogdanov-Takens point) fitted; the branch and every local trace are
+    runs of the log --out (:mod:`coarseframe.log.sweep`), whose Command record carries the
+    seed's entropy, drawn here when --seed is not given."""
     from coarseframe.codim2 import _second_bounds
     from coarseframe.log.commands import record_runs
     from coarseframe.log.outputs import check_outputs, writing
     from coarseframe.log.sweep import logged_sweep
-    from coarseframe.sweep import SWEEP, FoldSweep, SweepResult, SweepStart, SweepValue
+    from coarseframe.sweep import (
+        SWEEP, FoldSweep, HopfSweep, SweepResult, SweepStart, SweepValue)
 
     model = registry.create("timestepper", args.model, **parse_assignments(args.params))
     _second_bounds(model, args.second)  # a mistake in them first, then outputs
+    hopf = args.command == "hopf-curve"
+    if hopf and (args.folds or args.max_points is not None):
+        raise InputError(f"{'--folds' if args.folds else '--max-points'}: not with a sweep "
+                         "(it follows the Hopf point alone; its local traces' points are "
+                         "--option max_points=N)")
     options = parse_assignments(args.options, flag="--option")
-    sweep = FoldSweep.from_options(step=args.step, **options)
+    sweep = (HopfSweep if hopf else FoldSweep).from_options(step=args.step, **options)
     out = log_path(args)
     check_outputs([_output("--out", out, "log"), _output("--json", args.json, "json"),
                    _output("--plot", args.plot, "png")], force=args.force)
@@ -529,22 +558,25 @@ def cmd_fold_sweep(args: argparse.Namespace, registry: Registry) -> int:
     curve = result.curve
     names = (*model.coarse_names, model.parameter)
     start = ", ".join(f"{f[0].p:.6g}" for f in result.folds)
-    print(f"{args.model}: the fold(s) at {model.parameter} = {start} swept in {args.second}: "
-          f"{len(curve.points)} fold points at {len(result.values)} values "
+    print(f"{args.model}: the {sweep.kind} point(s) at {model.parameter} = {start} swept in "
+          f"{args.second}: {len(curve.points)} {sweep.kind} points at {len(result.values)} "
+          "values "
           f"({len(result.tried)} local traces' values tried), stopped: {curve.stop_reason}; "
           f"{branch.coarse_steps} + {curve.coarse_steps} coarse steps (branch + sweep); "
           f"seed entropy {result.entropy}; log: {out}", file=sys.stderr)
-    if result.cusp is None and len(result.folds) == 2:
-        print(f"  no cusp fitted: folds were found at {len(result.values) - 1} swept value(s), "
-              "the fit needs 3", file=sys.stderr)
+    if result.cusp is None and (len(result.folds) == 2 or curve.stop_reason == "vanished"):
+        print(f"  no {'cusp' if not hopf else 'Bogdanov-Takens point'} fitted: "
+              f"{sweep.kind} points were found at {len(result.values) - 1} swept value(s), "
+              "the fit needs 3" + (" where the frequency falls" if hopf else ""),
+              file=sys.stderr)
     _report(curve, names, args.json)
     if args.plot:
         from coarseframe import plot
 
         with writing("--plot", args.plot):
-            plot.save(plot.plot_fold_band(curve, first=model.parameter,
-                                          reference=_reference_fold_curve(
-                                              registry, model, args, curve)), args.plot)
+            reference = None if hopf else _reference_fold_curve(registry, model, args, curve)
+            plot.save(plot.plot_fold_band(curve, first=model.parameter, reference=reference,
+                                          kind=sweep.kind), args.plot)
     return 0
 
 
@@ -579,8 +611,7 @@ def cmd_fold_curve(args: argparse.Namespace, registry: Registry) -> int:
     continue it in --second through its cusp; both runs go to the log --out. A stochastic
     model's (or with --sweep, --step or --option) by the sweep of :mod:`coarseframe.sweep`
     (:func:`cmd_fold_sweep`)."""
-    if args.sweep or args.step is not None or args.options or registry.create(
-            "timestepper", args.model, **parse_assignments(args.params)).stochastic:
+    if _sweeps(args, registry):
         return cmd_fold_sweep(args, registry)
     from coarseframe.codim2 import FoldCurve
     from coarseframe.log.commands import record_runs
@@ -619,6 +650,9 @@ def cmd_hopf_curve(args: argparse.Namespace, registry: Registry) -> int:
     from coarseframe.log.commands import record_runs
     from coarseframe.log.outputs import check_outputs, write_text, writing
 
+    if _sweeps(args, registry):
+        return cmd_fold_sweep(args, registry)
+    args.max_points = 80 if args.max_points is None else args.max_points
     NewtonContinuator(max_points=args.max_points)  # refused before the branch is traced
     model = _curve_model(args, registry, HopfCurve)  # a mistake in them first, then outputs
     out = log_path(args)
@@ -913,17 +947,7 @@ def build_parser() -> argparse.ArgumentParser:
                            "exactly for deterministic models, by a sweep with confidence "
                            "bands for stochastic ones")
     _add_curve_arguments(curve, "fold")
-    curve.add_argument("--sweep", action="store_true",
-                       help="sweep the second parameter, locating both folds by local traces "
-                            "(the default for stochastic models; docs/two-parameter.md)")
-    curve.add_argument("--step", type=_nonzero, metavar="D",
-                       help="sweep: change of the second parameter between local traces, its "
-                            "sign the direction (implies --sweep; default: automatic)")
-    curve.add_argument("--option", dest="options", action="append", default=[],
-                       metavar="NAME=VALUE",
-                       help="sweep option (implies --sweep): steps, first_step, approach, "
-                            "spread, max_points, halvings, max_values, fit_values, cusp_terms, "
-                            "polish, polish_iterations (docs/two-parameter.md), repeatable")
+    _add_sweep_arguments(curve, "both folds")
     curve.add_argument("--json", metavar="FILE", help="write the fold curve as JSON")
     curve.add_argument("--plot", type=png_argument, metavar="FILE.png",
                        help="write the fold curve: the bifurcation parameter against the "
@@ -937,9 +961,11 @@ def build_parser() -> argparse.ArgumentParser:
     hopf.add_argument("--folds", action="store_true",
                       help="also continue the branch's fold nearest the Hopf point, both ways "
                            "(for the figure: fold and Hopf curves meet at the BT points)")
-    hopf.add_argument("--max-points", type=int, default=80, metavar="N",
+    hopf.add_argument("--max-points", type=int, metavar="N",
                       help="points on each curve, each way (3 or more; default 80): past a "
-                           "Bogdanov-Takens point the curve goes on as neutral saddles")
+                           "Bogdanov-Takens point the curve goes on as neutral saddles "
+                           "(not with a sweep)")
+    _add_sweep_arguments(hopf, "the Hopf point")
     hopf.add_argument("--json", metavar="FILE",
                       help="write the curves (with the frequency along the Hopf curves) as "
                            "JSON")

@@ -238,6 +238,9 @@ class HopfCurve(_Curve):
     kind: ClassVar[str] = "hopf"
     title: ClassVar[str] = "Hopf"
     points_name: ClassVar[str] = "Hopf points"
+    stochastic_hint: ClassVar[str] = (" (a stochastic model's are swept, with confidence "
+                                      "bands: coarseframe.sweep.HopfSweep, or `coarseframe "
+                                      "hopf-curve`)")
 
     @staticmethod
     def singular(A: Vector) -> Vector:

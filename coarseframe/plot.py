@@ -763,27 +763,31 @@ def plot_two_parameter(hopf_curves: Sequence[Branch] = (), fold_curves: Sequence
 BAND = "#1f77b4"
 
 
+END_LABELS = {"cusp": "cusp", "bogdanov-takens": "BT"}
+"""The special points a swept curve ends in, and their labels."""
+
+
 def plot_fold_band(curve: Branch, *, first: str = "p1", reference: Branch | None = None,
-                   sigmas: float = 2.0, ax: Axes | None = None) -> Figure:
-    """A swept fold curve (:mod:`coarseframe.sweep`) with its confidence band: the second
-    parameter across, the first (the last coordinate of the points' x) up; each fold point
-    with its error bar, a band of ``sigmas`` standard errors along each fold's run (the two
-    halves of the curve either side of its cusp), the cusp with its error bars in both
-    parameters; ``reference`` (an exact fold curve, say the mean field's) as a thin grey
-    line."""
+                   sigmas: float = 2.0, ax: Axes | None = None, kind: str = "fold") -> Figure:
+    """A swept fold curve (:mod:`coarseframe.sweep`; ``kind`` hopf: a swept Hopf curve) with
+    its confidence band: the second parameter across, the first (the last coordinate of the
+    points' x) up; each point with its error bar, a band of ``sigmas`` standard errors along
+    each fold's run (the two halves of the curve either side of its cusp), the cusp (or the
+    Bogdanov-Takens point) with its error bars in both parameters; ``reference`` (an exact
+    curve, say the mean field's) as a thin grey line."""
     from matplotlib.patches import Patch
 
     if not curve.points:
-        raise InputError("no fold points to plot")
+        raise InputError(f"no {kind} points to plot")
     own_figure = ax is None
     fig, ax = _figure_with(ax, 7.5, 5.6)
-    cusp = next((s for s in curve.special_points if s.kind == "cusp"), None)
+    cusp = next((s for s in curve.special_points if s.kind in END_LABELS), None)
     split = cusp.after + 1 if cusp is not None else len(curve.points)
     handles = []
     if reference is not None and reference.points:
         ax.plot([pt.p for pt in reference.points], [pt.x[-1] for pt in reference.points],
                 color=REFERENCE, lw=1.0, zorder=1)
-        handles.append(_proxy(color=REFERENCE, lw=1.0, label="reference (exact) fold curve"))
+        handles.append(_proxy(color=REFERENCE, lw=1.0, label=f"reference (exact) {kind} curve"))
     for run in (curve.points[:split], curve.points[split:]):
         if not run:
             continue
@@ -795,7 +799,7 @@ def plot_fold_band(curve: Branch, *, first: str = "p1", reference: Branch | None
                         lw=0, zorder=2)
         ax.errorbar(p2, p1, yerr=err, color=BAND, marker="o", ms=3.5, lw=1.0, capsize=2,
                     zorder=3)
-    handles.append(_proxy(color=BAND, marker="o", ms=3.5, lw=1.0, label="folds ± s.e."))
+    handles.append(_proxy(color=BAND, marker="o", ms=3.5, lw=1.0, label=f"{kind} points ± s.e."))
     handles.append(Patch(color=BAND, alpha=0.25, label=f"± {sigmas:g} s.e. band"))
     name, second = display_name(first), display_name(curve.parameter)
     if cusp is not None:
@@ -803,9 +807,10 @@ def plot_fold_band(curve: Branch, *, first: str = "p1", reference: Branch | None
         ax.errorbar([cusp.p], [cusp.x[-1]], xerr=[cusp.p_stderr], yerr=[p1_err],
                     color="black", marker="^", ms=7, capsize=3, ls="none", zorder=5)
         handles.append(_proxy(color="black", marker="^", ms=7, ls="none",
-                              label=f"cusp: {second} = {cusp.p:.5g} ± {cusp.p_stderr:.2g}, "
+                              label=f"{END_LABELS[cusp.kind]}: {second} = {cusp.p:.5g} ± "
+                                    f"{cusp.p_stderr:.2g}, "
                                     f"{name} = {cusp.x[-1]:.5g} ± {p1_err:.2g}"))
     _style(ax, second, name)
-    ax.set_title(f"{curve.model}: fold curve swept in {second}", fontsize=TITLE_SIZE)
+    ax.set_title(f"{curve.model}: {kind} curve swept in {second}", fontsize=TITLE_SIZE)
     _legend(fig, ax, handles, own_figure)
     return fig

@@ -318,6 +318,8 @@ class FoldSweep:
 
     kind: ClassVar[str] = FOLD
     """The kind of special point followed, which stops the local traces."""
+    points_name: ClassVar[str] = "folds"
+    """What the curve's points are, for its name (as the deterministic curves')."""
     most: ClassVar[int] = 2
     """How many of them a sweep follows at most."""
 
@@ -479,7 +481,7 @@ class FoldSweep:
                     break
         cusp = self._end(values, tracks, reason)
         curve = _curve(model, branch, second, values, tracks, cusp, reason, coarse_steps,
-                       self.kind)
+                       self.points_name)
         result = SweepResult(curve=curve, folds=tuple(t.folds for t in tracks),
                              values=tuple(values), tried=tuple(tried), cusp=cusp,
                              entropy=entropy)
@@ -631,6 +633,7 @@ class HopfSweep(FoldSweep):
     (``steps``, ``approach``, ``fit_values``, ``cusp_terms``) do not apply."""
 
     kind: ClassVar[str] = HOPF
+    points_name: ClassVar[str] = "Hopf points"
     most: ClassVar[int] = 1
     detector: HopfDetector = attrs.field(factory=HopfDetector, metadata={  # type: ignore[assignment]
         "doc": "the Hopf detector of the local traces", "accepted": "a Hopf detector"})
@@ -655,9 +658,9 @@ class HopfSweep(FoldSweep):
 
 def _curve(model: Timestepper, branch: Branch, second: str, values: Sequence[float],
            tracks: Sequence[_Track], cusp: CuspFit | None, reason: str,
-           coarse_steps: int, kind: str) -> Branch:
-    """The ``kind`` points as one branch in p2: the first track's in sweep order, the
-    second's back, the cusp between them."""
+           coarse_steps: int, name: str) -> Branch:
+    """The points (``name``: what they are) as one branch in p2: the first track's in sweep
+    order, the second's back, the cusp between them."""
     runs = []
     for number, track in enumerate(tracks):
         run = [BranchPoint(x=_stacked(fold), x_stderr=np.append(fold.x_stderr, fold.p_stderr),
@@ -667,7 +670,7 @@ def _curve(model: Timestepper, branch: Branch, second: str, values: Sequence[flo
         runs.append(run if number == 0 else run[::-1])
     points = [pt for run in runs for pt in run]
     special = [] if cusp is None else [cusp.special_point(len(runs[0]) - 1)]
-    return Branch(model=f"{kind}s of {type(model).__name__}", parameter=second, points=points,
+    return Branch(model=f"{name} of {type(model).__name__}", parameter=second, points=points,
                   special_points=special, stop_reason=reason, coarse_steps=coarse_steps,
                   continuator="sweep")
 

@@ -290,6 +290,33 @@ def test_the_command_line_sweeps_the_fold_curve(tmp_path, capsys):
     assert (tmp_path / "folds.png").stat().st_size > 0
 
 
+def test_the_command_line_sweeps_a_hopf_curve_to_its_bogdanov_takens_point(tmp_path, capsys):
+    """``hopf-curve --sweep`` (a stochastic model's default) on the CO-oxidation ODE in k:
+    the Hopf points from k = 0.55 up to the BT point (k = 0.971398), which it fits, in a log
+    that replays."""
+    out, log = tmp_path / "hopf.json", tmp_path / "hopf.mcap"
+    assert main(["hopf-curve", "co-oxidation-ode", "--set", "k=0.55", "--second", "k",
+                 "--p-range", "0.55", "1.0", "--sweep", "--seed", "1", "--out", str(log),
+                 "--json", str(out),
+                 "--plot", str(tmp_path / "hopf.png")]) == 0
+    err = capsys.readouterr().err
+    assert "hopf point(s) at q2 = 1.18239 swept in k" in err
+    data = json.loads(out.read_text())
+    assert data["model"] == "Hopf points of CoOxidationODE" and data["stop_reason"] == "vanished"
+    (bt,) = data["special_points"]
+    assert bt["kind"] == "bogdanov-takens" and bt["p"] == pytest.approx(0.971398, abs=2e-5)
+    assert (tmp_path / "hopf.png").stat().st_size > 0
+    assert main(["replay", str(log)]) == 0
+    assert "every sweep record identical" in capsys.readouterr().out
+
+
+def test_the_hopf_sweep_refuses_the_continuations_options(capsys):
+    for extra in (["--folds"], ["--max-points", "10"]):
+        assert main(["hopf-curve", "co-oxidation-ode", "--second", "k", "--sweep",
+                     *extra]) == 2
+        assert f"{extra[0]}: not with a sweep" in capsys.readouterr().err
+
+
 def test_the_command_line_refuses_bad_sweep_options(capsys):
     assert main(["fold-curve", "no-oxidation-ode", "--second", "gamma", "--option",
                  "bogus=1"]) == 2
