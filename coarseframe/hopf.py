@@ -22,6 +22,24 @@ seen as such).
 Standard errors come from the noise, as for folds: the interpolation is redone for draws of
 the bracket's multipliers (propagated from A's standard errors through the eigenvectors) and
 of the points themselves, and the last refinement's change joins them.
+
+A noisy model's branch point carries the linearization made at its predictor, which the
+corrector may have left by more than the noise of the pair there; a crossing seen by those is
+judged and located again by the points' linearizations at themselves (``relinearize``). And a
+point's position error (its (x, p) covariance: it lies off the true branch) moves the pair
+measured there: on the noisy Bogdanov-Takens normal form |mu| = 1 pins x at the crossing, but
+its angle follows y there, and the bracket's y errors moved the frequency 3x further than the
+pairs' own noise (``benchmarks/hopf_frequency_z.md``). The slope of the angle along the
+bracket does not say how, so the gradients of |mu| - 1 and of the angle with respect to
+(x, p) are taken by linearizations either side of the crossing along the principal directions
+of the bracket's position errors and along the branch tangent (``position_noise``; 2 (m + 2)
+linearizations per Hopf point). A draw of the ends then moves the pair at the crossing by
+them, and the crossing moves along the branch (not along the chord, which between two points
+closer than their noise points anywhere) until |mu| = 1 again; the refinement's last change
+is then not added to p's error (it is that noise once more). Where no refinement closed in,
+half the bracket's change of angle joins the frequency's error, as half the bracket joins
+p's (``angle_interpolation``). The central difference's truncation bias in A (O(h^2), with h
+set by the noise) is in no standard error here, as in none of A's.
 """
 
 from __future__ import annotations
@@ -34,6 +52,7 @@ from numpy.typing import NDArray
 
 from coarseframe.arc import stacked
 from coarseframe.detect import DetectionContext
+from coarseframe.errors import InputError
 from coarseframe.jacobian import eigen_sensitivities
 from coarseframe.params import bounded, switch
 from coarseframe.results import BranchPoint, SpecialPoint
@@ -158,11 +177,32 @@ def _located(first: BranchPoint, second: BranchPoint,
     return z, abs(float(np.angle((1 - t) * pairs[0].mu + t * pairs[1].mu)))
 
 
+@attrs.frozen
+class Sensitivity:
+    """How the leading pair at a located crossing changes with (x, p): gradients of
+    |mu| - 1 and of |arg mu| within the span of the bracket's position errors, and their
+    derivatives along the branch's unit ``tangent`` (physical units)."""
+
+    excess: Vector
+    angle: Vector
+    tangent: Vector
+    excess_along: float
+    angle_along: float
+
+
 def _noise(first: BranchPoint, second: BranchPoint, pairs: tuple[Pair, Pair],
-           rng: np.random.Generator, draws: int,
-           angle_noise: bool = True) -> tuple[Vector, float]:
+           rng: np.random.Generator, draws: int, angle_noise: bool = True,
+           sensitivity: Sensitivity | None = None) -> tuple[Vector, float]:
     """Spread of the interpolated (x, p) and of |arg mu| over draws of the bracket's ends
-    (with ``angle_noise``, of their angles too, not only of where between them)."""
+    (with ``angle_noise``, of their angles too, not only of where between them).
+
+    With ``sensitivity`` the ends' position errors move their pairs too, and the crossing
+    moves along the branch, not along the chord (which between two points closer than their
+    noise points anywhere): a draw moves the ends by d0, d1 and the ends' |mu| - 1 by their
+    noise n0, n1; at the located fraction t, d = (1 - t) d0 + t d1 and n likewise, the pair
+    there changes by grad(|mu| - 1) . d + n, which the crossing makes up for by moving
+    -(grad(|mu| - 1) . d + n) / (d(|mu| - 1)/ds) along the tangent; the angle follows both
+    moves, plus its own noise (first order, no draw discarded)."""
     spreads = [pair.stderr for pair in pairs]
     if not any(spreads) and not any(np.any(pt.z_covariance) for pt in (first, second)):
         return np.zeros(len(first.x) + 1), 0.0
@@ -170,6 +210,23 @@ def _noise(first: BranchPoint, second: BranchPoint, pairs: tuple[Pair, Pair],
     z0, z1 = stacked(first), stacked(second)
     angle = [pair.angle for pair in pairs]
     located, angles = [], []
+    if sensitivity is not None:
+        t = _fraction(pairs)
+        z = (1 - t) * z0 + t * z1
+        at = (1 - t) * angle[0] + t * angle[1]
+        for _ in range(draws):
+            moved = (1 - t) * (rng.multivariate_normal(z0, first.z_covariance, method="eigh")
+                               - z0) \
+                + t * (rng.multivariate_normal(z1, second.z_covariance, method="eigh") - z1)
+            noise = (1 - t) * spreads[0] * rng.standard_normal() \
+                + t * spreads[1] * rng.standard_normal()
+            along = -(float(sensitivity.excess @ moved) + noise) / sensitivity.excess_along
+            located.append(z + moved + along * sensitivity.tangent)
+            turned = ((1 - t) * pairs[0].angle_stderr * rng.standard_normal()
+                      + t * pairs[1].angle_stderr * rng.standard_normal()) if angle_noise else 0.0
+            angles.append(at + turned + float(sensitivity.angle @ moved)
+                          + along * sensitivity.angle_along)
+        return np.std(located, axis=0, ddof=1), float(np.std(angles, ddof=1))
     for _ in range(draws):
         da, db = a + spreads[0] * rng.standard_normal(), b + spreads[1] * rng.standard_normal()
         if da * db >= 0:
@@ -185,6 +242,70 @@ def _noise(first: BranchPoint, second: BranchPoint, pairs: tuple[Pair, Pair],
     if len(located) < 2:
         return np.full(len(z0), math.nan), math.nan
     return np.std(located, axis=0, ddof=1), float(np.std(angles, ddof=1))
+
+
+PROBE_SIGMAS = 2.0
+"""How far (in standard deviations of the bracket's position errors, along each principal
+direction; along the branch, of the largest) the linearizations behind :func:`_sensitivity`
+are made either side of the crossing: far enough that their own noise, over the difference,
+counts for little against the slope, near enough that the pair is linear in between."""
+
+
+def _tangent(point: BranchPoint) -> Vector | None:
+    """The unit null vector of [A - I, B] (physical units), or None without A and B."""
+    m = point.A.shape[0] if point.A.size else 0
+    if not m or point.B.size != m or not np.all(np.isfinite(point.B)):
+        return None
+    _, _, rows = np.linalg.svd(np.hstack([point.A - np.eye(m), point.B[:, None]]))
+    return rows[-1]
+
+
+def _sensitivity(context: DetectionContext, first: BranchPoint, second: BranchPoint,
+                 z: Vector) -> Sensitivity | None:
+    """How the leading pair at the located crossing ``z`` changes with (x, p): central
+    differences of linearizations made PROBE_SIGMAS standard deviations either side of ``z``
+    along each principal direction of the ends' mean covariance of (x, p), and along the
+    branch tangent (of ``first``'s A and B, turned along the chord). The slope along the
+    bracket alone does not do: a position error across the branch moves the pair too (on the
+    Bogdanov-Takens normal form, |mu| = 1 pins x, and the angle there follows y). None where
+    no linearization can be made (no linearizer, the simulator failed, a probe left the
+    model's bounds or found no complex pair) or the pair does not change along the branch."""
+    covariance = (first.z_covariance + second.z_covariance) / 2
+    tangent = _tangent(first)
+    if tangent is None or not np.all(np.isfinite(covariance)) or not np.any(covariance):
+        return None
+    chord = stacked(second) - stacked(first)
+    tangent = tangent if tangent @ chord >= 0 else -tangent
+    values, vectors = np.linalg.eigh(covariance)
+
+    def slopes(direction: Vector, step: float) -> tuple[float, float] | None:
+        probes = []
+        for sign in (1.0, -1.0):
+            at = z + sign * step * direction
+            probe = attrs.evolve(first, x=at[:-1], p=float(at[-1]))
+            try:
+                linearized = context.relinearized(probe)
+            except InputError:  # outside the model's bounds
+                return None
+            pair = None if linearized is probe else _pair(linearized, None)
+            if pair is None:
+                return None
+            probes.append(pair)
+        return ((probes[0].excess - probes[1].excess) / (2 * step),
+                (probes[0].angle - probes[1].angle) / (2 * step))
+
+    gradients = np.zeros((2, len(z)))
+    for value, direction in zip(values, vectors.T, strict=True):
+        if value <= 1e-12 * values[-1]:
+            continue
+        found = slopes(direction, PROBE_SIGMAS * math.sqrt(value))
+        if found is None:
+            return None
+        gradients += np.outer(found, direction)
+    along = slopes(tangent, PROBE_SIGMAS * math.sqrt(values[-1]))
+    if along is None or along[0] == 0 or not math.isfinite(along[0]):
+        return None
+    return Sensitivity(gradients[0], gradients[1], tangent, *along)
 
 
 @attrs.frozen
@@ -224,6 +345,26 @@ class HopfDetector:
         "the frequency changes fast), and a crossing where that pair is real is a neutral "
         "saddle, not reported (near a Bogdanov-Takens point the pair collides inside the "
         "bracket)"))
+    relinearize: bool = switch(True, doc=(
+        "noisy models: a crossing is judged again, and located, with the bracket's branch "
+        "points (and the one before it) linearized at themselves: a noisy point carries "
+        "the linearization made at its predictor, whose pair may differ from the point's "
+        "by many times its noise, so the crossing may lie a point earlier, or nowhere "
+        "(false: judged and located with those)"))
+    position_noise: bool = switch(True, doc=(
+        "noisy models: the standard errors include how the bracket's position errors move "
+        "its pairs, by linearizations either side of the crossing along the principal "
+        "directions of those errors and along the branch (2 (m + 2) of them), the crossing "
+        "moving along the branch as they move |mu| - 1, and a refined location's last "
+        "change (noise already counted) is not added; false: the pairs' own noise and "
+        "where between the ends only, which left a frequency's error 3x too small)"))
+
+    angle_interpolation: bool = switch(True, doc=(
+        "noisy models: where no refinement closed in on a crossing, its frequency's standard "
+        "error includes half the bracket's change of angle, as its location's does half "
+        "the bracket (false: the noise alone, which a linear interpolation across a wide "
+        "bracket overshoots; a refined bracket's last change is mostly noise already "
+        "counted, and is not added)"))
 
     def _bracket(self, points: tuple[BranchPoint, ...]) -> int | None:
         """Index of the point a crossing ends the branch at, from the newest point back:
@@ -242,6 +383,33 @@ class HopfDetector:
                 return None
         return None
 
+    def _own_bracket(self, context: DetectionContext, start: int
+                     ) -> tuple[int, BranchPoint, BranchPoint] | None:
+        """The crossing :meth:`_bracket` found at ``start``, judged again by the points
+        linearized at themselves (``relinearize``): from the newest point back to the one
+        before ``start``, the last point decided on the other side of the circle and the
+        first after it decided on the newest's side (a point's own side may differ from its
+        predictor's: the crossing may lie one point earlier, or nowhere); None without one."""
+        points = context.points
+        nearest = context.relinearized(points[-1])
+        for index in range(len(points) - 2, max(start - 1, 0) - 1, -1):
+            candidate = context.relinearized(points[index])
+            sides = [_side(pair) for pair in _pairs(candidate, nearest,
+                                                      real_pairs=self.real_pairs)]
+            if sides[1] == 0:
+                return None
+            if sides[0] == 0:
+                if not self.bridge:
+                    return None
+                continue
+            if sides[0] == sides[1]:
+                nearest = candidate
+            elif not self.counted or _outside(candidate) != _outside(nearest):
+                return index, candidate, nearest
+            else:
+                return None
+        return None
+
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
         start = self._bracket(points) if len(points) >= 2 else None
@@ -249,6 +417,11 @@ class HopfDetector:
             return []
         left, right = points[start], points[-1]
         noisy = any(np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in (left, right))
+        if noisy and self.relinearize:
+            confirmed = self._own_bracket(context, start)
+            if confirmed is None:
+                return []
+            start, left, right = confirmed
         budget = self.refinements if noisy else self.exact_refinements
         pairs = _pairs(left, right, real_pairs=self.real_pairs)
         change = math.inf
@@ -283,11 +456,17 @@ class HopfDetector:
             if at is not None and mu is None:
                 return []
             angle = abs(float(np.angle(mu))) if mu is not None else angle
+        sensitivity = (_sensitivity(context, left, right, z)
+                       if noisy and self.position_noise and left.A.size else None)
         spread, angle_spread = _noise(left, right, pairs, np.random.default_rng(0), self.draws,
-                                      self.angle_noise)
+                                      self.angle_noise, sensitivity)
         horizon = context.phi.horizon
-        # unrefined, a linear interpolation is known only to within the bracket
-        interpolation = abs(right.p - left.p) / 2 if change == math.inf else change
+        # unrefined, a linear interpolation is known only to within the bracket; refined, its
+        # last change is the noise again where the noise's moves are carried (position_noise)
+        interpolation = (abs(right.p - left.p) / 2 if change == math.inf else
+                         0.0 if sensitivity is not None else change)
+        if noisy and self.angle_interpolation and change == math.inf:  # the angle's too
+            angle_spread = math.hypot(angle_spread, abs(pairs[1].angle - pairs[0].angle) / 2)
         return [SpecialPoint(kind=KIND, x=z[:-1], x_stderr=spread[:-1], p=z[-1],
                              p_stderr=math.hypot(spread[-1], interpolation),
                              after=start, detector=KIND,

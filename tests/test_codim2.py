@@ -42,6 +42,13 @@ def test_no_folds_in_gamma_meet_in_the_analytic_cusp(ode):
         assert abs(rate) < 1e-8 and abs(slope) < 1e-7  # the curve's floor: 1e-10 relative
 
 
+def gaussian_draws(seed, indices, m):
+    """(len(indices), m) standard normal draws, realization i's from its own stream (a noisy
+    normal form's noise: the same at every perturbation, as common random numbers need)."""
+    return np.array([np.random.default_rng(seed.realization(i)).standard_normal(m)
+                     for i in indices])
+
+
 def rk4(rate, state, horizon, steps=20):
     """Fixed-step RK4, smooth in x and the parameters as nested differences need (an adaptive
     integrator's step choices are not); its map has exactly the equilibria and folds of the

@@ -75,7 +75,8 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
     assert [(c["name"], c["params"]) for c in choices] == [
         ("fold", {"refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
-                  "bridge": False, "angle_noise": False, "solve_crossing": False})]
+                  "bridge": False, "angle_noise": False, "solve_crossing": False,
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
@@ -95,7 +96,8 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False})]
+        ("fold", {"refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
     assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False}
@@ -122,7 +124,8 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     assert read["continuator_params"] == {"step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refine_by_points": False}), ("hopf", {"solve_crossing": False})]
+        ("fold", {"refine_by_points": False}), ("hopf", {"solve_crossing": False,
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
     assert record(config, 8) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 6) == other
@@ -130,8 +133,10 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
 
 def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
     """Format 8 made the Hopf detector solve an exact model's located crossing
-    (``solve_crossing``): a format-7 config's Hopf detector, chosen or the default, gets the
-    option that redoes the interpolation; its own setting stays."""
+    (``solve_crossing``) and a noisy one's bracket relinearized and its errors include the
+    points' position noise (``relinearize``, ``position_noise``, ``angle_interpolation``): a
+    format-7 config's Hopf detector, chosen or the default, gets the options that redo what
+    it did; its own setting stays."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
@@ -139,11 +144,14 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {}), ("hopf", {"solve_crossing": False})]
+        ("fold", {}), ("hopf", {"solve_crossing": False,
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
     assert read["continuator_params"] == config["continuator_params"]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
-    assert record(chosen, 7)["detectors"][0]["params"] == {"solve_crossing": True}
+    assert record(chosen, 7)["detectors"][0]["params"] == {
+        "solve_crossing": True, "relinearize": False, "position_noise": False,
+        "angle_interpolation": False}
     assert record(config, 8) == config
 
 

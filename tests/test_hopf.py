@@ -124,6 +124,11 @@ class _Context:
     def solve_between(self, left, right, fraction):
         return self.at(left.p + fraction * (right.p - left.p))
 
+    @staticmethod
+    def relinearized(point: BranchPoint) -> BranchPoint:
+        """As a DetectionContext without a linearizer: the point as it is."""
+        return point
+
 
 @pytest.mark.parametrize("illinois", [True, False])
 def test_illinois_refinement_closes_in_where_plain_regula_falsi_stalls(illinois):
@@ -192,3 +197,30 @@ def test_a_complex_pair_turning_real_outside_the_circle_is_not_a_crossing():
     inside = point([0.9 + 0.1j, 0.9 - 0.1j, 0.05])
     outside = point([1.1 + 0.1j, 1.1 - 0.1j, 0.05])
     assert crosses_circle(inside, outside) and crosses_circle(inside, outside, counted=False)
+
+
+def _frequency_study():
+    """benchmarks/hopf_frequency_z.py, imported by path (benchmarks is no package)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "hopf_frequency_z.py"
+    spec = importlib.util.spec_from_file_location("hopf_frequency_z", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_noisy_hopf_points_errors_cover_the_exact_one():
+    """The noisy Bogdanov-Takens normal form at b2 = -0.9, 12 seeds (8 s): the mean square
+    z of p and of the frequency against the exact map's Hopf point within the two-sided
+    0.2% chi-square band of 12 standard normal draws. Without ``relinearize`` and
+    ``position_noise`` the frequency's is 11 (rms z 3.3): a point's position error moves
+    the pair measured there, and the frequency's error bar did not carry it."""
+    from scipy import stats
+
+    z, _ = _frequency_study().z_scores(-0.9, range(12))
+    low, high = (stats.chi2.ppf(q, len(z)) / len(z) for q in (0.001, 0.999))
+    assert len(z) >= 11
+    for column in z.T:
+        assert low < float(np.mean(column ** 2)) < high

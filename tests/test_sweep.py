@@ -21,7 +21,7 @@ from coarseframe.folds import FoldDetector
 from coarseframe.params import bounded
 from coarseframe.results import SpecialPoint
 from coarseframe.sweep import FoldSweep, HopfSweep, child_seed, fit_cusp, sweep_fold_curve
-from test_codim2 import CuspNormalForm, NormalForm, rk4
+from test_codim2 import CuspNormalForm, NormalForm, gaussian_draws, rk4
 
 
 def no_fold_kr(gamma: float, theta: float, alpha: float = 1.0) -> float:
@@ -74,9 +74,7 @@ class NoisyCusp(CuspNormalForm):
 
     def run_realizations(self, x, p, horizon, seed, indices):
         mean = rk4(lambda v: self.rate(v, p), x, horizon)
-        draws = [np.random.default_rng(seed.realization(i)).standard_normal(len(x))
-                 for i in indices]
-        return mean + self.noise * np.array(draws)
+        return mean + self.noise * gaussian_draws(seed, indices, len(x))
 
 
 def noisy_sweep(**options):
@@ -171,7 +169,12 @@ class NoisyHopfCurve(HopfCurveNormalForm):
 def test_the_hopf_sweep_follows_the_normal_forms_hopf_curve_with_its_frequency(noisy):
     """The Hopf points at each b lie on p = b with frequency 1 + b: to 1e-6 exactly, within
     5 of their standard errors with noise (plus the RK4 map's own 1e-6: the noise is
-    additive, so common random numbers cancel it from A, and the frequency's error is tiny)."""
+    additive, so common random numbers cancel it from A, and the frequency's error is tiny;
+    and for p the central difference's truncation bias, which no standard error carries: at
+    the noise rule's step, h = 0.025, the exact map's A has |mu| = 1 at p - b = 6.2e-4, and h
+    follows the spread of 8 realizations (+-27%), so up to 1.4e-3 at 1.5 h. A's standard
+    error, 1e-17, misses it; the Hopf detector's p errors before log format 8 counted the
+    points' p noise along the chord, which does not move this crossing, and covered it)."""
     model = NoisyHopfCurve() if noisy else HopfCurveNormalForm()
     sweep = HopfSweep(step=0.1, detector=attrs.evolve(HopfSweep().detector, draws=100))
     branch, result = sweep_fold_curve(model, "b", p_range=(0.0, 0.35), seed=3,
@@ -183,7 +186,7 @@ def test_the_hopf_sweep_follows_the_normal_forms_hopf_curve_with_its_frequency(n
     for b, hopf in zip(result.values, track, strict=True):
         if noisy:
             assert 0 < hopf.p_stderr and 0 < hopf.frequency_stderr
-            assert abs(hopf.p - b) <= 5 * hopf.p_stderr, (b, hopf)
+            assert abs(hopf.p - b) <= 5 * hopf.p_stderr + 1.4e-3, (b, hopf)
             assert abs(hopf.frequency - (1 + b)) <= 5 * hopf.frequency_stderr + 1e-6, (b, hopf)
         else:
             assert hopf.p == pytest.approx(b, abs=1e-6)

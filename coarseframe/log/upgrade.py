@@ -114,15 +114,19 @@ def topic(name: str, version: int) -> str:
     return _FORMAT_1_TOPICS.get(name, name) if version < 2 else name
 
 
-_FORMAT_7_HOPF = {"solve_crossing": False}
-"""Hopf detector option added with format 8, at the value that redoes what format 7 did: an
+_FORMAT_7_HOPF = {"solve_crossing": False, "relinearize": False, "position_noise": False,
+                  "angle_interpolation": False}
+"""Hopf detector options added with format 8, at the values that redo what format 7 did: an
 exact model's frequency interpolated across the refined bracket, and a crossing reported
-wherever a pair at one end of it was complex."""
+wherever a pair at one end of it was complex; a noisy model's bracket located with the
+linearizations its points carry (made at their predictors), and its standard errors from the
+pairs' own noise alone."""
 
 
 def _format_7(data: Any) -> Any:
     """A config of format 7 or older interpolated an exact model's Hopf point between its
-    bracket's ends: its Hopf detector says so explicitly."""
+    bracket's ends, and took a noisy one's errors from its pairs' own noise: its Hopf
+    detector says so explicitly."""
     if not _arclength_config(data):
         return data
     return {**data, "detectors": _detectors_with(data, {"hopf": _FORMAT_7_HOPF})}
