@@ -224,3 +224,44 @@ def test_a_noisy_hopf_points_errors_cover_the_exact_one():
     assert len(z) >= 11
     for column in z.T:
         assert low < float(np.mean(column ** 2)) < high
+
+
+@attrs.define
+class _Relinearizing(_Context):
+    """A noisy trace's context: its points carry their predictors' linearizations (``own``
+    maps a point's p to the one at the point itself)."""
+
+    own: dict = attrs.field(factory=dict)
+
+    def relinearized(self, point: BranchPoint) -> BranchPoint:
+        return self.own.get(point.p, point)
+
+
+def _noisy(point: BranchPoint, p: float | None = None) -> BranchPoint:
+    """``point`` (at ``p``, if given) with A's noise 1e-5 and (x, p)'s 1e-4."""
+    m = point.A.shape[0]
+    return attrs.evolve(point, p=point.p if p is None else p,
+                        x_stderr=np.full(len(point.x), 1e-4), p_stderr=1e-4,
+                        A_stderr=np.full((m, m), 1e-5))
+
+
+@pytest.mark.parametrize("relinearize", [True, False])
+def test_a_crossing_is_judged_by_the_points_own_linearizations(relinearize):
+    """A noisy point carries its predictor's linearization: at p = 0.2, one made at -0.2
+    puts its pair inside the circle, so the crossing (at p = 0) seems to lie between 0.2 and
+    0.5. Judged by the point's own, it lies one point earlier; and between -0.5 and the
+    point at -0.3 that seemed outside, nowhere."""
+    at = _Context.at
+    inside = _noisy(at(-0.2), p=0.2)
+    late = _Relinearizing((_noisy(at(-0.5)), inside, _noisy(at(0.5))),
+                          own={0.2: _noisy(at(0.2))})
+    found = HopfDetector(relinearize=relinearize).detect(late)
+    assert len(found) == 1
+    if relinearize:
+        assert found[0].after == 0 and abs(found[0].p) < 1e-3
+    else:
+        assert found[0].after == 1 and found[0].p > 0.2
+    outside = _noisy(at(0.3), p=-0.3)
+    nowhere = _Relinearizing((_noisy(at(-0.5)), outside), own={-0.3: _noisy(at(-0.3))})
+    assert len(HopfDetector(relinearize=relinearize, refinements=0).detect(nowhere)) == (
+        0 if relinearize else 1)
