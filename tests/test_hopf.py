@@ -124,6 +124,11 @@ class _Context:
     def solve_between(self, left, right, fraction):
         return self.at(left.p + fraction * (right.p - left.p))
 
+    @staticmethod
+    def relinearized(point: BranchPoint) -> BranchPoint:
+        """As a DetectionContext without a linearizer: the point as it is."""
+        return point
+
 
 @pytest.mark.parametrize("illinois", [True, False])
 def test_illinois_refinement_closes_in_where_plain_regula_falsi_stalls(illinois):
@@ -192,3 +197,71 @@ def test_a_complex_pair_turning_real_outside_the_circle_is_not_a_crossing():
     inside = point([0.9 + 0.1j, 0.9 - 0.1j, 0.05])
     outside = point([1.1 + 0.1j, 1.1 - 0.1j, 0.05])
     assert crosses_circle(inside, outside) and crosses_circle(inside, outside, counted=False)
+
+
+def _frequency_study():
+    """benchmarks/hopf_frequency_z.py, imported by path (benchmarks is no package)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "hopf_frequency_z.py"
+    spec = importlib.util.spec_from_file_location("hopf_frequency_z", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_noisy_hopf_points_errors_cover_the_exact_one():
+    """The noisy Bogdanov-Takens normal form at b2 = -0.9, 12 seeds (8 s): the mean square
+    z of p and of the frequency against the exact map's Hopf point within the two-sided
+    0.2% chi-square band of 12 standard normal draws. Without ``relinearize`` and
+    ``position_noise`` the frequency's is 11 (rms z 3.3): a point's position error moves
+    the pair measured there, and the frequency's error bar did not carry it."""
+    from scipy import stats
+
+    z, _ = _frequency_study().z_scores(-0.9, range(12))
+    low, high = (stats.chi2.ppf(q, len(z)) / len(z) for q in (0.001, 0.999))
+    assert len(z) >= 11
+    for column in z.T:
+        assert low < float(np.mean(column ** 2)) < high
+
+
+@attrs.define
+class _Relinearizing(_Context):
+    """A noisy trace's context: its points carry their predictors' linearizations (``own``
+    maps a point's p to the one at the point itself)."""
+
+    own: dict = attrs.field(factory=dict)
+
+    def relinearized(self, point: BranchPoint) -> BranchPoint:
+        return self.own.get(point.p, point)
+
+
+def _noisy(point: BranchPoint, p: float | None = None) -> BranchPoint:
+    """``point`` (at ``p``, if given) with A's noise 1e-5 and (x, p)'s 1e-4."""
+    m = point.A.shape[0]
+    return attrs.evolve(point, p=point.p if p is None else p,
+                        x_stderr=np.full(len(point.x), 1e-4), p_stderr=1e-4,
+                        A_stderr=np.full((m, m), 1e-5))
+
+
+@pytest.mark.parametrize("relinearize", [True, False])
+def test_a_crossing_is_judged_by_the_points_own_linearizations(relinearize):
+    """A noisy point carries its predictor's linearization: at p = 0.2, one made at -0.2
+    puts its pair inside the circle, so the crossing (at p = 0) seems to lie between 0.2 and
+    0.5. Judged by the point's own, it lies one point earlier; and between -0.5 and the
+    point at -0.3 that seemed outside, nowhere."""
+    at = _Context.at
+    inside = _noisy(at(-0.2), p=0.2)
+    late = _Relinearizing((_noisy(at(-0.5)), inside, _noisy(at(0.5))),
+                          own={0.2: _noisy(at(0.2))})
+    found = HopfDetector(relinearize=relinearize).detect(late)
+    assert len(found) == 1
+    if relinearize:
+        assert found[0].after == 0 and abs(found[0].p) < 1e-3
+    else:
+        assert found[0].after == 1 and found[0].p > 0.2
+    outside = _noisy(at(0.3), p=-0.3)
+    nowhere = _Relinearizing((_noisy(at(-0.5)), outside), own={-0.3: _noisy(at(-0.3))})
+    assert len(HopfDetector(relinearize=relinearize, refinements=0).detect(nowhere)) == (
+        0 if relinearize else 1)
