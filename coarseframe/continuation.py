@@ -32,6 +32,7 @@ from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.jacobian import FiniteDifference
 from coarseframe.folds import jumped
+from coarseframe.loopfit import LoopFit, absorb, innovation_limit
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, switch
 from coarseframe.protocols import Detector, Linearizer
@@ -169,6 +170,14 @@ class ContinuationConfig:
         "relinearize, or for the tangent of a retried step) keeps that linearization for "
         "the rest of the trace instead of being linearized again, 2m + 3 coarse steps each "
         "time (false: each asks anew, as before log format 7)"))
+    loop_fit: bool = switch(False, doc=(
+        "stochastic models: each arc's corrector starts from the last point's "
+        "linearization, updated by the coarse steps its loop measured (recursive least "
+        "squares weighted by their noise, coarseframe.loopfit), where that model predicts "
+        "the coarse step at the predictor within noise; elsewhere, after a rejected step or "
+        "where the loop's steps disagree with it, a fresh estimate on that step. A point "
+        "carries the updated model and its errors (false: a fresh estimate at every "
+        "predictor, 2m + 2 coarse steps)"))
     stop_on: tuple[str, ...] = attrs.field(
         default=(), converter=lambda kinds: tuple(
             k.strip() for k in (kinds.split(",") if isinstance(kinds, str) else kinds)
@@ -238,6 +247,8 @@ class _Driver:
         """The last linear model made, a warm start for the next (slow-subspace basis)."""
         self.own: dict[int, tuple[BranchPoint, BranchPoint]] = {}
         """The last points linearized at themselves, by identity: (point, linearized)."""
+        self.fit: LoopFit | None = None
+        """The last point's model, updated by its loop's steps (``loop_fit``)."""
 
     def scaling(self, points: Sequence[BranchPoint], noise: np.ndarray | None) -> Scaling:
         """Coordinate scales from the recent points (see :class:`Scaling`)."""
@@ -276,14 +287,19 @@ class _Driver:
             del self.own[next(iter(self.own))]
         return linearized
 
-    def corrected(self, arc: Arc, predictor: np.ndarray) -> tuple[Model, Correction]:
+    def corrected(self, arc: Arc, predictor: np.ndarray, *, carry: bool = False
+                  ) -> tuple[Model, Correction]:
         """The corrector's outcome on ``arc`` and the model it steered by, at an arc's
         physical predictor, its state moved into the coarse bounds (an extrapolated predictor
         may leave them). The model is the chord if there is one, from a coarse step at the
         predictor; where it fails (near a fold the last point's model may be poor), a fresh
         estimate there, on the same base step, gets its own try (a slow-subspace one
-        warm-started from the last basis)."""
+        warm-started from the last basis). With ``carry`` (the trace's own arcs, not a
+        detector's) and ``loop_fit``, a stochastic model's arc starts the same way from the
+        last point's fitted model (:meth:`_fitted`)."""
         z = np.append(self.phi.clip(predictor[:-1]), predictor[-1])
+        if carry and self.phi.stochastic and self.config.loop_fit:
+            return self._fitted(arc, z)
         if self.chord is None:
             model = self.linearize(z)
             return model, self.correct(arc, model)
@@ -294,6 +310,54 @@ class _Driver:
         base = carried.base
         model = self._estimate(self.stages.linearizer, base.x, base.p, base)
         return model, self.correct(arc, model)
+
+    def _fitted(self, arc: Arc, z: np.ndarray) -> tuple[Model, Correction]:
+        """The outcome on ``arc`` from the coarse step at the physical predictor ``z``, steered
+        by the last point's fitted model updated by that step where the model predicted it
+        within noise (and the loop then settled); otherwise by a fresh estimate on the same
+        step, which starts the fit anew."""
+        step = self.phi(z[:-1], float(z[-1]))
+        fit = self.fit
+        if fit is not None:
+            fit = fit.drifted(float(np.linalg.norm(
+                arc.scaling.to_scaled(z) - arc.scaling.to_scaled(np.append(fit.x, fit.p)))))
+        surprise = math.inf if fit is None or fit.horizon != step.horizon \
+            else fit.surprise(step)
+        if surprise <= innovation_limit(self.phi.dim):
+            fit = fit.updated(step).recentred(step.x, step.p)
+            model = LinearModel(fit.linearization(), step)
+            correction = self.correct(arc, model)
+            if correction.success:
+                self.fit = fit
+                return model, correction
+            log.debug("loop_fit: the fitted model's loop failed (%s)", correction.message)
+        elif fit is not None:
+            log.debug("loop_fit: the fitted model missed the predictor's step (chi2 %.3g)",
+                      surprise)
+        model = self._estimate(self.stages.linearizer, step.x, step.p, step)
+        self.fit = LoopFit.start(model.linearization, self.config.tolerance) \
+            if isinstance(model, LinearModel) else None
+        return model, self.correct(arc, model)
+
+    def absorbed(self, correction: Correction, arc: Arc, model: Model) -> Model:
+        """The model of an accepted point of the trace (``loop_fit``): the fit updated by the
+        loop's steps after the predictor's, about the point. Where those steps disagreed with
+        it beyond noise, the point keeps the model its loop steered by, and the next arc
+        gets a fresh estimate."""
+        if self.fit is None or not isinstance(model, LinearModel):
+            return model
+        base = model.base
+        steps = [attrs.evolve(it, x=self.phi.clip(it.x)) for it in correction.history]
+        steps = [it for it in steps if not (np.array_equal(it.x, base.x) and it.p == base.p
+                                            and np.array_equal(it.mean, base.mean))]
+        fit, consistent = absorb(self.fit, steps)
+        z = arc.scaling.to_physical(correction.z)
+        if not consistent:
+            log.debug("loop_fit: the loop's steps disagree with the fitted model")
+            self.fit = None
+            return model
+        self.fit = fit.recentred(z[:-1], float(z[-1]))
+        return LinearModel(self.fit.linearization(), base)
 
     def at_point(self, correction: Correction, arc: Arc, *, forward: bool = False
                  ) -> Model:
@@ -393,7 +457,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
         before = phi.calls
         iterations = 0
         try:
-            model, correction = driver.corrected(arc, predictor)
+            model, correction = driver.corrected(arc, predictor, carry=True)
             iterations = correction.iterations
             noise = model.base.stderr
             verdict, turn = _judge(correction, arc, points[-1], config,
@@ -401,6 +465,8 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                                    bounds=phi.model.parameter_bounds)
             if verdict is None and not phi.stochastic:  # exact eigenvalues, tangent at the point
                 model = driver.at_point(correction, arc, forward=True)
+            elif verdict is None and config.loop_fit:
+                model = driver.absorbed(correction, arc, model)
         except SimulatorError as exc:
             failures += 1
             if failures > config.failure_retries:
@@ -439,7 +505,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             rejected, retry_from = False, None
             continue
         spent = phi.calls - before
-        driver.chord = None  # the model may be what failed: a fresh estimate next time
+        driver.chord = driver.fit = None  # the model may be what failed: a fresh estimate
         rejections += 1
         rejected = True
         broadcast.notify("branch_point", StepDecision(
