@@ -6,10 +6,12 @@ units of one paper-scale coarse step measured in the same run, and feedback agai
 Also times the ODE trace (target: under a second on one core).
 
     python benchmarks/trace_kmc.py [--sites 640000] [--seed 1] [--json results.json]
-        [--estimator-option one_sided=auto]
+        [--estimator-option one_sided=auto] [--continuator-option loop_fit=true]
 
 ``--estimator-option`` sets an option of the ``finite-difference`` estimator of the KMC
-traces, e.g. ``one_sided=auto``: forward differences, the default before log format 4.
+traces, e.g. ``one_sided=auto``: forward differences, the default before log format 4;
+``--continuator-option`` one of both continuators' options in the KMC traces, e.g.
+``loop_fit=true`` (``benchmarks/loop_reuse.md``).
 """
 
 from __future__ import annotations
@@ -28,9 +30,11 @@ FOLDS_KR = (26.020412504, 3.959587496)
 
 
 def trace(registry: Registry, model: str, params: dict, continuator: str, seed: int,
-          executor: str = "auto", estimator: Choice | None = None) -> tuple[float, object]:
+          executor: str = "auto", estimator: Choice | None = None,
+          options: dict | None = None) -> tuple[float, object]:
     config = TraceConfig(model=model, model_params=params, continuator=continuator,
-                         continuator_params={"p_range": (2.0, 30.0)}, seed=seed,
+                         continuator_params={"p_range": (2.0, 30.0), **(options or {})},
+                         seed=seed,
                          executor=executor, estimator=estimator)
     started = time.perf_counter()
     branch = run_trace(config, registry=registry)
@@ -78,8 +82,12 @@ def main() -> None:
     parser.add_argument("--json", help="write the figures to this file")
     parser.add_argument("--estimator-option", action="append", default=[],
                         metavar="NAME=VALUE", help="finite-difference option (KMC traces)")
+    parser.add_argument("--continuator-option", action="append", default=[],
+                        metavar="NAME=VALUE", help="continuator option (KMC traces)")
     args = parser.parse_args()
     options = parse_assignments(args.estimator_option, flag="--estimator-option")
+    continuator_options = parse_assignments(args.continuator_option,
+                                            flag="--continuator-option")
     estimator = Choice("finite-difference", options) if options else None
     registry = Registry()
     ode = registry.create("timestepper", "no-oxidation-ode")
@@ -102,7 +110,7 @@ def main() -> None:
           f"step at (0.492, 3.9617) takes {step_seconds:.3f} s:")
     for name in ("feedback", "newton"):
         seconds, branch = trace(registry, "no-oxidation-kmc", {"sites": args.sites}, name,
-                                args.seed, estimator=estimator)
+                                args.seed, estimator=estimator, options=continuator_options)
         results[f"kmc_{name}"] = summary(name, seconds, branch, step_seconds, ode)
     ratio = results["kmc_feedback"]["seconds"] / results["kmc_newton"]["seconds"]
     print(f"  feedback / newton wall time: {ratio:.2f}")

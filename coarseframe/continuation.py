@@ -31,8 +31,8 @@ from coarseframe.correct import Correction, Corrector, LinearModel, Model, linea
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.jacobian import FiniteDifference
-from coarseframe.folds import jumped
-from coarseframe.loopfit import LoopFit, absorb, innovation_limit
+from coarseframe.folds import jumped, side_of_one
+from coarseframe.loopfit import LoopFit, absorb, change_rate
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, switch
 from coarseframe.protocols import Detector, Linearizer
@@ -42,6 +42,7 @@ from coarseframe.results import (
     Branch,
     BranchPoint,
     CoarseStep,
+    Linearization,
     SpecialPoint,
     StepDecision,
     Stop,
@@ -172,11 +173,13 @@ class ContinuationConfig:
         "time (false: each asks anew, as before log format 7)"))
     loop_fit: bool = switch(False, doc=(
         "stochastic models: each arc's corrector starts from the last point's "
-        "linearization, updated by the coarse steps its loop measured (recursive least "
-        "squares weighted by their noise, coarseframe.loopfit), where that model predicts "
-        "the coarse step at the predictor within noise; elsewhere, after a rejected step or "
-        "where the loop's steps disagree with it, a fresh estimate on that step. A point "
-        "carries the updated model and its errors (false: a fresh estimate at every "
+        "linearization, updated by the coarse steps its loops measured (recursive least "
+        "squares weighted by their noise, A and B drifting along the branch: "
+        "coarseframe.loopfit), where that model predicts the coarse step at the predictor "
+        "within noise (or with a drift grown at most 100 times) and tells the side of 1 of "
+        "its multipliers beyond its errors; elsewhere, after a rejected step, where its "
+        "loop fails or the loop's steps disagree with it, a fresh estimate on that step. A "
+        "point carries the updated model and its errors (false: a fresh estimate at every "
         "predictor, 2m + 2 coarse steps)"))
     stop_on: tuple[str, ...] = attrs.field(
         default=(), converter=lambda kinds: tuple(
@@ -249,6 +252,8 @@ class _Driver:
         """The last points linearized at themselves, by identity: (point, linearized)."""
         self.fit: LoopFit | None = None
         """The last point's model, updated by its loop's steps (``loop_fit``)."""
+        self.fresh: tuple[np.ndarray, Linearization] | None = None
+        """Where (physical z) the last fresh estimate of ``loop_fit`` was made, and it."""
 
     def scaling(self, points: Sequence[BranchPoint], noise: np.ndarray | None) -> Scaling:
         """Coordinate scales from the recent points (see :class:`Scaling`)."""
@@ -314,30 +319,47 @@ class _Driver:
     def _fitted(self, arc: Arc, z: np.ndarray) -> tuple[Model, Correction]:
         """The outcome on ``arc`` from the coarse step at the physical predictor ``z``, steered
         by the last point's fitted model updated by that step where the model predicted it
-        within noise (and the loop then settled); otherwise by a fresh estimate on the same
-        step, which starts the fit anew."""
+        (:meth:`~coarseframe.loopfit.LoopFit.carried`), tells the side of 1 and its loop
+        settles; otherwise by a fresh estimate on the same step, which starts the fit anew
+        with a drift that includes how fast A and B changed since the last one."""
         step = self.phi(z[:-1], float(z[-1]))
-        fit = self.fit
+        fit = self.fit and self.fit.carried(step, float(np.linalg.norm(
+            arc.scaling.to_scaled(z) - arc.scaling.to_scaled(np.append(self.fit.x,
+                                                                       self.fit.p)))))
         if fit is not None:
-            fit = fit.drifted(float(np.linalg.norm(
-                arc.scaling.to_scaled(z) - arc.scaling.to_scaled(np.append(fit.x, fit.p)))))
-        surprise = math.inf if fit is None or fit.horizon != step.horizon \
-            else fit.surprise(step)
-        if surprise <= innovation_limit(self.phi.dim):
             fit = fit.updated(step).recentred(step.x, step.p)
             model = LinearModel(fit.linearization(), step)
-            correction = self.correct(arc, model)
-            if correction.success:
-                self.fit = fit
-                return model, correction
-            log.debug("loop_fit: the fitted model's loop failed (%s)", correction.message)
-        elif fit is not None:
-            log.debug("loop_fit: the fitted model missed the predictor's step (chi2 %.3g)",
-                      surprise)
+            if self._decided(model, z):
+                correction = self.correct(arc, model)
+                if correction.success:
+                    self.fit = fit
+                    return model, correction
+                log.debug("loop_fit: the fitted model's loop failed (%s)",
+                          correction.message)
+            else:
+                log.debug("loop_fit: the fitted model cannot tell the side of 1")
+        elif self.fit is not None:
+            log.debug("loop_fit: the fitted model missed the predictor's step")
         model = self._estimate(self.stages.linearizer, step.x, step.p, step)
-        self.fit = LoopFit.start(model.linearization, self.config.tolerance) \
-            if isinstance(model, LinearModel) else None
+        self.fit = None
+        if isinstance(model, LinearModel):
+            rate = None
+            if self.fresh is not None:
+                rate = change_rate(self.fresh[1], model.linearization, float(np.linalg.norm(
+                    arc.scaling.to_scaled(z) - arc.scaling.to_scaled(self.fresh[0]))))
+            self.fresh = z, model.linearization
+            self.fit = LoopFit.start(model.linearization, self.config.tolerance, rate)
         return model, self.correct(arc, model)
+
+    def _decided(self, model: LinearModel, z: np.ndarray) -> bool:
+        """Whether a fitted model tells which side of 1 its real multipliers lie (the sign of
+        prod(1 - mu) beyond its errors, as the fold detector asks of a point): what the
+        point's stability, tangent and the fold tests take from it."""
+        fields = model.point_fields()
+        point = BranchPoint(x=z[:-1], x_stderr=np.zeros(z.size - 1), p=float(z[-1]),
+                            p_stderr=0.0, stable=is_stable(fields["eigenvalues"]),
+                            coarse_steps=0, **fields)
+        return side_of_one(point) != 0
 
     def absorbed(self, correction: Correction, arc: Arc, model: Model) -> Model:
         """The model of an accepted point of the trace (``loop_fit``): the fit updated by the

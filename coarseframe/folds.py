@@ -79,7 +79,7 @@ def jumped(points: Sequence[BranchPoint]) -> bool:
     fold's tangent does not tell from the branch's own.)"""
     if len(points) < 3:
         return False
-    sides = _side_of_one(points[-3]), _side_of_one(points[-1])
+    sides = side_of_one(points[-3]), side_of_one(points[-1])
     return _p_turns(points) and 0 not in sides and sides[0] == sides[1]
 
 
@@ -327,12 +327,12 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
 
 def _crossing_value(point: BranchPoint, parity: bool) -> float:
     """prod(1 - mu) (``parity``) or det(A - I) = prod(mu - 1): the value whose sign change
-    between points marks a real multiplier crossing 1 (see :func:`_side_of_one`)."""
+    between points marks a real multiplier crossing 1 (see :func:`side_of_one`)."""
     mu = point.multipliers
     return float(np.prod(1 - mu if parity else mu - 1).real)
 
 
-def _side_of_one(point: BranchPoint, parity: bool = True) -> int:
+def side_of_one(point: BranchPoint, parity: bool = True) -> int:
     """The sign of prod(1 - mu) at the point, (-1)^(real multipliers above 1), which flips
     where one real multiplier crosses 1; 0 when the point's noise cannot tell it (within
     :data:`Z_SIDE` standard errors, propagated from A's through d det = det tr((A - I)^-1
@@ -353,8 +353,8 @@ def _side_of_one(point: BranchPoint, parity: bool = True) -> int:
 def crosses_one(first: BranchPoint, second: BranchPoint, parity: bool = True) -> bool:
     """Whether a real multiplier crossed 1 between two points, beyond their noise: a fold (or
     a branch point) lies between them even where the step went over it so that p seems not
-    to turn (``parity``: see :func:`_side_of_one`)."""
-    sides = _side_of_one(first, parity), _side_of_one(second, parity)
+    to turn (``parity``: see :func:`side_of_one`)."""
+    sides = side_of_one(first, parity), side_of_one(second, parity)
     return 0 not in sides and sides[0] != sides[1]
 
 
@@ -382,7 +382,7 @@ def _crossing(bracket: tuple[BranchPoint, BranchPoint], after: int,
               parity: bool) -> SpecialPoint:
     """Where det(A - I) vanishes on the chord of a bracket p does not turn in (a branch point,
     not a fold), known to within the bracket: its stderr is half the bracket (``parity``:
-    interpolated as prod(1 - mu), see :func:`_side_of_one`)."""
+    interpolated as prod(1 - mu), see :func:`side_of_one`)."""
     left, right = bracket
     values = [_crossing_value(pt, parity) for pt in bracket]
     weight = values[0] / (values[0] - values[1])

@@ -24,12 +24,15 @@ combination of A and B that the tangent depends on, and leave the rest at the pr
 Where Phi_T is curved, A and B change along the branch, which a fit of constant parameters
 would average into an error bar that shrinks with every step however far the data lie: so the
 fit is carried from point to point as a random walk (:meth:`LoopFit.drifted`), A and B
-drifting by their own estimate's errors per scaled unit of distance, and the data's
+drifting per scaled unit of distance by their own estimate's errors and by how fast they
+changed between the last two fresh estimates (:func:`change_rate`), and the data's
 information about them fades as the branch moves on, while the innovation tests say when
 even that is not enough.
 """
 
 from __future__ import annotations
+
+import math
 
 import attrs
 import numpy as np
@@ -41,6 +44,10 @@ Vector = NDArray[np.float64]
 Measured = CoarseStep | LoopIteration
 """A measured step: where (x, p; the state as simulated, inside its bounds), its mean and
 standard error."""
+
+MAX_DRIFT_GROWTH = 100.0
+"""Most that one step may grow a fit's drift rate (variance per squared scaled unit) by
+before a fresh estimate is due instead."""
 
 ALPHA = 0.01
 """False-alarm rate of the innovation tests (a model refused though right)."""
@@ -74,8 +81,12 @@ class LoopFit:
     """Relative noise floor of a step's standard error (a coordinate without spread)."""
 
     @classmethod
-    def start(cls, lin: Linearization, floor: float = 1e-12) -> LoopFit | None:
-        """The fit whose prior is the estimate ``lin``; None if its errors are not all known."""
+    def start(cls, lin: Linearization, floor: float = 1e-12,
+              rate: NDArray[np.float64] | None = None) -> LoopFit | None:
+        """The fit whose prior is the estimate ``lin``; None if its errors are not all known.
+        ``rate`` (m, m + 1): how fast each row's (A_i, B_i) changed per scaled unit between
+        the last two estimates; its square joins the drift (the estimate's own errors alone
+        would let A and B drift unseen: the steps hardly probe them across the branch)."""
         m = lin.x.size
         cov = np.asarray(lin.covariance, dtype=np.float64)
         if cov.shape != (m * m + m, m * m + m) or not np.all(np.isfinite(cov)) \
@@ -87,8 +98,11 @@ class LoopFit:
             rows = [*range(i * m, i * m + m), m * m + i]
             covariance[i, 0, 0] = lin.base_stderr[i] ** 2
             covariance[i, 1:, 1:] = cov[np.ix_(rows, rows)]
+        drift = covariance[:, 1:, 1:].copy()
+        if rate is not None:
+            drift += np.einsum("ij,jk->ijk", np.asarray(rate) ** 2, np.eye(m + 1))
         return cls(np.array(lin.x, dtype=np.float64), float(lin.p), float(lin.horizon), theta,
-                   covariance, lin, covariance[:, 1:, 1:].copy(), floor)
+                   covariance, lin, drift, floor)
 
     def drifted(self, distance: float) -> LoopFit:
         """The fit carried ``distance`` scaled units along the branch: (A, B) drift there by
@@ -97,6 +111,33 @@ class LoopFit:
         covariance = self.covariance.copy()
         covariance[:, 1:, 1:] += distance ** 2 * self.drift
         return attrs.evolve(self, covariance=covariance)
+
+    def carried(self, step: CoarseStep, distance: float) -> LoopFit | None:
+        """The fit carried ``distance`` scaled units to ``step`` (:meth:`drifted`), its drift
+        rate grown, where the step lies beyond what that drift and the noise explain, to the
+        least that explains it (the innovation's 1 - :data:`ALPHA` quantile): the model learns
+        how fast A and B change along the branch. None where that takes more than
+        :data:`MAX_DRIFT_GROWTH` times the rate (the model is no longer good enough), or the
+        horizon changed."""
+        if step.horizon != self.horizon:
+            return None
+        limit = innovation_limit(self.x.size)
+        fit = self.drifted(distance)
+        if fit.surprise(step) <= limit:
+            return fit
+        if distance == 0.0 or self.scaled_drift(MAX_DRIFT_GROWTH).drifted(
+                distance).surprise(step) > limit:
+            return None
+        low, high = 1.0, MAX_DRIFT_GROWTH
+        for _ in range(50):  # bisection in log scale: the surprise falls as the drift grows
+            middle = math.sqrt(low * high)
+            low, high = (low, middle) if self.scaled_drift(middle).drifted(
+                distance).surprise(step) <= limit else (middle, high)
+        return self.scaled_drift(high).drifted(distance)
+
+    def scaled_drift(self, factor: float) -> LoopFit:
+        """The fit with its drift rate (variance per squared unit) times ``factor``."""
+        return attrs.evolve(self, drift=self.drift * factor)
 
     def _regressor(self, x: Vector, p: float) -> Vector:
         return np.concatenate([[1.0], np.asarray(x, dtype=np.float64) - self.x, [p - self.p]])
@@ -151,6 +192,15 @@ class LoopFit:
             base_stderr=np.sqrt(np.clip(self.covariance[:, 0, 0], 0, None)),
             A=self.theta[:, 1:m + 1], A_stderr=stderr[:m * m].reshape(m, m),
             B=self.theta[:, m + 1], B_stderr=stderr[m * m:], covariance=cov, coarse_steps=0)
+
+
+def change_rate(first: Linearization, second: Linearization, distance: float
+                ) -> NDArray[np.float64] | None:
+    """(m, m + 1): each row's (A_i, B_i) change from ``first`` to ``second`` per scaled unit
+    of the ``distance`` between them; None for estimates at one place."""
+    if distance <= 0.0:
+        return None
+    return np.abs(np.column_stack([second.A - first.A, second.B - first.B])) / distance
 
 
 def absorb(fit: LoopFit, steps: list[Measured]) -> tuple[LoopFit, bool]:
