@@ -254,6 +254,9 @@ class _Driver:
         """The last point's model, updated by its loop's steps (``loop_fit``)."""
         self.fresh: tuple[np.ndarray, Linearization] | None = None
         """Where (physical z) the last fresh estimate of ``loop_fit`` was made, and it."""
+        self.fastest: np.ndarray | None = None
+        """The fastest each entry of (A, B) has changed per scaled unit between successive
+        fresh estimates of ``loop_fit`` so far (:func:`~coarseframe.loopfit.change_rate`)."""
 
     def scaling(self, points: Sequence[BranchPoint], noise: np.ndarray | None) -> Scaling:
         """Coordinate scales from the recent points (see :class:`Scaling`)."""
@@ -321,7 +324,8 @@ class _Driver:
         by the last point's fitted model updated by that step where the model predicted it
         (:meth:`~coarseframe.loopfit.LoopFit.carried`), tells the side of 1 and its loop
         settles; otherwise by a fresh estimate on the same step, which starts the fit anew
-        with a drift that includes how fast A and B changed since the last one."""
+        with a drift that includes the fastest A and B have changed between successive fresh
+        estimates (a fold ahead changes them faster than the flat branch before it)."""
         step = self.phi(z[:-1], float(z[-1]))
         fit = self.fit and self.fit.carried(step, float(np.linalg.norm(
             arc.scaling.to_scaled(z) - arc.scaling.to_scaled(np.append(self.fit.x,
@@ -343,12 +347,13 @@ class _Driver:
         model = self._estimate(self.stages.linearizer, step.x, step.p, step)
         self.fit = None
         if isinstance(model, LinearModel):
-            rate = None
-            if self.fresh is not None:
-                rate = change_rate(self.fresh[1], model.linearization, float(np.linalg.norm(
+            rate = None if self.fresh is None else change_rate(
+                self.fresh[1], model.linearization, float(np.linalg.norm(
                     arc.scaling.to_scaled(z) - arc.scaling.to_scaled(self.fresh[0]))))
+            if rate is not None:
+                self.fastest = rate if self.fastest is None else np.maximum(self.fastest, rate)
             self.fresh = z, model.linearization
-            self.fit = LoopFit.start(model.linearization, self.config.tolerance, rate)
+            self.fit = LoopFit.start(model.linearization, self.config.tolerance, self.fastest)
         return model, self.correct(arc, model)
 
     def _decided(self, model: LinearModel, z: np.ndarray) -> bool:

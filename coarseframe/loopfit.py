@@ -24,8 +24,8 @@ combination of A and B that the tangent depends on, and leave the rest at the pr
 Where Phi_T is curved, A and B change along the branch, which a fit of constant parameters
 would average into an error bar that shrinks with every step however far the data lie: so the
 fit is carried from point to point as a random walk (:meth:`LoopFit.drifted`), A and B
-drifting per scaled unit of distance by their own estimate's errors and by how fast they
-changed between the last two fresh estimates (:func:`change_rate`), and the data's
+drifting per scaled unit of distance by their own estimate's errors and by the fastest they
+have changed between successive fresh estimates (:func:`change_rate`), and the data's
 information about them fades as the branch moves on, while the innovation tests say when
 even that is not enough.
 """
@@ -84,8 +84,8 @@ class LoopFit:
     def start(cls, lin: Linearization, floor: float = 1e-12,
               rate: NDArray[np.float64] | None = None) -> LoopFit | None:
         """The fit whose prior is the estimate ``lin``; None if its errors are not all known.
-        ``rate`` (m, m + 1): how fast each row's (A_i, B_i) changed per scaled unit between
-        the last two estimates; its square joins the drift (the estimate's own errors alone
+        ``rate`` (m, m + 1): how fast each row's (A_i, B_i) may change per scaled unit (the
+        fastest seen between estimates); its square joins the drift (the estimate's own errors alone
         would let A and B drift unseen: the steps hardly probe them across the branch)."""
         m = lin.x.size
         cov = np.asarray(lin.covariance, dtype=np.float64)
