@@ -8,6 +8,7 @@ beyond 2 and almost none beyond 3, and the 2-sigma fold intervals cover the ODE 
 against their noise, which the per-fold z-scores show).
 
     python benchmarks/seed_study.py [--sites 40000] [--seeds 8] [--continuator feedback]
+        [--continuator-option loop_fit=true]
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import time
 import numpy as np
 
 from coarseframe import Registry
+from coarseframe.params import parse_assignments
 from coarseframe.run import TraceConfig, run_trace
 
 FOLDS_KR = (26.020412504, 3.959587496)
@@ -42,7 +44,10 @@ def main() -> None:
     parser.add_argument("--sites", type=int, default=40_000)
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--continuator", default="feedback")
+    parser.add_argument("--continuator-option", action="append", default=[],
+                        metavar="NAME=VALUE", help="an option of the continuator")
     args = parser.parse_args()
+    options = parse_assignments(args.continuator_option, flag="--continuator-option")
     # at 40,000 sites a kr perturbation moves only some realizations; the estimator warns at
     # every point of the upper branch, which would bury the figures
     logging.getLogger("coarseframe.jacobian").setLevel(logging.ERROR)
@@ -51,13 +56,16 @@ def main() -> None:
     scores: list[float] = []
     fold_z: list[float] = []
     missing = 0
+    steps: list[int] = []
     started = time.perf_counter()
     for seed in range(1, args.seeds + 1):
         config = TraceConfig(model="no-oxidation-kmc", model_params={"sites": args.sites},
                              continuator=args.continuator,
-                             continuator_params={"p_range": (2.0, 30.0)}, seed=seed)
+                             continuator_params={"p_range": (2.0, 30.0), **options},
+                             seed=seed)
         branch = run_trace(config, registry=registry)
         scores += z_scores(ode, branch)
+        steps += [pt.coarse_steps for pt in branch.points[2:]]
         folds = sorted(branch.folds, key=lambda f: -f.p)
         missing += max(0, len(FOLDS_KR) - len(folds))
         for fold, exact in zip(folds, FOLDS_KR, strict=False):
@@ -70,7 +78,8 @@ def main() -> None:
     print(f"{args.seeds} seeds at {args.sites} sites ({args.continuator}), "
           f"{time.perf_counter() - started:.0f} s:")
     print(f"  points: {z.size}, z-score mean {z.mean():+.2f}, sd {z.std(ddof=1):.2f}, "
-          f"|z| > 2: {np.mean(np.abs(z) > 2):.1%}, |z| > 3: {int(np.sum(np.abs(z) > 3))}")
+          f"|z| > 2: {np.mean(np.abs(z) > 2):.1%}, |z| > 3: {int(np.sum(np.abs(z) > 3))}, "
+          f"{np.mean(steps):.2f} coarse steps per point")
     print(f"  folds: {fz.size} found ({missing} missing), z mean {fz.mean():+.2f}, "
           f"sd {fz.std(ddof=1):.2f}, 2-sigma coverage {np.mean(np.abs(fz) <= 2):.0%}")
 
