@@ -145,3 +145,20 @@ def test_a_kmc_trace_with_loop_fit_estimates_less_and_stays_on_the_curve(
             assert abs(float(ode.rate(theta, kr))) <= 4 * error
     assert estimates[True] < 0.8 * estimates[False]
     assert steps[True] < steps[False]
+
+
+def test_a_short_kmc_trace_carries_fitted_models_with_their_errors(kmc_factory):
+    """8 points at 10,000 sites x 50: some arcs are steered by the carried, fitted model (no
+    estimate there), and a point steered so carries that model, A and B updated by its loop
+    (matching none of the estimates made) with finite, positive errors."""
+    collect = Collect()
+    with CoarseTimestepper(kmc_factory(sites=10_000, realizations=50), seed=2) as phi:
+        branch = FeedbackContinuator(p_range=(2.0, 30.0), max_points=8, loop_fit=True).trace(
+            phi, observers=[collect])
+    estimated = [e.A for e in collect.of("estimate") if isinstance(e, Linearization)]
+    fitted = [pt for pt in branch.points[2:]
+              if not any(np.array_equal(pt.A, A) for A in estimated)]
+    assert len(fitted) >= 2
+    for point in fitted:
+        assert np.all(np.isfinite(point.A_stderr)) and np.all(point.A_stderr > 0)
+        assert np.all(np.isfinite(point.B_stderr)) and np.all(point.B_stderr > 0)

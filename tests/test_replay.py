@@ -128,6 +128,24 @@ def test_kmc_replay_reproduces_every_decision_without_the_simulator(
         assert replayed.of(topic) == [r for t, r in kmc_run.live if t == topic], topic
 
 
+def test_a_loop_fit_trace_replays_without_the_simulator(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``loop_fit``'s carried models are rebuilt from the recorded steps alone: the replay
+    makes the same decisions (its config records the option, which old configs lack and
+    default to off)."""
+    logging.getLogger("coarseframe.jacobian").setLevel(logging.ERROR)
+    params = {**KMC["continuator_params"], "loop_fit": True, "max_points": 12}
+    config = TraceConfig(**{**KMC, "continuator_params": params})
+    path = tmp_path / "loop_fit.mcap"
+    branch, live, _ = record_trace(config, path)
+    for cls in (NoOxidationKMC, NoOxidationODE):
+        for name in ("lift", "evolve", "restrict"):
+            monkeypatch.setattr(cls, name, lambda *args: pytest.fail("simulated"))
+    replayed = Collect()
+    assert replay(path, observers=[replayed]) == branch
+    assert replayed.of("branch_point") == [r for t, r in live if t == "branch_point"]
+
+
 def test_a_finished_log_resumes_to_its_branch_without_simulating(
         kmc_run: Run, no_simulator: None, tmp_path: Path) -> None:
     out = tmp_path / "again.mcap"
