@@ -141,7 +141,11 @@ class Start:
         if self.points is not None:
             known = [(np.asarray(x, dtype=np.float64), p) for x, p in self.points]
             if self.polish:
-                known = [(_polished(phi, x, p, self.polish), p) for x, p in known]
+                solved = [(_polished(phi, x, p, self.polish), p) for x, p in known]
+                # near a fold each p has two states: a polish that swapped the points' order
+                # along the branch would reverse the trace's direction
+                given, polished = (np.append(*b) - np.append(*a) for a, b in (known, solved))
+                known = solved if float(given @ polished) > 0 else known
             described = [describe_point(phi, x, p, linearizer, broadcast) for x, p in known]
             if np.allclose(np.append(*known[0]), np.append(*known[1])):
                 raise InputError("the two starting points coincide; give two distinct points")
