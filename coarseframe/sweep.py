@@ -17,8 +17,10 @@ branch the folds were found on.
 
 Both folds of an S-curve are followed. A fold found far from where its track's slope puts
 it, nearer the other track's, or not resolved from the other fold by its errors, is not
-taken. On a stochastic model a value where no fold is taken is tried again with fresh seeds
-(``retries``): a noisy trace misses its fold by chance. When it still finds none, the step is
+taken. A value where no fold is taken is tried again (``retries``) from start points closer
+to the predicted fold (a start beyond where the branch turns has no steady state) and, on a
+stochastic model, with fresh seeds (a noisy trace misses its fold by chance). When it still
+finds none, the step is
 halved back from the last value where all were found, and later steps bisect toward the failed value; after
 ``halvings`` failures in a row, or once the bisection is finer than the step of the first
 failure / 2^``halvings``, the folds have vanished: the cusp has been passed. The cusp is then located by a weighted least-squares fit
@@ -173,7 +175,8 @@ class SweepStart:
 @attrs.frozen
 class SweepValue:
     """One attempt at a value of p2 (``index``: its place among the values tried;
-    ``attempt``: 0, then the retries with fresh seeds), announced after its local traces:
+    ``attempt``: 0, then the retries, from closer starts and with fresh seeds), announced
+    after its local traces:
     the points taken there, one per track (none: a trace found none, or what they found was
     not taken)."""
 
