@@ -811,14 +811,21 @@ def fit_bogdanov_takens(values: Sequence[float], points: Sequence[SpecialPoint],
 
 def _weighted_polynomial(x: Vector, y: Vector, sigma: Vector,
                          degree: int) -> tuple[Vector, Vector, float]:
-    """y = sum c_k x^k (k <= degree) by weighted least squares: the coefficients, their
-    covariance (scaled by chi2/dof where above 1) and chi2."""
-    design = np.vander(x, degree + 1, increasing=True) / sigma[:, None]
-    coefficients, *_ = np.linalg.lstsq(design, y / sigma, rcond=None)
-    residual = design @ coefficients - y / sigma
+    """y = sum c_k x^k (k <= degree) by :func:`_weighted_fit`."""
+    return _weighted_fit(np.vander(x, degree + 1, increasing=True), y, sigma)
+
+
+def _weighted_fit(design: NDArray[np.float64], y: Vector,
+                  sigma: Vector) -> tuple[Vector, Vector, float]:
+    """y = design @ c by weighted least squares (weights 1/sigma): c, its covariance (scaled
+    by chi2/dof where above 1) and chi2."""
+    w = 1 / sigma
+    weighted = design * w[:, None]
+    coefficients, *_ = np.linalg.lstsq(weighted, y * w, rcond=None)
+    residual = (design @ coefficients - y) * w
     chi2 = float(residual @ residual)
-    covariance = np.linalg.pinv(design.T @ design)
-    dof = len(x) - degree - 1
+    covariance = np.linalg.pinv(weighted.T @ weighted)
+    dof = len(y) - design.shape[1]
     if dof > 0:
         covariance *= max(1.0, chi2 / dof)
     return coefficients, covariance, chi2
@@ -836,13 +843,7 @@ def _state_fit(p2: Vector, x: NDArray[np.float64], sigma: NDArray[np.float64], p
         y = np.concatenate([x[:, 0, j], x[:, 1, j]])
         s = np.concatenate([sigma[:, 0, j], sigma[:, 1, j]])
         s = np.maximum(s, EXACT_FLOOR * (1 + np.abs(y)))
-        w = 1 / s
-        coefficients, *_ = np.linalg.lstsq(design * w[:, None], y * w, rcond=None)
-        residual = (design @ coefficients - y) * w
-        dof = len(y) - 3
-        covariance = np.linalg.pinv((design * w[:, None]).T @ (design * w[:, None]))
-        if dof > 0:
-            covariance *= max(1.0, float(residual @ residual) / dof)
+        coefficients, covariance, _ = _weighted_fit(design, y, s)
         centre.append(coefficients[0])
         error.append(math.sqrt(max(covariance[0, 0], 0.0)))
     return np.array(centre), np.array(error)
