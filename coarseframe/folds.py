@@ -7,7 +7,9 @@ halved until p turns inside it. Where it never does, the crossing is reported as
 ``multiplier-crossing`` (a branch point) rather than skipped. On a noisy branch, p turning at
 the middle of three points beyond their noise, with neither test seeing it (a step over a
 fold, or over a whole branch between two, between points whose tangents lie near a fold and
-have dp/ds signs that noise decides), is a fold as well (``missed_turns``).
+have dp/ds signs that noise decides), is a fold as well (``missed_turns``). The converse
+noise, several changes of the tangents' dp/ds sign around one noisy fold, gives one fold
+(``one_per_crossing``).
 
 Each branch point carries its coarse linearization, whose null vector [A - I, B] t = 0 is the
 branch tangent t. Between two successive points whose tangents' p components have opposite
@@ -94,6 +96,16 @@ def missed_turn(points: Sequence[BranchPoint], scaling: Scaling) -> bool:
     if turns_between([a, b], scaling) or crosses_one(a, b):
         return False  # that fold was reported when b came
     return _p_turns(points)
+
+
+def repeated_flip(points: Sequence[BranchPoint], scaling: Scaling, parity: bool = True) -> bool:
+    """Whether the tangents' dp/ds already changed sign between two of the points since the
+    last one whose side of a real multiplier at 1 its noise decides (:func:`side_of_one`):
+    near a noisy fold the tangents' p components are within noise of 0 over several points,
+    and their signs flip with the noise, so one crossing of 1 shows as several turns."""
+    newest = len(points) - 1
+    start = next((i for i in range(newest - 1, -1, -1) if side_of_one(points[i], parity)), 0)
+    return any(turns_between(points[i - 1:i + 1], scaling) for i in range(start + 1, newest))
 
 
 def _hermite_turn(z0: Vector, z1: Vector, t0: Vector, t1: Vector) -> Vector | None:
@@ -424,6 +436,12 @@ class FoldDetector:
         "slow-subspace point does not change (false: det(A - I) = prod(mu - 1), the same "
         "for dense models, but flipping with that number)"))
 
+    one_per_crossing: bool = switch(True, doc=(
+        "noisy models: once the tangents' dp/ds changed sign since the last point whose "
+        "side of a real multiplier at 1 the noise decides, a further change there is the "
+        "noise around the same fold, not another one, unless p turns at the middle of the "
+        "last three points by more than 3 standard errors each way (false: every change "
+        "of sign is a fold)"))
     refine_by_points: bool = switch(True, doc=(
         "noisy models: where a point around a refined fold (its bracket, the trace's last "
         "three, the extra points) lies beyond it in p by more than the noise allows "
@@ -450,6 +468,10 @@ class FoldDetector:
         budget = self.exact_refinements if exact and self.refinements else self.refinements
         bracket = None
         if turns_between(points, scaling):
+            if (self.one_per_crossing and not exact and repeated_flip(points, scaling,
+                                                                     self.parity)
+                    and not (len(points) >= 3 and _p_turns(points))):
+                return []
             points = self._around(context, exact)
             bracket = (points[-2], points[-1])
             fold = locate_fold(points, scaling, draws=self.draws)

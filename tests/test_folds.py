@@ -147,6 +147,35 @@ def test_a_turn_of_p_the_tangents_missed_is_a_fold_beyond_the_noise() -> None:
     assert not missed_turn(vague, UNIT)
 
 
+def test_tangents_flipping_with_the_noise_around_one_fold_give_one_fold() -> None:
+    """After a point whose multiplier is decided below 1, three points near a fold whose
+    multipliers the noise leaves near 1 (0.97, 1.03, 0.97, standard errors 0.1), with p
+    within its noise of one value: the tangents' dp/ds flips sign twice. The first flip is
+    the fold; with ``one_per_crossing`` the second is its noise (false: a second fold),
+    unless p turns beyond its noise at the middle of the last three points."""
+    from coarseframe.detect import DetectionContext
+    from coarseframe.folds import FoldDetector, repeated_flip
+
+    decided = attrs.evolve(near_a_fold(0.0, 4.0, 0.05, 0.5), A_stderr=[[0.01]],
+                           B_stderr=[0.01])
+    noisy = [near_a_fold(0.1, 4.40, 0.05, 0.97), near_a_fold(0.2, 4.41, 0.05, 1.03),
+             near_a_fold(0.3, 4.40, 0.05, 0.97)]
+    first, second = (decided, *noisy[:2]), (decided, *noisy)
+    assert turns_between(first, UNIT) and turns_between(second, UNIT)
+    assert not repeated_flip(first, UNIT) and repeated_flip(second, UNIT)
+
+    def detect(points, **options):
+        context = DetectionContext(None, tuple(points), UNIT, 1e-12, lambda arc: None)
+        return FoldDetector(refinements=0, relinearize=False, **options).detect(context)
+
+    assert len(detect(first)) == 1
+    assert detect(second) == []
+    assert len(detect(second, one_per_crossing=False)) == 1
+    sharp = [attrs.evolve(pt, p_stderr=1e-3, covariance=np.diag([4e-4, 1e-6])) for pt in noisy]
+    turned = (decided, sharp[0], attrs.evolve(sharp[1], p=4.5), sharp[2])
+    assert repeated_flip(turned, UNIT) and len(detect(turned)) == 1
+
+
 def test_a_turn_the_tangents_reported_is_not_counted_again() -> None:
     """The tangents put a fold between the first two of three points (reported when the
     second came); p then turns at the second point too, but that is the same fold."""

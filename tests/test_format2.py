@@ -58,7 +58,7 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     (``missed_turns``); a format-2 run did not, and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
-    assert config.detectors[0].params == {"two_sided": False, "missed_turns": False,
+    assert config.detectors[0].params == {"one_per_crossing": False, "two_sided": False, "missed_turns": False,
                                           "parity": False, "refine_by_points": False, "relinearize": False}
 
 
@@ -73,15 +73,15 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
-        ("fold", {"refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
-        "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
-    assert record(config, 8) == config
+        "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
+    assert record(config, 9) == config
 
 
 def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap() -> None:
@@ -96,7 +96,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
     assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
@@ -124,9 +124,9 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     assert read["continuator_params"] == {"step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refine_by_points": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
-    assert record(config, 8) == config
+    assert record(config, 9) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 6) == other
 
@@ -144,7 +144,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {}), ("hopf", {"solve_crossing": False,
+        ("fold", {"one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
     assert read["continuator_params"] == config["continuator_params"]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
@@ -152,7 +152,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
     assert record(chosen, 7)["detectors"][0]["params"] == {
         "solve_crossing": True, "relinearize": False, "position_noise": False,
         "angle_interpolation": False}
-    assert record(config, 8) == config
+    assert record(config, 9) == config
 
 
 def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None:
@@ -170,7 +170,7 @@ def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None
     assert record(chosen, 6)["continuator_params"]["noisy_lqr"] is True
     newton = {**config, "continuator": "newton"}
     assert "noisy_lqr" not in record(newton, 6)["continuator_params"]
-    assert record(config, 8) == config
+    assert record(config, 9) == config
     assert "noisy_lqr" in record(config, 2)["continuator_params"]
 
 
@@ -180,3 +180,21 @@ def test_the_format_2_kmc_configuration_names_pole_placement(old_log: Path) -> N
     config = read_log(old_log).records("config")[0]
     assert config.continuator == "feedback"
     assert config.continuator_params["noisy_lqr"] is False
+
+
+def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
+    """Format 9 made a second flip of the tangents' dp/ds around one noisy fold noise
+    (``one_per_crossing``): a format-8 config's fold detector, chosen or the default, gets
+    the option that redoes what it did; its own setting stays, today's config is unchanged."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-chain-ssa",
+              "continuator": "feedback", "continuator_params": {"step": 0.5}}
+    read = record(config, 8)
+    assert [(d["name"], d["params"]) for d in read["detectors"]] == [
+        ("fold", {"one_per_crossing": False}), ("hopf", {})]
+    chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
+                                       "params": {"one_per_crossing": True}}]}
+    assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True}
+    assert record(config, 9) == config

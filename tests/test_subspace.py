@@ -340,11 +340,11 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
                                       "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False}
     assert [(d.name, d.params) for d in old.detectors] == [
-        ("fold", {"refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
-    assert upgrade.record(serialize.to_jsonable(config), 8) == serialize.to_jsonable(config)
+    assert upgrade.record(serialize.to_jsonable(config), 9) == serialize.to_jsonable(config)
 
 
 def test_krylov_step_recovers_the_newton_step_a_non_normal_coupling_spoils() -> None:

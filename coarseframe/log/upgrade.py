@@ -1,5 +1,9 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 9 (:func:`_format_8`): near a noisy fold, a second change of sign of the tangents'
+dp/ds since the last point whose side of a multiplier at 1 the noise decides is taken for
+noise, not another fold (the fold detector's ``one_per_crossing``).
+
 Format 8 (:func:`_format_7`): the Hopf detector solves one more point at an exact model's
 located crossing, whose pair gives the frequency and, where it is real, shows the crossing
 a neutral saddle (``solve_crossing``).
@@ -141,6 +145,19 @@ def _format_7(data: Any) -> Any:
     return {**data, "detectors": _detectors_with(data, {"hopf": _FORMAT_7_HOPF})}
 
 
+_FORMAT_8_FOLD = {"one_per_crossing": False}
+"""The fold detector option added with format 9, at the value that redoes what format 8 did:
+every change of sign of the tangents' dp/ds a fold."""
+
+
+def _format_8(data: Any) -> Any:
+    """A config of format 8 or older took every change of sign of a noisy branch's tangents
+    for a fold: its fold detector says so explicitly."""
+    if not _arclength_config(data):
+        return data
+    return {**data, "detectors": _detectors_with(data, {"fold": _FORMAT_8_FOLD})}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -155,7 +172,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_5(data)
     if version < 7:
         data = _format_6(data)
-    return _format_7(data) if version < 8 else data
+    if version < 8:
+        data = _format_7(data)
+    return _format_8(data) if version < 9 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
