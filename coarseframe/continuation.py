@@ -181,6 +181,12 @@ class ContinuationConfig:
         "loop fails or the loop's steps disagree with it, a fresh estimate on that step. A "
         "point carries the updated model and its errors (false: a fresh estimate at every "
         "predictor, 2m + 2 coarse steps)"))
+    verify_points: bool = switch(True, doc=(
+        "stochastic models: a settled point is taken only once a coarse step at the "
+        "point itself leaves a residual within its noise (one coarse step per point; "
+        "beyond a fold, where the flow is slow but nothing is steady, a loop's one-step "
+        "estimates agree with each other at a place no coarse step was taken; false: "
+        "taken as settled)"))
     stop_on: tuple[str, ...] = attrs.field(
         default=(), converter=lambda kinds: tuple(
             k.strip() for k in (kinds.split(",") if isinstance(kinds, str) else kinds)
@@ -214,7 +220,8 @@ class ContinuationConfig:
     @property
     def rule(self) -> SettleRule:
         return SettleRule(window=self.settle_window, tolerance=self.tolerance,
-                          runaway=self.runaway, once=self.settle_once)
+                          runaway=self.runaway, once=self.settle_once,
+                          verify=self.verify_points)
 
 
 def make_point(correction: Correction, arc: Arc, model: Model,

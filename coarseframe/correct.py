@@ -249,6 +249,8 @@ class CorrectorRun:
         self.loop.append(record)
         self.observers.notify("closed_loop", record)
         settled = self.rule.settled(self.history, *self._settling())  # the model that moved
+        if settled is not None and self.rule.verify and iterate.noisy:
+            settled = settled if self._confirmed(settled) else None
         secant = self._secant(iterate)
         if secant is not None:
             move, change = secant
@@ -259,6 +261,13 @@ class CorrectorRun:
                 self.secants.append(secant)
                 self._broyden()
         return iterate, settled
+
+    def _confirmed(self, settled: Settled) -> bool:
+        """Whether a coarse step at the settled point confirms it (:meth:`SettleRule.confirmed`)."""
+        check = self.evaluate(settled.z)
+        s_x = self.arc.scaling.scales[:-1]
+        covariance = np.atleast_2d(np.cov(check.samples / s_x, rowvar=False)) / check.realizations
+        return self.rule.confirmed(settled, check.mean / s_x, covariance, self._settling()[0])
 
     def _secant(self, iterate: Iterate) -> tuple[Vector, Vector] | None:
         """(move, change of the [Phi - x] residual) from the previous iterate to ``iterate``, or,

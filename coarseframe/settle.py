@@ -73,6 +73,9 @@ class SettleRule:
     predictor before the corrector gives up (a correction that converges moves by about a
     step, noise by about one scaled unit); 0: no limit."""
     once: bool = False
+    verify: bool = False
+    """Noisy iterations: a settled point counts only once a coarse step at the point itself
+    confirms it (:meth:`confirmed`)."""
 
     def settled(self, history: list[Iterate], J: NDArray[np.float64] | Any,
                 J_stderr: NDArray[np.float64] | None = None) -> Settled | None:
@@ -132,6 +135,25 @@ class SettleRule:
         variance = np.zeros(m + 1)
         variance[:m] = operator.model_variance(offset)
         return Settled(estimate, covariance + operator.propagate(variance))
+
+    def confirmed(self, settled: Settled, y: Vector, y_covariance: NDArray[np.float64],
+                  J: NDArray[np.float64] | Any) -> bool:
+        """Whether ``y``, a fresh coarse step at the settled point (mean and covariance of
+        its mean, scaled units), leaves a residual y - x within its noise: the step's own and
+        the point's error carried by [A - I, B] (the chi-square of m degrees of freedom below
+        its 1 - alpha quantile). The one-step estimates of a loop that lingers beyond a fold,
+        where the flow is slow but nothing is steady, agree with each other and land where no
+        coarse step was taken; one taken there shows it."""
+        from scipy import stats
+
+        operator = DenseJacobian(J) if isinstance(J, np.ndarray) else J
+        values, vectors = np.linalg.eigh(settled.covariance)
+        roots = vectors * np.sqrt(np.clip(values, 0.0, None))
+        carried = np.array([operator.noise_space(column) for column in roots.T]).T
+        spread = y_covariance + carried @ carried.T
+        residual = y - settled.z[:-1]
+        chi2 = float(residual @ np.linalg.pinv(spread, hermitian=True) @ residual)
+        return chi2 <= stats.chi2.ppf(1 - self.alpha, residual.size)
 
     def _settled_once(self, history: list[Iterate], J: NDArray[np.float64] | Any
                       ) -> Settled | None:

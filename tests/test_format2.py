@@ -98,7 +98,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
-    assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
+    assert read["continuator_params"] == {"verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False}
     assert (read["estimator"]["name"], read["estimator"]["params"]) == (
@@ -121,7 +121,7 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"step": 0.5, "reuse_point_linearizations": False,
+    assert read["continuator_params"] == {"verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
@@ -146,7 +146,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
-    assert read["continuator_params"] == config["continuator_params"]
+    assert read["continuator_params"] == {"verify_points": False, **config["continuator_params"]}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
     assert record(chosen, 7)["detectors"][0]["params"] == {
@@ -184,8 +184,10 @@ def test_the_format_2_kmc_configuration_names_pole_placement(old_log: Path) -> N
 
 def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
     """Format 9 made a second flip of the tangents' dp/ds around one noisy fold noise
-    (``one_per_crossing``): a format-8 config's fold detector, chosen or the default, gets
-    the option that redoes what it did; its own setting stays, today's config is unchanged."""
+    (``one_per_crossing``), confirmed noisy points by a coarse step at them
+    (``verify_points``): a format-8 config's fold detector, chosen or the default, and
+    its continuator get the options that redo what it did; its own settings stay, today's
+    config is unchanged."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
@@ -194,6 +196,8 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False}), ("hopf", {})]
+    assert read["continuator_params"] == {"verify_points": False,
+                                          "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
     assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True}

@@ -116,3 +116,30 @@ def test_a_moving_fixed_point_does_not_settle() -> None:
     for _ in range(200):
         window = [on_estimate(NOISE * rng.standard_normal(2), k * step) for k in range(3)]
         assert RULE.settled(window, J) is None
+
+
+def test_a_coarse_step_at_the_settled_point_confirms_it_within_its_noise() -> None:
+    """A linear noisy map x -> x* + A (x - x*) + B (p - p*) + eps (m = 2): a settled point
+    drawn around (x*, p*) from its covariance, checked by a fresh step there, is refused at
+    the rule's alpha (1 %) of the time; a point where the flow is slow but not steady
+    (the step moves it by 6 noise units along one coordinate, as beyond a fold) is refused."""
+    from coarseframe.settle import Settled
+
+    rng = np.random.default_rng(4)
+    A, B = np.array([[0.5, 0.2], [0.0, 0.95]]), np.array([1.0, 0.5])
+    J = np.block([[A - np.eye(2), B[:, None]], [np.array([[0.3, 0.4, 0.5]])]])
+    covariance = np.diag([0.04, 0.01, 0.02])
+    noise = np.diag([0.09, 0.04])
+    rule = SettleRule(verify=True)
+    trials, refused = 2000, 0
+    for _ in range(trials):
+        error = rng.multivariate_normal(np.zeros(3), covariance)
+        point = Settled(error, covariance)
+        step = error[:2] + (A - np.eye(2)) @ error[:2] + B * error[2] \
+            + rng.multivariate_normal(np.zeros(2), noise)
+        refused += not rule.confirmed(point, step, noise, J)
+    expected = rule.alpha * trials
+    assert abs(refused - expected) < 5 * math.sqrt(expected * (1 - rule.alpha))
+    slow = Settled(np.zeros(3), covariance)
+    drift = np.array([0.0, 6 * math.sqrt(0.04 + 0.01 * 0.05**2 + 0.5**2 * 0.02)])
+    assert not rule.confirmed(slow, drift, noise, J)

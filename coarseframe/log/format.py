@@ -35,7 +35,8 @@ poles are given (``noisy_lqr``), several runs in one log, each from its ``config
 ``curve`` (the timestepper is a two-parameter curve's map); 8: a start's ``polish`` (known
 points solved by coarse Newton first, on the run's timestepper), and the fold sweep's log:
 its branch and local traces as runs, its own records on topic ``sweep``; 9: one fold per
-noisy multiplier crossing (the fold detector's ``one_per_crossing``)
+noisy multiplier crossing (the fold detector's ``one_per_crossing``), noisy points
+confirmed by a coarse step at them (``verify_points``)
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

@@ -2,7 +2,8 @@
 
 Format 9 (:func:`_format_8`): near a noisy fold, a second change of sign of the tangents'
 dp/ds since the last point whose side of a multiplier at 1 the noise decides is taken for
-noise, not another fold (the fold detector's ``one_per_crossing``).
+noise, not another fold (the fold detector's ``one_per_crossing``); a noisy loop's settled
+point is confirmed by a coarse step at it (``verify_points``).
 
 Format 8 (:func:`_format_7`): the Hopf detector solves one more point at an exact model's
 located crossing, whose pair gives the frequency and, where it is real, shows the crossing
@@ -149,13 +150,20 @@ _FORMAT_8_FOLD = {"one_per_crossing": False}
 """The fold detector option added with format 9, at the value that redoes what format 8 did:
 every change of sign of the tangents' dp/ds a fold."""
 
+_FORMAT_8_CONTINUATION = {"verify_points": False}
+"""Continuation option added with format 9, likewise: a noisy loop's settled estimate taken
+without a coarse step at it."""
+
 
 def _format_8(data: Any) -> Any:
     """A config of format 8 or older took every change of sign of a noisy branch's tangents
-    for a fold: its fold detector says so explicitly."""
+    for a fold, and a noisy loop's settled estimate as the point: its fold detector and its
+    continuator say so explicitly (its own settings stay)."""
     if not _arclength_config(data):
         return data
-    return {**data, "detectors": _detectors_with(data, {"fold": _FORMAT_8_FOLD})}
+    return {**data, "continuator_params": {**_FORMAT_8_CONTINUATION,
+                                           **(data.get("continuator_params") or {})},
+            "detectors": _detectors_with(data, {"fold": _FORMAT_8_FOLD})}
 
 
 def record(data: Any, version: int) -> Any:
