@@ -425,7 +425,8 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     others = len(branch.special_points) - len(branch.folds)
     print(f"{args.model}: {len(branch.points)} points, {len(branch.folds)} fold(s)"
           f"{f', {others} other special point(s)' if others else ''}, stopped: "
-          f"{branch.stop_reason}; {branch.coarse_steps} coarse steps after the start; log: {out}",
+          f"{branch.stop_reason}; {branch.coarse_steps} coarse steps after the start "
+          f"({branch.realization_runs} realization-runs of T = {model.horizon:g}); log: {out}",
           file=sys.stderr)
     _report(branch, model.coarse_names, args.json, observable)
     if args.plot:

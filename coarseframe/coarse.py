@@ -388,6 +388,10 @@ class CoarseTimestepper:
         self.entropy = int(np.random.SeedSequence(seed).entropy)
         self.seeds_drawn = 0
         self.calls = 0
+        self.runs = 0
+        """Realization-runs spent so far (the calls' ensemble sizes summed): the work
+        measure of an adaptive ensemble, whose calls differ in size."""
+        self._ensemble = self.realizations
         self.observers = Broadcast(observers)
         self.workers = (os.cpu_count() or 1) if workers is None else _count("workers", workers)
         self.timeout = self._resolve_timeout(timeout)
@@ -514,6 +518,24 @@ class CoarseTimestepper:
     def stochastic(self) -> bool:
         return bool(self.model.stochastic)
 
+    @property
+    def ensemble(self) -> int:
+        """Realizations a call runs unless it says otherwise: the first ``ensemble`` of its
+        seed, so that a call with fewer is a prefix of the full one (1 <= ensemble <=
+        ``realizations``, the model's budget per coarse step)."""
+        return self._ensemble
+
+    @ensemble.setter
+    def ensemble(self, count: int) -> None:
+        self._ensemble = self._ensemble_size(count)
+
+    def _ensemble_size(self, count: Any) -> int:
+        """``count`` as an ensemble size within 1..realizations (an InputError otherwise)."""
+        if not _is_integer(count) or not 1 <= count <= self.realizations:
+            raise InputError(f"ensemble size = {count!r} must be an integer in 1.."
+                             f"{self.realizations} (the timestepper's realizations)")
+        return int(count)
+
     def next_seed(self) -> Seed:
         """A fresh seed for the next call; reuse it to get common random numbers."""
         seed = Seed(self.entropy, (self.seeds_drawn,))
@@ -554,16 +576,20 @@ class CoarseTimestepper:
         return value
 
     def __call__(self, x: ArrayLike, p: float, *, seed: Seed | None = None,
-                 horizon: float | None = None) -> CoarseStep:
-        """Evaluate Phi_T(x, p): mean, standard error and samples over the ensemble."""
+                 horizon: float | None = None, realizations: int | None = None) -> CoarseStep:
+        """Evaluate Phi_T(x, p): mean, standard error and samples over the ensemble (its
+        first ``realizations``; default :attr:`ensemble`). A call reusing another's seed
+        for common random numbers gives that call's count."""
         x = self.check_state(x)
         p = self.check_parameter(p)
         horizon = self.horizon if horizon is None else float(horizon)
         check_range("horizon T", horizon, 0.0, math.inf, lo_open=True, hi_open=True)
+        count = self.ensemble if realizations is None else self._ensemble_size(realizations)
         seed = self.next_seed() if seed is None else seed
         self.calls += 1
+        self.runs += count
         try:
-            samples = self._run(x, p, horizon, seed)
+            samples = self._run(x, p, horizon, seed, count)
             if not np.all(np.isfinite(samples)):
                 bad = int(np.argwhere(~np.isfinite(samples))[0, 0])
                 raise SimulatorError(f"timestepper {self.name!r} returned a non-finite coarse "
@@ -592,16 +618,17 @@ class CoarseTimestepper:
             return executor.threads(self.timeout)
         return 1 if self._kind == "serial" else self.workers
 
-    def _run(self, x: Vector, p: float, horizon: float, seed: Seed) -> NDArray[np.float64]:
-        indices = range(self.realizations)
+    def _run(self, x: Vector, p: float, horizon: float, seed: Seed, count: int
+             ) -> NDArray[np.float64]:
+        indices = range(count)
         executor = self._executor()
         if executor is None:
             self.blocks = 0
             return _run_block(self.model, self.name, x, p, horizon, seed, indices)[0]
         expected = None if self._pace is None else self._pace * len(indices)
-        count = block_count(len(indices), self._threads(executor), expected)
-        blocks = [indices[i::count] for i in range(count)]
-        self.blocks = count
+        tasks = block_count(len(indices), self._threads(executor), expected)
+        blocks = [indices[i::tasks] for i in range(tasks)]
+        self.blocks = tasks
         futures: list[Future] = []
         try:
             for block in blocks:
@@ -631,7 +658,7 @@ class CoarseTimestepper:
         except KeyboardInterrupt:
             self._stop(futures)
             raise
-        samples = np.empty((self.realizations, self.dim))
+        samples = np.empty((count, self.dim))
         seconds = 0.0
         for block, future in zip(blocks, futures, strict=True):
             samples[list(block)], spent = future.result()

@@ -189,6 +189,26 @@ class ContinuationConfig:
                          "trace, stop reason special_point: a short local trace that only "
                          "has to locate one (empty: the trace goes on)",
                   "accepted": "special-point kinds, comma-separated"})
+    adaptive_ensemble: bool = switch(False, doc=(
+        "stochastic models: each arc (its estimate, corrector, point linearization and the "
+        "detectors' solves after it) runs the first n of the model's realizations, n chosen "
+        "so that the last point's standard error, scaled to n, would be ensemble_noise of "
+        "the step (scaled units): fewer on smooth stretches, more where steps shrink at "
+        "folds and where weak authority inflates p's error; within ensemble_min and the "
+        "model's realizations, its budget per coarse step (false: every coarse step runs "
+        "them all)"))
+    ensemble_noise: float = bounded(
+        0.01, 0.0, 1.0, lo_open=True,
+        doc="adaptive_ensemble: a point's standard error (norm over its coordinates, scaled "
+            "units) aimed at, as a fraction of the step; below 1/50 of the step_max the scales' "
+            "noise floors do not bind (30 point errors, about 50 for a coarse step's), so the "
+            "steps stay those the branch's curvature sets")
+    ensemble_min: int = bounded(10, 2, math.inf, integer=True,
+                                doc="adaptive_ensemble: fewest realizations an arc runs")
+    realization_budget: int = bounded(
+        0, 0, math.inf, integer=True,
+        doc="realization-runs the trace may spend after its start; once they are spent it "
+            "stops, stop reason budget (0: no limit)")
     turn_from_tangent: bool = switch(True, doc=(
         "deterministic models: judge a step by the smaller of its turns from the "
         "secant and from the last point's tangent (a step that crossed a fold leaves "
@@ -217,8 +237,8 @@ class ContinuationConfig:
                           runaway=self.runaway, once=self.settle_once)
 
 
-def make_point(correction: Correction, arc: Arc, model: Model,
-               coarse_steps: int) -> BranchPoint:
+def make_point(correction: Correction, arc: Arc, model: Model, coarse_steps: int,
+               realization_runs: int = 0) -> BranchPoint:
     """The branch point of a successful correction, in physical units (a slow-subspace
     model's point carries no (m + 1)^2 covariance, only the standard errors)."""
     z = arc.scaling.to_physical(correction.z)
@@ -230,7 +250,7 @@ def make_point(correction: Correction, arc: Arc, model: Model,
         fields["covariance"] = covariance
     return BranchPoint(x=z[:-1], x_stderr=stderr[:-1], p=z[-1], p_stderr=stderr[-1],
                        stable=is_stable(fields["eigenvalues"]), coarse_steps=coarse_steps,
-                       step_size=arc.step, **fields)
+                       step_size=arc.step, realization_runs=realization_runs, **fields)
 
 
 class _Driver:
@@ -266,6 +286,18 @@ class _Driver:
         floors = np.where(np.isfinite(widths), self.config.bounds_floor * widths, 0.0)
         return Scaling.from_points(points, self.config.scale_window, noise, floors,
                                    self.config.rms_distance)
+
+    def ensemble_size(self, last: BranchPoint, measured_with: int, arc: Arc) -> int:
+        """Realizations for ``arc`` (``adaptive_ensemble``): the last point's standard error,
+        measured with ``measured_with`` realizations and scaled like 1/sqrt(n), brought to
+        ``ensemble_noise`` of the arc's step; all of them for exact models or when off."""
+        phi, config = self.phi, self.config
+        if not (config.adaptive_ensemble and phi.stochastic):
+            return phi.realizations
+        stderr = np.sqrt(np.clip(np.diag(last.z_covariance), 0, None))
+        noise = float(np.linalg.norm(arc.scaling.to_scaled(stderr)))
+        wanted = math.ceil(measured_with * (noise / (config.ensemble_noise * arc.step)) ** 2)
+        return min(max(wanted, config.ensemble_min), phi.realizations)
 
     def linearize(self, z: np.ndarray) -> Model:
         """The linear model at the physical point z = (x, p)."""
@@ -412,7 +444,7 @@ class _Driver:
     def solve(self, arc: Arc) -> BranchPoint | None:
         """The branch point on ``arc``, with the eigenvalues of a linearization at the point
         (a detector's extra points); None if the corrector does not settle."""
-        before = self.phi.calls
+        before, runs = self.phi.calls, self.phi.runs
         predictor = arc.scaling.to_physical(arc.predictor)
         lo, hi = self.phi.model.parameter_bounds
         if not lo <= predictor[-1] <= hi:  # an arc of a detector's choosing may leave them
@@ -421,7 +453,8 @@ class _Driver:
         if not correction.success:
             return None
         model = self.at_point(correction, arc)
-        return make_point(correction, arc, model, self.phi.calls - before)
+        return make_point(correction, arc, model, self.phi.calls - before,
+                          self.phi.runs - runs)
 
     def detect(self, points: Sequence[BranchPoint], noise: np.ndarray | None
                ) -> tuple[list[SpecialPoint], SimulatorError | None]:
@@ -444,11 +477,22 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                  start_noise: Sequence[np.ndarray] = (), continuator: str = "") -> Branch:
     """Continue the branch from the two points ``start`` (each with the linearization at
     itself, as :meth:`~coarseframe.continuators.Start.build` makes them) until a stop reason.
+    ``phi``'s ensemble is the whole again afterwards (``adaptive_ensemble`` varies it).
 
     :param start_noise: standard errors of coarse steps taken at the start points (they
         floor the coordinate scales before the first estimate, see :class:`Scaling`).
     :param continuator: the continuator's name, recorded in the branch.
     """
+    try:
+        return _trace(phi, start, stages, config, name=name, observers=observers,
+                      start_noise=start_noise, continuator=continuator)
+    finally:
+        phi.ensemble = phi.realizations
+
+
+def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
+           config: ContinuationConfig, *, name: str, observers: Sequence[Observer],
+           start_noise: Sequence[np.ndarray], continuator: str) -> Branch:
     broadcast = Broadcast(observers)
     driver = _Driver(phi, stages, config, broadcast)
     points = list(start)
@@ -463,13 +507,20 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
     retry_from: BranchPoint | None = None
     """The last point, linearized at itself, whose tangent the retries of a rejected step
     follow (``retry_along_tangent``)."""
-    calls_at_start = phi.calls
+    calls_at_start, runs_at_start = phi.calls, phi.runs
+    measured_with = phi.realizations
+    """The ensemble size the last point was found with (the start's: all)."""
     reason, message = "max_points", STOP_REASONS["max_points"]
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
     while len(points) < config.max_points:
+        if config.realization_budget and phi.runs - runs_at_start >= config.realization_budget:
+            reason, message = "budget", (f"{STOP_REASONS['budget']} "
+                                         f"({config.realization_budget} realization-runs)")
+            break
         scaling = driver.scaling(points, noise)
         arc = Arc.through(points, step, scaling)
+        phi.ensemble = driver.ensemble_size(points[-1], measured_with, arc)
         if rejected and config.retry_along_tangent:
             retry_from = retry_from or driver.linearized_at(points[-1])
             direction = point_tangent(retry_from, scaling, arc.tangent)
@@ -481,7 +532,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                                           f"[{lo}, {hi}]")
             break
         predictor = scaling.to_physical(arc.predictor)
-        before = phi.calls
+        before, runs = phi.calls, phi.runs
         iterations = 0
         try:
             model, correction = driver.corrected(arc, predictor, carry=True)
@@ -502,13 +553,14 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
                 break
             verdict = f"the simulator failed: {exc}"
         if verdict is None:
-            point = make_point(correction, arc, model, phi.calls - before)
+            point = make_point(correction, arc, model, phi.calls - before, phi.runs - runs)
             if config.refuse_jumps and jumped([*points[-2:], point]):
                 verdict = ("p turned at the last point, but no real multiplier crossed 1 "
                            "between its neighbours: the step jumped to another branch")
         if verdict is None:
             failures = 0
             points.append(point)
+            measured_with = phi.ensemble
             driver.chord = model if not phi.stochastic and (
                 config.chord and isinstance(model, LinearModel)
                 or config.slow_chord and isinstance(model, SlowModel)) else None
@@ -545,7 +597,7 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
     branch = Branch(model=name, parameter=phi.model.parameter, points=points,
                     special_points=special, stop_reason=reason,
                     coarse_steps=phi.calls - calls_at_start, rejected_steps=rejections,
-                    continuator=continuator)
+                    continuator=continuator, realization_runs=phi.runs - runs_at_start)
     broadcast.notify("stop", Stop(reason, message, branch))
     return branch
 
@@ -623,12 +675,13 @@ def describe_point(phi: CoarseTimestepper, x: ArrayLike, p: float, linearizer: L
     """A given starting point with its eigenvalues and tangent (from an estimate there), and
     the standard error of a coarse step there. The point itself is taken as exact."""
     x = phi.check_state(x)
-    before = phi.calls
+    before, runs = phi.calls, phi.runs
     model = linear_model(linearizer, phi, x, phi.check_parameter(p), broadcast)
     fields = model.point_fields()
     point = BranchPoint(x=x, x_stderr=np.zeros_like(x), p=p, p_stderr=0.0,
                         stable=is_stable(fields["eigenvalues"]),
-                        coarse_steps=phi.calls - before, **fields)
+                        coarse_steps=phi.calls - before, realization_runs=phi.runs - runs,
+                        **fields)
     return point, model.base.stderr
 
 

@@ -155,10 +155,12 @@ class Start:
         p1 = phi.check_parameter(p0 + self.direction * self.first_step * max(1.0, abs(p0)))
         points, noises = [], []
         for p in (p0, p1):
+            runs = phi.runs
             steady = _steady_state(phi, x, p, self.transient, broadcast)
             point, noise = describe_point(phi, steady.x, p, linearizer, broadcast)
             points.append(attrs.evolve(point, x_stderr=steady.x_stderr,
-                                       coarse_steps=point.coarse_steps + steady.coarse_steps))
+                                       coarse_steps=point.coarse_steps + steady.coarse_steps,
+                                       realization_runs=phi.runs - runs))
             noises.append(noise)
             x = steady.x
         return points, noises

@@ -167,7 +167,7 @@ def _perturbed(phi: CoarseTimestepper, base: CoarseStep, direction: int,
         x[direction] = value
     else:
         p = value
-    return phi(x, p, seed=base.seed).samples
+    return phi(x, p, seed=base.seed, realizations=base.realizations).samples
 
 
 def _forward(phi: CoarseTimestepper, base: CoarseStep, direction: int,

@@ -66,7 +66,8 @@ class Progress:
             mu = np.max(np.abs(point.multipliers)) if point.eigenvalues.size else float("nan")
             self._say(f"[{elapsed:6.1f} s] point {self.points:3d}: {self.parameter}="
                       f"{point.p:.5g} {state} |mu|={mu:.3f} "
-                      f"{'stable' if point.stable else 'unstable'} ({point.coarse_steps} steps)")
+                      f"{'stable' if point.stable else 'unstable'} ({point.coarse_steps} steps, "
+                      f"{point.realization_runs} realization-runs)")
         elif topic == "branch_point":
             self.rejected += 1
             self._say(f"[{elapsed:6.1f} s] step {record.step:.3g} rejected: {record.reason}")

@@ -200,7 +200,8 @@ def jacobian_action(phi: CoarseTimestepper, arc: Arc, step: CoarseStep
         h = 1.0 / size
         if np.any(z + h * move > hi) or np.any(z + h * move < lo):
             h = -h  # step inward (a state at its bound)
-        image = phi(step.x + h * move[:-1], step.p + h * move[-1], seed=step.seed).mean
+        image = phi(step.x + h * move[:-1], step.p + h * move[-1], seed=step.seed,
+                    realizations=step.realizations).mean
         return np.append((image - step.mean) / h / scales[:-1] - v[:-1],
                          arc.a @ v[:-1] + arc.beta * v[-1])
 

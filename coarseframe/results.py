@@ -437,6 +437,9 @@ class BranchPoint:
             (slow-subspace points; empty otherwise).
         tangent: unit branch direction (dx, dp), physical units, where it is not derived
             from A and B (slow-subspace points); empty otherwise.
+        realization_runs: realizations simulated for this point, summed over its coarse
+            steps (the work an adaptive ensemble varies; 0 in logs from before format 8
+            recorded it).
     """
 
     x: NDArray[np.float64] = array_field()
@@ -454,6 +457,7 @@ class BranchPoint:
     covariance: NDArray[np.float64] = matrix_field()
     eigenvalues_stderr: NDArray[np.float64] = pairs_field(factory=lambda: np.empty((0, 2)))
     tangent: NDArray[np.float64] = vector_field(factory=lambda: np.empty(0))
+    realization_runs: int = attrs.field(converter=int, default=0)
 
     @property
     def z_covariance(self) -> NDArray[np.float64]:
@@ -502,6 +506,7 @@ STOP_REASONS: Mapping[str, str] = {
     "error": "the run failed (the message says why)",
     "interrupted": "the run was interrupted",
     "special_point": "a special point of a kind in stop_on was found",
+    "budget": "the trace spent its realization_budget",
     "vanished": "the special points followed were found no more (past a cusp, or lost)",
 }
 """The closed set of reasons a trace stops for."""
@@ -515,7 +520,9 @@ def _stop_reason(instance: Any, attribute: attrs.Attribute, value: str) -> None:
 
 @attrs.frozen
 class Branch:
-    """A traced branch: its points in order, the special points on it and why it stopped."""
+    """A traced branch: its points in order, the special points on it and why it stopped
+    (``realization_runs``: the ensemble sizes of its coarse steps summed, after the start
+    as ``coarse_steps``; 0 in logs from before it was recorded)."""
 
     model: str
     parameter: str
@@ -525,6 +532,7 @@ class Branch:
     coarse_steps: int = attrs.field(converter=int, default=0)
     rejected_steps: int = attrs.field(converter=int, default=0)
     continuator: str = ""
+    realization_runs: int = attrs.field(converter=int, default=0)
 
     @property
     def x(self) -> NDArray[np.float64]:

@@ -289,7 +289,8 @@ def _krylov_update(phi: CoarseTimestepper, step: CoarseStep,
         if not _inside(phi, x + h * v):
             h = -h
         calls += 1
-        return v - (phi(x + h * v, step.p, seed=step.seed).mean - base) / h
+        return v - (phi(x + h * v, step.p, seed=step.seed,
+                        realizations=step.realizations).mean - base) / h
 
     operator = LinearOperator((phi.dim, phi.dim), matvec=matvec, dtype=np.float64)
     update, info = gmres(operator, -residual, rtol=_GMRES_RTOL, atol=0.0, restart=phi.dim)

@@ -194,7 +194,8 @@ class _Iteration:
         h = 1.0 / float(np.max(np.abs(v) / self.unit_x))
         if np.any(self.x + h * v > self.hi) or np.any(self.x + h * v < self.lo):
             h = -h  # step inward (a state at its bound)
-        samples = self.phi(self.x + h * v, self.p, seed=self.base.seed).samples
+        samples = self.phi(self.x + h * v, self.p, seed=self.base.seed,
+                           realizations=self.base.realizations).samples
         self.steps += 1
         return (samples - self.base.samples) / h
 

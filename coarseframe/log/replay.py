@@ -110,7 +110,8 @@ class ReplayTimestepper(CoarseTimestepper):
         self.simulated = 0
         """Steps simulated after the recorded ones ran out."""
 
-    def _run(self, x: Vector, p: float, horizon: float, seed: Seed) -> NDArray[np.float64]:
+    def _run(self, x: Vector, p: float, horizon: float, seed: Seed, count: int
+             ) -> NDArray[np.float64]:
         if self.calls in self.failed:
             failed = self.failed[self.calls]
             problems = _differences(failed, x, p, horizon, seed)
@@ -121,9 +122,9 @@ class ReplayTimestepper(CoarseTimestepper):
         if self.served < len(self.recorded):
             step = self.recorded[self.served]
             problems = _differences(step, x, p, horizon, seed)
-            if step.samples.shape != (self.realizations, self.dim):
+            if step.samples.shape != (count, self.dim):
                 problems.append(f"samples of shape {step.samples.shape} recorded, "
-                                f"{(self.realizations, self.dim)} expected")
+                                f"{(count, self.dim)} expected")
             if problems:
                 raise LogError(f"replay diverged at coarse step {self.served + 1}: "
                                + "; ".join(problems))
@@ -131,7 +132,7 @@ class ReplayTimestepper(CoarseTimestepper):
             return np.array(step.samples)
         if self.live:
             self.simulated += 1
-            return super()._run(x, p, horizon, seed)
+            return super()._run(x, p, horizon, seed, count)
         if self.failure is not None:
             raise SimulatorError(self.failure)
         if self.interrupted:
