@@ -8,7 +8,7 @@ beyond 2 and almost none beyond 3, and the 2-sigma fold intervals cover the ODE 
 against their noise, which the per-fold z-scores show).
 
     python benchmarks/seed_study.py [--sites 40000] [--seeds 8] [--continuator feedback]
-        [--continuator-option loop_fit=true]
+        [--continuator-option loop_fit=true] [--continuator-option adaptive_ensemble=true]
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ def main() -> None:
     fold_z: list[float] = []
     missing = 0
     steps: list[int] = []
+    runs = 0
     started = time.perf_counter()
     for seed in range(1, args.seeds + 1):
         config = TraceConfig(model="no-oxidation-kmc", model_params={"sites": args.sites},
@@ -66,6 +67,7 @@ def main() -> None:
         branch = run_trace(config, registry=registry)
         scores += z_scores(ode, branch)
         steps += [pt.coarse_steps for pt in branch.points[2:]]
+        runs += branch.realization_runs
         folds = sorted(branch.folds, key=lambda f: -f.p)
         missing += max(0, len(FOLDS_KR) - len(folds))
         for fold, exact in zip(folds, FOLDS_KR, strict=False):
@@ -79,7 +81,7 @@ def main() -> None:
           f"{time.perf_counter() - started:.0f} s:")
     print(f"  points: {z.size}, z-score mean {z.mean():+.2f}, sd {z.std(ddof=1):.2f}, "
           f"|z| > 2: {np.mean(np.abs(z) > 2):.1%}, |z| > 3: {int(np.sum(np.abs(z) > 3))}, "
-          f"{np.mean(steps):.2f} coarse steps per point")
+          f"{np.mean(steps):.2f} coarse steps per point, {runs} realization-runs in all")
     print(f"  folds: {fz.size} found ({missing} missing), z mean {fz.mean():+.2f}, "
           f"sd {fz.std(ddof=1):.2f}, 2-sigma coverage {np.mean(np.abs(fz) <= 2):.0%}")
 

@@ -7,11 +7,14 @@ Also times the ODE trace (target: under a second on one core).
 
     python benchmarks/trace_kmc.py [--sites 640000] [--seed 1] [--json results.json]
         [--estimator-option one_sided=auto] [--continuator-option loop_fit=true]
+        [--continuator-option adaptive_ensemble=true]
 
 ``--estimator-option`` sets an option of the ``finite-difference`` estimator of the KMC
 traces, e.g. ``one_sided=auto``: forward differences, the default before log format 4;
 ``--continuator-option`` one of both continuators' options in the KMC traces, e.g.
-``loop_fit=true`` (``benchmarks/loop_reuse.md``).
+``loop_fit=true`` (``benchmarks/loop_reuse.md``) or ``adaptive_ensemble=true``
+(``benchmarks/adaptive_ensemble.md``). Realization-runs (each coarse step's ensemble size,
+summed) are the machine-independent work figure.
 """
 
 from __future__ import annotations
@@ -60,9 +63,11 @@ def summary(name: str, seconds: float, branch, step_seconds: float, ode) -> dict
     per_point = float(np.mean([pt.coarse_steps for pt in points]))
     folds = [(f.p, f.p_stderr) for f in branch.folds]
     worst = off_the_ode_curve(ode, branch)
+    runs = float(np.mean([pt.realization_runs for pt in points]))
     print(f"  {name:9s} {seconds:7.1f} s = {seconds / step_seconds:6.0f} coarse-step times, "
           f"{len(branch.points)} points, {per_point:.2f} coarse steps/point "
-          f"({branch.coarse_steps} in all), {branch.rejected_steps} rejected, "
+          f"({branch.coarse_steps} in all), {runs:.0f} realization-runs/point "
+          f"({branch.realization_runs} in all), {branch.rejected_steps} rejected, "
           f"stop: {branch.stop_reason}, farthest point {worst:.1f} sigma off the ODE curve")
     for (p, se), exact in zip(folds, FOLDS_KR, strict=False):
         # the ODE values are known to 9 decimals: sigmas only mean something above that
@@ -71,7 +76,8 @@ def summary(name: str, seconds: float, branch, step_seconds: float, ode) -> dict
               f"{(p - exact) / exact:+.1e} relative{sigmas})")
     return {"seconds": seconds, "points": len(branch.points), "steps_per_point": per_point,
             "max_sigma_off_ode": worst,
-            "coarse_steps": branch.coarse_steps, "folds": folds,
+            "coarse_steps": branch.coarse_steps, "realization_runs": branch.realization_runs,
+            "realization_runs_per_point": runs, "folds": folds,
             "stop_reason": branch.stop_reason}
 
 

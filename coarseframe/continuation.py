@@ -531,6 +531,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             reason, message = "p_range", (f"{phi.model.parameter} reached the end of p_range "
                                           f"[{lo}, {hi}]")
             break
+        # a step shortened at the end of p_range needs the noise of its own length
+        phi.ensemble = driver.ensemble_size(points[-1], measured_with, arc)
         predictor = scaling.to_physical(arc.predictor)
         before, runs = phi.calls, phi.runs
         iterations = 0
