@@ -200,9 +200,10 @@ class ContinuationConfig:
     ensemble_noise: float = bounded(
         0.01, 0.0, 1.0, lo_open=True,
         doc="adaptive_ensemble: a point's standard error (norm over its coordinates, scaled "
-            "units) aimed at, as a fraction of the step; below 1/50 of the step_max the scales' "
-            "noise floors do not bind (30 point errors, about 50 for a coarse step's), so the "
-            "steps stay those the branch's curvature sets")
+            "units) aimed at, as a fraction of the step; with ensemble_noise * step_max "
+            "below 1/30 (the scales' noise floor: 30 point errors) the aim never makes the "
+            "noise set the scales, and where it already does (a coordinate the branch hardly "
+            "moves) every realization runs")
     ensemble_min: int = bounded(10, 2, math.inf, integer=True,
                                 doc="adaptive_ensemble: fewest realizations an arc runs")
     realization_budget: int = bounded(
@@ -290,14 +291,24 @@ class _Driver:
     def ensemble_size(self, last: BranchPoint, measured_with: int, arc: Arc) -> int:
         """Realizations for ``arc`` (``adaptive_ensemble``): the last point's standard error,
         measured with ``measured_with`` realizations and scaled like 1/sqrt(n), brought to
-        ``ensemble_noise`` of the arc's step; all of them for exact models or when off."""
+        ``ensemble_noise`` of the arc's step; all of them for exact models or when off.
+
+        The error is taken in the arc's own scales. Where a coordinate's scale is its noise
+        floor (the branch moves it by less than 30 point errors: a flat stretch, weak
+        authority), its scaled error stays about 1/30 whatever the ensemble, above the aim
+        for ``ensemble_noise`` * ``step_max`` < 1/30, so such stretches run every
+        realization: counting only the coordinates the branch moves let the noise of the
+        others make spurious folds on the upper branch at 40,000 sites."""
         phi, config = self.phi, self.config
         if not (config.adaptive_ensemble and phi.stochastic):
             return phi.realizations
         stderr = np.sqrt(np.clip(np.diag(last.z_covariance), 0, None))
         noise = float(np.linalg.norm(arc.scaling.to_scaled(stderr)))
         wanted = math.ceil(measured_with * (noise / (config.ensemble_noise * arc.step)) ** 2)
-        return min(max(wanted, config.ensemble_min), phi.realizations)
+        size = min(max(wanted, config.ensemble_min), phi.realizations)
+        log.debug("ensemble of %d for step %.3g: the last point's noise %.3g with %d",
+                  size, arc.step, noise, measured_with)
+        return size
 
     def linearize(self, z: np.ndarray) -> Model:
         """The linear model at the physical point z = (x, p)."""

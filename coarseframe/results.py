@@ -438,8 +438,8 @@ class BranchPoint:
         tangent: unit branch direction (dx, dp), physical units, where it is not derived
             from A and B (slow-subspace points); empty otherwise.
         realization_runs: realizations simulated for this point, summed over its coarse
-            steps (the work an adaptive ensemble varies; 0 in logs from before format 8
-            recorded it).
+            steps (the work an adaptive ensemble varies; 0 in logs written before it was
+            counted).
     """
 
     x: NDArray[np.float64] = array_field()
@@ -522,7 +522,7 @@ def _stop_reason(instance: Any, attribute: attrs.Attribute, value: str) -> None:
 class Branch:
     """A traced branch: its points in order, the special points on it and why it stopped
     (``realization_runs``: the ensemble sizes of its coarse steps summed, after the start
-    as ``coarse_steps``; 0 in logs from before it was recorded)."""
+    as ``coarse_steps``; 0 in logs written before it was counted)."""
 
     model: str
     parameter: str

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from coarseframe.log import read_log
-from coarseframe.log.replay import check_replay, resume
+from coarseframe.log.replay import as_recorded, check_replay, resume
 
 
 def assert_replays_every_record(old_log: Path) -> None:
@@ -18,7 +18,8 @@ def assert_replays_every_record(old_log: Path) -> None:
 
 
 def assert_resumes_from_its_first_half(old_log: Path, tmp_path: Path) -> None:
-    """The log cut in the middle of its chunks resumes to the branch the whole log holds."""
+    """The log cut in the middle of its chunks resumes to the branch the whole log holds
+    (but for what the old format could not record, realization-runs)."""
     branch = read_log(old_log).records("stop")[-1].branch
     data = old_log.read_bytes()
     summary_start = int.from_bytes(data[-37:][9:17], "little")
@@ -26,4 +27,4 @@ def assert_resumes_from_its_first_half(old_log: Path, tmp_path: Path) -> None:
     half.write_bytes(data[:summary_start // 2])
     with pytest.warns(UserWarning, match="truncated"):
         cut = read_log(half)
-    assert resume(cut, tmp_path / "whole.mcap") == branch
+    assert as_recorded(resume(cut, tmp_path / "whole.mcap"), branch) == branch

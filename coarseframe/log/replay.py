@@ -44,11 +44,13 @@ from coarseframe.plugins import Registry
 from coarseframe.protocols import Designer, Timestepper, Vector
 from coarseframe.results import (
     Branch,
+    BranchPoint,
     CoarseStep,
     Design,
     FailedStep,
     Seed,
     SpecialPoint,
+    StepDecision,
     Stop,
 )
 from coarseframe.run import TraceConfig, blas_kernels, run_trace
@@ -234,18 +236,33 @@ def comparable(record: Any) -> Any:
 
 
 def as_recorded(new: Any, old: Any) -> Any:
-    """``new`` without what ``old`` could not record: format-1 logs have no special point
-    ``x_stderr`` (NaN once read), so a replay's is not compared against it."""
+    """``new`` without what ``old`` could not record, so that a replay's is not compared
+    against it: format-1 logs have no special point ``x_stderr`` (NaN once read), and logs
+    written before realization-runs were counted have none for points and branches (0)."""
     if isinstance(new, SpecialPoint) and isinstance(old, SpecialPoint) and \
             old.x_stderr.size and np.all(np.isnan(old.x_stderr)):
         return attrs.evolve(new, x_stderr=old.x_stderr)
-    if isinstance(new, Branch) and isinstance(old, Branch) and \
-            len(new.special_points) == len(old.special_points):
-        return attrs.evolve(new, special_points=[as_recorded(n, o) for n, o in zip(
-            new.special_points, old.special_points, strict=True)])
+    if isinstance(new, BranchPoint) and isinstance(old, BranchPoint) and \
+            old.realization_runs == 0:
+        return attrs.evolve(new, realization_runs=0)
+    if isinstance(new, StepDecision) and isinstance(old, StepDecision) and \
+            new.point is not None and old.point is not None:
+        return attrs.evolve(new, point=as_recorded(new.point, old.point))
+    if isinstance(new, Branch) and isinstance(old, Branch):
+        return attrs.evolve(
+            new, special_points=_each_as_recorded(new.special_points, old.special_points),
+            points=_each_as_recorded(new.points, old.points),
+            realization_runs=new.realization_runs if old.realization_runs else 0)
     if isinstance(new, Stop) and isinstance(old, Stop) and new.branch is not None:
         return attrs.evolve(new, branch=as_recorded(new.branch, old.branch))
     return new
+
+
+def _each_as_recorded(new: Sequence[Any], old: Sequence[Any]) -> Sequence[Any]:
+    """:func:`as_recorded` item by item where the two have as many items (else ``new``)."""
+    if len(new) != len(old):
+        return new
+    return [as_recorded(n, o) for n, o in zip(new, old, strict=True)]
 
 
 def mismatch(topic: str, recorded: Sequence[Any], replayed: Sequence[Any]) -> str | None:
