@@ -190,13 +190,13 @@ class ContinuationConfig:
                          "has to locate one (empty: the trace goes on)",
                   "accepted": "special-point kinds, comma-separated"})
     adaptive_ensemble: bool = switch(False, doc=(
-        "stochastic models: each arc (its estimate, corrector, point linearization and the "
-        "detectors' solves after it) runs the first n of the model's realizations, n chosen "
-        "so that the last point's standard error, scaled to n, would be ensemble_noise of "
-        "the step (scaled units): fewer on smooth stretches, more where steps shrink at "
-        "folds and where weak authority inflates p's error; within ensemble_min and the "
-        "model's realizations, its budget per coarse step (false: every coarse step runs "
-        "them all)"))
+        "stochastic models: each arc (its estimate, corrector and point linearization) "
+        "runs the first n of the model's realizations, n chosen so that the last point's "
+        "standard error, scaled to n, would be ensemble_noise of the step (scaled units): "
+        "fewer on smooth stretches, more where steps shrink at folds and where weak "
+        "authority inflates p's error; within ensemble_min and the model's realizations, "
+        "its budget per coarse step; a detector's extra solves choose theirs the same way "
+        "from their own, shorter, steps (false: every coarse step runs them all)"))
     ensemble_noise: float = bounded(
         0.01, 0.0, 1.0, lo_open=True,
         doc="adaptive_ensemble: a point's standard error (norm over its coordinates, scaled "
@@ -275,6 +275,9 @@ class _Driver:
         """The last point's model, updated by its loop's steps (``loop_fit``)."""
         self.fresh: tuple[np.ndarray, Linearization] | None = None
         """Where (physical z) the last fresh estimate of ``loop_fit`` was made, and it."""
+        self.measured: tuple[BranchPoint, int] | None = None
+        """The last accepted point and the ensemble size it was found with
+        (``adaptive_ensemble``)."""
         self.fastest: np.ndarray | None = None
         """The fastest each entry of (A, B) has changed per scaled unit between successive
         fresh estimates of ``loop_fit`` so far (:func:`~coarseframe.loopfit.change_rate`)."""
@@ -288,10 +291,12 @@ class _Driver:
         return Scaling.from_points(points, self.config.scale_window, noise, floors,
                                    self.config.rms_distance)
 
-    def ensemble_size(self, last: BranchPoint, measured_with: int, arc: Arc) -> int:
+    def ensemble_size(self, arc: Arc) -> int:
         """Realizations for ``arc`` (``adaptive_ensemble``): the last point's standard error,
-        measured with ``measured_with`` realizations and scaled like 1/sqrt(n), brought to
-        ``ensemble_noise`` of the arc's step; all of them for exact models or when off.
+        scaled like 1/sqrt(n) from the ensemble it was found with, brought to
+        ``ensemble_noise`` of the arc's step; all of them for exact models or when off. A
+        detector's arcs get theirs the same way: shorter steps (a fold's refinement), more
+        realizations.
 
         The error is taken in the arc's own scales. Where a coordinate's scale is its noise
         floor (the branch moves it by less than 30 point errors: a flat stretch, weak
@@ -300,8 +305,9 @@ class _Driver:
         realization: counting only the coordinates the branch moves let the noise of the
         others make spurious folds on the upper branch at 40,000 sites."""
         phi, config = self.phi, self.config
-        if not (config.adaptive_ensemble and phi.stochastic):
+        if not (config.adaptive_ensemble and phi.stochastic) or self.measured is None:
             return phi.realizations
+        last, measured_with = self.measured
         stderr = np.sqrt(np.clip(np.diag(last.z_covariance), 0, None))
         noise = float(np.linalg.norm(arc.scaling.to_scaled(stderr)))
         wanted = math.ceil(measured_with * (noise / (config.ensemble_noise * arc.step)) ** 2)
@@ -455,17 +461,21 @@ class _Driver:
     def solve(self, arc: Arc) -> BranchPoint | None:
         """The branch point on ``arc``, with the eigenvalues of a linearization at the point
         (a detector's extra points); None if the corrector does not settle."""
-        before, runs = self.phi.calls, self.phi.runs
         predictor = arc.scaling.to_physical(arc.predictor)
         lo, hi = self.phi.model.parameter_bounds
         if not lo <= predictor[-1] <= hi:  # an arc of a detector's choosing may leave them
             return None
-        _, correction = self.corrected(arc, predictor)
-        if not correction.success:
-            return None
-        model = self.at_point(correction, arc)
-        return make_point(correction, arc, model, self.phi.calls - before,
-                          self.phi.runs - runs)
+        phi, ensemble = self.phi, self.phi.ensemble
+        before, runs = phi.calls, phi.runs
+        phi.ensemble = self.ensemble_size(arc)
+        try:
+            _, correction = self.corrected(arc, predictor)
+            if not correction.success:
+                return None
+            model = self.at_point(correction, arc)
+            return make_point(correction, arc, model, phi.calls - before, phi.runs - runs)
+        finally:
+            phi.ensemble = ensemble
 
     def detect(self, points: Sequence[BranchPoint], noise: np.ndarray | None
                ) -> tuple[list[SpecialPoint], SimulatorError | None]:
@@ -519,8 +529,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
     """The last point, linearized at itself, whose tangent the retries of a rejected step
     follow (``retry_along_tangent``)."""
     calls_at_start, runs_at_start = phi.calls, phi.runs
-    measured_with = phi.realizations
-    """The ensemble size the last point was found with (the start's: all)."""
+    driver.measured = points[-1], phi.realizations
     reason, message = "max_points", STOP_REASONS["max_points"]
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
@@ -531,7 +540,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             break
         scaling = driver.scaling(points, noise)
         arc = Arc.through(points, step, scaling)
-        phi.ensemble = driver.ensemble_size(points[-1], measured_with, arc)
+        phi.ensemble = driver.ensemble_size(arc)
         if rejected and config.retry_along_tangent:
             retry_from = retry_from or driver.linearized_at(points[-1])
             direction = point_tangent(retry_from, scaling, arc.tangent)
@@ -543,7 +552,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                                           f"[{lo}, {hi}]")
             break
         # a step shortened at the end of p_range needs the noise of its own length
-        phi.ensemble = driver.ensemble_size(points[-1], measured_with, arc)
+        phi.ensemble = driver.ensemble_size(arc)
         predictor = scaling.to_physical(arc.predictor)
         before, runs = phi.calls, phi.runs
         iterations = 0
@@ -573,7 +582,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         if verdict is None:
             failures = 0
             points.append(point)
-            measured_with = phi.ensemble
+            driver.measured = point, phi.ensemble
             driver.chord = model if not phi.stochastic and (
                 config.chord and isinstance(model, LinearModel)
                 or config.slow_chord and isinstance(model, SlowModel)) else None
