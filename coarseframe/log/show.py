@@ -96,8 +96,9 @@ def rebuild_branch(run_log: RunLog, *, registry: Registry | None = None) -> Bran
     """The branch as far as a log's records go, whether or not the run finished.
 
     Points are the accepted ``branch_point`` records (starting points included), special points the
-    ``special_point`` records, ``rejected_steps`` counts the rejected attempts and ``coarse_steps`` the
-    coarse steps recorded after the last starting point. For a finished run this equals its
+    ``special_point`` records, ``rejected_steps`` counts the rejected attempts, ``coarse_steps`` the
+    coarse steps recorded after the last starting point and ``realization_runs`` their
+    ensembles' sizes. For a finished run this equals its
     final branch except for the stop reason, which is always :data:`INTERRUPTED`.
     """
     config = trace_config(run_log)
@@ -112,12 +113,13 @@ def rebuild_branch(run_log: RunLog, *, registry: Registry | None = None) -> Bran
                 last_start = entry.sequence
         elif not decision.accepted:
             rejected += 1
-    coarse_steps = 0 if last_start is None else sum(
-        1 for e in run_log.entries if e.topic == "coarse_step" and e.sequence > last_start)
+    steps = [] if last_start is None else [
+        e.record for e in run_log.entries if e.topic == "coarse_step" and e.sequence > last_start]
     special = [s for s in run_log.records("special_point") if isinstance(s, SpecialPoint)]
     return Branch(model=config.name, parameter=_parameter_name(config, registry), points=points,
-                  special_points=special, stop_reason=INTERRUPTED, coarse_steps=coarse_steps,
-                  rejected_steps=rejected, continuator=config.continuator)
+                  special_points=special, stop_reason=INTERRUPTED, coarse_steps=len(steps),
+                  rejected_steps=rejected, continuator=config.continuator,
+                  realization_runs=sum(step.realizations for step in steps))
 
 
 def branch_from_run_log(run_log: RunLog, *, registry: Registry | None = None) -> Branch:
