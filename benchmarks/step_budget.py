@@ -65,30 +65,47 @@ class Budget:
             self.arc.clear()
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sites", type=int, default=40_000)
+def budget_arguments(description: str, size: str, default: int, continuator: str,
+                     help: str = "") -> argparse.Namespace:
+    """A budget script's command line: the model's size, --seed, --continuator, --option."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument(size, type=int, default=default, help=help)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--continuator", default="feedback")
+    parser.add_argument("--continuator", default=continuator)
     parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                         help="a continuator option")
-    args = parser.parse_args()
-    logging.getLogger("coarseframe.jacobian").setLevel(logging.ERROR)
+    return parser.parse_args()
+
+
+def instrument(**methods: str) -> None:
+    """Wrap the driver's arc correction, detection and the named ``methods`` in phases."""
     driver = continuation._Driver
-    driver.corrected = phased("arc", driver.corrected)
-    driver.linearized_at = phased("own", driver.linearized_at)
-    driver.detect = phased("detect", driver.detect)
-    registry = Registry()
-    ode = registry.create("timestepper", "no-oxidation-ode")
-    config = TraceConfig(model="no-oxidation-kmc", model_params={"sites": args.sites},
-                         continuator=args.continuator,
-                         continuator_params={"p_range": (2.0, 30.0),
+    for method, name in {"corrected": "arc", "detect": "detect", **methods}.items():
+        setattr(driver, method, phased(name, getattr(driver, method)))
+
+
+def budget_trace(args: argparse.Namespace, model: str, params: dict[str, Any],
+                 p_range: tuple[float, float], budget: Any,
+                 registry: Registry | None = None) -> tuple[Any, float]:
+    """The trace the command line asks for, watched by ``budget``, and its wall time."""
+    config = TraceConfig(model=model, model_params=params, continuator=args.continuator,
+                         continuator_params={"p_range": p_range,
                                              **parse_assignments(args.option, "--option")},
                          seed=args.seed)
-    budget = Budget()
     started = time.perf_counter()
     branch = run_trace(config, registry=registry, observers=[budget])
-    seconds = time.perf_counter() - started
+    return branch, time.perf_counter() - started
+
+
+def main() -> None:
+    args = budget_arguments(__doc__.splitlines()[0], "--sites", 40_000, "feedback")
+    logging.getLogger("coarseframe.jacobian").setLevel(logging.ERROR)
+    instrument(linearized_at="own")
+    registry = Registry()
+    ode = registry.create("timestepper", "no-oxidation-ode")
+    budget = Budget()
+    branch, seconds = budget_trace(args, "no-oxidation-kmc", {"sites": args.sites},
+                                   (2.0, 30.0), budget, registry)
     n = len(branch.points) - 2
     print(f"{args.continuator} {' '.join(args.option)} at {args.sites} sites, seed "
           f"{args.seed}: {seconds:.0f} s, {len(branch.points)} points, "

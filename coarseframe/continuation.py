@@ -154,6 +154,11 @@ class ContinuationConfig:
         "last point's slow linearization (its basis, image and B), carried to the "
         "predictor, instead of a fresh one there (after a rejected step, or where the "
         "carried model stalls, it gets one)"))
+    slow_retry_chord: bool = switch(True, doc=(
+        "with slow_chord: the retries of a rejected step start from the last point's slow "
+        "linearization too (made at that point itself, it is not what failed, the step's "
+        "length is), not from a fresh estimate at each shorter step's predictor (false: "
+        "fresh ones, as before log format 9)"))
     retry_along_tangent: bool = switch(True, doc=(
         "after a rejected step, the next tries leave the last point along its branch "
         "tangent, not the secant (a stochastic model's from a linearization at the point "
@@ -313,7 +318,7 @@ class _Driver:
             return model, self.correct(arc, model)
         carried = self.chord.carried_to(self.phi(z[:-1], float(z[-1])))
         correction = self.correct(arc, carried)
-        if correction.success:
+        if correction.success or not correction.refresh:
             return carried, correction
         base = carried.base
         model = self._estimate(self.stages.linearizer, base.x, base.p, base)
@@ -532,7 +537,9 @@ def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: S
             rejected, retry_from = False, None
             continue
         spent = phi.calls - before
-        driver.chord = driver.fit = None  # the model may be what failed: a fresh estimate
+        if not (config.slow_retry_chord and isinstance(driver.chord, SlowModel)):
+            driver.chord = None  # the model may be what failed: a fresh estimate
+        driver.fit = None
         rejections += 1
         rejected = True
         broadcast.notify("branch_point", StepDecision(

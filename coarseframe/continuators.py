@@ -309,17 +309,24 @@ class NewtonContinuator(ArclengthContinuator):
     with Jacobians estimated at each predictor."""
 
     krylov: int = bounded(
-        3, 0, 50, integer=True,
+        6, 0, 50, integer=True,
         doc="exact models on the slow subspace: most Jacobian-vector products (one coarse "
             "step each) that refine a Newton-Picard step, by GMRES preconditioned with the "
             "slow model, where a non-normal A couples the basis's complement into the slow "
-            "coordinates (0: plain Newton-Picard)")
+            "coordinates (0: plain Newton-Picard; 3 before log format 9)")
     krylov_tolerance: float = bounded(
         0.01, 0.0, 1.0, lo_open=True, hi_open=True,
         doc="the refinement stops once the linearized residual is this fraction of the "
             "residual")
+    refresh_diverged: bool = switch(False, doc=(
+        "exact models on the slow subspace: where the carried slow model's iteration "
+        "diverges (leaves the parameter's range or the arc, or stalls with grown residuals), "
+        "a fresh estimate at the predictor gets its own try (false: only where it converged "
+        "too slowly; a diverging one is the step overshooting out of the linear regime, and "
+        "a fresh model made at the same predictor diverges the same way, so the step is "
+        "shortened instead; true as before log format 9)"))
 
     kind = "newton"
 
     def corrector(self) -> Corrector:
-        return NewtonCorrector(self.krylov, self.krylov_tolerance)
+        return NewtonCorrector(self.krylov, self.krylov_tolerance, self.refresh_diverged)

@@ -168,6 +168,9 @@ class Correction:
     history: tuple[LoopIteration, ...] = ()
     last_step: CoarseStep | None = None
     """The coarse step of the last iteration (a base for the linearization at the point)."""
+    refresh: bool = True
+    """Whether a failed carried model's arc is worth a fresh model's try at the predictor
+    (:meth:`~coarseframe.continuation._Driver.corrected`)."""
 
 
 class Corrector(Protocol):
@@ -312,10 +315,20 @@ class CorrectorRun:
         their own rate)."""
         if not self.model.carried or len(self.history) < 3 or self.history[-1].noisy:
             return False
-        sizes = [float(np.linalg.norm(np.append((it.y - it.z[:-1]) / it.y_stderr,
-                                                it.g / it.g_noise)))
-                 for it in self.history[-3:]]
+        sizes = self._sizes()
         return sizes[2] > max(0.25, expected) * sizes[0]
+
+    def _sizes(self) -> list[float]:
+        """The last three iterates' residuals, in floor units (:meth:`stalled`)."""
+        return [float(np.linalg.norm(np.append((it.y - it.z[:-1]) / it.y_stderr,
+                                               it.g / it.g_noise)))
+                for it in self.history[-3:]]
+
+    def grown(self) -> bool:
+        """Whether the residuals of a :meth:`stalled` iteration grew over its last two
+        iterations (it diverged, rather than converging slowly)."""
+        sizes = self._sizes()
+        return sizes[2] > sizes[0]
 
     def _broyden(self) -> None:
         """Update of J's [A - I, B] rows from the last move (Broyden's rank-one rule) or, with
@@ -360,9 +373,9 @@ class CorrectorRun:
         return Correction(True, "settled", len(self.loop), self.calls, z,
                           settled.covariance, tuple(self.loop), self.last_step)
 
-    def failure(self, message: str) -> Correction:
+    def failure(self, message: str, refresh: bool = True) -> Correction:
         return Correction(False, message, len(self.loop), self.calls, history=tuple(self.loop),
-                          last_step=self.last_step)
+                          last_step=self.last_step, refresh=refresh)
 
     def out_of_range(self, z: Vector) -> str | None:
         """Why the scaled point z is not worth evaluating, or None: p outside its bounds, or

@@ -31,10 +31,14 @@ class NewtonCorrector:
     """Chord-Newton iteration on the augmented fixed-point equations; on a slow-subspace model
     of an exact timestepper, each Newton-Picard step is refined by up to ``krylov``
     Jacobian-vector products at the iterate (:func:`~coarseframe.reduced.krylov_step`,
-    until the linearized residual is within ``krylov_tolerance`` of the residual)."""
+    until the linearized residual is within ``krylov_tolerance`` of the residual). A carried
+    slow model whose iteration diverges (leaves the arc's range, or stalls with grown
+    residuals) asks for no fresh model unless ``refresh_diverged``
+    (:attr:`~coarseframe.correct.Correction.refresh`)."""
 
     krylov: int = 0
     krylov_tolerance: float = 0.01
+    refresh_diverged: bool = True
 
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,
                 max_iterations: int, observers: Broadcast) -> Correction:
@@ -44,12 +48,15 @@ class NewtonCorrector:
             return Correction(False, "augmented Jacobian is singular at the predictor", 0, 0)
         z = arc.predictor
         last = None
+        # a carried slow model's diverging iteration asks for no fresh model
+        diverging = not self.refresh_diverged and model.carried and isinstance(model, SlowModel)
         for _ in range(max_iterations):
             iterate, settled = track.step(z)
             if settled is not None:
                 return track.success(settled)
             if track.stalled():
-                return track.failure("the carried model converges too slowly")
+                return track.failure("the carried model converges too slowly",
+                                     refresh=not (diverging and track.grown()))
             F = np.append(iterate.y - z[:-1], iterate.g)
             if track.J is not None:  # dense: the chord or the carried, Broyden-updated, J
                 z = z - np.linalg.solve(track.J, F)
@@ -64,5 +71,5 @@ class NewtonCorrector:
                                      self.krylov_tolerance) if exact else J.solve(F))
             problem = track.out_of_range(z)
             if problem:
-                return track.failure(f"Newton diverged: {problem}")
+                return track.failure(f"Newton diverged: {problem}", refresh=not diverging)
         return track.failure(f"Newton did not settle in {max_iterations} iterations")

@@ -81,7 +81,7 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
         "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
-    assert record(config, 8) == config
+    assert record(config, 9) == config
 
 
 def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap() -> None:
@@ -100,7 +100,8 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
     assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
-        "max_point_noise": 0.0, "reuse_point_linearizations": False}
+        "max_point_noise": 0.0, "reuse_point_linearizations": False,
+                                          "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
     assert (read["estimator"]["name"], read["estimator"]["params"]) == (
         "slow-subspace", {"max_step": 0.0})
     named = {**config, "estimator": {TYPE_KEY: "coarseframe.run:Choice",
@@ -121,12 +122,12 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"step": 0.5, "reuse_point_linearizations": False,
+    assert read["continuator_params"] == {"step": 0.5, "reuse_point_linearizations": False, "slow_retry_chord": False,
                                           "noisy_lqr": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refine_by_points": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
-    assert record(config, 8) == config
+    assert record(config, 9) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 6) == other
 
@@ -146,13 +147,14 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
-    assert read["continuator_params"] == config["continuator_params"]
+    assert read["continuator_params"] == {**config["continuator_params"], "krylov": 3,
+                                          "refresh_diverged": True, "slow_retry_chord": False}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
     assert record(chosen, 7)["detectors"][0]["params"] == {
         "solve_crossing": True, "relinearize": False, "position_noise": False,
         "angle_interpolation": False}
-    assert record(config, 8) == config
+    assert record(config, 9) == config
 
 
 def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None:
@@ -170,7 +172,7 @@ def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None
     assert record(chosen, 6)["continuator_params"]["noisy_lqr"] is True
     newton = {**config, "continuator": "newton"}
     assert "noisy_lqr" not in record(newton, 6)["continuator_params"]
-    assert record(config, 8) == config
+    assert record(config, 9) == config
     assert "noisy_lqr" in record(config, 2)["continuator_params"]
 
 
@@ -180,3 +182,23 @@ def test_the_format_2_kmc_configuration_names_pole_placement(old_log: Path) -> N
     config = read_log(old_log).records("config")[0]
     assert config.continuator == "feedback"
     assert config.continuator_params["noisy_lqr"] is False
+
+
+def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
+    """Format 9 refined a slow-subspace Newton-Picard step by up to 6 products (``krylov``),
+    shortened the step where a carried slow model diverged (``refresh_diverged``) and kept
+    the last point's slow model for a rejected step's retries (``slow_retry_chord``): a
+    format-8 config gets the values that redo what it ran (``newton``'s options only for
+    ``newton``); its own settings stay, and today's configs are left alone."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
+              "continuator": "newton", "continuator_params": {"krylov": 4}}
+    assert record(config, 8)["continuator_params"] == {
+        "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False}
+    feedback = {**config, "continuator": "feedback", "continuator_params": {}}
+    assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False}
+    assert record(config, 9) == config
+    other = {**config, "continuator": "my-plugin-continuator"}
+    assert record(other, 8) == other

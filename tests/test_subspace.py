@@ -338,13 +338,14 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     assert old.continuator_params == {"slow_chord": False, "krylov": 0,
                                       "retry_along_tangent": False, "refuse_jumps": False,
                                       "detector_retries": False,
-        "max_point_noise": 0.0, "reuse_point_linearizations": False}
+        "max_point_noise": 0.0, "reuse_point_linearizations": False,
+        "refresh_diverged": True, "slow_retry_chord": False}
     assert [(d.name, d.params) for d in old.detectors] == [
         ("fold", {"refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False})]
-    assert upgrade.record(serialize.to_jsonable(config), 8) == serialize.to_jsonable(config)
+    assert upgrade.record(serialize.to_jsonable(config), 9) == serialize.to_jsonable(config)
 
 
 def test_krylov_step_recovers_the_newton_step_a_non_normal_coupling_spoils() -> None:
@@ -380,3 +381,61 @@ def test_krylov_step_recovers_the_newton_step_a_non_normal_coupling_spoils() -> 
     # the coupling has rank 2: three products leave the forward differences' own error,
     # sqrt(eps) |J| |d| ~ 1e-5 |d| per product, amplified by the solve
     assert np.linalg.norm(refined - newton) < 1e-2 * np.linalg.norm(newton)
+
+
+def test_a_carried_slow_models_diverging_newton_asks_for_no_fresh_model() -> None:
+    """A step too long for the carried slow model (across the fold of ``slow-fast``) makes
+    Newton-Picard's residuals grow: the correction says a fresh model is not worth a try
+    (``refresh``), unless ``refresh_diverged``; a shorter step settles. A model made at the
+    predictor itself may always be retried (it is not carried)."""
+    from coarseframe.continuation import ContinuationConfig
+    from coarseframe.correct import linear_model
+    from coarseframe.newton import NewtonCorrector
+    from coarseframe.observe import Broadcast
+
+    model = SlowFast()
+    x, p = model.steady(-1.2)
+    z1 = np.append(x, p)
+    tangent = np.zeros(z1.size)
+    tangent[0], tangent[-1] = 0.2, 1.0
+    rule = ContinuationConfig().rule
+    with CoarseTimestepper(model, seed=1) as phi:
+        slow = linear_model(SlowSubspace(), phi, x, p, Broadcast([]))
+        outcomes = {}
+        for step in (0.5, 2.0):
+            arc = Arc(z1, tangent / np.linalg.norm(tangent), step, Scaling(np.ones(z1.size)))
+            predictor = arc.predictor
+            carried = slow.carried_to(phi(predictor[:-1], float(predictor[-1])))
+            for refresh in (False, True):
+                outcomes[step, refresh] = NewtonCorrector(6, 0.01, refresh).correct(
+                    phi, arc, carried, rule, 40, Broadcast([]))
+    assert outcomes[0.5, False].success and outcomes[0.5, True].success
+    assert not outcomes[2.0, False].success and not outcomes[2.0, False].refresh
+    assert not outcomes[2.0, True].success and outcomes[2.0, True].refresh
+
+
+def test_a_rejected_steps_retries_keep_the_last_points_slow_model(registry: Registry) -> None:
+    """The slow-fast trace rejects 4 steps: with ``slow_retry_chord`` (the default) their
+    retries start from the last point's slow model instead of a fresh estimate each, so
+    the trace makes 4 fewer estimates, spends fewer coarse steps, and finds the same folds."""
+    class Estimates:
+        def __init__(self) -> None:
+            self.count = 0
+
+        def notify(self, topic: str, record: object) -> None:
+            self.count += topic == "estimate"
+
+    runs = {}
+    for retry in (True, False):
+        counted = Estimates()
+        config = TraceConfig(model="slow-fast", continuator="newton", seed=1,
+                             continuator_params={"p_range": (-0.8, 0.8),
+                                                 "slow_retry_chord": retry},
+                             start=_start(SlowFast()))
+        runs[retry] = run_trace(config, registry=registry, observers=[counted]), counted.count
+    (kept, kept_estimates), (fresh, fresh_estimates) = runs[True], runs[False]
+    assert kept.rejected_steps == fresh.rejected_steps == 4
+    assert kept_estimates == fresh_estimates - 4
+    assert kept.coarse_steps < fresh.coarse_steps
+    np.testing.assert_allclose(sorted(f.p for f in kept.folds),
+                               sorted(f.p for f in fresh.folds), rtol=1e-9)

@@ -15,7 +15,7 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 8
+FORMAT_VERSION = 9
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
@@ -34,7 +34,10 @@ poles are given (``noisy_lqr``), several runs in one log, each from its ``config
 (the two-parameter commands' trace and curves, after a ``Command`` record), and a config's
 ``curve`` (the timestepper is a two-parameter curve's map); 8: a start's ``polish`` (known
 points solved by coarse Newton first, on the run's timestepper), and the fold sweep's log:
-its branch and local traces as runs, its own records on topic ``sweep``
+its branch and local traces as runs, its own records on topic ``sweep``; 9: slow-subspace
+Newton traces refine each step by up to 6 Jacobian-vector products (``krylov``), a carried
+slow model's diverging iteration gets no fresh retry (``refresh_diverged``), a rejected
+step's retries keep the last point's slow model (``slow_retry_chord``)
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

@@ -1,5 +1,11 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 9 (:func:`_format_8`): a ``newton`` trace on the slow subspace refines each
+Newton-Picard step by up to 6 Jacobian-vector products (``krylov``, 3 before) and, where the
+carried slow model's iteration diverges, shortens the step without a fresh model's try
+(``refresh_diverged``); the retries of a rejected step start from the last point's slow model
+(``slow_retry_chord``).
+
 Format 8 (:func:`_format_7`): the Hopf detector solves one more point at an exact model's
 located crossing, whose pair gives the frequency and, where it is real, shows the crossing
 a neutral saddle (``solve_crossing``).
@@ -141,6 +147,26 @@ def _format_7(data: Any) -> Any:
     return {**data, "detectors": _detectors_with(data, {"hopf": _FORMAT_7_HOPF})}
 
 
+_FORMAT_8_CONTINUATION = {"slow_retry_chord": False}
+"""Continuation option added with format 9, at the value that redoes what format 8 did."""
+
+_FORMAT_8_NEWTON = {"krylov": 3, "refresh_diverged": True}
+"""``newton`` options added or changed with format 9, at the values format 8 ran."""
+
+
+def _format_8(data: Any) -> Any:
+    """A config of format 8 or older refined a slow-subspace Newton-Picard step by at most 3
+    products, tried a fresh slow model wherever the carried one failed and made fresh ones
+    for a rejected step's retries: its continuator says so explicitly (its own settings
+    stay)."""
+    if not _arclength_config(data):
+        return data
+    options = {**_FORMAT_8_CONTINUATION,
+               **(_FORMAT_8_NEWTON if data.get("continuator") == "newton" else {})}
+    return {**data, "continuator_params": {**options,
+                                           **(data.get("continuator_params") or {})}}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -155,7 +181,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_5(data)
     if version < 7:
         data = _format_6(data)
-    return _format_7(data) if version < 8 else data
+    if version < 8:
+        data = _format_7(data)
+    return _format_8(data) if version < 9 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
