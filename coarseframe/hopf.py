@@ -103,34 +103,74 @@ def _pair(point: BranchPoint, reference: complex | None) -> Pair | None:
     """The point's leading complex pair; without one, the two real multipliers nearest
     ``reference`` (the other end's complex pair), when their product is positive."""
     mu = leading_pair(point)
-    noisy = bool(point.A.size and np.any(point.A_stderr > 0))
-    if mu is not None:
-        stderr = angle_stderr = 0.0
-        if noisy:  # first order: d|mu| = Re(conj(mu) d mu) / |mu|, d arg mu = Im(...) / |mu|^2
-            turned = np.conj(mu) * _sensitivities(point, np.array([mu]))[0]
-            stderr, angle_stderr = (float(np.sqrt(np.sum((g * point.A_stderr.ravel()) ** 2)))
-                                    for g in (turned.real / abs(mu), turned.imag / abs(mu) ** 2))
-        return Pair(mu, stderr, True, angle_stderr)
+    return _real_pair(point, reference) if mu is None else _complex_pair(point, mu)
+
+
+def _complex_pair(point: BranchPoint, mu: complex) -> Pair:
+    """The point's complex pair ``mu`` (positive imaginary part), with its noise."""
+    stderr = angle_stderr = 0.0
+    if point.A.size and np.any(point.A_stderr > 0):
+        # first order: d|mu| = Re(conj(mu) d mu) / |mu|, d arg mu = Im(...) / |mu|^2
+        turned = np.conj(mu) * _sensitivities(point, np.array([mu]))[0]
+        stderr, angle_stderr = (float(np.sqrt(np.sum((g * point.A_stderr.ravel()) ** 2)))
+                                for g in (turned.real / abs(mu), turned.imag / abs(mu) ** 2))
+    return Pair(mu, stderr, True, angle_stderr)
+
+
+def _real_pair(point: BranchPoint, reference: complex | None) -> Pair | None:
+    """The two real multipliers nearest ``reference``, when their product is positive."""
     real = point.multipliers.real
     if reference is None or real.size < 2:
         return None
     a, b = real[np.argsort(np.abs(real - reference))[:2]]
+    return _collided(point, float(a), float(b))
+
+
+def _collided(point: BranchPoint, a: float, b: float) -> Pair | None:
+    """The real pair a, b as a pair of modulus sqrt(ab) (None for ab <= 0), with its noise."""
     if a * b <= 0:
         return None
     modulus = math.sqrt(a * b)
     stderr = 0.0
-    if noisy:  # d sqrt(ab) = (b da + a db) / (2 sqrt(ab))
+    if point.A.size and np.any(point.A_stderr > 0):  # d sqrt(ab) = (b da + a db) / (2 sqrt(ab))
         da, db = _sensitivities(point, np.array([a, b], dtype=np.complex128)).real
         gradient = (b * da + a * db) / (2 * modulus)
         stderr = float(np.sqrt(np.sum((gradient * point.A_stderr.ravel()) ** 2)))
     return Pair(complex(modulus), stderr, False)
 
 
-def _pairs(first: BranchPoint, second: BranchPoint, *,
-           real_pairs: bool = True) -> tuple[Pair | None, Pair | None]:
+def _continuation(point: BranchPoint, reference: complex, real_pairs: bool) -> Pair | None:
+    """The point's pair that continues another point's complex pair ``reference``: the
+    complex pair nearest to it or, where a real multiplier a is nearer (and with
+    ``real_pairs``), the real pair a, b it collided into, b the real multiplier that best
+    keeps the pair's sum 2 Re(mu) and product |mu|^2 (the coefficients of its factor of the
+    characteristic polynomial, continuous through the collision)."""
+    mu = point.multipliers
+    index = int(np.argmin(np.abs(mu.real + 1j * np.abs(mu.imag) - reference)))
+    nearest = mu[index]
+    if abs(nearest.imag) > 1e-12 * max(1.0, abs(nearest)):
+        return _complex_pair(point, complex(nearest.real, abs(nearest.imag)))
+    if not real_pairs:
+        return _pair(point, None)
+    real = np.abs(mu.imag) <= 1e-12 * np.maximum(1.0, np.abs(mu))
+    real[index] = False
+    if not np.any(real):
+        return None
+    a, others = float(nearest.real), mu[real].real
+    b = others[np.argmin(np.abs(a + others - 2 * reference.real)
+                         + np.abs(a * others - abs(reference) ** 2))]
+    return _collided(point, a, float(b))
+
+
+def _pairs(first: BranchPoint, second: BranchPoint, *, real_pairs: bool = True,
+           continued: bool = False) -> tuple[Pair | None, Pair | None]:
     """The two points' pairs: a real pair only opposite a complex one (and with
-    ``real_pairs``), continued from it."""
+    ``real_pairs``), continued from it; with ``continued``, the second point's pair is the
+    one continuing the first's leading pair (:func:`_continuation`), not its own leading
+    one, where the first has a complex pair."""
     mu = [leading_pair(first), leading_pair(second)]
+    if continued and mu[0] is not None:
+        return _pair(first, None), _continuation(second, mu[0], real_pairs)
     if not real_pairs or None not in mu:
         return _pair(first, None), _pair(second, None)
     return _pair(first, mu[1]), _pair(second, mu[0])
@@ -149,13 +189,14 @@ def _side(pair: Pair | None) -> int:
 
 
 def crosses_circle(first: BranchPoint, second: BranchPoint, counted: bool = True, *,
-                   real_pairs: bool = True) -> bool:
+                   real_pairs: bool = True, continued: bool = False) -> bool:
     """Whether a complex pair crossed the unit circle between two points, beyond the noise.
 
     With ``counted``, the number of multipliers outside the circle must change too: where a
     complex pair outside it meets on the real axis (near a fold, say) the leading pair's
     |mu| - 1 jumps from + to the next pair's - although nothing crossed the circle."""
-    a, b = (_side(pair) for pair in _pairs(first, second, real_pairs=real_pairs))
+    a, b = (_side(pair) for pair in _pairs(first, second, real_pairs=real_pairs,
+                                           continued=continued))
     if not (a != 0 and b != 0 and a != b):
         return False
     return not counted or _outside(first) != _outside(second)
@@ -330,6 +371,13 @@ class HopfDetector:
         "a crossing also changes the number of multipliers outside the unit circle "
         "(false: the leading pair's |mu| - 1 changing sign is enough, which a complex pair "
         "that turns into two real multipliers outside the circle mimics)"))
+    continued: bool = switch(True, doc=(
+        "a bracket's far end is judged by the pair that continues the near end's leading "
+        "one (its complex pair nearest to it or, where a real multiplier is nearer, the "
+        "real pair it collided into), not by its own leading pair: where a pair outside the "
+        "circle meets on the real axis at a fold, the far end's leading pair is another, "
+        "inside, and no pair crossed (false: the far end's leading pair, as before log "
+        "format 9)"))
     illinois: bool = switch(True, doc=(
         "an end of the bracket kept twice in a row has its |mu| - 1 halved in the next "
         "interpolation (the Illinois rule: the bracket closes from both sides, "
@@ -372,7 +420,8 @@ class HopfDetector:
         newest = points[-1]
         for index in range(len(points) - 2, -1, -1):
             sides = [_side(pair) for pair in _pairs(points[index], newest,
-                                                      real_pairs=self.real_pairs)]
+                                                      real_pairs=self.real_pairs,
+                                                      continued=self.continued)]
             if sides[1] == 0:
                 return None
             if sides[0] != 0:
@@ -395,7 +444,8 @@ class HopfDetector:
         for index in range(len(points) - 2, max(start - 1, 0) - 1, -1):
             candidate = context.relinearized(points[index])
             sides = [_side(pair) for pair in _pairs(candidate, nearest,
-                                                      real_pairs=self.real_pairs)]
+                                                      real_pairs=self.real_pairs,
+                                                      continued=self.continued)]
             if sides[1] == 0:
                 return None
             if sides[0] == 0:
@@ -423,7 +473,7 @@ class HopfDetector:
                 return []
             start, left, right = confirmed
         budget = self.refinements if noisy else self.exact_refinements
-        pairs = _pairs(left, right, real_pairs=self.real_pairs)
+        pairs = _pairs(left, right, real_pairs=self.real_pairs, continued=self.continued)
         change = math.inf
         z, _ = _located(left, right, pairs)
         weights, kept = [1.0, 1.0], -1
@@ -431,9 +481,11 @@ class HopfDetector:
             inner = context.solve_between(left, right, _fraction(pairs, tuple(weights)))
             if inner is None:
                 break
-            if crosses_circle(left, inner, self.counted, real_pairs=self.real_pairs):
+            if crosses_circle(left, inner, self.counted, real_pairs=self.real_pairs,
+                              continued=self.continued):
                 right, end = inner, 0
-            elif crosses_circle(inner, right, self.counted, real_pairs=self.real_pairs):
+            elif crosses_circle(inner, right, self.counted, real_pairs=self.real_pairs,
+                                continued=self.continued):
                 left, end = inner, 1
             else:
                 break
@@ -441,7 +493,7 @@ class HopfDetector:
                 halved = weights[end] / 2 if end == kept else 1.0
                 weights, kept = [1.0, 1.0], end
                 weights[end] = halved
-            pairs = _pairs(left, right, real_pairs=self.real_pairs)
+            pairs = _pairs(left, right, real_pairs=self.real_pairs, continued=self.continued)
             moved, _ = _located(left, right, pairs)
             change = float(abs(moved[-1] - z[-1]))
             z = moved

@@ -76,7 +76,7 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
         ("fold", {"refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
-                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
@@ -97,7 +97,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
-                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {"step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
@@ -126,7 +126,7 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
                                           "noisy_lqr": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refine_by_points": False}), ("hopf", {"solve_crossing": False,
-                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert record(config, 9) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 6) == other
@@ -146,14 +146,14 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {}), ("hopf", {"solve_crossing": False,
-                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**config["continuator_params"], "krylov": 3,
                                           "refresh_diverged": True, "slow_retry_chord": False}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
     assert record(chosen, 7)["detectors"][0]["params"] == {
         "solve_crossing": True, "relinearize": False, "position_noise": False,
-        "angle_interpolation": False}
+        "angle_interpolation": False, "continued": False}
     assert record(config, 9) == config
 
 
@@ -186,8 +186,9 @@ def test_the_format_2_kmc_configuration_names_pole_placement(old_log: Path) -> N
 
 def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
     """Format 9 refined a slow-subspace Newton-Picard step by up to 6 products (``krylov``),
-    shortened the step where a carried slow model diverged (``refresh_diverged``) and kept
-    the last point's slow model for a rejected step's retries (``slow_retry_chord``): a
+    shortened the step where a carried slow model diverged (``refresh_diverged``), kept the
+    last point's slow model for a rejected step's retries (``slow_retry_chord``) and
+    followed a Hopf bracket's pair to its far end (``continued``): a
     format-8 config gets the values that redo what it ran (``newton``'s options only for
     ``newton``); its own settings stay, and today's configs are left alone."""
     from coarseframe.log.upgrade import record
@@ -197,6 +198,8 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
               "continuator": "newton", "continuator_params": {"krylov": 4}}
     assert record(config, 8)["continuator_params"] == {
         "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False}
+    assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
+        ("fold", {}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False}
     assert record(config, 9) == config

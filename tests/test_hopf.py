@@ -197,6 +197,15 @@ def test_a_complex_pair_turning_real_outside_the_circle_is_not_a_crossing():
     inside = point([0.9 + 0.1j, 0.9 - 0.1j, 0.05])
     outside = point([1.1 + 0.1j, 1.1 - 0.1j, 0.05])
     assert crosses_circle(inside, outside) and crosses_circle(inside, outside, counted=False)
+    # across a fold too (a real multiplier crosses 1, so the count changes by one): the
+    # tubular reactor's ignition fold, m = 100; the pair 1.25 +- 0.57i collided into 2.59
+    # and 0.99, which continue it (``continued``), and the leading pair is another, inside
+    before = point([1.248 + 0.567j, 1.248 - 0.567j, 0.081 + 0.176j, 0.081 - 0.176j, 0.005])
+    after = point([2.585, 0.988, 0.047 + 0.164j, 0.047 - 0.164j, 2.3e-5])
+    assert crosses_circle(before, after) and not crosses_circle(before, after, continued=True)
+    assert not crosses_circle(after, before, continued=True)
+    assert crosses_circle(inside, outside, continued=True)
+    assert crosses_circle(outside, inside, continued=True)
 
 
 def _frequency_study():

@@ -344,7 +344,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
         ("fold", {"refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
-                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert upgrade.record(serialize.to_jsonable(config), 9) == serialize.to_jsonable(config)
 
 

@@ -4,7 +4,8 @@ Format 9 (:func:`_format_8`): a ``newton`` trace on the slow subspace refines ea
 Newton-Picard step by up to 6 Jacobian-vector products (``krylov``, 3 before) and, where the
 carried slow model's iteration diverges, shortens the step without a fresh model's try
 (``refresh_diverged``); the retries of a rejected step start from the last point's slow model
-(``slow_retry_chord``).
+(``slow_retry_chord``); the Hopf detector judges a bracket's far end by the pair that
+continues the near end's leading one (``continued``).
 
 Format 8 (:func:`_format_7`): the Hopf detector solves one more point at an exact model's
 located crossing, whose pair gives the frequency and, where it is real, shows the crossing
@@ -153,18 +154,22 @@ _FORMAT_8_CONTINUATION = {"slow_retry_chord": False}
 _FORMAT_8_NEWTON = {"krylov": 3, "refresh_diverged": True}
 """``newton`` options added or changed with format 9, at the values format 8 ran."""
 
+_FORMAT_8_HOPF = {"continued": False}
+"""Hopf detector option added with format 9, likewise."""
+
 
 def _format_8(data: Any) -> Any:
     """A config of format 8 or older refined a slow-subspace Newton-Picard step by at most 3
-    products, tried a fresh slow model wherever the carried one failed and made fresh ones
-    for a rejected step's retries: its continuator says so explicitly (its own settings
-    stay)."""
+    products, tried a fresh slow model wherever the carried one failed, made fresh ones for
+    a rejected step's retries, and compared a Hopf bracket's leading pairs: its continuator
+    and its Hopf detector say so explicitly (its own settings stay)."""
     if not _arclength_config(data):
         return data
     options = {**_FORMAT_8_CONTINUATION,
                **(_FORMAT_8_NEWTON if data.get("continuator") == "newton" else {})}
     return {**data, "continuator_params": {**options,
-                                           **(data.get("continuator_params") or {})}}
+                                           **(data.get("continuator_params") or {})},
+            "detectors": _detectors_with(data, {"hopf": _FORMAT_8_HOPF})}
 
 
 def record(data: Any, version: int) -> Any:
