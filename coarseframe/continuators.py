@@ -269,6 +269,12 @@ class FeedbackContinuator(ArclengthContinuator):
             "where its model, checked along its last secant (the last move, or the step "
             "from the last point to the predictor), is expected to leave at most this share "
             "of the residual, no farther than that secant (0: the closed loop alone)")
+    slow_finish: bool = switch(True, doc=(
+        "with finish, an exact model's loop on the slow subspace takes the Newton-Picard "
+        "step too, on its reduced operator Broyden-updated along the loop's moves, checked "
+        "along the last move (false: the closed loop alone there, as before log format 9, "
+        "whose gains, designed on the slow model, miss a non-normal model's coupling of "
+        "the complement into the slow coordinates)"))
     secant_memory: int = bounded(
         2, 1, math.inf, integer=True,
         doc="deterministic models: secants (up to m + 1: the loop's moves, and the step from "
@@ -298,6 +304,7 @@ class FeedbackContinuator(ArclengthContinuator):
                                                   slow_fallback=self.slow_fallback)
         default = self.designer is None and self.poles is None
         return FeedbackCorrector(designer, fast=self.fast, finish=self.finish,
+                                 slow_finish=self.slow_finish,
                                  secant_memory=self.secant_memory,
                                  noisy_designer=DiscreteLQR() if default and self.noisy_lqr
                                  else None)

@@ -37,6 +37,7 @@ from coarseframe.design import Design, PolePlacement, augment, design_feedback
 from coarseframe.errors import ControllabilityError, InputError
 from coarseframe.observe import Broadcast
 from coarseframe.protocols import Designer
+from coarseframe.reduced import ReducedJacobian, SlowModel
 from coarseframe.settle import Iterate, SettleRule
 
 
@@ -61,6 +62,10 @@ class FeedbackCorrector:
     """Exact models: the loop moves to the one-step estimate (a Newton step on its model)
     where the model, checked along its last secant, is expected to leave at most this share
     of the residual there (0: never; the closed loop alone, as the paper runs it)."""
+    slow_finish: bool = False
+    """With ``finish``, an exact slow-subspace model's loop takes the Newton-Picard step too,
+    on its reduced operator Broyden-updated along the loop's moves
+    (:meth:`_reduced_newton`)."""
     secant_memory: int = 1
     """Secants a carried model is fitted to after each iteration (1: Broyden's rank-one
     rule on the last move; see :class:`~coarseframe.correct.CorrectorRun`)."""
@@ -152,11 +157,17 @@ class FeedbackCorrector:
 
         q = bumpless(z)
         g_sensitivity = arc.a - arc.beta * k1  # noise in x moves g directly and through p(x)
+        reduced = bool(self.finish and self.slow_finish and isinstance(model, SlowModel)
+                       and not np.any(model.base.stderr > 0))
+        J, last = track.operator, None
         for _ in range(max_iterations):
             iterate, settled = track.step(z, q, g_sensitivity)
             if settled is not None:
                 return track.success(settled)
-            newton = self._newton_step(track, iterate)
+            if reduced:
+                J, newton, last = self._reduced_newton(track, J, last, iterate)
+            else:
+                newton = self._newton_step(track, iterate)
             if newton is not None and track.expected_residual(newton) <= self.finish * float(
                     np.linalg.norm(np.append(iterate.y - iterate.z[:-1], iterate.g))):
                 z = z - newton
@@ -180,6 +191,28 @@ class FeedbackCorrector:
             if problem:
                 return track.failure(f"closed loop diverged: {problem}")
         return track.failure(f"closed loop did not settle in {max_iterations} iterations")
+
+    @staticmethod
+    def _reduced_newton(track: CorrectorRun, J: ReducedJacobian,
+                        last: tuple[np.ndarray, np.ndarray] | None, iterate: Iterate
+                        ) -> tuple[ReducedJacobian, np.ndarray | None,
+                                   tuple[np.ndarray, np.ndarray]]:
+        """``finish`` on an exact slow-subspace model, which has no dense J to update and
+        check: the reduced operator updated by Broyden's rule along the loop's last move
+        (:meth:`~coarseframe.reduced.ReducedJacobian.updated`: it learns the non-normal
+        coupling the slow model lacks), the model error that move showed set as the
+        track's mismatch (as a dense model's secant sets it, for
+        :meth:`~coarseframe.correct.CorrectorRun.expected_residual`), and the Newton-Picard
+        step on the updated operator; no step before the loop's first move. Returns the
+        operator, the step (or None) and the iterate's (z, F) for the next move."""
+        F = np.append(iterate.y - iterate.z[:-1], iterate.g)
+        here = (iterate.z, F)
+        if last is None or not np.any(iterate.z != last[0]):
+            return J, None, here
+        dz, dF = iterate.z - last[0], F - last[1]
+        track.mismatch, track.checked_over = dF[:-1] - J.noise_space(dz), dz
+        J = J.updated(dz, dF)
+        return J, J.solve(F), here
 
     def _newton_step(self, track: CorrectorRun, iterate: Iterate) -> np.ndarray | None:
         """With ``finish``, the Newton step from an exact iterate to its one-step estimate on

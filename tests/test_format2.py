@@ -122,8 +122,9 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"step": 0.5, "reuse_point_linearizations": False, "slow_retry_chord": False,
-                                          "noisy_lqr": False}
+    assert read["continuator_params"] == {"step": 0.5, "reuse_point_linearizations": False,
+                                          "noisy_lqr": False, "slow_retry_chord": False,
+                                          "slow_finish": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refine_by_points": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
@@ -187,10 +188,11 @@ def test_the_format_2_kmc_configuration_names_pole_placement(old_log: Path) -> N
 def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
     """Format 9 refined a slow-subspace Newton-Picard step by up to 6 products (``krylov``),
     shortened the step where a carried slow model diverged (``refresh_diverged``), kept the
-    last point's slow model for a rejected step's retries (``slow_retry_chord``) and
+    last point's slow model for a rejected step's retries (``slow_retry_chord``), took
+    Newton-Picard steps in a ``feedback`` loop on the slow subspace (``slow_finish``) and
     followed a Hopf bracket's pair to its far end (``continued``): a
-    format-8 config gets the values that redo what it ran (``newton``'s options only for
-    ``newton``); its own settings stay, and today's configs are left alone."""
+    format-8 config gets the values that redo what it ran (each continuator's own options
+    only for it); its own settings stay, and today's configs are left alone."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
@@ -201,7 +203,8 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
         ("fold", {}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False}
+    assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False,
+                                                         "slow_finish": False}
     assert record(config, 9) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 8) == other

@@ -67,7 +67,7 @@ def test_a_format_4_feedback_config_with_a_chosen_designer_reads_back_as_it_ran(
                                           "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
-        "noisy_lqr": False, "slow_retry_chord": False}
+        "noisy_lqr": False, "slow_retry_chord": False, "slow_finish": False}
     assert read["designer"]["params"] == {"poles": [0.5, 0.4], "slow_fallback": False}
     newton = serialize.to_jsonable(TraceConfig(model="cubic", continuator="newton", seed=1))
     assert record(newton, 4)["continuator_params"] == {

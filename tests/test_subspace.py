@@ -439,3 +439,21 @@ def test_a_rejected_steps_retries_keep_the_last_points_slow_model(registry: Regi
     assert kept.coarse_steps < fresh.coarse_steps
     np.testing.assert_allclose(sorted(f.p for f in kept.folds),
                                sorted(f.p for f in fresh.folds), rtol=1e-9)
+
+
+def test_the_feedback_loop_on_the_slow_subspace_takes_newton_picard_steps(
+        registry: Registry) -> None:
+    """With ``slow_finish`` (the default) the slow-fast feedback trace's loop steps to the
+    one-step estimate on its Broyden-updated reduced operator where the last move checked
+    it: both folds to 1e-10, in about half the coarse steps of the closed loop alone."""
+    runs = {}
+    for finish in (True, False):
+        config = TraceConfig(model="slow-fast", continuator="feedback", seed=1,
+                             continuator_params={"p_range": (-0.8, 0.8),
+                                                 "slow_finish": finish},
+                             start=_start(SlowFast()))
+        runs[finish] = run_trace(config, registry=registry)
+    for branch in runs.values():
+        np.testing.assert_allclose(sorted(f.p for f in branch.folds), SlowFast().folds(),
+                                   rtol=1e-10)
+    assert runs[True].coarse_steps < 0.7 * runs[False].coarse_steps

@@ -37,7 +37,8 @@ points solved by coarse Newton first, on the run's timestepper), and the fold sw
 its branch and local traces as runs, its own records on topic ``sweep``; 9: slow-subspace
 Newton traces refine each step by up to 6 Jacobian-vector products (``krylov``), a carried
 slow model's diverging iteration gets no fresh retry (``refresh_diverged``), a rejected
-step's retries keep the last point's slow model (``slow_retry_chord``), the Hopf detector
+step's retries keep the last point's slow model (``slow_retry_chord``), a ``feedback`` loop
+on the slow subspace takes Newton-Picard steps (``slow_finish``), the Hopf detector
 follows a bracket's pair to its far end (``continued``)
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"

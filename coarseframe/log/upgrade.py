@@ -4,7 +4,9 @@ Format 9 (:func:`_format_8`): a ``newton`` trace on the slow subspace refines ea
 Newton-Picard step by up to 6 Jacobian-vector products (``krylov``, 3 before) and, where the
 carried slow model's iteration diverges, shortens the step without a fresh model's try
 (``refresh_diverged``); the retries of a rejected step start from the last point's slow model
-(``slow_retry_chord``); the Hopf detector judges a bracket's far end by the pair that
+(``slow_retry_chord``); with ``finish``, a ``feedback`` loop on the slow subspace takes
+Newton-Picard steps on its Broyden-updated reduced operator (``slow_finish``); the Hopf
+detector judges a bracket's far end by the pair that
 continues the near end's leading one (``continued``).
 
 Format 8 (:func:`_format_7`): the Hopf detector solves one more point at an exact model's
@@ -154,6 +156,9 @@ _FORMAT_8_CONTINUATION = {"slow_retry_chord": False}
 _FORMAT_8_NEWTON = {"krylov": 3, "refresh_diverged": True}
 """``newton`` options added or changed with format 9, at the values format 8 ran."""
 
+_FORMAT_8_FEEDBACK = {"slow_finish": False}
+"""``feedback`` option added with format 9, likewise."""
+
 _FORMAT_8_HOPF = {"continued": False}
 """Hopf detector option added with format 9, likewise."""
 
@@ -161,12 +166,14 @@ _FORMAT_8_HOPF = {"continued": False}
 def _format_8(data: Any) -> Any:
     """A config of format 8 or older refined a slow-subspace Newton-Picard step by at most 3
     products, tried a fresh slow model wherever the carried one failed, made fresh ones for
-    a rejected step's retries, and compared a Hopf bracket's leading pairs: its continuator
-    and its Hopf detector say so explicitly (its own settings stay)."""
+    a rejected step's retries, ran a ``feedback`` loop on the slow subspace without Newton
+    steps, and compared a Hopf bracket's leading pairs: its continuator and its Hopf
+    detector say so explicitly (its own settings stay)."""
     if not _arclength_config(data):
         return data
     options = {**_FORMAT_8_CONTINUATION,
-               **(_FORMAT_8_NEWTON if data.get("continuator") == "newton" else {})}
+               **{"newton": _FORMAT_8_NEWTON,
+                  "feedback": _FORMAT_8_FEEDBACK}.get(data.get("continuator"), {})}
     return {**data, "continuator_params": {**options,
                                            **(data.get("continuator_params") or {})},
             "detectors": _detectors_with(data, {"hopf": _FORMAT_8_HOPF})}
