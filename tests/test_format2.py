@@ -76,7 +76,7 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
         ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
-                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
@@ -97,10 +97,11 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
-                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {"verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
-        "max_point_noise": 0.0, "reuse_point_linearizations": False}
+        "max_point_noise": 0.0, "reuse_point_linearizations": False,
+                                          "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
     assert (read["estimator"]["name"], read["estimator"]["params"]) == (
         "slow-subspace", {"max_step": 0.0})
     named = {**config, "estimator": {TYPE_KEY: "coarseframe.run:Choice",
@@ -122,10 +123,11 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
     assert read["continuator_params"] == {"verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
-                                          "noisy_lqr": False}
+                                          "noisy_lqr": False, "slow_retry_chord": False,
+                                          "slow_finish": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
-                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert record(config, 9) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 6) == other
@@ -145,13 +147,15 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False}), ("hopf", {"solve_crossing": False,
-                  "relinearize": False, "position_noise": False, "angle_interpolation": False})]
-    assert read["continuator_params"] == {"verify_points": False, **config["continuator_params"]}
+                  "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
+    assert read["continuator_params"] == {**config["continuator_params"], "krylov": 3,
+                                          "verify_points": False,
+                                          "refresh_diverged": True, "slow_retry_chord": False}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
     assert record(chosen, 7)["detectors"][0]["params"] == {
         "solve_crossing": True, "relinearize": False, "position_noise": False,
-        "angle_interpolation": False}
+        "angle_interpolation": False, "continued": False}
     assert record(config, 9) == config
 
 
@@ -195,10 +199,36 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"one_per_crossing": False}), ("hopf", {})]
-    assert read["continuator_params"] == {"verify_points": False,
-                                          "step": 0.5}
+        ("fold", {"one_per_crossing": False}), ("hopf", {"continued": False})]
+    assert read["continuator_params"] == {"verify_points": False, "slow_retry_chord": False,
+                                          "slow_finish": False, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
     assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True}
     assert record(config, 9) == config
+
+
+def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
+    """Format 9 refined a slow-subspace Newton-Picard step by up to 6 products (``krylov``),
+    shortened the step where a carried slow model diverged (``refresh_diverged``), kept the
+    last point's slow model for a rejected step's retries (``slow_retry_chord``), took
+    Newton-Picard steps in a ``feedback`` loop on the slow subspace (``slow_finish``) and
+    followed a Hopf bracket's pair to its far end (``continued``): a
+    format-8 config gets the values that redo what it ran (each continuator's own options
+    only for it); its own settings stay, and today's configs are left alone."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
+              "continuator": "newton", "continuator_params": {"krylov": 4}}
+    assert record(config, 8)["continuator_params"] == {
+        "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False}
+    assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
+        ("fold", {"one_per_crossing": False}), ("hopf", {"continued": False})]
+    feedback = {**config, "continuator": "feedback", "continuator_params": {}}
+    assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False,
+                                                         "slow_finish": False,
+                                                         "verify_points": False}
+    assert record(config, 9) == config
+    other = {**config, "continuator": "my-plugin-continuator"}
+    assert record(other, 8) == other

@@ -34,9 +34,14 @@ poles are given (``noisy_lqr``), several runs in one log, each from its ``config
 (the two-parameter commands' trace and curves, after a ``Command`` record), and a config's
 ``curve`` (the timestepper is a two-parameter curve's map); 8: a start's ``polish`` (known
 points solved by coarse Newton first, on the run's timestepper), and the fold sweep's log:
-its branch and local traces as runs, its own records on topic ``sweep``; 9: one fold per
-noisy multiplier crossing (the fold detector's ``one_per_crossing``), noisy points
-confirmed by a coarse step at them (``verify_points``)
+its branch and local traces as runs, its own records on topic ``sweep``; 9: slow-subspace
+Newton traces refine each step by up to 6 Jacobian-vector products (``krylov``), a carried
+slow model's diverging iteration gets no fresh retry (``refresh_diverged``), a rejected
+step's retries keep the last point's slow model (``slow_retry_chord``), a ``feedback`` loop
+on the slow subspace takes Newton-Picard steps (``slow_finish``), the Hopf detector
+follows a bracket's pair to its far end (``continued``), one fold per noisy multiplier
+crossing (the fold detector's ``one_per_crossing``), noisy points confirmed by a coarse
+step at them (``verify_points``)
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

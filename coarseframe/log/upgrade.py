@@ -1,9 +1,17 @@
 """Logs of older format versions, read in today's record vocabulary.
 
-Format 9 (:func:`_format_8`): near a noisy fold, a second change of sign of the tangents'
-dp/ds since the last point whose side of a multiplier at 1 the noise decides is taken for
-noise, not another fold (the fold detector's ``one_per_crossing``); a noisy loop's settled
-point is confirmed by a coarse step at it (``verify_points``).
+Format 9 (:func:`_format_8`): a ``newton`` trace on the slow subspace refines each
+Newton-Picard step by up to 6 Jacobian-vector products (``krylov``, 3 before) and, where the
+carried slow model's iteration diverges, shortens the step without a fresh model's try
+(``refresh_diverged``); the retries of a rejected step start from the last point's slow model
+(``slow_retry_chord``); with ``finish``, a ``feedback`` loop on the slow subspace takes
+Newton-Picard steps on its Broyden-updated reduced operator (``slow_finish``); the Hopf
+detector judges a bracket's far end by the pair that
+continues the near end's leading one (``continued``). Near a noisy fold, a
+second change of sign of the tangents' dp/ds since the last point whose side of a multiplier
+at 1 the noise decides is taken for noise, not another fold (the fold detector's
+``one_per_crossing``); a noisy loop's settled point is confirmed by a coarse step at it
+(``verify_points``).
 
 Format 8 (:func:`_format_7`): the Hopf detector solves one more point at an exact model's
 located crossing, whose pair gives the frequency and, where it is real, shows the crossing
@@ -146,24 +154,41 @@ def _format_7(data: Any) -> Any:
     return {**data, "detectors": _detectors_with(data, {"hopf": _FORMAT_7_HOPF})}
 
 
-_FORMAT_8_FOLD = {"one_per_crossing": False}
-"""The fold detector option added with format 9, at the value that redoes what format 8 did:
-every change of sign of the tangents' dp/ds a fold."""
+_FORMAT_8_CONTINUATION = {"slow_retry_chord": False, "verify_points": False}
+"""Continuation options added with format 9, at the values that redo what format 8 did: a
+rejected step's retries with fresh slow models, a noisy loop's settled estimate taken without
+a coarse step at it."""
 
-_FORMAT_8_CONTINUATION = {"verify_points": False}
-"""Continuation option added with format 9, likewise: a noisy loop's settled estimate taken
-without a coarse step at it."""
+_FORMAT_8_NEWTON = {"krylov": 3, "refresh_diverged": True}
+"""``newton`` options added or changed with format 9, at the values format 8 ran."""
+
+_FORMAT_8_FEEDBACK = {"slow_finish": False}
+"""``feedback`` option added with format 9, likewise."""
+
+_FORMAT_8_HOPF = {"continued": False}
+"""Hopf detector option added with format 9, likewise."""
+
+_FORMAT_8_FOLD = {"one_per_crossing": False}
+"""Fold detector option added with format 9, likewise: every change of sign of the tangents'
+dp/ds a fold."""
 
 
 def _format_8(data: Any) -> Any:
-    """A config of format 8 or older took every change of sign of a noisy branch's tangents
-    for a fold, and a noisy loop's settled estimate as the point: its fold detector and its
-    continuator say so explicitly (its own settings stay)."""
+    """A config of format 8 or older refined a slow-subspace Newton-Picard step by at most 3
+    products, tried a fresh slow model wherever the carried one failed, made fresh ones for
+    a rejected step's retries, ran a ``feedback`` loop on the slow subspace without Newton
+    steps, compared a Hopf bracket's leading pairs, took every change of sign of a noisy
+    branch's tangents for a fold and a noisy loop's settled estimate as the point: its
+    continuator and its detectors say so explicitly (its own settings stay)."""
     if not _arclength_config(data):
         return data
-    return {**data, "continuator_params": {**_FORMAT_8_CONTINUATION,
+    options = {**_FORMAT_8_CONTINUATION,
+               **{"newton": _FORMAT_8_NEWTON,
+                  "feedback": _FORMAT_8_FEEDBACK}.get(data.get("continuator"), {})}
+    return {**data, "continuator_params": {**options,
                                            **(data.get("continuator_params") or {})},
-            "detectors": _detectors_with(data, {"fold": _FORMAT_8_FOLD})}
+            "detectors": _detectors_with(data, {"fold": _FORMAT_8_FOLD,
+                                                "hopf": _FORMAT_8_HOPF})}
 
 
 def record(data: Any, version: int) -> Any:
