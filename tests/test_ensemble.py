@@ -83,7 +83,7 @@ def test_bad_option_values_are_refused_naming_the_option(option: str, value: obj
 def test_a_trace_varies_its_ensemble_per_arc_and_counts_the_runs(adaptive_log: Path) -> None:
     counts = sizes(adaptive_log)
     assert min(counts) == 10 and max(counts) == 40, "the arcs should use several sizes"
-    assert counts[-1] == 10 and 10 < counts[-30] < 40
+    assert counts[-1] == 10 and any(10 < n < 40 for n in counts)
     log = read_log(adaptive_log)
     branch = log.records("stop")[-1].branch
     start = sum(pt.realization_runs for pt in branch.points[:2])

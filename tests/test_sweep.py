@@ -128,7 +128,11 @@ def test_a_value_whose_trace_fails_by_chance_is_tried_again_with_fresh_seeds():
     retried = run(failing, sweep)
     assert len(clean.values) == 5 and retried.tried[:3] == clean.tried[:3]
     assert retried.values[:4] == clean.values[:4]
-    assert retried.curve.coarse_steps > clean.curve.coarse_steps
+    # the retry draws fresh seeds: its value's folds differ from the clean run's, those
+    # before it are the same
+    for side in range(2):
+        assert [f.p for f in retried.folds[side][:3]] == [f.p for f in clean.folds[side][:3]]
+        assert retried.folds[side][3].p != clean.folds[side][3].p
     counted = run(failing, attrs.evolve(sweep, retries=0))
     assert counted.tried[:3] == clean.tried[:3] and clean.tried[2] not in counted.values
     # the next value halfway back toward the last value found (the sweep runs down in b)
