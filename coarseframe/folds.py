@@ -98,14 +98,21 @@ def missed_turn(points: Sequence[BranchPoint], scaling: Scaling) -> bool:
     return _p_turns(points)
 
 
-def repeated_flip(points: Sequence[BranchPoint], scaling: Scaling, parity: bool = True) -> bool:
-    """Whether the tangents' dp/ds already changed sign between two of the points since the
-    last one whose side of a real multiplier at 1 its noise decides (:func:`side_of_one`):
-    near a noisy fold the tangents' p components are within noise of 0 over several points,
-    and their signs flip with the noise, so one crossing of 1 shows as several turns."""
+def noise_flip(points: Sequence[BranchPoint], scaling: Scaling, parity: bool = True) -> bool:
+    """Whether the newest change of sign of the tangents' dp/ds (between the last two points)
+    is one no multiplier crossing accounts for: near a noisy fold the tangents' p components
+    are within noise of 0 over several points, and their signs flip with the noise. Counted
+    from the last point before the newest whose side of a real multiplier at 1 its noise
+    decides (:func:`side_of_one`): the flip is noise if the tangents already flipped since
+    that point (one crossing gives one fold), or if the newest point is decided on the same
+    side as that one (no crossing between them at all)."""
     newest = len(points) - 1
-    start = next((i for i in range(newest - 1, -1, -1) if side_of_one(points[i], parity)), 0)
-    return any(turns_between(points[i - 1:i + 1], scaling) for i in range(start + 1, newest))
+    start = next((i for i in range(newest - 1, -1, -1) if side_of_one(points[i], parity)), None)
+    first = 0 if start is None else start
+    if any(turns_between(points[i - 1:i + 1], scaling) for i in range(first + 1, newest)):
+        return True
+    return start is not None and side_of_one(points[newest], parity) == side_of_one(
+        points[start], parity)
 
 
 def _hermite_turn(z0: Vector, z1: Vector, t0: Vector, t1: Vector) -> Vector | None:
@@ -437,11 +444,12 @@ class FoldDetector:
         "for dense models, but flipping with that number)"))
 
     one_per_crossing: bool = switch(True, doc=(
-        "noisy models: once the tangents' dp/ds changed sign since the last point whose "
-        "side of a real multiplier at 1 the noise decides, a further change there is the "
-        "noise around the same fold, not another one, unless p turns at the middle of the "
-        "last three points by more than 3 standard errors each way (false: every change "
-        "of sign is a fold)"))
+        "noisy models: a change of sign of the tangents' dp/ds is the noise around a fold, "
+        "not another one, where they already changed sign since the last point whose side "
+        "of a real multiplier at 1 the noise decides, or where the newest point is decided "
+        "on that point's side (no crossing between them), unless p turns at the middle of "
+        "the last three points by more than 3 standard errors each way (false: every "
+        "change of sign is a fold)"))
     refine_by_points: bool = switch(True, doc=(
         "noisy models: where a point around a refined fold (its bracket, the trace's last "
         "three, the extra points) lies beyond it in p by more than the noise allows "
@@ -468,8 +476,8 @@ class FoldDetector:
         budget = self.exact_refinements if exact and self.refinements else self.refinements
         bracket = None
         if turns_between(points, scaling):
-            if (self.one_per_crossing and not exact and repeated_flip(points, scaling,
-                                                                     self.parity)
+            if (self.one_per_crossing and not exact and noise_flip(points, scaling,
+                                                                   self.parity)
                     and not (len(points) >= 3 and _p_turns(points))):
                 return []
             points = self._around(context, exact)
