@@ -489,14 +489,15 @@ class _Driver:
         finally:
             phi.ensemble = ensemble
 
-    def detect(self, points: Sequence[BranchPoint], noise: np.ndarray | None
+    def detect(self, points: Sequence[BranchPoint], noise: np.ndarray | None,
+               special: Sequence[SpecialPoint] = ()
                ) -> tuple[list[SpecialPoint], SimulatorError | None]:
-        """What the detectors find after the newest point, and a simulator failure that
-        ended one of their solves."""
+        """What the detectors find after the newest point (``special``: what they found
+        before), and a simulator failure that ended one of their solves."""
         context = DetectionContext(self.phi, tuple(points),
                                    self.scaling(points, noise),
                                    self.config.tolerance, self.solve,
-                                   linearizer=self.linearized_at)
+                                   linearizer=self.linearized_at, found=tuple(special))
         found = []
         for detector in self.stages.detectors:
             for special in detector.detect(context):
@@ -601,7 +602,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             broadcast.notify("branch_point", StepDecision(
                 True, "accepted", step, len(points) - 1, predictor, point,
                 correction.iterations, point.coarse_steps))
-            found, failure = driver.detect(points, noise)
+            found, failure = driver.detect(points, noise, special)
             special.extend(found)
             if failure is not None:
                 failures += 1

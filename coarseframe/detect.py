@@ -17,7 +17,7 @@ import numpy as np
 
 from coarseframe.arc import Arc, Scaling, point_tangent, stacked
 from coarseframe.errors import SimulatorError
-from coarseframe.results import BranchPoint
+from coarseframe.results import BranchPoint, SpecialPoint
 
 if TYPE_CHECKING:
     from coarseframe.coarse import CoarseTimestepper
@@ -48,6 +48,8 @@ class DetectionContext:
     failure: SimulatorError | None = None
     linearizer: Callable[[BranchPoint], BranchPoint] | None = None
     """Gives a point the linearization at itself (a noisy point carries its predictor's)."""
+    found: tuple[SpecialPoint, ...] = ()
+    """The special points the detectors reported after earlier points of the branch."""
 
     def relinearized(self, point: BranchPoint) -> BranchPoint:
         """``point`` with a linearization made at the point itself, or as it is where that is

@@ -98,18 +98,19 @@ def missed_turn(points: Sequence[BranchPoint], scaling: Scaling) -> bool:
     return _p_turns(points)
 
 
-def noise_flip(points: Sequence[BranchPoint], scaling: Scaling, parity: bool = True) -> bool:
+def noise_flip(points: Sequence[BranchPoint], found: Sequence[SpecialPoint],
+               parity: bool = True) -> bool:
     """Whether the newest change of sign of the tangents' dp/ds (between the last two points)
     is one no multiplier crossing accounts for: near a noisy fold the tangents' p components
     are within noise of 0 over several points, and their signs flip with the noise. Counted
     from the last point before the newest whose side of a real multiplier at 1 its noise
-    decides (:func:`side_of_one`): the flip is noise if the tangents already flipped since
-    that point (one crossing gives one fold), or if the newest point is decided on the same
-    side as that one (no crossing between them at all)."""
+    decides (:func:`side_of_one`): the flip is noise if a fold was ``found`` since that point
+    (one crossing gives one fold), or if the newest point is decided on the same side as that
+    one (no crossing between them at all)."""
     newest = len(points) - 1
     start = next((i for i in range(newest - 1, -1, -1) if side_of_one(points[i], parity)), None)
     first = 0 if start is None else start
-    if any(turns_between(points[i - 1:i + 1], scaling) for i in range(first + 1, newest)):
+    if any(sp.kind == KIND and sp.after >= first for sp in found):
         return True
     return start is not None and side_of_one(points[newest], parity) == side_of_one(
         points[start], parity)
@@ -445,7 +446,7 @@ class FoldDetector:
 
     one_per_crossing: bool = switch(True, doc=(
         "noisy models: a change of sign of the tangents' dp/ds is the noise around a fold, "
-        "not another one, where they already changed sign since the last point whose side "
+        "not another one, where a fold was reported since the last point whose side "
         "of a real multiplier at 1 the noise decides, or where the newest point is decided "
         "on that point's side (no crossing between them), unless p turns at the middle of "
         "the last three points by more than 3 standard errors each way (false: every "
@@ -476,8 +477,8 @@ class FoldDetector:
         budget = self.exact_refinements if exact and self.refinements else self.refinements
         bracket = None
         if turns_between(points, scaling):
-            if (self.one_per_crossing and not exact and noise_flip(points, scaling,
-                                                                   self.parity)
+            if (self.one_per_crossing and not exact
+                    and noise_flip(points, context.found, self.parity)
                     and not (len(points) >= 3 and _p_turns(points))):
                 return []
             points = self._around(context, exact)

@@ -151,7 +151,8 @@ def test_tangents_flipping_with_the_noise_around_one_fold_give_one_fold() -> Non
     """After a point whose multiplier is decided below 1, three points near a fold whose
     multipliers the noise leaves near 1 (0.97, 1.03, 0.97, standard errors 0.1), with p
     within its noise of one value: the tangents' dp/ds flips sign twice. The first flip is
-    the fold; with ``one_per_crossing`` the second is its noise (false: a second fold),
+    the fold; with ``one_per_crossing`` the second, after that fold was reported, is its
+    noise (false: a second fold),
     unless p turns beyond its noise at the middle of the last three points. A flip to a
     point decided on the first one's side is noise too; one decided across 1 is not."""
     from coarseframe.detect import DetectionContext
@@ -163,25 +164,26 @@ def test_tangents_flipping_with_the_noise_around_one_fold_give_one_fold() -> Non
              near_a_fold(0.3, 4.40, 0.05, 0.97)]
     first, second = (decided, *noisy[:2]), (decided, *noisy)
     assert turns_between(first, UNIT) and turns_between(second, UNIT)
-    assert not noise_flip(first, UNIT) and noise_flip(second, UNIT)
 
-    def detect(points, **options):
-        context = DetectionContext(None, tuple(points), UNIT, 1e-12, lambda arc: None)
+    def detect(points, found=(), **options):
+        context = DetectionContext(None, tuple(points), UNIT, 1e-12, lambda arc: None,
+                                   found=tuple(found))
         return FoldDetector(refinements=0, relinearize=False, **options).detect(context)
 
-    assert len(detect(first)) == 1
-    assert detect(second) == []
-    assert len(detect(second, one_per_crossing=False)) == 1
+    [fold] = detect(first)
+    assert not noise_flip(first, ()) and noise_flip(second, [fold])
+    assert detect(second, [fold]) == []
+    assert len(detect(second, [fold], one_per_crossing=False)) == 1
     # decided below 1 again, its tangent flipped by its B (noise in a many-variable estimate)
     back = (decided, noisy[0], attrs.evolve(near_a_fold(0.2, 4.41, 0.05, 0.5), B=[-1.0],
                                             A_stderr=[[0.01]]))
-    assert turns_between(back, UNIT) and noise_flip(back, UNIT) and detect(back) == []
+    assert turns_between(back, UNIT) and noise_flip(back, ()) and detect(back) == []
     across = (decided, noisy[0], attrs.evolve(near_a_fold(0.2, 4.41, 0.05, 1.5),
                                               A_stderr=[[0.01]]))
-    assert turns_between(across, UNIT) and not noise_flip(across, UNIT)
+    assert turns_between(across, UNIT) and not noise_flip(across, ())
     sharp = [attrs.evolve(pt, p_stderr=1e-3, covariance=np.diag([4e-4, 1e-6])) for pt in noisy]
     turned = (decided, sharp[0], attrs.evolve(sharp[1], p=4.5), sharp[2])
-    assert noise_flip(turned, UNIT) and len(detect(turned)) == 1
+    assert noise_flip(turned, [fold]) and len(detect(turned, [fold])) == 1
 
 
 def test_a_turn_the_tangents_reported_is_not_counted_again() -> None:
