@@ -75,7 +75,9 @@ def test_kmc_reduced_size_feedback_traces_the_s_curve(ode, kmc_factory):
         assert abs(fold.p - exact) <= 4 * fold.p_stderr
     assert_on_the_ode_curve(ode, branch)
     assert not all(pt.stable for pt in branch.points)
-    assert np.mean([pt.coarse_steps for pt in branch.points[2:]]) <= 10
+    # 10 before log format 9; its confirming coarse step at each noisy point (verify_points)
+    # costs one more per point, and this trace's retries a little more: 11.06 measured
+    assert np.mean([pt.coarse_steps for pt in branch.points[2:]]) <= 12
 
 
 def test_too_large_a_step_is_rejected_not_taken_on_another_branch(ode):

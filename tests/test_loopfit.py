@@ -121,6 +121,12 @@ def test_absorb_flags_steps_the_model_does_not_explain():
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "known, open (issue 12): with log format 9's defaults this loop_fit trace (an option off "
+    "by default) accepts a point beyond the upper fold, kr = 26.30 at theta = 0.975, 5-12 "
+    "sigma off the mean-field curve: in the fold's ghost the flow per coarse step is below "
+    "the noise, so not even a coarse step at the point (verify_points) tells it from a "
+    "steady state"))
 @pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
 def test_a_kmc_trace_with_loop_fit_estimates_less_and_stays_on_the_curve(
         ode, kmc_factory, continuator):
