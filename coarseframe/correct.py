@@ -273,8 +273,9 @@ class CorrectorRun:
             return True
         check = self.evaluate(settled.z)
         s_x = self.arc.scaling.scales[:-1]
-        covariance = np.atleast_2d(np.cov(check.samples / s_x, rowvar=False)) / check.realizations
-        return self.rule.confirmed(settled, check.mean / s_x, covariance, self._settling()[0])
+        return self.rule.confirmed(settled, check.mean / s_x,
+                                   check.mean_covariance / np.outer(s_x, s_x),
+                                   self._settling()[0])
 
     def _secant(self, iterate: Iterate) -> tuple[Vector, Vector] | None:
         """(move, change of the [Phi - x] residual) from the previous iterate to ``iterate``, or,

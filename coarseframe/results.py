@@ -82,6 +82,13 @@ class CoarseStep:
     def realizations(self) -> int:
         return int(self.samples.shape[0])
 
+    @property
+    def mean_covariance(self) -> NDArray[np.float64]:
+        """Covariance of the ensemble mean (zeros with fewer than two realizations)."""
+        if self.realizations < 2:
+            return np.zeros((self.mean.size, self.mean.size))
+        return np.atleast_2d(np.cov(self.samples, rowvar=False)) / self.realizations
+
 
 @attrs.frozen
 class FailedStep:

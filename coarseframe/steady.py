@@ -141,13 +141,6 @@ def _kick(phi: CoarseTimestepper, x: Vector, size: float) -> Vector:
     return x + step if _inside(phi, x + step) else x - step
 
 
-def _sample_cov(step: CoarseStep) -> NDArray[np.float64]:
-    """Covariance of the ensemble mean of one coarse step (zeros when deterministic)."""
-    if step.realizations < 2:
-        return np.zeros((step.mean.size, step.mean.size))
-    return np.atleast_2d(np.cov(step.samples, rowvar=False)) / step.realizations
-
-
 def relax(phi: CoarseTimestepper, x: ArrayLike, p: float, *, max_steps: int = 200,
           window: int = 20, z: float = 2.0, tol: float = 1e-12,
           patience: int = 3) -> SteadyState:
@@ -183,7 +176,7 @@ def relax(phi: CoarseTimestepper, x: ArrayLike, p: float, *, max_steps: int = 20
         x = step.mean
         track.trajectory.append(x)
         stderrs.append(step.stderr)
-        covs.append(_sample_cov(step))
+        covs.append(step.mean_covariance)
         if differences.growing():
             return track.result(x, success=False, residual=residual, residual_stderr=step.stderr,
                                 message=f"iterates move away: {patience} successive differences "
