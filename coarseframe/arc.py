@@ -45,6 +45,11 @@ def stacked(point: BranchPoint) -> Vector:
     return np.append(point.x, point.p)
 
 
+def stacked_stderr(point: BranchPoint) -> Vector:
+    """The standard errors of (x, p) of a point as one vector."""
+    return np.append(point.x_stderr, point.p_stderr)
+
+
 @attrs.frozen
 class Scaling:
     """Per-coordinate scales of (x_1..x_m, p)."""
@@ -62,7 +67,7 @@ class Scaling:
         the scaled linear model singular; ``per_coordinate``: distances are root-mean-square
         over the coordinates (module docstring)."""
         values = np.array([stacked(pt) for pt in points])
-        errors = np.array([np.append(pt.x_stderr, pt.p_stderr) for pt in points])
+        errors = np.array([stacked_stderr(pt) for pt in points])
         recent = values[-window:]
         spread = recent.max(axis=0) - recent.min(axis=0)
         step_noise = np.zeros(values.shape[1]) if noise is None else np.append(noise, 0.0)
@@ -102,15 +107,26 @@ class Arc:
     """Second derivative of the branch at z1 per unit chord length (scaled), if known."""
 
     @classmethod
-    def through(cls, points: Sequence[BranchPoint], step: float, scaling: Scaling) -> Arc:
+    def through(cls, points: Sequence[BranchPoint], step: float, scaling: Scaling, *,
+                resolution: float | None = None) -> Arc:
         """The arc from the last two of ``points``; with three, the predictor also follows
-        the branch's curvature (second differences over chord length)."""
-        z = [scaling.to_scaled(stacked(pt)) for pt in points[-3:]]
-        chord = z[-1] - z[-2]
+        the branch's curvature (second differences over chord length). With ``resolution``
+        (radians), the secant's far end is the latest earlier point whose chord to the last
+        one the two points' noise tilts by at most that (:meth:`turn_noise`), without the
+        curvature if that is not the point before; the point before where none is."""
+        z = [scaling.to_scaled(stacked(pt)) for pt in points]
+        base = len(points) - 2
+        if resolution is not None:
+            noise = [float(np.linalg.norm(scaling.to_scaled(stacked_stderr(pt))))
+                     for pt in points]
+            resolved = (k for k in range(base, -1, -1) if math.hypot(noise[-1], noise[k])
+                        <= resolution * float(np.linalg.norm(z[-1] - z[k])))
+            base = next(resolved, base)
+        chord = z[-1] - z[base]
         curvature = None
-        if len(z) == 3:
-            h0, h1 = np.linalg.norm(z[1] - z[0]), np.linalg.norm(chord)
-            curvature = 2 * ((z[2] - z[1]) / h1 - (z[1] - z[0]) / h0) / (h0 + h1)
+        if base == len(points) - 2 and len(z) >= 3:
+            h0, h1 = np.linalg.norm(z[-2] - z[-3]), np.linalg.norm(chord)
+            curvature = 2 * ((z[-1] - z[-2]) / h1 - (z[-2] - z[-3]) / h0) / (h0 + h1)
         return cls(z[-1], chord / np.linalg.norm(chord), step, scaling, curvature)
 
     @property

@@ -25,7 +25,7 @@ import attrs
 import numpy as np
 from numpy.typing import ArrayLike
 
-from coarseframe.arc import Arc, Scaling, point_tangent, stacked
+from coarseframe.arc import Arc, Scaling, point_tangent, stacked, stacked_stderr
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.correct import Correction, Corrector, LinearModel, Model, linear_model
 from coarseframe.detect import DetectionContext
@@ -165,6 +165,12 @@ class ContinuationConfig:
         "itself, once per point): a step that ended at a fold leaves a secant pointing past "
         "it, whose hyperplanes meet the branch beyond almost tangentially, so that shorter "
         "steps do not help"))
+    resolved_secant: bool = switch(True, doc=(
+        "noisy models: an arc's secant runs to the last point from the latest earlier one "
+        "whose chord to it the points' noise tilts by at most max_turn/3, not always from "
+        "the one before: a chord within noise of its length (the short retries at a noisy "
+        "fold) can point anywhere, backwards too, and the trace would follow it (false: "
+        "the last two points, as before log format 10)"))
     refuse_jumps: bool = switch(True, doc=(
         "a point is refused when p turned at the last point (beyond the noise) while the "
         "points either side of it lie on one side of a real multiplier at 1 (both "
@@ -552,7 +558,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                                          f"({config.realization_budget} realization-runs)")
             break
         scaling = driver.scaling(points, noise)
-        arc = Arc.through(points, step, scaling)
+        arc = Arc.through(points, step, scaling, resolution=math.radians(
+            config.max_turn / 3) if config.resolved_secant else None)
         phi.ensemble = driver.ensemble_size(arc)
         if rejected and config.retry_along_tangent:
             retry_from = retry_from or driver.linearized_at(points[-1])
@@ -698,7 +705,7 @@ def _judge(correction: Correction, arc: Arc, last: BranchPoint, config: Continua
     if config.max_point_noise and noise > config.max_point_noise:
         return (f"the point found is not resolved: its standard error is {noise:.2g} of the "
                 f"scales (max_point_noise {config.max_point_noise:g})"), math.inf
-    last_stderr = arc.scaling.to_scaled(np.append(last.x_stderr, last.p_stderr))
+    last_stderr = arc.scaling.to_scaled(stacked_stderr(last))
     noise = math.degrees(arc.turn_noise(z_stderr, last_stderr))
     excess = max(turn - 3 * noise, 0.0)
     if excess > config.max_turn:

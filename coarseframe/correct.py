@@ -373,7 +373,15 @@ class CorrectorRun:
     def success(self, settled: Settled) -> Correction:
         """The settled point, moved into the model's coarse bounds where it lies within 3
         standard errors of them; one farther outside is no branch point (the iterates were
-        evaluated clipped into the bounds, so nothing was simulated there)."""
+        evaluated clipped into the bounds, so nothing was simulated there), nor is one whose
+        parameter lies outside its bounds (a noisy loop's estimate can extrapolate there; a
+        detector's solve would otherwise hand it on to be simulated); that failure asks for
+        no fresh model, as the step's judge, which refused such a point before, did not."""
+        p = float(self.physical(settled.z)[1])
+        p_lo, p_hi = self.phi.model.parameter_bounds
+        if not p_lo <= p <= p_hi:
+            return self.failure(f"the point found, p = {p:.6g}, lies outside the parameter's "
+                                "bounds", refresh=False)
         scales = self.arc.scaling.scales[:-1]
         x = settled.z[:-1] * scales
         stderr = np.sqrt(np.clip(np.diag(settled.covariance)[:-1], 0, None)) * scales

@@ -326,6 +326,27 @@ def test_a_loop_settled_outside_the_state_bounds_finds_no_point(ode):
     assert near.success and near.z == pytest.approx([1.0, 10.5])
 
 
+def test_a_loop_settled_outside_the_parameter_bounds_finds_no_point(ode):
+    """A noisy loop's estimate can extrapolate p beyond its bounds while every iterate stays
+    inside: that is no branch point, and the failure asks for no fresh model (a fold
+    detector's solve passed such a point on to be linearized, and the trace ended with the
+    parameter's range error)."""
+    from coarseframe.arc import Arc, Scaling
+    from coarseframe.correct import CorrectorRun, linear_model
+    from coarseframe.settle import Settled
+
+    phi = CoarseTimestepper(ode)
+    lo, hi = ode.parameter_bounds
+    model = linear_model(FiniteDifference(), phi, np.array([0.5]), 10.0, Broadcast())
+    arc = Arc(np.array([0.5, 10.0]), np.array([0.0, 1.0]), 0.5, Scaling(np.ones(2)))
+    track = CorrectorRun(phi, arc, model, ContinuationConfig().rule, Broadcast())
+    covariance = np.diag([0.01**2, 0.1**2])
+    outside = track.success(Settled(np.array([0.5, lo - 25.0]), covariance))
+    assert not outside.success and not outside.refresh
+    assert "lies outside the parameter's bounds" in outside.message
+    assert track.success(Settled(np.array([0.5, 10.5]), covariance)).success
+
+
 @pytest.mark.parametrize("retry", [True, False])
 def test_a_rejected_step_is_retried_along_the_last_points_tangent(ode, retry):
     """With ``retry_along_tangent`` the tries after a rejection leave the last point along its

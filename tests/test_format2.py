@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from coarseframe.log import read_log
+from coarseframe.log.format import FORMAT_VERSION
 from old_logs import assert_replays_every_record, assert_resumes_from_its_first_half
 
 DATA = Path(__file__).parent / "data"
@@ -81,7 +82,7 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
         "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
-    assert record(config, 9) == config
+    assert record(config, FORMAT_VERSION) == config
 
 
 def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap() -> None:
@@ -98,7 +99,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert read["continuator_params"] == {"verify_points": False, "step": 0.5, "retry_along_tangent": False,
+    assert read["continuator_params"] == {"resolved_secant": False, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
                                           "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
@@ -122,13 +123,13 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
+    assert read["continuator_params"] == {"resolved_secant": False, "verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert record(config, 9) == config
+    assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 6) == other
 
@@ -149,6 +150,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
         ("fold", {"one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**config["continuator_params"], "krylov": 3,
+                                          "resolved_secant": False,
                                           "verify_points": False,
                                           "refresh_diverged": True, "slow_retry_chord": False}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
@@ -156,7 +158,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
     assert record(chosen, 7)["detectors"][0]["params"] == {
         "solve_crossing": True, "relinearize": False, "position_noise": False,
         "angle_interpolation": False, "continued": False}
-    assert record(config, 9) == config
+    assert record(config, FORMAT_VERSION) == config
 
 
 def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None:
@@ -174,7 +176,7 @@ def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None
     assert record(chosen, 6)["continuator_params"]["noisy_lqr"] is True
     newton = {**config, "continuator": "newton"}
     assert "noisy_lqr" not in record(newton, 6)["continuator_params"]
-    assert record(config, 9) == config
+    assert record(config, FORMAT_VERSION) == config
     assert "noisy_lqr" in record(config, 2)["continuator_params"]
 
 
@@ -200,12 +202,12 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"one_per_crossing": False}), ("hopf", {"continued": False})]
-    assert read["continuator_params"] == {"verify_points": False, "slow_retry_chord": False,
+    assert read["continuator_params"] == {"resolved_secant": False, "verify_points": False, "slow_retry_chord": False,
                                           "slow_finish": False, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
     assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True}
-    assert record(config, 9) == config
+    assert record(config, FORMAT_VERSION) == config
 
 
 def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
@@ -222,13 +224,32 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "newton", "continuator_params": {"krylov": 4}}
     assert record(config, 8)["continuator_params"] == {
-        "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False}
+        "resolved_secant": False, "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
         ("fold", {"one_per_crossing": False}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False,
+    assert record(feedback, 8)["continuator_params"] == {"resolved_secant": False,
+                                                         "slow_retry_chord": False,
                                                          "slow_finish": False,
                                                          "verify_points": False}
-    assert record(config, 9) == config
+    assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 8) == other
+
+
+def test_a_format_9_config_takes_its_secants_from_the_last_two_points() -> None:
+    """Format 10 took a noisy branch's secant from the latest point whose chord to the last
+    one the noise resolves (``resolved_secant``): a format-9 config of a pseudo-arclength
+    continuator gets the value that redoes what it ran; its own setting stays, another
+    continuator's config and today's configs are left alone."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-chain-ssa",
+              "continuator": "feedback", "continuator_params": {"step": 0.5}}
+    assert record(config, 9)["continuator_params"] == {"resolved_secant": False, "step": 0.5}
+    own = {**config, "continuator_params": {"resolved_secant": True}}
+    assert record(own, 9)["continuator_params"] == {"resolved_secant": True}
+    other = {**config, "continuator": "my-plugin-continuator"}
+    assert record(other, 9) == other
+    assert record(config, FORMAT_VERSION) == config

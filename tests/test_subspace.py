@@ -17,6 +17,7 @@ from coarseframe.arc import Arc, Scaling
 from coarseframe.continuators import Start
 from coarseframe.folds import crosses_one
 from coarseframe.log import Recorder, read_log
+from coarseframe.log.format import FORMAT_VERSION
 from coarseframe.log.replay import check_replay
 from coarseframe.params import bounded
 from coarseframe.reduced import SlowModel, jacobian_action, krylov_step
@@ -335,7 +336,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     old = serialize.from_jsonable(data)
     assert old.estimator.name == "slow-subspace" and old.estimator.params == {
         "trim": False, "max_step": 0.0}
-    assert old.continuator_params == {"verify_points": False, "slow_chord": False, "krylov": 0,
+    assert old.continuator_params == {"resolved_secant": False, "verify_points": False, "slow_chord": False, "krylov": 0,
                                       "retry_along_tangent": False, "refuse_jumps": False,
                                       "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
@@ -345,7 +346,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert upgrade.record(serialize.to_jsonable(config), 9) == serialize.to_jsonable(config)
+    assert upgrade.record(serialize.to_jsonable(config), FORMAT_VERSION) == serialize.to_jsonable(config)
 
 
 def test_krylov_step_recovers_the_newton_step_a_non_normal_coupling_spoils() -> None:

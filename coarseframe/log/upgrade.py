@@ -1,5 +1,9 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 10 (:func:`_format_9`): a noisy branch's arc takes its secant from the latest earlier
+point whose chord to the last one is resolved against the two points' noise
+(``resolved_secant``), not always from the point before.
+
 Format 9 (:func:`_format_8`): a ``newton`` trace on the slow subspace refines each
 Newton-Picard step by up to 6 Jacobian-vector products (``krylov``, 3 before) and, where the
 carried slow model's iteration diverges, shortens the step without a fresh model's try
@@ -191,6 +195,20 @@ def _format_8(data: Any) -> Any:
                                                 "hopf": _FORMAT_8_HOPF})}
 
 
+_FORMAT_9_CONTINUATION = {"resolved_secant": False}
+"""Continuation options added with format 10, at the values that redo what format 9 did: the
+secant from the last two points, however short their chord against their noise."""
+
+
+def _format_9(data: Any) -> Any:
+    """A config of format 9 or older took every arc's secant from its last two points: its
+    continuator says so explicitly (its own settings stay)."""
+    if not _arclength_config(data):
+        return data
+    return {**data, "continuator_params": {**_FORMAT_9_CONTINUATION,
+                                           **(data.get("continuator_params") or {})}}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -207,7 +225,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_6(data)
     if version < 8:
         data = _format_7(data)
-    return _format_8(data) if version < 9 else data
+    if version < 9:
+        data = _format_8(data)
+    return _format_9(data) if version < 10 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
