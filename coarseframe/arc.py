@@ -111,17 +111,19 @@ class Arc:
                 resolution: float | None = None) -> Arc:
         """The arc from the last two of ``points``; with three, the predictor also follows
         the branch's curvature (second differences over chord length). With ``resolution``
-        (radians), the secant's far end is the latest earlier point whose chord to the last
-        one the two points' noise tilts by at most that (:meth:`turn_noise`), without the
-        curvature if that is not the point before; the point before where none is."""
+        (radians), a last chord that the two points' noise tilts by more than that
+        (:meth:`turn_noise`) and that points back against the chord from the latest point
+        it does resolve is not followed: the secant runs from that point instead, without
+        the curvature."""
         z = [scaling.to_scaled(stacked(pt)) for pt in points]
         base = len(points) - 2
         if resolution is not None:
             noise = [float(np.linalg.norm(scaling.to_scaled(stacked_stderr(pt))))
                      for pt in points]
-            resolved = (k for k in range(base, -1, -1) if math.hypot(noise[-1], noise[k])
-                        <= resolution * float(np.linalg.norm(z[-1] - z[k])))
-            base = next(resolved, base)
+            resolved = next((k for k in range(base, -1, -1) if math.hypot(noise[-1], noise[k])
+                             <= resolution * float(np.linalg.norm(z[-1] - z[k]))), base)
+            if float((z[-1] - z[base]) @ (z[-1] - z[resolved])) < 0:
+                base = resolved
         chord = z[-1] - z[base]
         curvature = None
         if base == len(points) - 2 and len(z) >= 3:

@@ -166,11 +166,11 @@ class ContinuationConfig:
         "it, whose hyperplanes meet the branch beyond almost tangentially, so that shorter "
         "steps do not help"))
     resolved_secant: bool = switch(True, doc=(
-        "noisy models: an arc's secant runs to the last point from the latest earlier one "
-        "whose chord to it the points' noise tilts by at most max_turn/3, not always from "
-        "the one before: a chord within noise of its length (the short retries at a noisy "
-        "fold) can point anywhere, backwards too, and the trace would follow it (false: "
-        "the last two points, as before log format 10)"))
+        "noisy models: where the last chord is within noise of its length (its direction "
+        "uncertain by more than max_turn/3) and points back against the chord from the "
+        "latest earlier point the noise resolves, the arc's secant runs from that point: "
+        "the short retries at a noisy fold give such chords, and the trace would turn "
+        "back along one (false: the last two points always, as before log format 10)"))
     refuse_jumps: bool = switch(True, doc=(
         "a point is refused when p turned at the last point (beyond the noise) while the "
         "points either side of it lie on one side of a real multiplier at 1 (both "
