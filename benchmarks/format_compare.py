@@ -23,7 +23,7 @@ MODELS = ("cubic", "schlogl-ode", "no-chain-ode", "no-oxidation-ode", "co-oxidat
 def _row(config: TraceConfig, registry: Registry) -> str:
     started = time.perf_counter()
     branch = run_trace(config, registry=registry)
-    specials = ", ".join(f"{s.kind} {s.p:.10g}" for s in branch.special_points)
+    specials = ", ".join(f"{s.kind} {s.p:.13g}" for s in branch.special_points)
     return (f"{len(branch.points)} points ({branch.rejected_steps} rejected), "
             f"{branch.coarse_steps / len(branch.points):.1f} steps/point, "
             f"{time.perf_counter() - started:.1f} s; {specials}")

@@ -104,6 +104,14 @@ class ContinuationConfig:
                                  doc="iterations the settling rule looks at")
     tolerance: float = bounded(1e-12, 0.0, math.inf, lo_open=True,
                                doc="noise floor (relative) for deterministic models")
+    slow_tolerance: float = bounded(
+        1e-8, 0.0, math.inf,
+        doc="deterministic models on the slow subspace: the noise floor (relative) the "
+            "trace's own points settle to, if above tolerance; the linearization at a point "
+            "(forward differences, accurate to sqrt(eps), and Ritz pairs to the estimator's "
+            "tolerance) knows it no better, while the last iterations to tolerance cost a "
+            "Newton-Picard step and its products each. A detector's extra points, which "
+            "locate special points, keep tolerance (0: tolerance, as before log format 10)")
     scale_window: int = bounded(4, 2, math.inf, integer=True,
                                 doc="points over which coordinate scales are taken")
     failure_retries: int = bounded(
@@ -371,14 +379,14 @@ class _Driver:
             return self._fitted(arc, z)
         if self.chord is None:
             model = self.linearize(z)
-            return model, self.correct(arc, model)
+            return model, self.correct(arc, model, own=carry)
         carried = self.chord.carried_to(self.phi(z[:-1], float(z[-1])))
-        correction = self.correct(arc, carried)
+        correction = self.correct(arc, carried, own=carry)
         if correction.success or not correction.refresh:
             return carried, correction
         base = carried.base
         model = self._estimate(self.stages.linearizer, base.x, base.p, base)
-        return model, self.correct(arc, model)
+        return model, self.correct(arc, model, own=carry)
 
     def _fitted(self, arc: Arc, z: np.ndarray) -> tuple[Model, Correction]:
         """The outcome on ``arc`` from the coarse step at the physical predictor ``z``, steered
@@ -466,8 +474,14 @@ class _Driver:
                 linearizer = attrs.evolve(linearizer, one_sided=True)
         return self._estimate(linearizer, step.x, step.p, step)
 
-    def correct(self, arc: Arc, model: Model) -> Correction:
-        return self.stages.corrector.correct(self.phi, arc, model, self.config.rule,
+    def correct(self, arc: Arc, model: Model, *, own: bool = False) -> Correction:
+        """The corrector's outcome on ``arc`` from ``model``; a point of the trace's ``own``
+        on an exact slow model settles to ``slow_tolerance``."""
+        rule = self.config.rule
+        if own and isinstance(model, SlowModel) and not self.phi.stochastic \
+                and self.config.slow_tolerance > rule.tolerance:
+            rule = attrs.evolve(rule, tolerance=self.config.slow_tolerance)
+        return self.stages.corrector.correct(self.phi, arc, model, rule,
                                              self.config.max_iterations, self.broadcast)
 
     def solve(self, arc: Arc) -> BranchPoint | None:

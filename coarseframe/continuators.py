@@ -35,6 +35,7 @@ from coarseframe.newton import NewtonCorrector
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, component_field, switch
 from coarseframe.protocols import Designer, Detector, Linearizer
+from coarseframe.reduced import KRYLOV_TOLERANCE
 from coarseframe.results import Branch, BranchPoint, SteadyState
 from coarseframe.steady import approach, coarse_newton, relax
 from coarseframe.subspace import SlowSubspace
@@ -277,6 +278,13 @@ class FeedbackContinuator(ArclengthContinuator):
         "along the last move (false: the closed loop alone there, as before log format 9, "
         "whose gains, designed on the slow model, miss a non-normal model's coupling of "
         "the complement into the slow coordinates)"))
+    stall_krylov: int = bounded(
+        6, 0, 50, integer=True,
+        doc="with slow_finish: where the carried slow model's loop stalls, it goes on by "
+            "Newton-Picard steps refined by up to this many Jacobian-vector products at the "
+            "iterate (one coarse step each, as newton's krylov) instead of starting again "
+            "from the predictor with a fresh estimate (0: a fresh estimate, as before log "
+            "format 10)")
     secant_memory: int = bounded(
         2, 1, math.inf, integer=True,
         doc="deterministic models: secants (up to m + 1: the loop's moves, and the step from "
@@ -307,6 +315,7 @@ class FeedbackContinuator(ArclengthContinuator):
         default = self.designer is None and self.poles is None
         return FeedbackCorrector(designer, fast=self.fast, finish=self.finish,
                                  slow_finish=self.slow_finish,
+                                 stall_krylov=self.stall_krylov,
                                  secant_memory=self.secant_memory,
                                  noisy_designer=DiscreteLQR() if default and self.noisy_lqr
                                  else None)
@@ -324,7 +333,7 @@ class NewtonContinuator(ArclengthContinuator):
             "slow model, where a non-normal A couples the basis's complement into the slow "
             "coordinates (0: plain Newton-Picard; 3 before log format 9)")
     krylov_tolerance: float = bounded(
-        0.01, 0.0, 1.0, lo_open=True, hi_open=True,
+        KRYLOV_TOLERANCE, 0.0, 1.0, lo_open=True, hi_open=True,
         doc="the refinement stops once the linearized residual is this fraction of the "
             "residual")
     refresh_diverged: bool = switch(False, doc=(

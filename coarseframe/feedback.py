@@ -19,7 +19,11 @@ model has been checked along its last secant, its last move or, at the first ite
 carried model, the step from the last point to the predictor, and is expected to remove the
 residual; without noise there is nothing for slow poles to filter, and fast modes left in
 place would set the pace. The closed loop steers where the model is not verified (near folds,
-after a rejected step). A carried model is fitted to several secants at once
+after a rejected step). On the slow subspace, where the carried model stalls the loop (a strongly
+non-normal A couples the basis's complement into the slow coordinates, which the model
+lacks), the loop goes on by Newton-Picard steps refined by Jacobian-vector products at the
+iterate (``stall_krylov``, as the Newton corrector's), not from the predictor again with a
+fresh estimate. A carried model is fitted to several secants at once
 (``secant_memory``), so that it is right after as many of them as it has unknowns per row.
 """
 
@@ -37,7 +41,13 @@ from coarseframe.design import Design, PolePlacement, augment, design_feedback
 from coarseframe.errors import ControllabilityError, InputError
 from coarseframe.observe import Broadcast
 from coarseframe.protocols import Designer
-from coarseframe.reduced import ReducedJacobian, SlowModel
+from coarseframe.reduced import (
+    KRYLOV_TOLERANCE,
+    ReducedJacobian,
+    SlowModel,
+    jacobian_action,
+    krylov_step,
+)
 from coarseframe.settle import Iterate, SettleRule
 
 
@@ -66,6 +76,10 @@ class FeedbackCorrector:
     """With ``finish``, an exact slow-subspace model's loop takes the Newton-Picard step too,
     on its reduced operator Broyden-updated along the loop's moves
     (:meth:`_reduced_newton`)."""
+    stall_krylov: int = 0
+    """With ``slow_finish``, where the carried slow model's loop stalls, the loop goes on by
+    Newton-Picard steps refined by up to this many Jacobian-vector products at the iterate
+    (:meth:`_rescued`) instead of giving up for a fresh estimate (0: it gives up)."""
     secant_memory: int = 1
     """Secants a carried model is fitted to after each iteration (1: Broyden's rank-one
     rule on the last move; see :class:`~coarseframe.correct.CorrectorRun`)."""
@@ -160,6 +174,7 @@ class FeedbackCorrector:
         reduced = bool(self.finish and self.slow_finish and isinstance(model, SlowModel)
                        and not np.any(model.base.stderr > 0))
         J, last = track.operator, None
+        rescued: int | None = None  # the iteration the Krylov-refined steps took over at
         for _ in range(max_iterations):
             iterate, settled = track.step(z, q, g_sensitivity)
             if settled is not None:
@@ -168,9 +183,19 @@ class FeedbackCorrector:
                 J, newton, last = self._reduced_newton(track, J, last, iterate)
             else:
                 newton = self._newton_step(track, iterate)
-            if newton is not None and track.expected_residual(newton) <= self.finish * float(
+            if rescued is not None:
+                if len(track.history) - rescued >= 3 and track.stalled():
+                    return track.failure("the Krylov-refined steps converge too slowly",
+                                         refresh=False)
+                z = z - self._rescued(phi, arc, track, J, iterate)
+                q = bumpless(z)
+            elif newton is not None and track.expected_residual(newton) <= self.finish * float(
                     np.linalg.norm(np.append(iterate.y - iterate.z[:-1], iterate.g))):
                 z = z - newton
+                q = bumpless(z)
+            elif reduced and self.stall_krylov and track.stalled(design.spectral_radius):
+                rescued = len(track.history) - 1
+                z = z - self._rescued(phi, arc, track, J, iterate)
                 q = bumpless(z)
             else:
                 if track.stalled(design.spectral_radius):
@@ -189,8 +214,26 @@ class FeedbackCorrector:
                 z = looped
             problem = track.out_of_range(z)
             if problem:
-                return track.failure(f"closed loop diverged: {problem}")
+                return track.failure(f"closed loop diverged: {problem}",
+                                     refresh=rescued is None)
         return track.failure(f"closed loop did not settle in {max_iterations} iterations")
+
+    def _rescued(self, phi: CoarseTimestepper, arc: Arc, track: CorrectorRun,
+                 J: ReducedJacobian, iterate: Iterate) -> np.ndarray:
+        """The Newton-Picard step from an exact iterate whose carried slow model stalled the
+        loop, refined by up to ``stall_krylov`` Jacobian-vector products there (as
+        ``newton``'s, :func:`~coarseframe.reduced.krylov_step`; on ``J``, the operator
+        Broyden-updated along the loop's moves): the loop stalls where the model misses A's
+        coupling of the basis's complement into the slow coordinates, which a few products
+        at the iterate recover, while a fresh estimate at the predictor (a subspace
+        iteration) would start the loop again from there. The plain step where the iterate
+        was clipped into the coarse bounds (the products need the step at the iterate)."""
+        F = np.append(iterate.y - iterate.z[:-1], iterate.g)
+        step = track.last_step
+        if not np.array_equal(step.x, track.physical(iterate.z)[0]):
+            return J.solve(F)
+        return krylov_step(J, F, jacobian_action(phi, arc, step), self.stall_krylov,
+                           KRYLOV_TOLERANCE)
 
     @staticmethod
     def _reduced_newton(track: CorrectorRun, J: ReducedJacobian,

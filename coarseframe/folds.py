@@ -290,11 +290,12 @@ def _same_place(a: BranchPoint, b: BranchPoint) -> bool:
 def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
                 draws: int = DRAWS, two_sided: bool = False,
                 bracket: tuple[BranchPoint, BranchPoint] | None = None,
-                by_points: bool = False) -> SpecialPoint:
+                by_points: bool = False, precision: float = 0.0) -> SpecialPoint:
     """Shrink the ``bracket`` around ``fold`` (default: the last two points): solve for the
     branch point on the hyperplane through the interpolated fold (across the bracket's
     chord), keep the half where p still turns, and interpolate again, up to ``refinements``
-    times or until the location stops moving. The stderr combines the noise with the last
+    times or until the location moves by less than ``precision`` (relative; never below the
+    continuation's tolerance). The stderr combines the noise with the last
     change of the location (the interpolation error).
 
     With ``two_sided``, after the same end of the bracket has been replaced twice in a row
@@ -334,7 +335,7 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
             break
         change = abs(refined.p - fold.p)
         fold = refined
-        if change <= context.tolerance * (1.0 + abs(fold.p)):
+        if change <= max(context.tolerance, precision) * (1.0 + abs(fold.p)):
             break
     interpolation = 0.0 if change == math.inf else change
     fitted = fit_fold(around, scaling, after, draws=draws) \
@@ -438,6 +439,11 @@ class FoldDetector:
         "showed a fold (a step that jumped one, or a whole branch between two, with "
         "tangents near a fold whose dp/ds signs are noise), is a fold too, at their "
         "quadratic's turn, unrefined (false: such turns go unreported)"))
+    precision: float = bounded(1e-10, 0.0, 1.0, doc=(
+        "deterministic models: refinement stops once the location moves by less than this "
+        "(relative; never below the continuation's tolerance): the refinements that move "
+        "it less, a solve each, chase the points' own floor (0: to the continuation's "
+        "tolerance, as before log format 10)"))
     parity: bool = switch(True, doc=(
         "a real multiplier crossing 1 is seen by the sign of prod(1 - mu), the parity "
         "of the real multipliers above 1, which the number of Ritz values of a "
@@ -500,4 +506,5 @@ class FoldDetector:
         if fold is None:
             return []
         return [refine_fold(context, fold, budget, self.draws, self.two_sided and exact,
-                            bracket, self.refine_by_points and not exact) if budget else fold]
+                            bracket, self.refine_by_points and not exact,
+                            self.precision if exact else 0.0) if budget else fold]

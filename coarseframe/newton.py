@@ -22,7 +22,7 @@ from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.correct import Correction, CorrectorRun, Model
 from coarseframe.observe import Broadcast
-from coarseframe.reduced import SlowModel, jacobian_action, krylov_step
+from coarseframe.reduced import KRYLOV_TOLERANCE, SlowModel, jacobian_action, krylov_step
 from coarseframe.settle import SettleRule
 
 
@@ -37,7 +37,7 @@ class NewtonCorrector:
     (:attr:`~coarseframe.correct.Correction.refresh`)."""
 
     krylov: int = 0
-    krylov_tolerance: float = 0.01
+    krylov_tolerance: float = KRYLOV_TOLERANCE
     refresh_diverged: bool = True
 
     def correct(self, phi: CoarseTimestepper, arc: Arc, model: Model, rule: SettleRule,

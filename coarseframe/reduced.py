@@ -40,6 +40,10 @@ Matrix = NDArray[np.float64]
 
 _SQRT_EPS = math.sqrt(float(np.finfo(np.float64).eps))
 
+KRYLOV_TOLERANCE = 0.01
+"""The default of :func:`krylov_step`'s tolerance: GMRES stops once the linearized residual
+is this fraction of the residual (the Newton step then contracts it about 100-fold)."""
+
 
 @attrs.frozen
 class ReducedJacobian:

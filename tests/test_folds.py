@@ -283,3 +283,20 @@ def test_a_noisy_fold_overtaken_by_its_points_is_fitted_to_them(bias, by_points)
         other = FoldDetector(refinements=3, relinearize=False, refine_by_points=not by_points)
         (same,) = other.detect(DetectionContext(None, points, UNIT, 1e-12, on_hyperplane))
         assert (fold.p, fold.p_stderr) == (same.p, same.p_stderr) and abs(z) < 4.0
+
+
+def test_an_exact_fold_is_refined_to_the_precision() -> None:
+    """The fold detector stops refining an exact fold once its location moves by less than
+    ``precision`` (relative, 1e-10), not the continuation's tolerance: on the cubic, the
+    newton trace's two folds to 1e-14 of +-2/(3 sqrt 3) either way, in fewer coarse steps
+    (328 against 334 measured)."""
+    from coarseframe.run import Choice, TraceConfig, run_trace
+
+    branches = [run_trace(TraceConfig(
+        model="cubic", continuator="newton", seed=1, continuator_params={"p_range": (-1, 1)},
+        detectors=[Choice("fold", {"precision": value})])) for value in (1e-10, 0.0)]
+    for branch in branches:
+        np.testing.assert_allclose(sorted(f.p for f in branch.folds),
+                                   [-2 / (3 * math.sqrt(3)), 2 / (3 * math.sqrt(3))],
+                                   atol=1e-14)
+    assert branches[0].coarse_steps < branches[1].coarse_steps

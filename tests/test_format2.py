@@ -58,7 +58,7 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     (``missed_turns``); a format-2 run did not, and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
-    assert config.detectors[0].params == {"one_per_crossing": False, "two_sided": False, "missed_turns": False,
+    assert config.detectors[0].params == {"precision": 0.0, "one_per_crossing": False, "two_sided": False, "missed_turns": False,
                                           "parity": False, "refine_by_points": False, "relinearize": False}
 
 
@@ -73,15 +73,15 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
-        ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"precision": 0.0, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
-        "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
-    assert record(config, 9) == config
+        "precision": 0.0, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
+    assert record(config, 10) == config
 
 
 def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap() -> None:
@@ -96,9 +96,9 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"precision": 0.0, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert read["continuator_params"] == {"verify_points": False, "step": 0.5, "retry_along_tangent": False,
+    assert read["continuator_params"] == {"slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
                                           "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
@@ -122,13 +122,14 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
+    assert read["continuator_params"] == {"slow_tolerance": 0.0, "stall_krylov": 0,
+                                          "verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"precision": 0.0, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert record(config, 9) == config
+    assert record(config, 10) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 6) == other
 
@@ -146,17 +147,17 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"one_per_crossing": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"precision": 0.0, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**config["continuator_params"], "krylov": 3,
-                                          "verify_points": False,
+                                          "verify_points": False, "slow_tolerance": 0.0,
                                           "refresh_diverged": True, "slow_retry_chord": False}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
     assert record(chosen, 7)["detectors"][0]["params"] == {
         "solve_crossing": True, "relinearize": False, "position_noise": False,
         "angle_interpolation": False, "continued": False}
-    assert record(config, 9) == config
+    assert record(config, 10) == config
 
 
 def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None:
@@ -174,7 +175,7 @@ def test_a_format_6_feedback_config_places_poles_for_stochastic_models() -> None
     assert record(chosen, 6)["continuator_params"]["noisy_lqr"] is True
     newton = {**config, "continuator": "newton"}
     assert "noisy_lqr" not in record(newton, 6)["continuator_params"]
-    assert record(config, 9) == config
+    assert record(config, 10) == config
     assert "noisy_lqr" in record(config, 2)["continuator_params"]
 
 
@@ -199,13 +200,15 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"one_per_crossing": False}), ("hopf", {"continued": False})]
-    assert read["continuator_params"] == {"verify_points": False, "slow_retry_chord": False,
-                                          "slow_finish": False, "step": 0.5}
+        ("fold", {"precision": 0.0, "one_per_crossing": False, "precision": 0.0}), ("hopf", {"continued": False})]
+    assert read["continuator_params"] == {"slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
+                                          "slow_finish": False, "slow_tolerance": 0.0,
+                                          "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
-    assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True}
-    assert record(config, 9) == config
+    assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True,
+                                                           "precision": 0.0}
+    assert record(config, 10) == config
 
 
 def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
@@ -222,13 +225,39 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "newton", "continuator_params": {"krylov": 4}}
     assert record(config, 8)["continuator_params"] == {
-        "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False}
+        "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False,
+        "slow_tolerance": 0.0}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
-        ("fold", {"one_per_crossing": False}), ("hopf", {"continued": False})]
+        ("fold", {"precision": 0.0, "one_per_crossing": False, "precision": 0.0}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False,
                                                          "slow_finish": False,
-                                                         "verify_points": False}
-    assert record(config, 9) == config
+                                                         "verify_points": False,
+                                                         "slow_tolerance": 0.0,
+                                                         "stall_krylov": 0}
+    assert record(config, 10) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 8) == other
+
+
+def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
+    """Format 10 settled an exact trace's own slow-subspace points to ``slow_tolerance``,
+    stopped an exact fold's refinement at the fold detector's ``precision`` and let a
+    ``feedback`` loop whose carried slow model stalls go on by Krylov-refined steps
+    (``stall_krylov``): a format-9 config gets the values that redo what it ran (``feedback``'s
+    option only for it); its own settings stay, today's configs are left alone."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
+              "continuator": "newton", "continuator_params": {"slow_tolerance": 1e-6}}
+    read = record(config, 9)
+    assert read["continuator_params"] == {"slow_tolerance": 1e-6}
+    assert [(d["name"], d["params"]) for d in read["detectors"]] == [
+        ("fold", {"precision": 0.0}), ("hopf", {})]
+    feedback = {**config, "continuator": "feedback", "continuator_params": {}}
+    assert record(feedback, 9)["continuator_params"] == {"slow_tolerance": 0.0,
+                                                         "stall_krylov": 0}
+    assert record(config, 10) == config
+    other = {**config, "continuator": "my-plugin-continuator"}
+    assert record(other, 9) == other

@@ -20,7 +20,7 @@ from coarseframe.log import Recorder, read_log
 from coarseframe.log.replay import check_replay
 from coarseframe.params import bounded
 from coarseframe.reduced import SlowModel, jacobian_action, krylov_step
-from coarseframe.results import BranchPoint, Linearization, SlowLinearization
+from coarseframe.results import Branch, BranchPoint, Linearization, SlowLinearization
 from coarseframe.run import TraceConfig, run_trace
 from coarseframe.subspace import SlowSubspace
 
@@ -335,17 +335,18 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     old = serialize.from_jsonable(data)
     assert old.estimator.name == "slow-subspace" and old.estimator.params == {
         "trim": False, "max_step": 0.0}
-    assert old.continuator_params == {"verify_points": False, "slow_chord": False, "krylov": 0,
+    assert old.continuator_params == {"slow_tolerance": 0.0, "verify_points": False,
+                                      "slow_chord": False, "krylov": 0,
                                       "retry_along_tangent": False, "refuse_jumps": False,
                                       "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
         "refresh_diverged": True, "slow_retry_chord": False}
     assert [(d.name, d.params) for d in old.detectors] == [
-        ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"precision": 0.0, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert upgrade.record(serialize.to_jsonable(config), 9) == serialize.to_jsonable(config)
+    assert upgrade.record(serialize.to_jsonable(config), 10) == serialize.to_jsonable(config)
 
 
 def test_krylov_step_recovers_the_newton_step_a_non_normal_coupling_spoils() -> None:
@@ -445,7 +446,8 @@ def test_the_feedback_loop_on_the_slow_subspace_takes_newton_picard_steps(
         registry: Registry) -> None:
     """With ``slow_finish`` (the default) the slow-fast feedback trace's loop steps to the
     one-step estimate on its Broyden-updated reduced operator where the last move checked
-    it: both folds to 1e-10, in about half the coarse steps of the closed loop alone."""
+    it: both folds to 1e-9 (its own points settle to slow_tolerance, 1e-8, since log format
+    10; 1e-10 before), in about half the coarse steps of the closed loop alone."""
     runs = {}
     for finish in (True, False):
         config = TraceConfig(model="slow-fast", continuator="feedback", seed=1,
@@ -455,5 +457,37 @@ def test_the_feedback_loop_on_the_slow_subspace_takes_newton_picard_steps(
         runs[finish] = run_trace(config, registry=registry)
     for branch in runs.values():
         np.testing.assert_allclose(sorted(f.p for f in branch.folds), SlowFast().folds(),
-                                   rtol=1e-10)
+                                   rtol=1e-9)
     assert runs[True].coarse_steps < 0.7 * runs[False].coarse_steps
+
+
+def _tubular(continuator: str, **options: object) -> Branch:
+    """The m = 20 tubular reactor's S-curve, traced with ``options``."""
+    return run_trace(TraceConfig(model="tubular-reactor", model_params={"points": 10},
+                                 continuator=continuator, seed=1,
+                                 continuator_params={"p_range": (0.05, 0.4), **options}))
+
+
+def test_own_slow_points_settle_to_the_slow_tolerance() -> None:
+    """An exact trace's own points on the slow subspace settle to ``slow_tolerance`` (1e-8),
+    a Newton-Picard iteration or so fewer per point than to ``tolerance`` (1e-12); the
+    fold detector's extra points keep ``tolerance``, and the folds move by less than 1e-9
+    (m = 20: 1065 -> 970 coarse steps measured, the same 22 points)."""
+    tight, loose = _tubular("newton", slow_tolerance=0.0), _tubular("newton")
+    assert len(loose.points) == len(tight.points)
+    assert loose.coarse_steps < 0.95 * tight.coarse_steps
+    np.testing.assert_allclose([f.p for f in loose.folds], [f.p for f in tight.folds],
+                               rtol=1e-9)
+
+
+def test_a_stalled_feedback_loop_goes_on_by_krylov_refined_steps() -> None:
+    """Where the carried slow model stalls the ``feedback`` loop (the tubular reactor's
+    non-normal middle branch), Krylov-refined Newton-Picard steps at the iterate
+    (``stall_krylov``) settle it, where a fresh estimate at the predictor and the loop
+    again from there did less often: m = 20, 4037 -> 1262 coarse steps measured (63
+    points, 25 rejected -> 31, 9), the same folds."""
+    fresh, refined = _tubular("feedback", stall_krylov=0), _tubular("feedback")
+    assert refined.coarse_steps < 0.5 * fresh.coarse_steps
+    assert refined.rejected_steps < fresh.rejected_steps
+    np.testing.assert_allclose([f.p for f in refined.folds], [f.p for f in fresh.folds],
+                               rtol=1e-9)

@@ -15,7 +15,7 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 9
+FORMAT_VERSION = 10
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
@@ -41,7 +41,10 @@ step's retries keep the last point's slow model (``slow_retry_chord``), a ``feed
 on the slow subspace takes Newton-Picard steps (``slow_finish``), the Hopf detector
 follows a bracket's pair to its far end (``continued``), one fold per noisy multiplier
 crossing (the fold detector's ``one_per_crossing``), noisy points confirmed by a coarse
-step at them (``verify_points``)
+step at them (``verify_points``); 10: an exact trace's own points on the slow subspace
+settle to ``slow_tolerance``, exact folds refined to the fold detector's ``precision``, a
+``feedback`` loop whose carried slow model stalls goes on by Krylov-refined steps
+(``stall_krylov``)
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

@@ -1,5 +1,11 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace settle to
+``slow_tolerance`` (1e-8), not to the continuation's ``tolerance``; the fold detector stops
+refining an exact fold once its location moves by less than ``precision`` (1e-9); and where
+a ``feedback`` loop's carried slow model stalls, the loop goes on by Krylov-refined
+Newton-Picard steps (``stall_krylov``) instead of starting again from a fresh estimate.
+
 Format 9 (:func:`_format_8`): a ``newton`` trace on the slow subspace refines each
 Newton-Picard step by up to 6 Jacobian-vector products (``krylov``, 3 before) and, where the
 carried slow model's iteration diverges, shortens the step without a fresh model's try
@@ -191,6 +197,33 @@ def _format_8(data: Any) -> Any:
                                                 "hopf": _FORMAT_8_HOPF})}
 
 
+_FORMAT_9_CONTINUATION = {"slow_tolerance": 0.0}
+"""Continuation option added with format 10, at the value that redoes what format 9 did:
+every point settled to ``tolerance``."""
+
+_FORMAT_9_FEEDBACK = {"stall_krylov": 0}
+"""``feedback`` option added with format 10, likewise: a stalled carried slow model gave up
+for a fresh estimate."""
+
+_FORMAT_9_FOLD = {"precision": 0.0}
+"""Fold detector option added with format 10, likewise: exact folds refined until the
+location moved by less than the continuation's tolerance."""
+
+
+def _format_9(data: Any) -> Any:
+    """A config of format 9 or older settled every exact point to the continuation's
+    tolerance, refined exact folds to it, and (``feedback``) gave up a stalled carried slow
+    model for a fresh estimate: its continuator and its fold detector say so explicitly (its
+    own settings stay)."""
+    if not _arclength_config(data):
+        return data
+    options = {**_FORMAT_9_CONTINUATION,
+               **(_FORMAT_9_FEEDBACK if data.get("continuator") == "feedback" else {})}
+    return {**data, "continuator_params": {**options,
+                                           **(data.get("continuator_params") or {})},
+            "detectors": _detectors_with(data, {"fold": _FORMAT_9_FOLD})}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -207,7 +240,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_6(data)
     if version < 8:
         data = _format_7(data)
-    return _format_8(data) if version < 9 else data
+    if version < 9:
+        data = _format_8(data)
+    return _format_9(data) if version < 10 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
