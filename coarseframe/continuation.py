@@ -16,6 +16,7 @@ accepted point the detectors look for special points (:mod:`coarseframe.detect`)
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Sequence
@@ -110,8 +111,10 @@ class ContinuationConfig:
             "trace's own points settle to, if above tolerance; the linearization at a point "
             "(forward differences, accurate to sqrt(eps), and Ritz pairs to the estimator's "
             "tolerance) knows it no better, while the last iterations to tolerance cost a "
-            "Newton-Picard step and its products each. A detector's extra points, which "
-            "locate special points, keep tolerance (0: tolerance, as before log format 10)")
+            "Newton-Picard step and its products each. So do the Hopf detector's extra "
+            "points (it locates a crossing to its precision, 1e-6); the fold detector's, "
+            "whose positions locate a fold, keep tolerance (0: tolerance, as before log "
+            "format 10)")
     scale_window: int = bounded(4, 2, math.inf, integer=True,
                                 doc="points over which coordinate scales are taken")
     failure_retries: int = bounded(
@@ -364,8 +367,8 @@ class _Driver:
             del self.own[next(iter(self.own))]
         return linearized
 
-    def corrected(self, arc: Arc, predictor: np.ndarray, *, carry: bool = False
-                  ) -> tuple[Model, Correction]:
+    def corrected(self, arc: Arc, predictor: np.ndarray, *, carry: bool = False,
+                  rough: bool = False) -> tuple[Model, Correction]:
         """The corrector's outcome on ``arc`` and the model it steered by, at an arc's
         physical predictor, its state moved into the coarse bounds (an extrapolated predictor
         may leave them). The model is the chord if there is one, from a coarse step at the
@@ -373,20 +376,22 @@ class _Driver:
         estimate there, on the same base step, gets its own try (a slow-subspace one
         warm-started from the last basis). With ``carry`` (the trace's own arcs, not a
         detector's) and ``loop_fit``, a stochastic model's arc starts the same way from the
-        last point's fitted model (:meth:`_fitted`)."""
+        last point's fitted model (:meth:`_fitted`). The trace's own arcs, and a detector's
+        ``rough`` ones, settle to ``slow_tolerance`` on an exact slow model."""
+        own = carry or rough
         z = np.append(self.phi.clip(predictor[:-1]), predictor[-1])
         if carry and self.phi.stochastic and self.config.loop_fit:
             return self._fitted(arc, z)
         if self.chord is None:
             model = self.linearize(z)
-            return model, self.correct(arc, model, own=carry)
+            return model, self.correct(arc, model, own=own)
         carried = self.chord.carried_to(self.phi(z[:-1], float(z[-1])))
-        correction = self.correct(arc, carried, own=carry)
+        correction = self.correct(arc, carried, own=own)
         if correction.success or not correction.refresh:
             return carried, correction
         base = carried.base
         model = self._estimate(self.stages.linearizer, base.x, base.p, base)
-        return model, self.correct(arc, model, own=carry)
+        return model, self.correct(arc, model, own=own)
 
     def _fitted(self, arc: Arc, z: np.ndarray) -> tuple[Model, Correction]:
         """The outcome on ``arc`` from the coarse step at the physical predictor ``z``, steered
@@ -484,9 +489,10 @@ class _Driver:
         return self.stages.corrector.correct(self.phi, arc, model, rule,
                                              self.config.max_iterations, self.broadcast)
 
-    def solve(self, arc: Arc) -> BranchPoint | None:
+    def solve(self, arc: Arc, rough: bool = False) -> BranchPoint | None:
         """The branch point on ``arc``, with the eigenvalues of a linearization at the point
-        (a detector's extra points); None if the corrector does not settle."""
+        (a detector's extra points), ``rough``ly as the trace's own where the detector asks
+        no more; None if the corrector does not settle."""
         predictor = arc.scaling.to_physical(arc.predictor)
         lo, hi = self.phi.model.parameter_bounds
         if not lo <= predictor[-1] <= hi:  # an arc of a detector's choosing may leave them
@@ -495,7 +501,7 @@ class _Driver:
         before, runs = phi.calls, phi.runs
         phi.ensemble = self.ensemble_size(arc)
         try:
-            _, correction = self.corrected(arc, predictor)
+            _, correction = self.corrected(arc, predictor, rough=rough)
             if not correction.success:
                 return None
             model = self.at_point(correction, arc)
@@ -511,7 +517,8 @@ class _Driver:
         context = DetectionContext(self.phi, tuple(points),
                                    self.scaling(points, noise),
                                    self.config.tolerance, self.solve,
-                                   linearizer=self.linearized_at, found=tuple(special))
+                                   linearizer=self.linearized_at, found=tuple(special),
+                                   rough_solver=functools.partial(self.solve, rough=True))
         found = []
         for detector in self.stages.detectors:
             for special in detector.detect(context):

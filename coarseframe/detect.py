@@ -50,6 +50,9 @@ class DetectionContext:
     """Gives a point the linearization at itself (a noisy point carries its predictor's)."""
     found: tuple[SpecialPoint, ...] = ()
     """The special points the detectors reported after earlier points of the branch."""
+    rough_solver: Callable[[Arc], BranchPoint | None] | None = None
+    """Solves a point only as precisely as the trace's own (see :meth:`solve`; None:
+    ``solver``)."""
 
     def relinearized(self, point: BranchPoint) -> BranchPoint:
         """``point`` with a linearization made at the point itself, or as it is where that is
@@ -64,7 +67,7 @@ class DetectionContext:
             return point
 
     def solve_between(self, left: BranchPoint, right: BranchPoint,
-                      fraction: float) -> BranchPoint | None:
+                      fraction: float, rough: bool = False) -> BranchPoint | None:
         """The branch point ``fraction`` of the chord's length on from ``left`` along
         ``left``'s own tangent (a continuation step, which stays on a branch that turns
         between the two, as the chord's inner points may not); None as for :meth:`solve`."""
@@ -73,17 +76,20 @@ class DetectionContext:
         length = float(np.linalg.norm(chord))
         tangent = point_tangent(left, self.scaling, chord)
         direction = chord / length if tangent is None else tangent
-        return self.solve(Arc(z_left, direction, fraction * length, self.scaling))
+        return self.solve(Arc(z_left, direction, fraction * length, self.scaling), rough)
 
-    def solve(self, arc: Arc) -> BranchPoint | None:
+    def solve(self, arc: Arc, rough: bool = False) -> BranchPoint | None:
         """The branch point on ``arc`` (linearized at its predictor, corrected, and with the
         eigenvalues of a linearization at the point itself), or None when the corrector does
         not settle or the simulator fails (then :attr:`failure` says why and further solves
-        return None at once)."""
+        return None at once). A ``rough`` point is settled only as precisely as the trace's
+        own (an exact slow-subspace trace's: its ``slow_tolerance``), where the detector
+        needs it no more precise."""
         if self.failure is not None:
             return None
+        solver = self.rough_solver if rough and self.rough_solver is not None else self.solver
         try:
-            return self.solver(arc)
+            return solver(arc)
         except SimulatorError as exc:
             self.failure = exc
             return None

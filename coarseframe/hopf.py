@@ -478,7 +478,8 @@ class HopfDetector:
         z, _ = _located(left, right, pairs)
         weights, kept = [1.0, 1.0], -1
         for _ in range(budget):
-            inner = context.solve_between(left, right, _fraction(pairs, tuple(weights)))
+            inner = context.solve_between(left, right, _fraction(pairs, tuple(weights)),
+                                          rough=True)
             if inner is None:
                 break
             if crosses_circle(left, inner, self.counted, real_pairs=self.real_pairs,
@@ -503,7 +504,7 @@ class HopfDetector:
             return []  # mu_1 mu_2 = 1 of a real pair: a neutral saddle
         z, angle = _located(left, right, pairs)
         if self.solve_crossing and not noisy:
-            at = context.solve_between(left, right, _fraction(pairs))
+            at = context.solve_between(left, right, _fraction(pairs), rough=True)
             mu = None if at is None else leading_pair(at)
             if at is not None and mu is None:
                 return []

@@ -121,7 +121,7 @@ class _Context:
         g = (math.exp(2 * (p + 0.5)) - math.e) / 10
         return _point(_focus(math.exp(g)), p)
 
-    def solve_between(self, left, right, fraction):
+    def solve_between(self, left, right, fraction, rough=False):
         return self.at(left.p + fraction * (right.p - left.p))
 
     @staticmethod
@@ -139,6 +139,35 @@ def test_illinois_refinement_closes_in_where_plain_regula_falsi_stalls(illinois)
         assert abs(found[0].p) < 1e-10 and found[0].p_stderr < 1e-10
     else:  # one end stays put; 12 refinements leave it far off
         assert abs(found[0].p) > 1e-6
+
+
+def test_the_hopf_refinement_asks_for_rough_points():
+    """The Hopf detector locates a crossing to its precision (1e-6), far coarser than an
+    exact slow-subspace trace's own points (slow_tolerance, 1e-8): every extra point it
+    solves, the crossing's own included, is a rough one (:meth:`DetectionContext.solve`),
+    which falls back to the plain solver where the trace gives no rough one."""
+    from coarseframe.arc import Arc, Scaling
+    from coarseframe.detect import DetectionContext
+
+    asked = []
+
+    @attrs.define
+    class Recording(_Context):
+        def solve_between(self, left, right, fraction, rough=False):
+            asked.append(rough)
+            return super().solve_between(left, right, fraction)
+
+    assert HopfDetector().detect(Recording((_Context.at(-0.5), _Context.at(0.5))))
+    assert len(asked) > 1 and all(asked)
+    calls = []
+    context = DetectionContext(None, (), Scaling(np.ones(2)), 1e-12,
+                               lambda arc: calls.append("plain"))
+    arc = Arc(np.zeros(2), np.array([1.0, 0.0]), 0.1, Scaling(np.ones(2)))
+    context.solve(arc, rough=True)
+    context.rough_solver = lambda arc: calls.append("rough")
+    context.solve(arc, rough=True)
+    context.solve(arc)
+    assert calls == ["plain", "rough", "plain"]
 
 
 def test_a_crossing_onto_a_point_within_the_noise_is_bridged():

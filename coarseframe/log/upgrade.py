@@ -1,7 +1,8 @@
 """Logs of older format versions, read in today's record vocabulary.
 
-Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace settle to
-``slow_tolerance`` (1e-8), not to the continuation's ``tolerance``; the fold detector stops
+Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace, and the
+Hopf detector's extra points there, settle to ``slow_tolerance`` (1e-8), not to the
+continuation's ``tolerance``; the fold detector stops
 refining an exact fold once its location moves by less than ``precision`` (1e-9); and where
 a ``feedback`` loop's carried slow model stalls, the loop goes on by Krylov-refined
 Newton-Picard steps (``stall_krylov``) instead of starting again from a fresh estimate.
