@@ -290,12 +290,14 @@ def _same_place(a: BranchPoint, b: BranchPoint) -> bool:
 def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
                 draws: int = DRAWS, two_sided: bool = False,
                 bracket: tuple[BranchPoint, BranchPoint] | None = None,
-                by_points: bool = False, precision: float = 0.0) -> SpecialPoint:
+                by_points: bool = False, precision: float = 0.0,
+                tangent_retry: bool = False) -> SpecialPoint:
     """Shrink the ``bracket`` around ``fold`` (default: the last two points): solve for the
     branch point on the hyperplane through the interpolated fold (across the bracket's
     chord), keep the half where p still turns, and interpolate again, up to ``refinements``
     times or until the location moves by less than ``precision`` (relative; never below the
-    continuation's tolerance). The stderr combines the noise with the last
+    continuation's tolerance); with ``tangent_retry``, where that solve fails, the point is
+    solved by a continuation step from the left end along its tangent, as far. The stderr combines the noise with the last
     change of the location (the interpolation error).
 
     With ``two_sided``, after the same end of the bracket has been replaced twice in a row
@@ -325,6 +327,8 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
             offset = 2 * offset - length if moved[-1] else 2 * offset
             offset = min(max(offset, 0.0), length)
         middle = context.solve(Arc(z_left, direction, offset, scaling))
+        if middle is None and tangent_retry:
+            middle = context.solve_between(left, right, offset / length)
         if middle is None:
             break
         around.append(middle)
@@ -444,6 +448,12 @@ class FoldDetector:
         "(relative; never below the continuation's tolerance): the refinements that move "
         "it less, a solve each, chase the points' own floor (0: to the continuation's "
         "tolerance, as before log format 10)"))
+    tangent_retry: bool = switch(True, doc=(
+        "deterministic models: where the extra point on the hyperplane across the "
+        "bracket's chord is not found (at a hairpin the chord lies off the branch, and the "
+        "corrector from it may run away), it is solved by a continuation step from the "
+        "bracket's left end along its tangent, as far (false: the fold stays as located so "
+        "far, as before log format 10)"))
     parity: bool = switch(True, doc=(
         "a real multiplier crossing 1 is seen by the sign of prod(1 - mu), the parity "
         "of the real multipliers above 1, which the number of Ritz values of a "
@@ -507,4 +517,5 @@ class FoldDetector:
             return []
         return [refine_fold(context, fold, budget, self.draws, self.two_sided and exact,
                             bracket, self.refine_by_points and not exact,
-                            self.precision if exact else 0.0) if budget else fold]
+                            self.precision if exact else 0.0,
+                            self.tangent_retry and exact) if budget else fold]

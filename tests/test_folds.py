@@ -4,12 +4,13 @@ known, with and without noise on the points and their linearizations."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import attrs
 import numpy as np
 import pytest
 
-from coarseframe.arc import Scaling
+from coarseframe.arc import Arc, Scaling, point_tangent
 from coarseframe.folds import crosses_one, locate_fold, turns_between
 from coarseframe.results import BranchPoint
 
@@ -35,6 +36,25 @@ def on_parabola(x: float, rng: np.random.Generator | None = None, sx: float = 0.
     return BranchPoint(x=[x], x_stderr=[sx], p=p, p_stderr=sp, eigenvalues=[[A, 0.0]],
                        stable=abs(A) < 1, coarse_steps=1, A=[[A]], A_stderr=[[sj]], B=[B],
                        B_stderr=[sj], covariance=covariance if sx or sp else np.empty((0, 0)))
+
+
+def _on_hyperplane(point: Callable[[float], BranchPoint]
+                   ) -> Callable[[Arc], BranchPoint | None]:
+    """A detector's solver for the parabola's branch (unit scales): ``point`` at the x where
+    the arc's hyperplane meets it, the meeting nearest the arc's predictor."""
+    from scipy.optimize import brentq
+
+    def solve(arc: Arc) -> BranchPoint | None:
+        def across(x: float) -> float:
+            return arc.tangent @ (np.array([x, P0 - C * (x - X0) ** 2]) - arc.z1) - arc.step
+        grid = np.linspace(X0 - 2, X0 + 2, 4001)
+        values = [across(x) for x in grid]
+        roots = [brentq(across, grid[i], grid[i + 1]) for i in range(len(grid) - 1)
+                 if values[i] * values[i + 1] < 0]
+        aim = arc.z1[0] + arc.step * arc.tangent[0]
+        return point(min(roots, key=lambda r: abs(r - aim))) if roots else None
+
+    return solve
 
 
 @pytest.mark.parametrize("scaling", [UNIT, SKEWED], ids=["unit", "skewed"])
@@ -254,8 +274,6 @@ def test_a_noisy_fold_overtaken_by_its_points_is_fitted_to_them(bias, by_points)
     noise; with ``refine_by_points`` the fold is then fitted to all the points around it
     (exact here, their (x, p) lying on the parabola) and covers the top. Unbiased, no point
     overtakes the location, which stays as refined."""
-    from scipy.optimize import brentq
-
     from coarseframe.detect import DetectionContext
     from coarseframe.folds import FoldDetector
 
@@ -263,16 +281,7 @@ def test_a_noisy_fold_overtaken_by_its_points_is_fitted_to_them(bias, by_points)
         point = on_parabola(x, sx=1e-3, sp=1e-3, sj=1e-3)
         return attrs.evolve(point, A=point.A + bias, eigenvalues=point.eigenvalues + [bias, 0])
 
-    def on_hyperplane(arc):
-        def across(x):
-            return arc.tangent @ (np.array([x, P0 - C * (x - X0) ** 2]) - arc.z1) - arc.step
-        grid = np.linspace(X0 - 2, X0 + 2, 4001)
-        values = [across(x) for x in grid]
-        roots = [brentq(across, grid[i], grid[i + 1]) for i in range(len(grid) - 1)
-                 if values[i] * values[i + 1] < 0]
-        aim = arc.z1[0] + arc.step * arc.tangent[0]
-        return noisy(min(roots, key=lambda r: abs(r - aim))) if roots else None
-
+    on_hyperplane = _on_hyperplane(noisy)
     points = tuple(noisy(x) for x in (X0 - 0.6, X0 - 0.2, X0 + 0.5))
     detector = FoldDetector(refinements=3, relinearize=False, refine_by_points=by_points)
     (fold,) = detector.detect(DetectionContext(None, points, UNIT, 1e-12, on_hyperplane))
@@ -300,3 +309,29 @@ def test_an_exact_fold_is_refined_to_the_precision() -> None:
                                    [-2 / (3 * math.sqrt(3)), 2 / (3 * math.sqrt(3))],
                                    atol=1e-14)
     assert branches[0].coarse_steps < branches[1].coarse_steps
+
+
+@pytest.mark.parametrize("retry", [True, False])
+def test_an_extra_point_the_chord_misses_is_solved_along_the_tangent(retry: bool) -> None:
+    """Where the solve on the hyperplane across the bracket's chord fails (at a hairpin the
+    corrector from the chord may run away: the m = 200 tubular reactor's feedback trace),
+    ``tangent_retry`` solves the point by a continuation step from the bracket's left end
+    along its tangent, and the refinement goes on: the fold to 1e-12; without it, the fold
+    stays where the bracket's interpolation put it."""
+    from coarseframe.detect import DetectionContext
+    from coarseframe.folds import FoldDetector
+
+    exact, arcs = _on_hyperplane(on_parabola), []
+
+    def solve(arc: Arc) -> BranchPoint | None:
+        arcs.append(arc)
+        return None if len(arcs) == 1 else exact(arc)
+
+    points = tuple(on_parabola(x) for x in (X0 - 0.6, X0 - 0.2, X0 + 0.5))
+    (fold,) = FoldDetector(tangent_retry=retry).detect(
+        DetectionContext(None, points, UNIT, 1e-12, solve))
+    if retry:
+        assert np.allclose(arcs[1].tangent, point_tangent(points[-2], UNIT, arcs[0].tangent))
+        assert fold.p == pytest.approx(P0, abs=1e-12)
+    else:
+        assert len(arcs) == 1 and abs(fold.p - P0) > 1e-6

@@ -3,7 +3,9 @@
 Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace, and the
 Hopf detector's extra points there, settle to ``slow_tolerance`` (1e-8), not to the
 continuation's ``tolerance``; the fold detector stops
-refining an exact fold once its location moves by less than ``precision`` (1e-9); and where
+refining an exact fold once its location moves by less than ``precision`` (1e-10), and
+solves an extra point that the hyperplane across the bracket's chord misses along the left
+end's tangent (``tangent_retry``); and where
 a ``feedback`` loop's carried slow model stalls, the loop goes on by Krylov-refined
 Newton-Picard steps (``stall_krylov``) instead of starting again from a fresh estimate.
 
@@ -206,14 +208,15 @@ _FORMAT_9_FEEDBACK = {"stall_krylov": 0}
 """``feedback`` option added with format 10, likewise: a stalled carried slow model gave up
 for a fresh estimate."""
 
-_FORMAT_9_FOLD = {"precision": 0.0}
-"""Fold detector option added with format 10, likewise: exact folds refined until the
-location moved by less than the continuation's tolerance."""
+_FORMAT_9_FOLD = {"precision": 0.0, "tangent_retry": False}
+"""Fold detector options added with format 10, likewise: exact folds refined until the
+location moved by less than the continuation's tolerance, and left as located where an
+extra point's solve failed."""
 
 
 def _format_9(data: Any) -> Any:
     """A config of format 9 or older settled every exact point to the continuation's
-    tolerance, refined exact folds to it, and (``feedback``) gave up a stalled carried slow
+    tolerance, refined exact folds to it (giving up at a failed solve), and (``feedback``) gave up a stalled carried slow
     model for a fresh estimate: its continuator and its fold detector say so explicitly (its
     own settings stay)."""
     if not _arclength_config(data):
