@@ -60,7 +60,7 @@ def test_the_log_holds_the_command_the_branch_and_each_local_trace_as_a_run(
         sweep_log, ode) -> None:
     log, written = sweep_log
     run_log = read_log(log)
-    assert run_log.format["format_version"] == str(FORMAT_VERSION) == "9"
+    assert run_log.format["format_version"] == str(FORMAT_VERSION) == "10"
     command = log_command(run_log)
     assert command.name == "fold-curve" and command.arguments["sweep"] is True
     assert command.arguments["seed"] == 1
@@ -69,7 +69,7 @@ def test_the_log_holds_the_command_the_branch_and_each_local_trace_as_a_run(
     assert [f.p for f in sweep.start.folds] == pytest.approx([26.0204125, 3.9595875])
     runs = split_runs(run_log)
     assert trace_config(runs[0]) == trace_config(sweep.branch)
-    assert len(runs) == 1 + len(sweep.traces) and len(sweep.traces) == 55
+    assert len(runs) == 1 + len(sweep.traces) and len(sweep.traces) == 51
     entropy = sweep.start.entropy
     assert trace_config(sweep.branch).seed == child_seed(entropy, 1 << 20)
     for local in sweep.traces:
@@ -103,12 +103,12 @@ def test_show_tells_the_sweep_its_local_traces_and_the_fold_curve(
            "folds at kr = 26.0204, 3.95959; options: the defaults; seed entropy 1" in text
     assert f"{log} run 1 (the branch): no-oxidation-ode, newton continuation: 29 points, " \
            "2 folds; stopped: p_range" in text
-    assert f"{log}: 55 local traces (runs 2 to 56) at 26 values of gamma:" in text
+    assert f"{log}: 51 local traces (runs 2 to 52) at 25 values of gamma:" in text
     assert "  gamma = 0.01095: run 2: 5 points, fold at kr = 23.8534 ± 5e-12; run 3: 4 " \
            "points, fold at kr = 3.9557 ± 1.2e-13 (taken)" in text
-    assert "; run 54 (attempt 2): 6 points, fold at kr = 3.3751 ± 5.6e-13; run 55 (attempt " \
-           "2): 12 points, no fold, stopped: max_points; run 56 (attempt 3): 12 points, no " \
-           "fold, stopped: max_points (no fold taken)" in text
+    assert "  gamma = 0.125167: run 46: 12 points, no fold, stopped: max_points; run 47 " \
+           "(attempt 2): 12 points, no fold, stopped: max_points; run 48 (attempt 3): 12 " \
+           "points, no fold, stopped: max_points (no fold taken)" in text
     assert f"{log}: the fold curve: 50 fold points at 25 values of gamma, stopped: vanished" \
         in text
     assert "  cusp: gamma = 0.124868 ± 0.00023 at theta=0.66671 kr=3.3756" in text
@@ -124,7 +124,7 @@ def test_replay_redoes_every_run_alone_and_a_local_trace_reruns_to_its_log(
         sweep_log, registry, capsys: pytest.CaptureFixture[str]) -> None:
     log, _ = sweep_log
     reports = check_replays(log)
-    assert len(reports) == 56 and all(r.matched and r.recorded == r.replayed for r in reports)
+    assert len(reports) == 52 and all(r.matched and r.recorded == r.replayed for r in reports)
     local = swept(log).traces[20]
     assert run_trace(trace_config(local.log), registry=registry) == local.outcome
     redone = check_sweep(log)  # the sweep's decisions redone from its replayed runs too
@@ -132,7 +132,7 @@ def test_replay_redoes_every_run_alone_and_a_local_trace_reruns_to_its_log(
     assert plain(redone.result) == plain(swept(log).result)
     assert main(["replay", str(log)]) == 0
     text = capsys.readouterr().out
-    assert text.count("every record identical") == 56
+    assert text.count("every record identical") == 52
     assert f"{log}: the sweep redone from its replayed runs; its decisions match the log: " \
            "every sweep record identical" in text
 
@@ -150,7 +150,7 @@ def test_replay_finds_a_changed_outcome_and_a_changed_option(
     assert main(["replay", str(changed)]) == 1
     text = capsys.readouterr().out
     assert "the sweep redone DIFFERS from the log" in text
-    assert "  mismatch: sweep: record 32 differs (SweepResult)" in text
+    assert "  mismatch: sweep: record 29 differs (SweepResult)" in text
 
     def spread(topic: str, record: Any) -> Any:
         return attrs.evolve(record, options={**record.options, "spread": 0.3}) if isinstance(
@@ -168,7 +168,7 @@ def test_a_killed_sweep_resumes_to_the_uninterrupted_sweep(
     log, written = sweep_log
     killed = cut(log, tmp_path / "killed.mcap", fraction)
     if fraction > 0.1:
-        assert swept(killed).result is None and 0 < len(swept(killed).traces) < 55
+        assert swept(killed).result is None and 0 < len(swept(killed).traces) < 51
     resumed = tmp_path / "resumed.mcap"
     assert main(["resume", str(killed), "--out", str(resumed), "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == written
