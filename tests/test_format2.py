@@ -59,7 +59,7 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     (``missed_turns``); a format-2 run did not, and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
-    assert config.detectors[0].params == {"one_per_crossing": False, "two_sided": False, "missed_turns": False,
+    assert config.detectors[0].params == {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "two_sided": False, "missed_turns": False,
                                           "parity": False, "refine_by_points": False, "relinearize": False}
 
 
@@ -74,14 +74,14 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
-        ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
-        "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
+        "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -97,9 +97,10 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert read["continuator_params"] == {"resolved_secant": False, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
+    assert read["continuator_params"] == {"slow_tolerance": 0.0, "resolved_secant": False,
+                                          "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
                                           "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
@@ -123,11 +124,13 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"resolved_secant": False, "verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
+    assert read["continuator_params"] == {"slow_tolerance": 0.0, "stall_krylov": 0,
+                                          "resolved_secant": False,
+                                          "verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -147,11 +150,11 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"one_per_crossing": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**config["continuator_params"], "krylov": 3,
+                                          "verify_points": False, "slow_tolerance": 0.0,
                                           "resolved_secant": False,
-                                          "verify_points": False,
                                           "refresh_diverged": True, "slow_retry_chord": False}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
@@ -201,12 +204,15 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"one_per_crossing": False}), ("hopf", {"continued": False})]
-    assert read["continuator_params"] == {"resolved_secant": False, "verify_points": False, "slow_retry_chord": False,
-                                          "slow_finish": False, "step": 0.5}
+        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
+    assert read["continuator_params"] == {"slow_tolerance": 0.0, "resolved_secant": False,
+                                          "verify_points": False, "slow_retry_chord": False,
+                                          "slow_finish": False, "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
-    assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True}
+    assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True,
+                                                           "precision": 0.0,
+                                                           "tangent_retry": False}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -224,32 +230,60 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "newton", "continuator_params": {"krylov": 4}}
     assert record(config, 8)["continuator_params"] == {
-        "resolved_secant": False, "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False}
+        "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False,
+        "slow_tolerance": 0.0, "resolved_secant": False}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
-        ("fold", {"one_per_crossing": False}), ("hopf", {"continued": False})]
+        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 8)["continuator_params"] == {"resolved_secant": False,
                                                          "slow_retry_chord": False,
                                                          "slow_finish": False,
-                                                         "verify_points": False}
+                                                         "verify_points": False,
+                                                         "slow_tolerance": 0.0,
+                                                         "stall_krylov": 0}
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 8) == other
 
 
+def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
+    """Format 10 settled an exact trace's own slow-subspace points to ``slow_tolerance``,
+    stopped an exact fold's refinement at the fold detector's ``precision`` and let a
+    ``feedback`` loop whose carried slow model stalls go on by Krylov-refined steps
+    (``stall_krylov``): a format-9 config gets the values that redo what it ran (``feedback``'s
+    option only for it); its own settings stay, today's configs are left alone."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
+              "continuator": "newton", "continuator_params": {"slow_tolerance": 1e-6}}
+    read = record(config, 9)
+    assert read["continuator_params"] == {"slow_tolerance": 1e-6, "resolved_secant": False}
+    assert [(d["name"], d["params"]) for d in read["detectors"]] == [
+        ("fold", {"precision": 0.0, "tangent_retry": False}), ("hopf", {})]
+    feedback = {**config, "continuator": "feedback", "continuator_params": {}}
+    assert record(feedback, 9)["continuator_params"] == {"slow_tolerance": 0.0,
+                                                         "stall_krylov": 0,
+                                                         "resolved_secant": False}
+    assert record(config, FORMAT_VERSION) == config
+    other = {**config, "continuator": "my-plugin-continuator"}
+    assert record(other, 9) == other
+
+
 def test_a_format_9_config_takes_its_secants_from_the_last_two_points() -> None:
-    """Format 10 took a noisy branch's secant from the latest point whose chord to the last
-    one the noise resolves (``resolved_secant``): a format-9 config of a pseudo-arclength
-    continuator gets the value that redoes what it ran; its own setting stays, another
-    continuator's config and today's configs are left alone."""
+    """Format 10 stopped following a noisy branch's last chord where the noise does not
+    resolve it and it points back (``resolved_secant``): a format-9 config of a
+    pseudo-arclength continuator gets the value that redoes what it ran; its own setting
+    stays, another continuator's config and today's configs are left alone."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-chain-ssa",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
-    assert record(config, 9)["continuator_params"] == {"resolved_secant": False, "step": 0.5}
+    assert record(config, 9)["continuator_params"] == {
+        "resolved_secant": False, "slow_tolerance": 0.0, "stall_krylov": 0, "step": 0.5}
     own = {**config, "continuator_params": {"resolved_secant": True}}
-    assert record(own, 9)["continuator_params"] == {"resolved_secant": True}
+    assert record(own, 9)["continuator_params"]["resolved_secant"]
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 9) == other
     assert record(config, FORMAT_VERSION) == config

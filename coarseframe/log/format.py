@@ -41,8 +41,11 @@ step's retries keep the last point's slow model (``slow_retry_chord``), a ``feed
 on the slow subspace takes Newton-Picard steps (``slow_finish``), the Hopf detector
 follows a bracket's pair to its far end (``continued``), one fold per noisy multiplier
 crossing (the fold detector's ``one_per_crossing``), noisy points confirmed by a coarse
-step at them (``verify_points``); 10: a noisy branch's secant from the latest earlier point
-whose chord to the last one its noise resolves (``resolved_secant``)
+step at them (``verify_points``); 10: an exact trace's own points on the slow subspace
+settle to ``slow_tolerance``, exact folds refined to the fold detector's ``precision``, a
+``feedback`` loop whose carried slow model stalls goes on by Krylov-refined steps
+(``stall_krylov``), a noisy branch's unresolved last chord that points back is not followed
+(``resolved_secant``)
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

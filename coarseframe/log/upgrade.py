@@ -1,8 +1,18 @@
 """Logs of older format versions, read in today's record vocabulary.
 
-Format 10 (:func:`_format_9`): a noisy branch's arc takes its secant from the latest earlier
-point whose chord to the last one is resolved against the two points' noise
-(``resolved_secant``), not always from the point before.
+Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace, and the
+Hopf detector's extra points there, settle to ``slow_tolerance`` (1e-8), not to the
+continuation's ``tolerance``; the fold detector stops
+refining an exact fold once its location moves by less than ``precision`` (1e-10), and
+solves an extra point that the hyperplane across the bracket's chord misses along the left
+end's tangent (``tangent_retry``); and where
+a ``feedback`` loop's carried slow model stalls, the loop goes on by Krylov-refined
+Newton-Picard steps (``stall_krylov``) instead of starting again from a fresh estimate.
+On a noisy branch, a last chord within noise of its length that points back against the
+chord from the latest point the noise resolves is not followed: the arc's secant runs from
+that point (``resolved_secant``). A loop that settles with the parameter outside its bounds
+finds no point for a detector either, as for the trace's own arcs (not redone for older
+logs: a detector that took such a point ended its trace with the parameter's range error).
 
 Format 9 (:func:`_format_8`): a ``newton`` trace on the slow subspace refines each
 Newton-Picard step by up to 6 Jacobian-vector products (``krylov``, 3 before) and, where the
@@ -195,18 +205,33 @@ def _format_8(data: Any) -> Any:
                                                 "hopf": _FORMAT_8_HOPF})}
 
 
-_FORMAT_9_CONTINUATION = {"resolved_secant": False}
-"""Continuation options added with format 10, at the values that redo what format 9 did: the
-secant from the last two points, however short their chord against their noise."""
+_FORMAT_9_CONTINUATION = {"slow_tolerance": 0.0, "resolved_secant": False}
+"""Continuation options added with format 10, at the values that redo what format 9 did:
+every point settled to ``tolerance``, every secant from the last two points."""
+
+_FORMAT_9_FEEDBACK = {"stall_krylov": 0}
+"""``feedback`` option added with format 10, likewise: a stalled carried slow model gave up
+for a fresh estimate."""
+
+_FORMAT_9_FOLD = {"precision": 0.0, "tangent_retry": False}
+"""Fold detector options added with format 10, likewise: exact folds refined until the
+location moved by less than the continuation's tolerance, and left as located where an
+extra point's solve failed."""
 
 
 def _format_9(data: Any) -> Any:
-    """A config of format 9 or older took every arc's secant from its last two points: its
-    continuator says so explicitly (its own settings stay)."""
+    """A config of format 9 or older settled every exact point to the continuation's
+    tolerance, refined exact folds to it (giving up at a failed solve), took every secant
+    from the last two points, and (``feedback``) gave up a stalled carried slow model for a
+    fresh estimate: its continuator and its fold detector say so explicitly (its own
+    settings stay)."""
     if not _arclength_config(data):
         return data
-    return {**data, "continuator_params": {**_FORMAT_9_CONTINUATION,
-                                           **(data.get("continuator_params") or {})}}
+    options = {**_FORMAT_9_CONTINUATION,
+               **(_FORMAT_9_FEEDBACK if data.get("continuator") == "feedback" else {})}
+    return {**data, "continuator_params": {**options,
+                                           **(data.get("continuator_params") or {})},
+            "detectors": _detectors_with(data, {"fold": _FORMAT_9_FOLD})}
 
 
 def record(data: Any, version: int) -> Any:
