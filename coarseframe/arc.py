@@ -107,28 +107,15 @@ class Arc:
     """Second derivative of the branch at z1 per unit chord length (scaled), if known."""
 
     @classmethod
-    def through(cls, points: Sequence[BranchPoint], step: float, scaling: Scaling, *,
-                resolution: float | None = None) -> Arc:
+    def through(cls, points: Sequence[BranchPoint], step: float, scaling: Scaling) -> Arc:
         """The arc from the last two of ``points``; with three, the predictor also follows
-        the branch's curvature (second differences over chord length). With ``resolution``
-        (radians), a last chord that the two points' noise tilts by more than that
-        (:meth:`turn_noise`) and that points back against the chord from the latest point
-        it does resolve is not followed: the secant runs from that point instead, without
-        the curvature."""
-        z = [scaling.to_scaled(stacked(pt)) for pt in points]
-        base = len(points) - 2
-        if resolution is not None:
-            noise = [float(np.linalg.norm(scaling.to_scaled(stacked_stderr(pt))))
-                     for pt in points]
-            resolved = next((k for k in range(base, -1, -1) if math.hypot(noise[-1], noise[k])
-                             <= resolution * float(np.linalg.norm(z[-1] - z[k]))), base)
-            if float((z[-1] - z[base]) @ (z[-1] - z[resolved])) < 0:
-                base = resolved
-        chord = z[-1] - z[base]
+        the branch's curvature (second differences over chord length)."""
+        z = [scaling.to_scaled(stacked(pt)) for pt in points[-3:]]
+        chord = z[-1] - z[-2]
         curvature = None
-        if base == len(points) - 2 and len(z) >= 3:
-            h0, h1 = np.linalg.norm(z[-2] - z[-3]), np.linalg.norm(chord)
-            curvature = 2 * ((z[-1] - z[-2]) / h1 - (z[-2] - z[-3]) / h0) / (h0 + h1)
+        if len(z) == 3:
+            h0, h1 = np.linalg.norm(z[1] - z[0]), np.linalg.norm(chord)
+            curvature = 2 * ((z[2] - z[1]) / h1 - (z[1] - z[0]) / h0) / (h0 + h1)
         return cls(z[-1], chord / np.linalg.norm(chord), step, scaling, curvature)
 
     @property

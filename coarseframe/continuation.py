@@ -176,12 +176,6 @@ class ContinuationConfig:
         "itself, once per point): a step that ended at a fold leaves a secant pointing past "
         "it, whose hyperplanes meet the branch beyond almost tangentially, so that shorter "
         "steps do not help"))
-    resolved_secant: bool = switch(True, doc=(
-        "noisy models: where the last chord is within noise of its length (its direction "
-        "uncertain by more than max_turn/3) and points back against the chord from the "
-        "latest earlier point the noise resolves, the arc's secant runs from that point: "
-        "the short retries at a noisy fold give such chords, and the trace would turn "
-        "back along one (false: the last two points always, as before log format 10)"))
     refuse_jumps: bool = switch(True, doc=(
         "a point is refused when p turned at the last point (beyond the noise) while the "
         "points either side of it lie on one side of a real multiplier at 1 (both "
@@ -579,8 +573,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                                          f"({config.realization_budget} realization-runs)")
             break
         scaling = driver.scaling(points, noise)
-        arc = Arc.through(points, step, scaling, resolution=math.radians(
-            config.max_turn / 3) if config.resolved_secant else None)
+        arc = Arc.through(points, step, scaling)
         phi.ensemble = driver.ensemble_size(arc)
         if rejected and config.retry_along_tangent:
             retry_from = retry_from or driver.linearized_at(points[-1])

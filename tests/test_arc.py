@@ -89,29 +89,6 @@ def test_turn_noise_is_the_combined_error_over_the_step() -> None:
     assert arc.turn_noise(np.array([0.03, 0.0]), np.array([0.0, 0.04])) == pytest.approx(0.1)
 
 
-def test_a_secant_within_noise_of_its_length_is_not_followed_back() -> None:
-    """The last point lies back along the branch from the one before, by less than their
-    noise: the secant with ``resolution`` runs from the latest point whose chord the noise
-    resolves (forward along the branch, without curvature); without it, or for exact points,
-    from the point before (backward). An unresolved chord that points ahead is followed."""
-    scaling = Scaling(np.array([1.0, 1.0]))
-    noisy = [point(0.0, 0.0, 0.01), point(1.0, 1.0, 0.01), point(2.0, 2.0, 0.01),
-             point(1.98, 1.98, 0.01)]
-    resolution = math.radians(35 / 3)
-    forward = Arc.through(noisy, 0.1, scaling, resolution=resolution)
-    np.testing.assert_allclose(forward.tangent, [math.sqrt(0.5), math.sqrt(0.5)])
-    assert forward.curvature is None
-    backward = Arc.through(noisy, 0.1, scaling)
-    np.testing.assert_allclose(backward.tangent, [-math.sqrt(0.5), -math.sqrt(0.5)])
-    exact = [point(x, x) for x in (0.0, 1.0, 2.0, 1.98)]
-    np.testing.assert_allclose(Arc.through(exact, 0.1, scaling, resolution=resolution).tangent,
-                               backward.tangent)
-    for last in (2.5, 2.02):  # resolved, and unresolved but ahead
-        ahead = [*noisy[:3], point(last, last, 0.01)]
-        assert Arc.through(ahead, 0.1, scaling, resolution=resolution) == Arc.through(
-            ahead, 0.1, scaling)
-
-
 def test_tangent_is_the_null_vector_oriented_along_the_branch() -> None:
     """dp/dx = -(A - 1)/B for m = 1; point_tangent flips it to follow the chord."""
     A, B = np.array([[1.5]]), np.array([0.25])

@@ -99,8 +99,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert read["continuator_params"] == {"slow_tolerance": 0.0, "resolved_secant": False,
-                                          "verify_points": False, "step": 0.5, "retry_along_tangent": False,
+    assert read["continuator_params"] == {"slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
                                           "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
@@ -125,7 +124,6 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
     assert read["continuator_params"] == {"slow_tolerance": 0.0, "stall_krylov": 0,
-                                          "resolved_secant": False,
                                           "verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
@@ -154,7 +152,6 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**config["continuator_params"], "krylov": 3,
                                           "verify_points": False, "slow_tolerance": 0.0,
-                                          "resolved_secant": False,
                                           "refresh_diverged": True, "slow_retry_chord": False}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
@@ -205,8 +202,7 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
-    assert read["continuator_params"] == {"slow_tolerance": 0.0, "resolved_secant": False,
-                                          "verify_points": False, "slow_retry_chord": False,
+    assert read["continuator_params"] == {"slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
                                           "slow_finish": False, "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
@@ -231,12 +227,11 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
               "continuator": "newton", "continuator_params": {"krylov": 4}}
     assert record(config, 8)["continuator_params"] == {
         "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False,
-        "slow_tolerance": 0.0, "resolved_secant": False}
+        "slow_tolerance": 0.0}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
         ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 8)["continuator_params"] == {"resolved_secant": False,
-                                                         "slow_retry_chord": False,
+    assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False,
                                                          "slow_finish": False,
                                                          "verify_points": False,
                                                          "slow_tolerance": 0.0,
@@ -258,32 +253,12 @@ def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "newton", "continuator_params": {"slow_tolerance": 1e-6}}
     read = record(config, 9)
-    assert read["continuator_params"] == {"slow_tolerance": 1e-6, "resolved_secant": False}
+    assert read["continuator_params"] == {"slow_tolerance": 1e-6}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"precision": 0.0, "tangent_retry": False}), ("hopf", {})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 9)["continuator_params"] == {"slow_tolerance": 0.0,
-                                                         "stall_krylov": 0,
-                                                         "resolved_secant": False}
+                                                         "stall_krylov": 0}
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 9) == other
-
-
-def test_a_format_9_config_takes_its_secants_from_the_last_two_points() -> None:
-    """Format 10 stopped following a noisy branch's last chord where the noise does not
-    resolve it and it points back (``resolved_secant``): a format-9 config of a
-    pseudo-arclength continuator gets the value that redoes what it ran; its own setting
-    stays, another continuator's config and today's configs are left alone."""
-    from coarseframe.log.upgrade import record
-    from coarseframe.serialize import TYPE_KEY
-
-    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-chain-ssa",
-              "continuator": "feedback", "continuator_params": {"step": 0.5}}
-    assert record(config, 9)["continuator_params"] == {
-        "resolved_secant": False, "slow_tolerance": 0.0, "stall_krylov": 0, "step": 0.5}
-    own = {**config, "continuator_params": {"resolved_secant": True}}
-    assert record(own, 9)["continuator_params"]["resolved_secant"]
-    other = {**config, "continuator": "my-plugin-continuator"}
-    assert record(other, 9) == other
-    assert record(config, FORMAT_VERSION) == config

@@ -44,8 +44,7 @@ crossing (the fold detector's ``one_per_crossing``), noisy points confirmed by a
 step at them (``verify_points``); 10: an exact trace's own points on the slow subspace
 settle to ``slow_tolerance``, exact folds refined to the fold detector's ``precision``, a
 ``feedback`` loop whose carried slow model stalls goes on by Krylov-refined steps
-(``stall_krylov``), a noisy branch's unresolved last chord that points back is not followed
-(``resolved_secant``)
+(``stall_krylov``), a loop settled with p outside its bounds is no point for a detector either
 (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

@@ -8,9 +8,7 @@ solves an extra point that the hyperplane across the bracket's chord misses alon
 end's tangent (``tangent_retry``); and where
 a ``feedback`` loop's carried slow model stalls, the loop goes on by Krylov-refined
 Newton-Picard steps (``stall_krylov``) instead of starting again from a fresh estimate.
-On a noisy branch, a last chord within noise of its length that points back against the
-chord from the latest point the noise resolves is not followed: the arc's secant runs from
-that point (``resolved_secant``). A loop that settles with the parameter outside its bounds
+A loop that settles with the parameter outside its bounds
 finds no point for a detector either, as for the trace's own arcs (not redone for older
 logs: a detector that took such a point ended its trace with the parameter's range error).
 
@@ -205,9 +203,9 @@ def _format_8(data: Any) -> Any:
                                                 "hopf": _FORMAT_8_HOPF})}
 
 
-_FORMAT_9_CONTINUATION = {"slow_tolerance": 0.0, "resolved_secant": False}
-"""Continuation options added with format 10, at the values that redo what format 9 did:
-every point settled to ``tolerance``, every secant from the last two points."""
+_FORMAT_9_CONTINUATION = {"slow_tolerance": 0.0}
+"""Continuation option added with format 10, at the value that redoes what format 9 did:
+every point settled to ``tolerance``."""
 
 _FORMAT_9_FEEDBACK = {"stall_krylov": 0}
 """``feedback`` option added with format 10, likewise: a stalled carried slow model gave up
@@ -221,10 +219,9 @@ extra point's solve failed."""
 
 def _format_9(data: Any) -> Any:
     """A config of format 9 or older settled every exact point to the continuation's
-    tolerance, refined exact folds to it (giving up at a failed solve), took every secant
-    from the last two points, and (``feedback``) gave up a stalled carried slow model for a
-    fresh estimate: its continuator and its fold detector say so explicitly (its own
-    settings stay)."""
+    tolerance, refined exact folds to it (giving up at a failed solve), and (``feedback``)
+    gave up a stalled carried slow model for a fresh estimate: its continuator and its fold
+    detector say so explicitly (its own settings stay)."""
     if not _arclength_config(data):
         return data
     options = {**_FORMAT_9_CONTINUATION,
