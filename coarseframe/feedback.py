@@ -19,12 +19,12 @@ model has been checked along its last secant, its last move or, at the first ite
 carried model, the step from the last point to the predictor, and is expected to remove the
 residual; without noise there is nothing for slow poles to filter, and fast modes left in
 place would set the pace. The closed loop steers where the model is not verified (near folds,
-after a rejected step). On the slow subspace, where the carried model stalls the loop (a strongly
-non-normal A couples the basis's complement into the slow coordinates, which the model
-lacks), the loop goes on by Newton-Picard steps refined by Jacobian-vector products at the
-iterate (``stall_krylov``, as the Newton corrector's), not from the predictor again with a
-fresh estimate. A carried model is fitted to several secants at once
-(``secant_memory``), so that it is right after as many of them as it has unknowns per row.
+after a rejected step). On the slow subspace, where the carried model stalls the loop (a
+strongly non-normal A couples the basis's complement into the slow coordinates, which the
+model lacks), the loop goes on by Newton-Picard steps refined by Jacobian-vector products at
+the iterate (``stall_krylov``, as the Newton corrector's), not from the predictor again with
+a fresh estimate. A carried model is fitted to several secants at once (``secant_memory``),
+so that it is right after as many of them as it has unknowns per row.
 """
 
 from __future__ import annotations

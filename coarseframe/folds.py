@@ -297,8 +297,8 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     chord), keep the half where p still turns, and interpolate again, up to ``refinements``
     times or until the location moves by less than ``precision`` (relative; never below the
     continuation's tolerance); with ``tangent_retry``, where that solve fails, the point is
-    solved by a continuation step from the left end along its tangent, as far. The stderr combines the noise with the last
-    change of the location (the interpolation error).
+    solved by a continuation step from the left end along its tangent, as far. The stderr
+    combines the noise with the last change of the location (the interpolation error).
 
     With ``two_sided``, after the same end of the bracket has been replaced twice in a row
     (the far end stays, and the interpolation converges only linearly towards it), the next

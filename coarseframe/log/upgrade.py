@@ -2,15 +2,14 @@
 
 Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace, and the
 Hopf detector's extra points there, settle to ``slow_tolerance`` (1e-8), not to the
-continuation's ``tolerance``; the fold detector stops
-refining an exact fold once its location moves by less than ``precision`` (1e-10), and
-solves an extra point that the hyperplane across the bracket's chord misses along the left
-end's tangent (``tangent_retry``); and where
-a ``feedback`` loop's carried slow model stalls, the loop goes on by Krylov-refined
-Newton-Picard steps (``stall_krylov``) instead of starting again from a fresh estimate.
-A loop that settles with the parameter outside its bounds
-finds no point for a detector either, as for the trace's own arcs (not redone for older
-logs: a detector that took such a point ended its trace with the parameter's range error).
+continuation's ``tolerance``; the fold detector stops refining an exact fold once its
+location moves by less than ``precision`` (1e-10), and solves an extra point that the
+hyperplane across the bracket's chord misses along the left end's tangent
+(``tangent_retry``); and where a ``feedback`` loop's carried slow model stalls, the loop goes
+on by Krylov-refined Newton-Picard steps (``stall_krylov``) instead of starting again from a
+fresh estimate. A loop that settles with the parameter outside its bounds finds no point
+for a detector either, as for the trace's own arcs (not redone for older logs: a detector
+that took such a point ended its trace with the parameter's range error).
 
 Format 9 (:func:`_format_8`): a ``newton`` trace on the slow subspace refines each
 Newton-Picard step by up to 6 Jacobian-vector products (``krylov``, 3 before) and, where the
