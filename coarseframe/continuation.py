@@ -28,7 +28,14 @@ from numpy.typing import ArrayLike
 
 from coarseframe.arc import Arc, Scaling, point_tangent, stacked, stacked_stderr
 from coarseframe.coarse import CoarseTimestepper
-from coarseframe.correct import Correction, Corrector, LinearModel, Model, linear_model
+from coarseframe.correct import (
+    Correction,
+    Corrector,
+    LinearModel,
+    Model,
+    linear_model,
+    parameter_outside,
+)
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.jacobian import FiniteDifference
@@ -707,9 +714,9 @@ def _judge(correction: Correction, arc: Arc, last: BranchPoint, config: Continua
     smaller."""
     if not correction.success:
         return correction.message, math.inf
-    p = float(arc.scaling.to_physical(correction.z)[-1])
-    if not bounds[0] <= p <= bounds[1]:
-        return f"the point found, p = {p:.6g}, lies outside the parameter's bounds", math.inf
+    outside_bounds = parameter_outside(float(arc.scaling.to_physical(correction.z)[-1]), bounds)
+    if outside_bounds:
+        return outside_bounds, math.inf
     turn = arc.turn_angle(correction.z)
     if tangent:
         turn = min(turn, _local_turn(arc, last, correction.z))

@@ -125,6 +125,13 @@ def _takes_previous(linearizer: Linearizer) -> bool:
         return False
 
 
+def parameter_outside(p: float, bounds: tuple[float, float]) -> str | None:
+    """Why a point found at parameter ``p`` is no branch point, or None within ``bounds``."""
+    if bounds[0] <= p <= bounds[1]:
+        return None
+    return f"the point found, p = {p:.6g}, lies outside the parameter's bounds"
+
+
 def linear_model(linearizer: Linearizer, phi: CoarseTimestepper, x: Vector, p: float,
                  observers: Broadcast, base: CoarseStep | None = None,
                  previous: Linearization | SlowLinearization | None = None) -> Model:
@@ -377,11 +384,10 @@ class CorrectorRun:
         parameter lies outside its bounds (a noisy loop's estimate can extrapolate there; a
         detector's solve would otherwise hand it on to be simulated); that failure asks for
         no fresh model, as the step's judge, which refused such a point before, did not."""
-        p = float(self.physical(settled.z)[1])
-        p_lo, p_hi = self.phi.model.parameter_bounds
-        if not p_lo <= p <= p_hi:
-            return self.failure(f"the point found, p = {p:.6g}, lies outside the parameter's "
-                                "bounds", refresh=False)
+        outside_bounds = parameter_outside(float(self.physical(settled.z)[1]),
+                                           self.phi.model.parameter_bounds)
+        if outside_bounds:
+            return self.failure(outside_bounds, refresh=False)
         scales = self.arc.scaling.scales[:-1]
         x = settled.z[:-1] * scales
         stderr = np.sqrt(np.clip(np.diag(settled.covariance)[:-1], 0, None)) * scales
