@@ -7,7 +7,8 @@ beyond 2 and almost none beyond 3, and the 2-sigma fold intervals cover the ODE 
 95 % of the time (the lattice's finite-size shift of the folds is small at 40,000 sites
 against their noise, which the per-fold z-scores show).
 
-    python benchmarks/seed_study.py [--sites 40000] [--seeds 8] [--continuator feedback]
+    python benchmarks/seed_study.py [--sites 40000] [--seeds 8] [--first-seed 1]
+        [--continuator feedback]
         [--continuator-option loop_fit=true] [--continuator-option adaptive_ensemble=true]
 """
 
@@ -43,6 +44,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sites", type=int, default=40_000)
     parser.add_argument("--seeds", type=int, default=8)
+    parser.add_argument("--first-seed", type=int, default=1,
+                        help="the first of the seeds (the next --seeds - 1 follow)")
     parser.add_argument("--continuator", default="feedback")
     parser.add_argument("--continuator-option", action="append", default=[],
                         metavar="NAME=VALUE", help="an option of the continuator")
@@ -59,7 +62,7 @@ def main() -> None:
     steps: list[int] = []
     runs = 0
     started = time.perf_counter()
-    for seed in range(1, args.seeds + 1):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         config = TraceConfig(model="no-oxidation-kmc", model_params={"sites": args.sites},
                              continuator=args.continuator,
                              continuator_params={"p_range": (2.0, 30.0), **options},

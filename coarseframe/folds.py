@@ -21,12 +21,13 @@ The fold's standard error comes from the noise: the location is recomputed for d
 points (from their standard errors) and of their Jacobians and control matrices (from theirs),
 with a fixed generator so that results are reproducible. Refinement solves for the branch
 point on the hyperplane through the interpolated fold, keeps the half of the bracket where p
-still turns and interpolates again; the interpolation's last change joins the noise in the
-reported standard error.
+still turns and interpolates again; the interpolation's last change, less the noise it
+carries, joins the noise in the reported standard error.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 from collections.abc import Callable, Sequence
@@ -258,8 +259,13 @@ def fit_fold(points: Sequence[BranchPoint], scaling: Scaling, after: int, seed: 
              draws: int = DRAWS) -> SpecialPoint | None:
     """The fold fitted to all of ``points`` (around it, in any order), with its
     noise-derived stderr (:func:`_fitted_turn`)."""
-    return _located(list(points), lambda pts: _fitted_turn(np.array(
-        [scaling.to_scaled(stacked(pt)) for pt in pts])), scaling, seed, draws, after)
+    return _located(list(points), lambda pts: _fitted_turn_of(pts, scaling), scaling, seed,
+                    draws, after)
+
+
+def _fitted_turn_of(points: Sequence[BranchPoint], scaling: Scaling) -> Vector | None:
+    """The scaled fold fitted to ``points`` (:func:`_fitted_turn`)."""
+    return _fitted_turn(np.array([scaling.to_scaled(stacked(pt)) for pt in points]))
 
 
 def _located(local: list[BranchPoint],
@@ -282,6 +288,42 @@ def _located(local: list[BranchPoint],
                         p_stderr=float(spread[-1]), after=after, detector=KIND)
 
 
+def _difference_noise(before: Sequence[BranchPoint], after: Sequence[BranchPoint],
+                      turn_before: Callable[[Sequence[BranchPoint]], Vector | None],
+                      turn_after: Callable[[Sequence[BranchPoint]], Vector | None],
+                      scaling: Scaling, draws: int, seed: int = 0) -> float:
+    """The standard error in p of the difference between two fold locations found from
+    overlapping points (``turn_before`` of ``before``, ``turn_after`` of ``after``), from
+    joint draws: each point drawn once per draw from its errors, for both locations."""
+    shared = {id(pt): pt for pt in (*before, *after)}
+    rng = np.random.default_rng(seed)
+    differences = []
+    for _ in range(draws):
+        drawn = {key: _draw(pt, rng) for key, pt in shared.items()}
+        first = turn_before([drawn[id(pt)] for pt in before])
+        second = turn_after([drawn[id(pt)] for pt in after])
+        if first is not None and second is not None:
+            differences.append(second[-1] - first[-1])
+    if len(differences) < 2:
+        return 0.0
+    return float(np.std(differences, ddof=1) * scaling.scales[-1])
+
+
+CHANGE_Z = 2.0
+"""Standard errors of its own noise a location's change must exceed to show an interpolation
+error (:func:`_bias`)."""
+
+
+def _bias(change: float, noise: float) -> float:
+    """The part of a location's change that its noise does not explain: none within CHANGE_Z
+    of the noise, beyond it the change less the noise in quadrature. An estimate of the
+    interpolation error that does not count the noise a second time (subtracting alone would
+    still add about 0.7 of the noise, rms, where there is none: the positive part of noise)."""
+    if abs(change) <= CHANGE_Z * noise:
+        return 0.0
+    return math.sqrt(change ** 2 - noise ** 2)
+
+
 def _same_place(a: BranchPoint, b: BranchPoint) -> bool:
     """Whether two points are one (a bracket's end may be a copy, linearized again)."""
     return a.p == b.p and np.array_equal(a.x, b.x)
@@ -291,14 +333,16 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
                 draws: int = DRAWS, two_sided: bool = False,
                 bracket: tuple[BranchPoint, BranchPoint] | None = None,
                 by_points: bool = False, precision: float = 0.0,
-                tangent_retry: bool = False) -> SpecialPoint:
+                tangent_retry: bool = False, denoised_change: bool = False) -> SpecialPoint:
     """Shrink the ``bracket`` around ``fold`` (default: the last two points): solve for the
     branch point on the hyperplane through the interpolated fold (across the bracket's
     chord), keep the half where p still turns, and interpolate again, up to ``refinements``
     times or until the location moves by less than ``precision`` (relative; never below the
     continuation's tolerance); with ``tangent_retry``, where that solve fails, the point is
     solved by a continuation step from the left end along its tangent, as far. The stderr
-    combines the noise with the last change of the location (the interpolation error).
+    combines the noise with the last change of the location (the interpolation error); with
+    ``denoised_change``, with the part of that change its own noise does not explain
+    (:func:`_bias`): on a noisy branch the change is mostly noise, already in the stderr.
 
     With ``two_sided``, after the same end of the bracket has been replaced twice in a row
     (the far end stays, and the interpolation converges only linearly towards it), the next
@@ -317,6 +361,8 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     around = [*(pt for pt in context.points[-3:]
                 if not any(_same_place(pt, end) for end in (left, right))), left, right]
     """The points near the fold: the bracket and the trace's last three."""
+    previous = (left, right)
+    """The bracket the location before the last change came from."""
     for _ in range(refinements):
         z_left = scaling.to_scaled(stacked(left))
         chord = scaling.to_scaled(stacked(right)) - z_left
@@ -333,6 +379,7 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
             break
         around.append(middle)
         moved.append(turns_between([left, middle], scaling))
+        previous = (left, right)
         left, right = (left, middle) if moved[-1] else (middle, right)
         refined = locate_fold([left, right], scaling, draws=draws)
         if refined is None:
@@ -341,11 +388,21 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
         fold = refined
         if change <= max(context.tolerance, precision) * (1.0 + abs(fold.p)):
             break
+    bracketed = functools.partial(_turn, scaling=scaling)
+    denoise = denoised_change and _noisy(around)
     interpolation = 0.0 if change == math.inf else change
+    if denoise and change != math.inf:
+        interpolation = _bias(change, _difference_noise(
+            previous, (left, right), bracketed, bracketed, scaling, draws))
     fitted = fit_fold(around, scaling, after, draws=draws) \
         if by_points and _overtaken(fold, around) else None
     if fitted is not None:
-        interpolation = max(interpolation, abs(fitted.p - fold.p))
+        distance = abs(fitted.p - fold.p)
+        if denoise:
+            distance = _bias(distance, _difference_noise(
+                (left, right), around, bracketed,
+                functools.partial(_fitted_turn_of, scaling=scaling), scaling, draws))
+        interpolation = max(interpolation, distance)
         fold = fitted
     return attrs.evolve(fold, p_stderr=math.hypot(fold.p_stderr, interpolation), after=after)
 
@@ -474,6 +531,14 @@ class FoldDetector:
         "its error bar including the distance between the two locations (a noisy Newton "
         "step can cut the corner of a fold, leaving a bracket far from its tip; false: "
         "the refined location stands)"))
+    denoised_change: bool = switch(True, doc=(
+        "noisy models: the interpolation error a refined fold's error bar adds to its noise "
+        "is the last change of its location (or the distance to the fold fitted by "
+        "refine_by_points) less, in quadrature, the noise of that change (from joint draws "
+        "of the points), and none where it is within twice that noise: on a noisy branch "
+        "the change is mostly noise, which the error bar "
+        "already holds (false: the whole change, counting the noise twice, as before log "
+        "format 11)"))
     relinearize: bool = switch(True, doc=(
         "noisy models: the two points either side of a fold are linearized again at "
         "themselves before it is located, pooled with the linearization they carry where "
@@ -518,4 +583,5 @@ class FoldDetector:
         return [refine_fold(context, fold, budget, self.draws, self.two_sided and exact,
                             bracket, self.refine_by_points and not exact,
                             self.precision if exact else 0.0,
-                            self.tangent_retry and exact) if budget else fold]
+                            self.tangent_retry and exact,
+                            self.denoised_change and not exact) if budget else fold]

@@ -41,18 +41,16 @@ def on_parabola(x: float, rng: np.random.Generator | None = None, sx: float = 0.
 def _on_hyperplane(point: Callable[[float], BranchPoint]
                    ) -> Callable[[Arc], BranchPoint | None]:
     """A detector's solver for the parabola's branch (unit scales): ``point`` at the x where
-    the arc's hyperplane meets it, the meeting nearest the arc's predictor."""
-    from scipy.optimize import brentq
+    the arc's hyperplane meets it, the meeting nearest the arc's predictor (a root of
+    t_x x + t_p (P0 - C (x - X0)^2) = t . z1 + step)."""
 
     def solve(arc: Arc) -> BranchPoint | None:
-        def across(x: float) -> float:
-            return arc.tangent @ (np.array([x, P0 - C * (x - X0) ** 2]) - arc.z1) - arc.step
-        grid = np.linspace(X0 - 2, X0 + 2, 4001)
-        values = [across(x) for x in grid]
-        roots = [brentq(across, grid[i], grid[i + 1]) for i in range(len(grid) - 1)
-                 if values[i] * values[i + 1] < 0]
+        tx, tp = arc.tangent
+        roots = np.roots([-tp * C, tx + 2 * tp * C * X0,
+                          tp * (P0 - C * X0 ** 2) - arc.tangent @ arc.z1 - arc.step])
+        roots = roots[np.isreal(roots)].real
         aim = arc.z1[0] + arc.step * arc.tangent[0]
-        return point(min(roots, key=lambda r: abs(r - aim))) if roots else None
+        return point(float(min(roots, key=lambda r: abs(r - aim)))) if roots.size else None
 
     return solve
 
@@ -122,6 +120,57 @@ def test_noisy_fold_stderr_covers_the_true_fold() -> None:
     expected = 0.9545
     assert np.all(np.abs(covered - expected)
                   < 4.5 * math.sqrt(expected * (1 - expected) / seeds))
+
+
+def test_a_refined_noisy_folds_error_bar_counts_its_noise_once() -> None:
+    """A noisy fold refined by three extra points (each solved point drawn from its errors),
+    60 seeds: the mean square of (p - P0) / p_stderr lies within the two-sided 0.2 %
+    chi-square band of 60 standard normal draws. (With the whole last change of the location
+    added to the noise, as before log format 11, it was 0.63 over 100 seeds: the noise
+    counted twice.)"""
+    from scipy import stats
+
+    from coarseframe.detect import DetectionContext
+    from coarseframe.folds import FoldDetector
+
+    seeds = 60
+    z = []
+    for seed in range(seeds):
+        rng = np.random.default_rng([7, seed])
+        noisy = dict(rng=rng, sx=0.004, sp=0.005, rho=0.6, sj=0.02)
+        points = tuple(on_parabola(x, **noisy) for x in (X0 - 0.35, X0 - 0.15, X0 + 0.2))
+        detector = FoldDetector(refinements=3, relinearize=False, draws=50,
+                                refine_by_points=False)
+        (fold,) = detector.detect(DetectionContext(
+            None, points, UNIT, 1e-12, _on_hyperplane(lambda x: on_parabola(x, **noisy))))
+        z.append((fold.p - P0) / fold.p_stderr)
+    low, high = (stats.chi2.ppf(q, seeds) / seeds for q in (0.001, 0.999))
+    assert low < float(np.mean(np.square(z))) < high
+
+
+def test_the_noise_of_a_locations_change_comes_from_joint_draws() -> None:
+    """Two locations from one bracket differ by nothing, whatever the noise; from disjoint
+    brackets by the two locations' noise in quadrature (400 draws: each standard deviation's
+    relative standard error is 3.5 %, and 4.5 of the two sides' combined are allowed). A
+    change within CHANGE_Z of its noise shows no interpolation error; beyond, the change less
+    the noise in quadrature."""
+    from coarseframe.folds import CHANGE_Z, _bias, _difference_noise, _turn
+
+    rng = np.random.default_rng(11)
+    noisy = dict(rng=rng, sx=0.004, sp=0.005, rho=0.6, sj=0.02)
+    first = (on_parabola(X0 - 0.15, **noisy), on_parabola(X0 + 0.2, **noisy))
+    second = (on_parabola(X0 - 0.1, **noisy), on_parabola(X0 + 0.15, **noisy))
+
+    def turn(points):
+        return _turn(points, UNIT)
+
+    assert _difference_noise(first, first, turn, turn, UNIT, draws=400) == 0.0
+    alone = [locate_fold(list(bracket), UNIT, draws=400, seed=3).p_stderr
+             for bracket in (first, second)]
+    apart = _difference_noise(first, second, turn, turn, UNIT, draws=400)
+    assert apart == pytest.approx(math.hypot(*alone), rel=4.5 * 0.035 * math.sqrt(2))
+    assert _bias(CHANGE_Z * 0.01, 0.01) == 0.0
+    assert _bias(0.13, 0.05) == pytest.approx(0.12)
 
 
 def test_a_multiplier_crossing_one_is_seen_across_a_fold_and_not_through_noise() -> None:

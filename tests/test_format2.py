@@ -59,7 +59,7 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     (``missed_turns``); a format-2 run did not, and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
-    assert config.detectors[0].params == {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "two_sided": False, "missed_turns": False,
+    assert config.detectors[0].params == {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "two_sided": False, "missed_turns": False,
                                           "parity": False, "refine_by_points": False, "relinearize": False}
 
 
@@ -74,14 +74,14 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
-        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
-        "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
+        "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -97,7 +97,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {"slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
@@ -128,7 +128,7 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -148,7 +148,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**config["continuator_params"], "krylov": 3,
                                           "verify_points": False, "slow_tolerance": 0.0,
@@ -201,13 +201,13 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
+        ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     assert read["continuator_params"] == {"slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
                                           "slow_finish": False, "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
     assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True,
-                                                           "precision": 0.0,
+                                                           "denoised_change": False, "precision": 0.0,
                                                            "tangent_retry": False}
     assert record(config, FORMAT_VERSION) == config
 
@@ -229,7 +229,7 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
         "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False,
         "slow_tolerance": 0.0}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
-        ("fold", {"precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
+        ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False,
                                                          "slow_finish": False,
@@ -255,10 +255,27 @@ def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
     read = record(config, 9)
     assert read["continuator_params"] == {"slow_tolerance": 1e-6}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"precision": 0.0, "tangent_retry": False}), ("hopf", {})]
+        ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 9)["continuator_params"] == {"slow_tolerance": 0.0,
                                                          "stall_krylov": 0}
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 9) == other
+
+
+def test_a_format_10_config_counts_a_noisy_folds_whole_change() -> None:
+    """Format 11 adds to a noisy fold's error bar only the part of its refinement's last
+    change that the change's noise does not explain (``denoised_change``): a format-10 config
+    gets the whole change back, its own setting stays, today's configs are left alone."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
+              "continuator": "feedback", "continuator_params": {}}
+    assert [(d["name"], d["params"]) for d in record(config, 10)["detectors"]] == [
+        ("fold", {"denoised_change": False}), ("hopf", {})]
+    chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
+                                       "params": {"denoised_change": True}}]}
+    assert record(chosen, 10)["detectors"][0]["params"] == {"denoised_change": True}
+    assert record(config, FORMAT_VERSION) == config

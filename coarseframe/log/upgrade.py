@@ -1,5 +1,10 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 11 (:func:`_format_10`): the interpolation error that a noisy fold's error bar adds
+to its noise is the part of the refinement's last change that the change's own noise does
+not explain (the fold detector's ``denoised_change``); before, the whole change, so that
+the noise counted twice and the fold intervals came out about twice too wide.
+
 Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace, and the
 Hopf detector's extra points there, settle to ``slow_tolerance`` (1e-8), not to the
 continuation's ``tolerance``; the fold detector stops refining an exact fold once its
@@ -230,6 +235,18 @@ def _format_9(data: Any) -> Any:
             "detectors": _detectors_with(data, {"fold": _FORMAT_9_FOLD})}
 
 
+_FORMAT_10_FOLD = {"denoised_change": False}
+"""Fold detector options added with format 11, at the values that redo what format 10 did."""
+
+
+def _format_10(data: Any) -> Any:
+    """A config of format 10 or older added a noisy fold's whole last change to its error
+    bar: its fold detector says so explicitly (its own settings stay)."""
+    if not _arclength_config(data):
+        return data
+    return {**data, "detectors": _detectors_with(data, {"fold": _FORMAT_10_FOLD})}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -248,7 +265,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_7(data)
     if version < 9:
         data = _format_8(data)
-    return _format_9(data) if version < 10 else data
+    if version < 10:
+        data = _format_9(data)
+    return _format_10(data) if version < 11 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
