@@ -69,7 +69,10 @@ def test_the_log_holds_the_command_the_branch_and_each_local_trace_as_a_run(
     assert [f.p for f in sweep.start.folds] == pytest.approx([26.0204125, 3.9595875])
     runs = split_runs(run_log)
     assert trace_config(runs[0]) == trace_config(sweep.branch)
-    assert len(runs) == 1 + len(sweep.traces) and len(sweep.traces) == 51
+    # two local traces (one per fold) at each of the fold curve's 25 values, and the tries
+    # past the cusp: how many of those there are turns on the last bits near the cusp (51
+    # under OpenBLAS's SkylakeX kernels, 55 under its Haswell ones)
+    assert len(runs) == 1 + len(sweep.traces) and len(sweep.traces) >= 2 * 25 + 1
     entropy = sweep.start.entropy
     assert trace_config(sweep.branch).seed == child_seed(entropy, 1 << 20)
     for local in sweep.traces:
@@ -103,7 +106,10 @@ def test_show_tells_the_sweep_its_local_traces_and_the_fold_curve(
            "folds at kr = 26.0204, 3.95959; options: the defaults; seed entropy 1" in text
     assert f"{log} run 1 (the branch): no-oxidation-ode, newton continuation: 29 points, " \
            "2 folds; stopped: p_range" in text
-    assert f"{log}: 51 local traces (runs 2 to 52) at 25 values of gamma:" in text
+    sweep = swept(log)
+    values = len({local.value for local in sweep.traces})
+    assert f"{log}: {len(sweep.traces)} local traces (runs 2 to {1 + len(sweep.traces)}) at " \
+           f"{values} values of gamma:" in text
     assert "  gamma = 0.01095: run 2: 5 points, fold at kr = 23.8534 ± 5e-12; run 3: 4 " \
            "points, fold at kr = 3.9557 ± 1.2e-13 (taken)" in text
     assert "  gamma = 0.125167: run 46: 12 points, no fold, stopped: max_points; run 47 " \
@@ -124,7 +130,8 @@ def test_replay_redoes_every_run_alone_and_a_local_trace_reruns_to_its_log(
         sweep_log, registry, capsys: pytest.CaptureFixture[str]) -> None:
     log, _ = sweep_log
     reports = check_replays(log)
-    assert len(reports) == 52 and all(r.matched and r.recorded == r.replayed for r in reports)
+    assert len(reports) == 1 + len(swept(log).traces)
+    assert all(r.matched and r.recorded == r.replayed for r in reports)
     local = swept(log).traces[20]
     assert run_trace(trace_config(local.log), registry=registry) == local.outcome
     redone = check_sweep(log)  # the sweep's decisions redone from its replayed runs too
@@ -132,7 +139,7 @@ def test_replay_redoes_every_run_alone_and_a_local_trace_reruns_to_its_log(
     assert plain(redone.result) == plain(swept(log).result)
     assert main(["replay", str(log)]) == 0
     text = capsys.readouterr().out
-    assert text.count("every record identical") == 52
+    assert text.count("every record identical") == len(reports)
     assert f"{log}: the sweep redone from its replayed runs; its decisions match the log: " \
            "every sweep record identical" in text
 
@@ -150,7 +157,8 @@ def test_replay_finds_a_changed_outcome_and_a_changed_option(
     assert main(["replay", str(changed)]) == 1
     text = capsys.readouterr().out
     assert "the sweep redone DIFFERS from the log" in text
-    assert "  mismatch: sweep: record 29 differs (SweepResult)" in text
+    last = sum(entry.topic == "sweep" for entry in read_log(log).entries)  # the result's
+    assert f"  mismatch: sweep: record {last} differs (SweepResult)" in text
 
     def spread(topic: str, record: Any) -> Any:
         return attrs.evolve(record, options={**record.options, "spread": 0.3}) if isinstance(
@@ -168,7 +176,8 @@ def test_a_killed_sweep_resumes_to_the_uninterrupted_sweep(
     log, written = sweep_log
     killed = cut(log, tmp_path / "killed.mcap", fraction)
     if fraction > 0.1:
-        assert swept(killed).result is None and 0 < len(swept(killed).traces) < 51
+        assert swept(killed).result is None
+        assert 0 < len(swept(killed).traces) < len(swept(log).traces)
     resumed = tmp_path / "resumed.mcap"
     assert main(["resume", str(killed), "--out", str(resumed), "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == written
