@@ -210,6 +210,17 @@ class ContinuationConfig:
         "beyond a fold, where the flow is slow but nothing is steady, a loop's one-step "
         "estimates agree with each other at a place no coarse step was taken; false: "
         "taken as settled)"))
+    confirm_horizon: float = bounded(
+        0.25, 0.0, math.inf,
+        doc="stochastic models with verify_points: the confirming coarse steps are chained "
+            "from the point, ceil(confirm_horizon / gap) of them (at most confirm_max), gap "
+            "being |1 - mu| less 3 standard errors for the loop's model's multiplier nearest 1 "
+            "(a dense model; one step on the slow subspace): next to a fold a steady state's "
+            "chained residual levels off within about 1/|1 - mu| steps while the ghost beyond "
+            "it, whose flow per step is below the noise, keeps drifting (0: one step, as "
+            "before log format 11)")
+    confirm_max: int = bounded(10, 1, math.inf, integer=True,
+                               doc="most confirming coarse steps chained (confirm_horizon)")
     stop_on: tuple[str, ...] = attrs.field(
         default=(), converter=lambda kinds: tuple(
             k.strip() for k in (kinds.split(",") if isinstance(kinds, str) else kinds)
@@ -265,7 +276,8 @@ class ContinuationConfig:
     def rule(self) -> SettleRule:
         return SettleRule(window=self.settle_window, tolerance=self.tolerance,
                           runaway=self.runaway, once=self.settle_once,
-                          verify=self.verify_points)
+                          verify=self.verify_points, confirm_horizon=self.confirm_horizon,
+                          confirm_max=self.confirm_max)
 
 
 def make_point(correction: Correction, arc: Arc, model: Model, coarse_steps: int,

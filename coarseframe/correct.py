@@ -273,16 +273,19 @@ class CorrectorRun:
         return iterate, settled
 
     def _confirmed(self, settled: Settled) -> bool:
-        """Whether a coarse step at the settled point confirms it (:meth:`SettleRule.confirmed`).
-        A point outside the parameter's bounds is not simulated: the step's judge refuses it."""
+        """Whether coarse steps chained from the settled point confirm it
+        (:meth:`SettleRule.confirmed`; one step unless near a multiplier at 1). A point
+        outside the parameter's bounds is not simulated: the step's judge refuses it."""
         lo, hi = self.phi.model.parameter_bounds
         if not lo <= self.physical(settled.z)[1] <= hi:
             return True
-        check = self.evaluate(settled.z)
         s_x = self.arc.scaling.scales[:-1]
-        return self.rule.confirmed(settled, check.mean / s_x,
-                                   check.mean_covariance / np.outer(s_x, s_x),
-                                   self._settling()[0])
+
+        def step(x: Vector) -> tuple[Vector, NDArray[np.float64]]:
+            check = self.evaluate(np.append(x, settled.z[-1]))
+            return check.mean / s_x, check.mean_covariance / np.outer(s_x, s_x)
+
+        return self.rule.confirmed(settled, step, *self._settling())
 
     def _secant(self, iterate: Iterate) -> tuple[Vector, Vector] | None:
         """(move, change of the [Phi - x] residual) from the previous iterate to ``iterate``, or,

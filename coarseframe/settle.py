@@ -29,6 +29,8 @@ independent (fresh random numbers at every coarse step).
 from __future__ import annotations
 
 import functools
+import math
+from collections.abc import Callable
 from typing import Any
 
 import attrs
@@ -36,8 +38,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.fields import array_field
+from coarseframe.jacobian import eigen_sensitivities
 
 Vector = NDArray[np.float64]
+
+GAP_Z = 3.0
+"""Standard errors of the multiplier nearest 1 taken off its gap (:meth:`SettleRule.chain_length`),
+as the fold detector decides a side of 1: a gap the noise cannot tell from 0 is 0."""
 
 
 @attrs.frozen
@@ -76,6 +83,13 @@ class SettleRule:
     verify: bool = False
     """Noisy iterations: a settled point counts only once a coarse step at the point itself
     confirms it (:meth:`confirmed`)."""
+    confirm_horizon: float = 0.0
+    """With ``verify``: the confirming steps are chained from the point, as many as this over
+    the gap between 1 and the model's multiplier nearest it (:meth:`chain_length`); 0: one
+    step."""
+    confirm_max: int = 10
+    """Most confirming steps chained (a gap that the noise cannot tell from 0 asks for
+    these)."""
 
     def settled(self, history: list[Iterate], J: NDArray[np.float64] | Any,
                 J_stderr: NDArray[np.float64] | None = None) -> Settled | None:
@@ -136,24 +150,63 @@ class SettleRule:
         variance[:m] = operator.model_variance(offset)
         return Settled(estimate, covariance + operator.propagate(variance))
 
-    def confirmed(self, settled: Settled, y: Vector, y_covariance: NDArray[np.float64],
-                  J: NDArray[np.float64] | Any) -> bool:
-        """Whether ``y``, a fresh coarse step at the settled point (mean and covariance of
-        its mean, scaled units), leaves a residual y - x within its noise: the step's own and
-        the point's error carried by [A - I, B] (the chi-square of m degrees of freedom below
-        its 1 - alpha quantile). The one-step estimates of a loop that lingers beyond a fold,
-        where the flow is slow but nothing is steady, agree with each other and land where no
-        coarse step was taken; one taken there shows it."""
+    def chain_length(self, J: NDArray[np.float64] | Any,
+                     J_stderr: NDArray[np.float64] | None) -> int:
+        """How many confirming steps to chain: ``confirm_horizon`` / gap, within 1 and
+        ``confirm_max``, the gap being |1 - mu| less :data:`GAP_Z` standard errors for the
+        multiplier mu of the dense model's A nearest 1 (its entries' errors taken as
+        independent). The critical mode relaxes over about 1/|1 - mu| steps: a steady state's
+        chained residual levels off there while a ghost's (the slow flow beyond a fold, below
+        the noise in one step) keeps growing with each step, and its noise only as the square
+        root. One step for a model without a dense A, or none to chain."""
+        if not self.confirm_horizon or not isinstance(J, np.ndarray):
+            return 1
+        m = J.shape[0] - 1
+        mu, gradient = eigen_sensitivities(J[:m, :m] + np.eye(m))
+        nearest = int(np.argmin(np.abs(1 - mu)))
+        spread = 0.0 if J_stderr is None else float(np.sqrt(np.sum(
+            np.abs(gradient[nearest]) ** 2 * J_stderr[:, :m].ravel() ** 2)))
+        gap = abs(1 - mu[nearest]) - GAP_Z * spread
+        if not gap * self.confirm_max > self.confirm_horizon:  # a NaN gap too
+            return self.confirm_max
+        return max(1, math.ceil(self.confirm_horizon / gap))
+
+    def confirmed(self, settled: Settled,
+                  step: Callable[[Vector], tuple[Vector, NDArray[np.float64]]],
+                  J: NDArray[np.float64] | Any,
+                  J_stderr: NDArray[np.float64] | None = None) -> bool:
+        """Whether coarse steps chained from the settled point (``step(x)``: the mean and
+        covariance of a fresh coarse step's mean from x at the point's parameter, scaled
+        units; :meth:`chain_length` of them) leave residuals y_j - x within their noise.
+        Linearized about a steady state, R_j = A R_{j-1} + c + e_j: c the point's error
+        carried by [A - I, B], e_j each step's noise, so R_j has covariance S_j C S_j^T +
+        N_j with S_j = A S_{j-1} + I and N_j = A N_{j-1} A^T + cov(e_j); each chi-square
+        (m degrees of freedom) must stay below its 1 - alpha/n quantile (n tests). The
+        one-step estimates of a loop that lingers beyond a fold, where the flow is slow but
+        nothing is steady, agree with each other and land where no coarse step was taken;
+        steps taken there show it, one where the flow per step is above the noise, a chain
+        where it is not."""
         from scipy import stats
 
         operator = DenseJacobian(J) if isinstance(J, np.ndarray) else J
         values, vectors = np.linalg.eigh(settled.covariance)
         roots = vectors * np.sqrt(np.clip(values, 0.0, None))
         carried = np.array([operator.noise_space(column) for column in roots.T]).T
-        spread = y_covariance + carried @ carried.T
-        residual = y - settled.z[:-1]
-        chi2 = float(residual @ np.linalg.pinv(spread, hermitian=True) @ residual)
-        return chi2 <= stats.chi2.ppf(1 - self.alpha, residual.size)
+        point = carried @ carried.T
+        x = settled.z[:-1]
+        m = x.size
+        n = self.chain_length(J, J_stderr)
+        A = J[:m, :m] + np.eye(m) if n > 1 else np.eye(m)
+        limit = stats.chi2.ppf(1 - self.alpha / n, m)
+        S, N, y = np.zeros((m, m)), np.zeros((m, m)), x
+        for _ in range(n):
+            y, covariance = step(y)
+            S, N = A @ S + np.eye(m), A @ N @ A.T + covariance
+            residual = y - x
+            spread = S @ point @ S.T + N
+            if residual @ np.linalg.pinv(spread, hermitian=True) @ residual > limit:
+                return False
+        return True
 
     def _settled_once(self, history: list[Iterate], J: NDArray[np.float64] | Any
                       ) -> Settled | None:
