@@ -211,14 +211,15 @@ class ContinuationConfig:
         "estimates agree with each other at a place no coarse step was taken; false: "
         "taken as settled)"))
     confirm_horizon: float = bounded(
-        0.25, 0.0, math.inf,
+        0.0, 0.0, math.inf,
         doc="stochastic models with verify_points: the confirming coarse steps are chained "
             "from the point, ceil(confirm_horizon / gap) of them (at most confirm_max), gap "
             "being |1 - mu| less 3 standard errors for the loop's model's multiplier nearest 1 "
-            "(a dense model; one step on the slow subspace): next to a fold a steady state's "
-            "chained residual levels off within about 1/|1 - mu| steps while the ghost beyond "
-            "it, whose flow per step is below the noise, keeps drifting (0: one step, as "
-            "before log format 11)")
+            "(a dense model; one step on the slow subspace): in a fold's ghost the flow per "
+            "step is below the noise but keeps drifting, while a steady state's chained "
+            "residual levels off within about 1/|1 - mu| steps. Off by default: at 40,000 "
+            "sites (confirm_horizon 0.25) traces turned back across a fold and took more "
+            "coarse steps per point (benchmarks/loop_reuse.md, 2026-12-24) (0: one step)")
     confirm_max: int = bounded(10, 1, math.inf, integer=True,
                                doc="most confirming coarse steps chained (confirm_horizon)")
     stop_on: tuple[str, ...] = attrs.field(

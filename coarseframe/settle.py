@@ -24,6 +24,11 @@ its one-step estimate is the point. Otherwise the settled point is the mean of
 the window's estimates (the last one for deterministic models); its covariance is the mean of
 J^-1 diag(s_k^2, 0) J^-T divided by the window length, the estimates' errors being
 independent (fresh random numbers at every coarse step).
+
+With ``verify``, a noisy settled point counts only once a coarse step at it leaves a residual
+within its noise (:meth:`SettleRule.confirmed`); with ``confirm_horizon``, next to a
+multiplier at 1, several steps chained from it, since beyond a fold the flow per step may be
+below the noise.
 """
 
 from __future__ import annotations

@@ -122,11 +122,13 @@ def test_absorb_flags_steps_the_model_does_not_explain():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "known, open (issue 12): with log format 9's defaults this loop_fit trace (an option off "
-    "by default) accepts a point beyond the upper fold, kr = 26.30 at theta = 0.975, 5-12 "
-    "sigma off the mean-field curve: in the fold's ghost the flow per coarse step is below "
-    "the noise, so not even a coarse step at the point (verify_points) tells it from a "
-    "steady state"))
+    "known, open (issue 12): under log format 10's defaults a trace of seed 2 here accepts a "
+    "point beyond the upper fold with loop_fit and without (feedback off: kr = 26.30 at "
+    "theta = 0.975, 12 sigma off the mean-field curve; on: 4.9 sigma; newton on: 5.6): the "
+    "loop settles on one-step estimates extrapolated 1-4 in kr from its iterates by a model "
+    "made elsewhere, and the ghost's flow there, 1.5-2.6 noise units per coarse step, passes "
+    "the one confirming step (verify_points); chained confirming steps (confirm_horizon) pass "
+    "all four traces but are off by default, see benchmarks/loop_reuse.md"))
 @pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
 def test_a_kmc_trace_with_loop_fit_estimates_less_and_stays_on_the_curve(
         ode, kmc_factory, continuator):

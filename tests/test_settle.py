@@ -137,9 +137,47 @@ def test_a_coarse_step_at_the_settled_point_confirms_it_within_its_noise() -> No
         point = Settled(error, covariance)
         step = error[:2] + (A - np.eye(2)) @ error[:2] + B * error[2] \
             + rng.multivariate_normal(np.zeros(2), noise)
-        refused += not rule.confirmed(point, step, noise, J)
+        refused += not rule.confirmed(point, lambda x, y=step: (y, noise), J)
     expected = rule.alpha * trials
     assert abs(refused - expected) < 5 * math.sqrt(expected * (1 - rule.alpha))
     slow = Settled(np.zeros(3), covariance)
     drift = np.array([0.0, 6 * math.sqrt(0.04 + 0.01 * 0.05**2 + 0.5**2 * 0.02)])
-    assert not rule.confirmed(slow, drift, noise, J)
+    assert not rule.confirmed(slow, lambda x: (drift, noise), J)
+
+
+def test_chained_confirming_steps_next_to_a_fold_refuse_its_ghost_not_its_steady_states(
+        ) -> None:
+    """m = 1, the model's multiplier 0.97 (a fold near): ``confirm_horizon`` 0.25 chains
+    ceil(0.25 / 0.03) = 9 steps. From a steady state's settled point (drawn from its
+    covariance) the chain is refused at most at the rule's alpha; from a ghost, where the flow
+    moves x by 2 noise units a step, it is refused almost always, where one step (the rule
+    without a horizon) refuses only about a quarter (|2 + N(0, 1)| beyond 2.6 of the
+    spread)."""
+    from coarseframe.settle import Settled
+
+    rng = np.random.default_rng(6)
+    A, B, s = 0.97, 0.5, 1.0
+    J = np.array([[A - 1, B], [0.6, 0.8]])
+    covariance = 0.01 * np.outer(*2 * [np.linalg.solve(J, [1.0, 0.0])])  # c: 0.1 noise units
+    noise = np.array([[s ** 2]])
+    chained = SettleRule(verify=True, confirm_horizon=0.25)
+    single = SettleRule(verify=True)
+    assert chained.chain_length(J, None) == 9 and single.chain_length(J, None) == 1
+
+    trials, refused = 1000, 0
+    for _ in range(trials):
+        error = rng.multivariate_normal(np.zeros(2), covariance)
+        fixed = np.array([-B * error[1] / (A - 1)])  # the fixed point at the point's p
+        point = Settled(error, covariance)
+        refused += not chained.confirmed(
+            point, lambda x: (fixed + A * (x - fixed) + rng.normal(0, s, 1), noise), J)
+    expected = chained.alpha * trials
+    assert refused <= expected + 5 * math.sqrt(expected * (1 - chained.alpha))
+    ghost_chained = ghost_single = 0
+    for _ in range(trials):
+        point = Settled(np.zeros(2), covariance)
+        ghost = lambda x: (x + 2 * s + rng.normal(0, s, 1), noise)  # noqa: E731
+        ghost_chained += not chained.confirmed(point, ghost, J)
+        ghost_single += not single.confirmed(point, ghost, J)
+    assert ghost_chained >= 0.97 * trials
+    assert ghost_single <= 0.35 * trials
