@@ -218,8 +218,8 @@ class ContinuationConfig:
             "(a dense model; one step on the slow subspace): in a fold's ghost the flow per "
             "step is below the noise but keeps drifting, while a steady state's chained "
             "residual levels off within about 1/|1 - mu| steps. Off by default: at 40,000 "
-            "sites (confirm_horizon 0.25) traces turned back across a fold and took more "
-            "coarse steps per point (benchmarks/loop_reuse.md, 2026-12-24) (0: one step)")
+            "sites 0.25 cost 7 % (17 % with loop_fit) more coarse steps per point "
+            "(benchmarks/loop_reuse.md, 2026-12-24) (0: one step)")
     confirm_max: int = bounded(10, 1, math.inf, integer=True,
                                doc="most confirming coarse steps chained (confirm_horizon)")
     stop_on: tuple[str, ...] = attrs.field(

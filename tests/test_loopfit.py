@@ -125,8 +125,8 @@ def test_absorb_flags_steps_the_model_does_not_explain():
     "known, open (issue 12): under log format 10's defaults a trace of seed 2 here accepts a "
     "point beyond the upper fold with loop_fit and without (feedback off: kr = 26.30 at "
     "theta = 0.975, 12 sigma off the mean-field curve; on: 4.9 sigma; newton on: 5.6): the "
-    "loop settles on one-step estimates extrapolated 1-4 in kr from its iterates by a model "
-    "made elsewhere, and the ghost's flow there, 1.5-2.6 noise units per coarse step, passes "
+    "loop settles on one-step estimates extrapolated 0.7-3.3 in kr from its iterates by a model "
+    "made elsewhere, and the ghost's flow there, 1.5-1.7 noise units per coarse step, passes "
     "the one confirming step (verify_points); chained confirming steps (confirm_horizon) pass "
     "all four traces but are off by default, see benchmarks/loop_reuse.md"))
 @pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
