@@ -9,6 +9,7 @@ with the Newton continuator for each seed; z = (found - exact) / standard error.
     .venv/bin/python benchmarks/hopf_frequency_z.py --b2 -0.9 --seeds 16
     .venv/bin/python benchmarks/hopf_frequency_z.py --b2 -0.9 --off   # relinearize and
                                                                         # position_noise off
+    .venv/bin/python benchmarks/hopf_frequency_z.py --seeds 48 --adaptive-ensemble false
 """
 
 from __future__ import annotations
@@ -48,27 +49,28 @@ class Noisy(Exact):
         return mean + self.noise * gaussian_draws(seed, indices, len(x)) * (1 + np.abs(x))
 
 
-def hopf_points(model, seed, detector=None):
+def hopf_points(model, seed, detector=None, **options):
     """The Hopf points of the branch in b1 from b1 = min(0.15, 0.2 b2^2) (below the fold at
-    b2^2 / 4) down through b1 = 0."""
+    b2^2 / 4) down through b1 = 0 (``options``: the continuator's, adaptive_ensemble say)."""
     b2 = model.b2
     first = min(0.15, 0.2 * b2 * b2)
     def state(b1):
         return np.array([(-b2 - math.sqrt(b2 * b2 - 4 * b1)) / 2, 0.0])
     detectors = (FoldDetector(), detector or HopfDetector())
     with CoarseTimestepper(model, seed=seed, executor="serial") as phi:
-        branch = NewtonContinuator(p_range=(-0.3, 0.2), detectors=detectors).trace(
+        branch = NewtonContinuator(p_range=(-0.3, 0.2), detectors=detectors,
+                                   **options).trace(
             phi, Start.from_points(state(first), first, state(first - 0.01), first - 0.01))
     return [s for s in branch.special_points if s.kind == "hopf"]
 
 
-def z_scores(b2, seeds, detector=None, noise=0.002):
+def z_scores(b2, seeds, detector=None, noise=0.002, **options):
     """(z of p, z of the frequency) per seed with one Hopf point, and the seeds that found
     another number of them."""
     exact = hopf_points(Exact(b2=b2), 0)[0]
     scores, other = [], []
     for seed in seeds:
-        found = hopf_points(Noisy(b2=b2, noise=noise), seed, detector)
+        found = hopf_points(Noisy(b2=b2, noise=noise), seed, detector, **options)
         if len(found) != 1:
             other.append((seed, len(found)))
             continue
@@ -85,9 +87,14 @@ def main():
     parser.add_argument("--first", type=int, default=0)
     parser.add_argument("--off", action="store_true",
                         help="relinearize and position_noise off (log format 7's detector)")
+    parser.add_argument("--adaptive-ensemble", choices=("true", "false"),
+                        help="the continuator's adaptive_ensemble (default: its default)")
     args = parser.parse_args()
+    options = {} if args.adaptive_ensemble is None else {
+        "adaptive_ensemble": args.adaptive_ensemble == "true"}
     detector = HopfDetector(relinearize=not args.off, position_noise=not args.off)
-    z, other = z_scores(args.b2, range(args.first, args.first + args.seeds), detector)
+    z, other = z_scores(args.b2, range(args.first, args.first + args.seeds), detector,
+                        **options)
     print(f"b2 = {args.b2}, {len(z)} seeds with one Hopf point; others: {other}")
     for name, column in zip(("p", "frequency"), z.T, strict=True):
         print(f"  z of {name}: sd {column.std(ddof=1):.2f}, mean {column.mean():+.2f}, "
