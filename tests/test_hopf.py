@@ -249,15 +249,18 @@ def _frequency_study():
     return module
 
 
-def test_a_noisy_hopf_points_errors_cover_the_exact_one():
-    """The noisy Bogdanov-Takens normal form at b2 = -0.9, 12 seeds (8 s): the mean square
-    z of p and of the frequency against the exact map's Hopf point within the two-sided
-    0.2% chi-square band of 12 standard normal draws. Without ``relinearize`` and
-    ``position_noise`` the frequency's is 11 (rms z 3.3): a point's position error moves
-    the pair measured there, and the frequency's error bar did not carry it."""
+@pytest.mark.parametrize("adaptive", [True, False])
+def test_a_noisy_hopf_points_errors_cover_the_exact_one(adaptive):
+    """The noisy Bogdanov-Takens normal form at b2 = -0.9, 12 seeds (8 s), with and without
+    ``adaptive_ensemble``: the mean square z of p and of the frequency against the exact
+    map's Hopf point within the two-sided 0.2% chi-square band of 12 standard normal draws.
+    Without ``relinearize`` and ``position_noise`` the frequency's is 11 (rms z 3.3): a
+    point's position error moves the pair measured there, and the frequency's error bar did
+    not carry it. (When ``adaptive_ensemble`` was added, its arcs of 10 of the 16 realizations
+    made a second, spurious Hopf point in 2 of these seeds: benchmarks/adaptive_ensemble.md.)"""
     from scipy import stats
 
-    z, _ = _frequency_study().z_scores(-0.9, range(12))
+    z, _ = _frequency_study().z_scores(-0.9, range(12), adaptive_ensemble=adaptive)
     low, high = (stats.chi2.ppf(q, len(z)) / len(z) for q in (0.001, 0.999))
     assert len(z) >= 11
     for column in z.T:
