@@ -218,15 +218,14 @@ class ContinuationConfig:
                          "trace, stop reason special_point: a short local trace that only "
                          "has to locate one (empty: the trace goes on)",
                   "accepted": "special-point kinds, comma-separated"})
-    adaptive_ensemble: bool = switch(True, doc=(
+    adaptive_ensemble: bool = switch(False, doc=(
         "stochastic models: each arc (its estimate, corrector and point linearization) "
         "runs the first n of the model's realizations, n chosen so that the last point's "
         "standard error, scaled to n, would be ensemble_noise of the step (scaled units): "
         "fewer on smooth stretches, more where steps shrink at folds and where weak "
         "authority inflates p's error; within ensemble_min and the model's realizations, "
         "its budget per coarse step; a detector's extra solves choose theirs the same way "
-        "from their own, shorter, steps (false: every coarse step runs them all, as before "
-        "log format 11)"))
+        "from their own, shorter, steps (false: every coarse step runs them all)"))
     ensemble_noise: float = bounded(
         0.01, 0.0, 1.0, lo_open=True,
         doc="adaptive_ensemble: a point's standard error (norm over its coordinates, scaled "

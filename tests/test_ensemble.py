@@ -115,8 +115,7 @@ def test_replay_refuses_a_step_of_another_size() -> None:
 
 
 def test_exact_models_run_their_one_realization_whatever_the_option() -> None:
-    config = {"model": "no-oxidation-ode",
-              "continuator_params": {"p_range": (2, 30), "adaptive_ensemble": False}}
+    config = {"model": "no-oxidation-ode", "continuator_params": {"p_range": (2, 30)}}
     off = run_trace(TraceConfig(**config))
     params = {**config["continuator_params"], "adaptive_ensemble": True, "ensemble_min": 5}
     on = run_trace(TraceConfig(**{**config, "continuator_params": params}))

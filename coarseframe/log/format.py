@@ -15,7 +15,7 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 11
+FORMAT_VERSION = 10
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
@@ -44,10 +44,8 @@ crossing (the fold detector's ``one_per_crossing``), noisy points confirmed by a
 step at them (``verify_points``); 10: an exact trace's own points on the slow subspace
 settle to ``slow_tolerance``, exact folds refined to the fold detector's ``precision``, a
 ``feedback`` loop whose carried slow model stalls goes on by Krylov-refined steps
-(``stall_krylov``), a loop settled with p outside its bounds is no point for a detector
-either; 11: a stochastic trace sizes each arc's ensemble from the last point's noise
-(``adaptive_ensemble`` on by default) (see :mod:`coarseframe.log.upgrade` for reading older
-versions)."""
+(``stall_krylov``), a loop settled with p outside its bounds is no point for a detector either
+(see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

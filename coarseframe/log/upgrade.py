@@ -1,9 +1,5 @@
 """Logs of older format versions, read in today's record vocabulary.
 
-Format 11 (:func:`_format_10`): a stochastic trace runs each arc on as many of the model's
-realizations as the last point's noise asks for its step (``adaptive_ensemble``, before off
-by default: every coarse step ran them all).
-
 Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace, and the
 Hopf detector's extra points there, settle to ``slow_tolerance`` (1e-8), not to the
 continuation's ``tolerance``; the fold detector stops refining an exact fold once its
@@ -234,21 +230,6 @@ def _format_9(data: Any) -> Any:
             "detectors": _detectors_with(data, {"fold": _FORMAT_9_FOLD})}
 
 
-_FORMAT_10_CONTINUATION = {"adaptive_ensemble": False}
-"""Continuation option on by default from format 11, at the value format 10 ran by default:
-every coarse step over all the model's realizations."""
-
-
-def _format_10(data: Any) -> Any:
-    """A config of format 10 or older ran every coarse step of a stochastic trace over all
-    the model's realizations unless it asked for ``adaptive_ensemble``: its continuator says
-    so explicitly (its own setting stays)."""
-    if not _arclength_config(data):
-        return data
-    return {**data, "continuator_params": {**_FORMAT_10_CONTINUATION,
-                                           **(data.get("continuator_params") or {})}}
-
-
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -267,9 +248,7 @@ def record(data: Any, version: int) -> Any:
         data = _format_7(data)
     if version < 9:
         data = _format_8(data)
-    if version < 10:
-        data = _format_9(data)
-    return _format_10(data) if version < 11 else data
+    return _format_9(data) if version < 10 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
