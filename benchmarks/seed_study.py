@@ -40,6 +40,21 @@ def z_scores(ode, branch) -> list[float]:
     return scores
 
 
+def paired(folds) -> list[tuple[object, float]]:
+    """Traced folds with the ODE folds they are scored against: the nearest pairs in kr
+    first, each fold in one pair at most (an extra fold, or a missing one, then leaves the
+    others' pairing alone)."""
+    distances = sorted((abs(fold.p - exact), i, j) for i, fold in enumerate(folds)
+                       for j, exact in enumerate(FOLDS_KR))
+    traced, exacts, pairs = set(), set(), []
+    for _, i, j in distances:
+        if i not in traced and j not in exacts:
+            traced.add(i)
+            exacts.add(j)
+            pairs.append((folds[i], FOLDS_KR[j]))
+    return pairs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sites", type=int, default=40_000)
@@ -58,7 +73,7 @@ def main() -> None:
     ode = registry.create("timestepper", "no-oxidation-ode")
     scores: list[float] = []
     fold_z: list[float] = []
-    missing = 0
+    missing = extra = 0
     steps: list[int] = []
     runs = 0
     started = time.perf_counter()
@@ -73,8 +88,8 @@ def main() -> None:
         runs += branch.realization_runs
         folds = sorted(branch.folds, key=lambda f: -f.p)
         missing += max(0, len(FOLDS_KR) - len(folds))
-        for fold, exact in zip(folds, FOLDS_KR, strict=False):
-            fold_z.append((fold.p - exact) / fold.p_stderr)
+        extra += max(0, len(folds) - len(FOLDS_KR))
+        fold_z += [(fold.p - exact) / fold.p_stderr for fold, exact in paired(folds)]
         print(f"seed {seed}: {len(branch.points)} points, {len(folds)} fold(s) "
               + ", ".join(f"{f.p:.4f} ± {f.p_stderr:.2g}" for f in folds)
               + f", stop: {branch.stop_reason}", flush=True)
@@ -85,7 +100,8 @@ def main() -> None:
     print(f"  points: {z.size}, z-score mean {z.mean():+.2f}, sd {z.std(ddof=1):.2f}, "
           f"|z| > 2: {np.mean(np.abs(z) > 2):.1%}, |z| > 3: {int(np.sum(np.abs(z) > 3))}, "
           f"{np.mean(steps):.2f} coarse steps per point, {runs} realization-runs in all")
-    print(f"  folds: {fz.size} found ({missing} missing), z mean {fz.mean():+.2f}, "
+    print(f"  folds: {fz.size} scored ({missing} missing, {extra} extra), "
+          f"z mean {fz.mean():+.2f}, "
           f"sd {fz.std(ddof=1):.2f}, 2-sigma coverage {np.mean(np.abs(fz) <= 2):.0%}")
 
 
