@@ -86,6 +86,31 @@ def test_ode_run_reads_back_equal(tmp_path: Path) -> None:
     assert recorder.written == recorder.flushed == 39 and recorder.closed
 
 
+def test_ctrl_c_in_the_middle_of_a_record_is_raised_once_the_record_is_written(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """SIGINT arriving while the MCAP writer is inside a record (a KeyboardInterrupt there
+    would leave half a record before the footer close() writes, the log unreadable from
+    it): the record is written whole, the KeyboardInterrupt comes after, and the log closes
+    clean with the record in it."""
+    path = tmp_path / "interrupted.mcap"
+    step = CoarseTimestepper(NoOxidationODE(), seed=1)([0.5], 3.96)
+    with Recorder(path) as recorder:
+        writer = recorder._writer
+        add = writer.add_message
+
+        def interrupted(*args: Any, **kwargs: Any) -> None:
+            signal.raise_signal(signal.SIGINT)  # Python would raise it at its next check
+            add(*args, **kwargs)
+
+        monkeypatch.setattr(writer, "add_message", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            recorder.notify("stop", step)
+        monkeypatch.setattr(writer, "add_message", add)
+    run_log = read_log(path)
+    assert not run_log.truncated and run_log.counts() == {"stop": 1}
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def test_kmc_run_reads_back_equal(tmp_path: Path) -> None:
     path = tmp_path / "kmc.mcap"
     with Recorder(path) as recorder:

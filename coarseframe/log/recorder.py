@@ -18,16 +18,18 @@ hold the results loses them silently. While open, the log file holds an exclusiv
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import fcntl
 import json
 import logging
 import math
 import os
+import signal
 import stat
 import threading
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -88,6 +90,28 @@ def topic_schema(topic: str, classes: Iterable[type]) -> dict[str, Any]:
                        **{k: v for k, v in properties.items() if k not in conflicts}},
         "required": [serialize.TYPE_KEY] if tags else [],
     }
+
+
+@contextlib.contextmanager
+def _interrupts_held() -> Iterator[None]:
+    """Ctrl-C held back until the block is done (in the main thread, where Python raises
+    it): a KeyboardInterrupt inside the MCAP writer would leave half a record in the file,
+    and the summary and footer that :meth:`Recorder.close` writes after it would make the
+    log unreadable from there. The signal is then handled as it would have been."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is None):  # None: not Python's to restore
+        yield
+        return
+    caught: list[tuple[int, Any]] = []
+    previous = signal.signal(signal.SIGINT, lambda *received: caught.append(received))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if caught and callable(previous):
+            previous(*caught[0])
+        elif caught and previous == signal.SIG_DFL:
+            signal.raise_signal(signal.SIGINT)
 
 
 class Recorder:
@@ -204,7 +228,8 @@ class Recorder:
                               topic, type(record).__qualname__)
                 return
             try:
-                self._write(topic, record, data)
+                with _interrupts_held():
+                    self._write(topic, record, data)
             except Exception as exc:  # the file is unusable: stop writing
                 self._fail("writing", exc)
         if self.failed and self.stop_run_on_failure:
@@ -228,7 +253,8 @@ class Recorder:
         """Write the summary and footer and close the file; safe to call twice."""
         with self._lock:
             if not self._file.closed:
-                self._finish()
+                with _interrupts_held():
+                    self._finish()
             if self._dropped:
                 log.warning("%r: %d record(s) arrived after the log stopped and were not "
                             "written", self, self._dropped)
