@@ -536,9 +536,8 @@ class FoldDetector:
         "is the last change of its location (or the distance to the fold fitted by "
         "refine_by_points) less, in quadrature, the noise of that change (from joint draws "
         "of the points), and none where it is within twice that noise: on a noisy branch "
-        "the change is mostly noise, which the error bar "
-        "already holds (false: the whole change, counting the noise twice, as before log "
-        "format 11)"))
+        "the change is mostly noise, which the error bar already holds (false: the whole "
+        "change, counting the noise twice, as before log format 11)"))
     relinearize: bool = switch(True, doc=(
         "noisy models: the two points either side of a fold are linearized again at "
         "themselves before it is located, pooled with the linearization they carry where "
