@@ -102,7 +102,8 @@ class ContinuationConfig:
     max_points: int = bounded(80, 3, math.inf, integer=True, doc="points on the branch")
     p_range: tuple[float, float] = attrs.field(
         default=(-math.inf, math.inf), converter=_p_range,
-        metadata={"doc": "parameter window the trace stays in (CLI default: the model's "
+        metadata={"doc": "parameter window the trace stays in: it ends at a point that "
+                         "settles beyond it, which it keeps (CLI default: the model's "
                          "trace_range)", "accepted": "two numbers lo,hi with lo < hi"})
     max_turn: float = bounded(35.0, 0.0, 90.0, lo_open=True,
                               doc="largest angle (degrees) between successive secants")
@@ -655,6 +656,10 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             stops = [s.kind for s in found if s.kind in config.stop_on]
             if stops:
                 reason, message = "special_point", f"{stops[0]} found (stop_on)"
+                break
+            if not lo <= point.p <= hi:  # the predictor stayed inside, the loop settled past
+                reason, message = "p_range", (f"{phi.model.parameter} = {point.p:.6g} settled "
+                                              f"beyond the end of p_range [{lo}, {hi}]")
                 break
             step = _next_step(step, turn, config)
             rejected, retry_from = False, None

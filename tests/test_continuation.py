@@ -347,6 +347,45 @@ def test_a_loop_settled_outside_the_parameter_bounds_finds_no_point(ode):
     assert track.success(Settled(np.array([0.5, 10.5]), covariance)).success
 
 
+@attrs.frozen
+class Saturating:
+    """An exact relaxation towards x* = min(p, 2.95), smoothed over 0.05: the branch bends
+    from the diagonal to flat, so a pseudo-arclength corrector whose predictor stops at
+    p = 3 meets it beyond 3."""
+
+    coarse_names = ("x",)
+    coarse_bounds = ((-10.0, 10.0),)
+    parameter = "p"
+    parameter_bounds = (-10.0, 10.0)
+    parameter_default = 0.0
+    stochastic = False
+    realizations = 1
+    horizon = 1.0
+
+    def lift(self, x, p, rng):
+        return np.array(x, dtype=float)
+
+    def evolve(self, state, p, horizon, rng):
+        steady = 2.95 - np.logaddexp(0.0, -20.0 * (p - 2.95)) / 20.0
+        return steady + (state - steady) * np.exp(-0.5 * horizon)
+
+    def restrict(self, state):
+        return np.array(state, dtype=float)
+
+
+@pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
+def test_a_point_settled_beyond_the_end_of_p_range_ends_the_trace(continuator):
+    """The point is a branch point and is kept, but the trace stays in its window: no arc is
+    taken from beyond it (a noisy secant there could point back, and the trace retraced the
+    branch it came along)."""
+    seen = Collect()
+    branch = continuator(p_range=(0.0, 3.0)).trace(CoarseTimestepper(Saturating()),
+                                                   observers=[seen])
+    assert branch.stop_reason == "p_range"
+    assert branch.points[-1].p > 3.0 and all(pt.p <= 3.0 for pt in branch.points[:-1])
+    assert "settled beyond the end of p_range" in seen.of("stop")[0].message
+
+
 @pytest.mark.parametrize("retry", [True, False])
 def test_a_rejected_step_is_retried_along_the_last_points_tangent(ode, retry):
     """With ``retry_along_tangent`` the tries after a rejection leave the last point along its

@@ -3,7 +3,10 @@
 Format 11 (:func:`_format_10`): the interpolation error that a noisy fold's error bar adds
 to its noise is the part of the refinement's last change that the change's own noise does
 not explain (the fold detector's ``denoised_change``); before, the whole change, so that
-the noise counted twice and the fold intervals came out about twice too wide.
+the noise counted twice and the fold intervals came out about twice too wide. A point that
+settles beyond the end of ``p_range`` ends the trace (not redone for older logs: there the
+next arc was taken from that point, and where its noisy secant pointed back into the window
+the trace went back along the branch it came by).
 
 Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace, and the
 Hopf detector's extra points there, settle to ``slow_tolerance`` (1e-8), not to the
