@@ -141,9 +141,12 @@ class Arc:
         """g(z) for a scaled point z."""
         return float(self.tangent @ (np.asarray(z) - self.z1) - self.step)
 
-    def turn_noise(self, z_stderr: Vector, z1_stderr: Vector) -> float:
-        """Angle (radians) by which the noise of the new point and of z1 can tilt the chord."""
-        return float(np.hypot(np.linalg.norm(z_stderr), np.linalg.norm(z1_stderr)) / self.step)
+    def turn_noise(self, z_stderr: Vector, z1_stderr: Vector, z: Vector | None = None) -> float:
+        """Angle (radians) by which the noise of the new point and of z1 can tilt the chord
+        to the scaled point z: the same noise tilts a longer chord less (one on g = 0 is at
+        least the step long; without z, one of the step's length)."""
+        length = self.step if z is None else max(self.step, float(np.linalg.norm(z - self.z1)))
+        return float(np.hypot(np.linalg.norm(z_stderr), np.linalg.norm(z1_stderr)) / length)
 
     def turn_angle(self, z: Vector) -> float:
         """Angle (radians) between the secant and the chord from z1 to the scaled point z."""

@@ -190,6 +190,12 @@ class ContinuationConfig:
         "decided): a fold lies between them only if one crossed, so the step jumped to "
         "another branch (false: accept it; the fold detector's missed_turns then reports "
         "the turn)"))
+    turn_noise_chord: bool = switch(True, doc=(
+        "the turn a point's noise explains is that noise over its chord's length, not the "
+        "step's: a loop that settled far along the arc's hyperplane (where the predictor "
+        "overshot a hump of the branch and the hyperplane meets it again far away) has a long "
+        "chord that the same noise tilts less (false: over the step, as before log format "
+        "11, which let such a point through)"))
     reuse_point_linearizations: bool = switch(True, doc=(
         "stochastic models: a point linearized at itself (by the fold detector's "
         "relinearize, or for the tangent of a retried step) keeps that linearization for "
@@ -745,7 +751,8 @@ def _judge(correction: Correction, arc: Arc, last: BranchPoint, config: Continua
         return (f"the point found is not resolved: its standard error is {noise:.2g} of the "
                 f"scales (max_point_noise {config.max_point_noise:g})"), math.inf
     last_stderr = arc.scaling.to_scaled(stacked_stderr(last))
-    noise = math.degrees(arc.turn_noise(z_stderr, last_stderr))
+    noise = math.degrees(arc.turn_noise(z_stderr, last_stderr,
+                                        correction.z if config.turn_noise_chord else None))
     excess = max(turn - 3 * noise, 0.0)
     if excess > config.max_turn:
         return (f"branch turned by {turn:.0f} degrees (max_turn {config.max_turn:g} "

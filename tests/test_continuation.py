@@ -347,27 +347,37 @@ def test_a_loop_settled_outside_the_parameter_bounds_finds_no_point(ode):
     assert track.success(Settled(np.array([0.5, 10.5]), covariance)).success
 
 
-@attrs.frozen
-class Saturating:
-    """An exact relaxation towards x* = min(p, 2.95), smoothed over 0.05: the branch bends
-    from the diagonal to flat, so a pseudo-arclength corrector whose predictor stops at
-    p = 3 meets it beyond 3."""
+def saturating(p):
+    """min(p, 2.95), smoothed over 0.05: from the diagonal to flat."""
+    return 2.95 - np.logaddexp(0.0, -20.0 * (p - 2.95)) / 20.0
 
+
+@attrs.frozen
+class Relaxing:
+    """x relaxes towards ``steady(p)`` (rate 0.5), each of ``realizations`` with Gaussian
+    noise ``noise`` per coarse step (none: an exact model)."""
+
+    steady: object
+    noise: float = 0.0
+    realizations: int = 1
     coarse_names = ("x",)
     coarse_bounds = ((-10.0, 10.0),)
     parameter = "p"
     parameter_bounds = (-10.0, 10.0)
     parameter_default = 0.0
-    stochastic = False
-    realizations = 1
     horizon = 1.0
+
+    @property
+    def stochastic(self):
+        return self.noise > 0
 
     def lift(self, x, p, rng):
         return np.array(x, dtype=float)
 
     def evolve(self, state, p, horizon, rng):
-        steady = 2.95 - np.logaddexp(0.0, -20.0 * (p - 2.95)) / 20.0
-        return steady + (state - steady) * np.exp(-0.5 * horizon)
+        steady = self.steady(p)
+        relaxed = steady + (state - steady) * np.exp(-0.5 * horizon)
+        return relaxed + self.noise * rng.standard_normal(1) if self.noise else relaxed
 
     def restrict(self, state):
         return np.array(state, dtype=float)
@@ -375,11 +385,12 @@ class Saturating:
 
 @pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
 def test_a_point_settled_beyond_the_end_of_p_range_ends_the_trace(continuator):
-    """The point is a branch point and is kept, but the trace stays in its window: no arc is
-    taken from beyond it (a noisy secant there could point back, and the trace retraced the
-    branch it came along)."""
+    """A branch bending from the diagonal to flat just before the window's end: the
+    hyperplane of a predictor that stops at p = 3 meets it beyond 3. The point is a branch
+    point and is kept, but the trace stays in its window: no arc is taken from beyond it (a
+    noisy secant there could point back, and the trace retraced the branch it came along)."""
     seen = Collect()
-    branch = continuator(p_range=(0.0, 3.0)).trace(CoarseTimestepper(Saturating()),
+    branch = continuator(p_range=(0.0, 3.0)).trace(CoarseTimestepper(Relaxing(saturating)),
                                                    observers=[seen])
     assert branch.stop_reason == "p_range"
     assert branch.points[-1].p > 3.0 and all(pt.p <= 3.0 for pt in branch.points[:-1])
@@ -469,6 +480,38 @@ def test_a_point_its_noise_leaves_unresolved_is_refused():
     assert judged(0.1) is None
     assert "not resolved: its standard error is 0.28" in judged(0.2)
     assert judged(0.2, max_point_noise=0.0) is None
+
+
+def test_a_turn_is_allowed_the_noise_of_its_chord_not_of_its_step():
+    """A loop that settled far along the arc's hyperplane has a long chord, which the same
+    noise tilts less: its 79-degree turn is no longer put down to noise."""
+    from coarseframe.arc import Arc, Scaling
+    from coarseframe.continuation import _judge
+    from coarseframe.correct import Correction
+    from coarseframe.results import BranchPoint
+
+    arc = Arc(np.array([0.5, 10.0]), np.array([0.0, 1.0]), 0.5, Scaling(np.ones(2)))
+    last = BranchPoint(x=[0.5], x_stderr=[0.01], p=10.0, p_stderr=0.0, eigenvalues=[[0.5, 0]],
+                       stable=True, coarse_steps=1)
+    far = Correction(True, "settled", 3, 3, np.array([3.0, 10.5]), np.diag([0.1**2, 0.1**2]))
+    verdict, _ = _judge(far, arc, last, ContinuationConfig(), tangent=False, bounds=(0, 100))
+    assert verdict.startswith("branch turned by 79 degrees (max_turn 35 + 10 for noise)")
+    before = ContinuationConfig(turn_noise_chord=False)
+    assert _judge(far, arc, last, before, tangent=False, bounds=(0, 100))[0] is None
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_noisy_trace_over_a_hump_does_not_skip_along_its_hyperplane(seed):
+    """Past the hump of sin(p) a long predictor's hyperplane meets the branch again far away
+    (seed 1 settled at p = 4.64 from p = 2.04, skipping the rest of the window [0, 3]): the
+    trace follows the branch to the window's end, every point on it within 4 sigma."""
+    model = Relaxing(np.sin, noise=0.05, realizations=20)
+    branch = FeedbackContinuator(p_range=(0.0, 3.0)).trace(CoarseTimestepper(model, seed=seed))
+    assert branch.stop_reason == "p_range" and branch.points[-1].p < 3.2
+    for point in branch.points:
+        gradient = np.array([1.0, -np.cos(point.p)])
+        error = float(np.sqrt(gradient @ point.z_covariance @ gradient))
+        assert abs(point.x[0] - np.sin(point.p)) <= 4 * error
 
 
 @pytest.mark.parametrize("reuse", [True, False])

@@ -99,7 +99,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert read["continuator_params"] == {"slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
+    assert read["continuator_params"] == {"turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
                                           "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
@@ -123,7 +123,7 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"slow_tolerance": 0.0, "stall_krylov": 0,
+    assert read["continuator_params"] == {"turn_noise_chord": False, "slow_tolerance": 0.0, "stall_krylov": 0,
                                           "verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
@@ -151,7 +151,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
         ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**config["continuator_params"], "krylov": 3,
-                                          "verify_points": False, "slow_tolerance": 0.0,
+                                          "verify_points": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
                                           "refresh_diverged": True, "slow_retry_chord": False}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
@@ -202,7 +202,7 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
-    assert read["continuator_params"] == {"slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
+    assert read["continuator_params"] == {"turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
                                           "slow_finish": False, "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
@@ -227,14 +227,14 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
               "continuator": "newton", "continuator_params": {"krylov": 4}}
     assert record(config, 8)["continuator_params"] == {
         "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False,
-        "slow_tolerance": 0.0}
+        "turn_noise_chord": False, "slow_tolerance": 0.0}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
         ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 8)["continuator_params"] == {"slow_retry_chord": False,
                                                          "slow_finish": False,
                                                          "verify_points": False,
-                                                         "slow_tolerance": 0.0,
+                                                         "turn_noise_chord": False, "slow_tolerance": 0.0,
                                                          "stall_krylov": 0}
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -253,11 +253,11 @@ def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "newton", "continuator_params": {"slow_tolerance": 1e-6}}
     read = record(config, 9)
-    assert read["continuator_params"] == {"slow_tolerance": 1e-6}
+    assert read["continuator_params"] == {"turn_noise_chord": False, "slow_tolerance": 1e-6}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 9)["continuator_params"] == {"slow_tolerance": 0.0,
+    assert record(feedback, 9)["continuator_params"] == {"turn_noise_chord": False, "slow_tolerance": 0.0,
                                                          "stall_krylov": 0}
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -266,8 +266,9 @@ def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
 
 def test_a_format_10_config_counts_a_noisy_folds_whole_change() -> None:
     """Format 11 adds to a noisy fold's error bar only the part of its refinement's last
-    change that the change's noise does not explain (``denoised_change``): a format-10 config
-    gets the whole change back, its own setting stays, today's configs are left alone."""
+    change that the change's noise does not explain (``denoised_change``), and takes a turn's
+    noise over the chord (``turn_noise_chord``): a format-10 config gets the whole change and
+    the step back, its own settings stay, today's configs are left alone."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
@@ -278,4 +279,7 @@ def test_a_format_10_config_counts_a_noisy_folds_whole_change() -> None:
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"denoised_change": True}}]}
     assert record(chosen, 10)["detectors"][0]["params"] == {"denoised_change": True}
+    assert record(config, 10)["continuator_params"] == {"turn_noise_chord": False}
+    own = {**config, "continuator_params": {"turn_noise_chord": True}}
+    assert record(own, 10)["continuator_params"] == {"turn_noise_chord": True}
     assert record(config, FORMAT_VERSION) == config

@@ -3,10 +3,12 @@
 Format 11 (:func:`_format_10`): the interpolation error that a noisy fold's error bar adds
 to its noise is the part of the refinement's last change that the change's own noise does
 not explain (the fold detector's ``denoised_change``); before, the whole change, so that
-the noise counted twice and the fold intervals came out about twice too wide. A point that
-settles beyond the end of ``p_range`` ends the trace (not redone for older logs: there the
-next arc was taken from that point, and where its noisy secant pointed back into the window
-the trace went back along the branch it came by).
+the noise counted twice and the fold intervals came out about twice too wide. The turn that
+a step's noise explains is that noise over the chord's length, not the step's
+(``turn_noise_chord``): a loop that settled far along its hyperplane had been let through.
+A point that settles beyond the end of ``p_range`` ends the trace (not redone for older
+logs: there the next arc was taken from that point, and where its noisy secant pointed back
+into the window the trace went back along the branch it came by).
 
 Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace, and the
 Hopf detector's extra points there, settle to ``slow_tolerance`` (1e-8), not to the
@@ -241,13 +243,19 @@ def _format_9(data: Any) -> Any:
 _FORMAT_10_FOLD = {"denoised_change": False}
 """Fold detector options added with format 11, at the values that redo what format 10 did."""
 
+_FORMAT_10_CONTINUATION = {"turn_noise_chord": False}
+"""Continuation options added with format 11, at the values that redo what format 10 did."""
+
 
 def _format_10(data: Any) -> Any:
     """A config of format 10 or older added a noisy fold's whole last change to its error
-    bar: its fold detector says so explicitly (its own settings stay)."""
+    bar and took a turn's noise over the step: its continuator and its fold detector say so
+    explicitly (their own settings stay)."""
     if not _arclength_config(data):
         return data
-    return {**data, "detectors": _detectors_with(data, {"fold": _FORMAT_10_FOLD})}
+    return {**data, "continuator_params": {**_FORMAT_10_CONTINUATION,
+                                           **(data.get("continuator_params") or {})},
+            "detectors": _detectors_with(data, {"fold": _FORMAT_10_FOLD})}
 
 
 def record(data: Any, version: int) -> Any:
