@@ -90,6 +90,12 @@ def default_start_state(model: Any) -> np.ndarray:
     return np.where(np.isfinite(lo + hi), (lo + hi) / 2, 0.0)
 
 
+def parameter_step(p: float, fraction: float, window: tuple[float, float]) -> float:
+    """``fraction`` of p's size (at least 1), or of the window's width where that is less:
+    a parameter whose whole range is narrower than 1 is not stepped out of it."""
+    return fraction * min(max(1.0, abs(p)), window[1] - window[0])
+
+
 @attrs.frozen(kw_only=True)
 class Start:
     """Where a trace begins: two known points, or a parameter value to simulate at (None: the
@@ -102,7 +108,9 @@ class Start:
 
     From a parameter value the first point is the stable steady state reached by simulation
     from ``x`` (default: :func:`default_start_state`), the second the one reached at
-    ``p + direction * first_step * max(1, |p|)`` from the first. The simulation first runs
+    ``p + direction * first_step * min(max(1, |p|), w)`` from the first, w the width of the
+    trace's window in p (its p_range within the parameter's bounds): a parameter whose whole
+    range is narrower than 1 is not stepped out of it. The simulation first runs
     through the transient with growing horizons, for up to ``transient`` model horizons of
     simulated time, then settles at the model's own horizon.
     """
@@ -136,9 +144,11 @@ class Start:
                    transient=transient)
 
     def build(self, phi: CoarseTimestepper, linearizer: Linearizer, broadcast: Broadcast,
-              default_p: float) -> tuple[list[BranchPoint], list[np.ndarray]]:
+              default_p: float, window: tuple[float, float] = (-math.inf, math.inf),
+              ) -> tuple[list[BranchPoint], list[np.ndarray]]:
         """The two starting points (with eigenvalues) and the coarse-step noise at each;
-        ``default_p`` is where to simulate when the start names no parameter value."""
+        ``default_p`` is where to simulate when the start names no parameter value, ``window``
+        the trace's p_range."""
         if self.points is not None:
             known = [(np.asarray(x, dtype=np.float64), p) for x, p in self.points]
             if self.polish:
@@ -153,7 +163,10 @@ class Start:
             return [d[0] for d in described], [d[1] for d in described]
         x = default_start_state(phi.model) if self.x is None else self.x
         p0 = phi.check_parameter(default_p if self.p is None else self.p)
-        p1 = phi.check_parameter(p0 + self.direction * self.first_step * max(1.0, abs(p0)))
+        lo, hi = phi.model.parameter_bounds
+        within = (max(window[0], lo), min(window[1], hi))
+        p1 = phi.check_parameter(p0 + self.direction * parameter_step(p0, self.first_step,
+                                                                       within))
         points, noises = [], []
         for p in (p0, p1):
             runs = phi.runs
@@ -226,7 +239,7 @@ class ArclengthContinuator(ContinuationConfig):
         lo = self.p_range[0]
         default_p = lo if math.isfinite(lo) else phi.model.parameter_default
         points, noises = (start or Start()).build(phi, stages.linearizer, Broadcast(observers),
-                                                  default_p)
+                                                  default_p, self.p_range)
         return trace_branch(phi, points, stages, self, name=name or phi.name,
                             observers=observers, start_noise=noises, continuator=self.kind)
 

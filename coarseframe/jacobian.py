@@ -119,6 +119,8 @@ def perturbation_units(phi: CoarseTimestepper, base: CoarseStep, *, points: int 
     """Offset unit u for each state coordinate and for p: the runs go to +-u k, k = 1..points.
 
     ``base`` is Phi_T at the base point; its realization spread sets the stochastic step.
+    p's step is relative to max(1, |p|), or to the width of its bounds where that is less
+    (a parameter whose whole range is narrower than 1).
     """
     x_scale = np.maximum(1.0, np.abs(base.x))
     rel = _CBRT_EPS
@@ -132,7 +134,8 @@ def perturbation_units(phi: CoarseTimestepper, base: CoarseStep, *, points: int 
             quantum = lattice_quantum(base.samples[:, j])
             if quantum is not None:
                 unit_x[j] = quantum * max(min_quanta, round(unit_x[j] / quantum))
-    return unit_x, rel * max(1.0, abs(base.p)) / points
+    lo, hi = phi.model.parameter_bounds
+    return unit_x, rel * min(max(1.0, abs(base.p)), hi - lo) / points
 
 
 def _centre(name: str, value: float, reach: float, bounds: tuple[float, float]) -> float:

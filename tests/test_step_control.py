@@ -98,6 +98,48 @@ def test_mixed_scales_s_curve_is_traced_through_both_folds_with_defaults(continu
         assert point.x[1] == pytest.approx(Y_SCALE * y * y, rel=1e-6)
 
 
+@attrs.frozen
+class NarrowNoisyCubic:
+    """dy = (q + y - y^3) dt + 0.05 dW (Euler-Maruyama, 50 realizations), seen as X = 1e4 y
+    with the parameter p = q / 100 accepted in [-0.02, 0.02]: a parameter whose whole range
+    is narrower than 1, on a noisy model."""
+
+    coarse_names = ("X",)
+    coarse_bounds = ((-3e4, 3e4),)
+    parameter = "p"
+    parameter_bounds = (-0.02, 0.02)
+    parameter_default = -0.01
+    stochastic = True
+    realizations = 50
+    horizon = 0.5
+
+    def lift(self, x, p, rng):
+        return float(x[0]) / 1e4
+
+    def evolve(self, y, p, horizon, rng):
+        q, dt = 100 * p, horizon / 50
+        for kick in 0.05 * math.sqrt(dt) * rng.standard_normal(50):
+            y += (q + y - y**3) * dt + kick
+        return y
+
+    def restrict(self, y):
+        return np.array([1e4 * y])
+
+
+@pytest.mark.parametrize("continuator", ["feedback", "newton"])
+def test_a_parameter_narrower_than_one_is_traced_with_defaults(continuator):
+    """The default start's second point and the estimate's parameter step were fractions of
+    max(1, |p|), both outside [-0.02, 0.02]; now of the window's width where that is less.
+    Default start, default options: both folds (mean field: p = -+0.003849) within 4
+    sigma of their error bars."""
+    branch = Registry().create("continuator", continuator, p_range=(-0.01, 0.01)).trace(
+        CoarseTimestepper(NarrowNoisyCubic(), seed=3))
+    assert branch.stop_reason == "p_range" and len(branch.folds) == 2
+    exact = 2 / (3 * math.sqrt(3)) / 100
+    for fold in branch.folds:
+        assert abs(abs(fold.p) - exact) <= 4 * fold.p_stderr
+
+
 @pytest.mark.parametrize("continuator", ["feedback", "newton"])
 def test_old_step_rules_are_recorded_options(continuator):
     """With chord, settle_once, forward_points and rms_distance off, a trace spends what the

@@ -6,9 +6,12 @@ not explain (the fold detector's ``denoised_change``); before, the whole change,
 the noise counted twice and the fold intervals came out about twice too wide. The turn that
 a step's noise explains is that noise over the chord's length, not the step's
 (``turn_noise_chord``): a loop that settled far along its hyperplane had been let through.
-A point that settles beyond the end of ``p_range`` ends the trace (not redone for older
-logs: there the next arc was taken from that point, and where its noisy secant pointed back
-into the window the trace went back along the branch it came by).
+A point that settles beyond the end of ``p_range`` ends the trace, and the default start's
+second point and a finite-difference estimate's parameter step are fractions of the
+parameter's window where that is narrower than max(1, |p|) (neither redone for older logs:
+there the next arc was taken from beyond the window, and where its noisy secant pointed back
+into it the trace went back along the branch it came by; a window narrower than the steps
+was stepped out of, and the trace failed at its start).
 
 Format 10 (:func:`_format_9`): an exact trace's own points on the slow subspace, and the
 Hopf detector's extra points there, settle to ``slow_tolerance`` (1e-8), not to the
