@@ -64,10 +64,13 @@ def summary(name: str, seconds: float, branch, step_seconds: float, ode) -> dict
     folds = [(f.p, f.p_stderr) for f in branch.folds]
     worst = off_the_ode_curve(ode, branch)
     runs = float(np.mean([pt.realization_runs for pt in points]))
+    events = float(np.mean([pt.events for pt in points]))
+    counted = (f", {events:.3g} simulated events/point ({branch.events:.3g} in all)"
+               if branch.events else "")
     print(f"  {name:9s} {seconds:7.1f} s = {seconds / step_seconds:6.0f} coarse-step times, "
           f"{len(branch.points)} points, {per_point:.2f} coarse steps/point "
           f"({branch.coarse_steps} in all), {runs:.0f} realization-runs/point "
-          f"({branch.realization_runs} in all), {branch.rejected_steps} rejected, "
+          f"({branch.realization_runs} in all){counted}, {branch.rejected_steps} rejected, "
           f"stop: {branch.stop_reason}, farthest point {worst:.1f} sigma off the ODE curve")
     for (p, se), exact in zip(folds, FOLDS_KR, strict=False):
         # the ODE values are known to 9 decimals: sigmas only mean something above that
@@ -77,7 +80,8 @@ def summary(name: str, seconds: float, branch, step_seconds: float, ode) -> dict
     return {"seconds": seconds, "points": len(branch.points), "steps_per_point": per_point,
             "max_sigma_off_ode": worst,
             "coarse_steps": branch.coarse_steps, "realization_runs": branch.realization_runs,
-            "realization_runs_per_point": runs, "folds": folds,
+            "realization_runs_per_point": runs, "events": branch.events,
+            "events_per_point": events, "folds": folds,
             "stop_reason": branch.stop_reason}
 
 

@@ -426,7 +426,8 @@ def cmd_trace(args: argparse.Namespace, registry: Registry) -> int:
     print(f"{args.model}: {len(branch.points)} points, {len(branch.folds)} fold(s)"
           f"{f', {others} other special point(s)' if others else ''}, stopped: "
           f"{branch.stop_reason}; {branch.coarse_steps} coarse steps after the start "
-          f"({branch.realization_runs} realization-runs of T = {model.horizon:g}); log: {out}",
+          f"({branch.realization_runs} realization-runs of T = {model.horizon:g}"
+          f"{f', {branch.events:.4g} simulated events' if branch.events else ''}); log: {out}",
           file=sys.stderr)
     _report(branch, model.coarse_names, args.json, observable)
     if args.plot:

@@ -262,25 +262,36 @@ def _run_together(model: Timestepper, name: str, x: Vector, p: float, horizon: f
 
 
 def _run_block(model: Timestepper, name: str, x: Vector, p: float, horizon: float, seed: Seed,
-               indices: Sequence[int]) -> tuple[NDArray[np.float64], float]:
+               indices: Sequence[int]) -> tuple[NDArray[np.float64], float, int]:
     """Run the realizations ``indices`` one after another (or in one call of the model's
-    optional ``run_realizations``); module-level so it pickles. Returns their coarse states
-    and the seconds it took (what the next call's split is judged from).
+    optional ``run_realizations``); module-level so it pickles. Returns their coarse states,
+    the seconds it took (what the next call's split is judged from) and the events they
+    simulated (0: the model does not count them).
 
     Any failure of the plugin's code (an exception, ``sys.exit``) becomes a SimulatorError
     naming the stage (lift, evolve, restrict); only KeyboardInterrupt passes through."""
     started = time.perf_counter()
     if hasattr(model, "run_realizations"):
         out = _run_together(model, name, x, p, horizon, seed, indices)
-        return _inside_bounds(name, model, out, indices, x, p), time.perf_counter() - started
+        return (_inside_bounds(name, model, out, indices, x, p), time.perf_counter() - started,
+                0)
     out = np.empty((len(indices), len(model.coarse_names)))
+    counted = hasattr(model, "evolve_counted")  # evolve that also counts its events
+    events = 0
     for row, index in enumerate(indices):
         rng = np.random.default_rng(seed.realization(index))
         stage, state = "lift", None
         try:
             state = model.lift(x.copy(), p, rng)
             stage = "evolve"
-            state = model.evolve(state, p, horizon, rng)
+            if counted:
+                state, simulated = model.evolve_counted(state, p, horizon, rng)
+                if not _is_integer(simulated) or simulated < 0:
+                    raise ValueError(f"evolve_counted() must return (state, events), events "
+                                     f"a non-negative integer; got events = {simulated!r}")
+                events += int(simulated)
+            else:
+                state = model.evolve(state, p, horizon, rng)
             stage = "restrict"
             measured = model.restrict(state)
         except KeyboardInterrupt:
@@ -291,7 +302,7 @@ def _run_block(model: Timestepper, name: str, x: Vector, p: float, horizon: floa
                                  f"{_where(model, index, x, p)}: "
                                  f"{describe_failure(exc)}") from None
         out[row] = _coarse_vector(name, model, measured, index, x, p)
-    return _inside_bounds(name, model, out, indices, x, p), time.perf_counter() - started
+    return _inside_bounds(name, model, out, indices, x, p), time.perf_counter() - started, events
 
 
 def block_count(realizations: int, threads: int, seconds: float | None) -> int:
@@ -391,6 +402,8 @@ class CoarseTimestepper:
         self.runs = 0
         """Realization-runs spent so far (the calls' ensemble sizes summed): the work
         measure of an adaptive ensemble, whose calls differ in size."""
+        self.events = 0
+        """Microscopic events simulated so far, where the model counts them."""
         self._ensemble = self.realizations
         self.observers = Broadcast(observers)
         self.workers = (os.cpu_count() or 1) if workers is None else _count("workers", workers)
@@ -589,7 +602,7 @@ class CoarseTimestepper:
         self.calls += 1
         self.runs += count
         try:
-            samples = self._run(x, p, horizon, seed, count)
+            samples, events = self._run(x, p, horizon, seed, count)
             if not np.all(np.isfinite(samples)):
                 bad = int(np.argwhere(~np.isfinite(samples))[0, 0])
                 raise SimulatorError(f"timestepper {self.name!r} returned a non-finite coarse "
@@ -600,7 +613,9 @@ class CoarseTimestepper:
                                                             str(exc)))
             raise
         step = CoarseStep(x=x, p=p, horizon=horizon, mean=samples.mean(axis=0),
-                          stderr=self._stderr(samples), samples=samples, seed=seed)
+                          stderr=self._stderr(samples), samples=samples, seed=seed,
+                          events=events)
+        self.events += events
         self.observers.notify("coarse_step", step)
         return step
 
@@ -619,12 +634,14 @@ class CoarseTimestepper:
         return 1 if self._kind == "serial" else self.workers
 
     def _run(self, x: Vector, p: float, horizon: float, seed: Seed, count: int
-             ) -> NDArray[np.float64]:
+             ) -> tuple[NDArray[np.float64], int]:
+        """The call's samples and the events they simulated (0: not counted)."""
         indices = range(count)
         executor = self._executor()
         if executor is None:
             self.blocks = 0
-            return _run_block(self.model, self.name, x, p, horizon, seed, indices)[0]
+            samples, _, events = _run_block(self.model, self.name, x, p, horizon, seed, indices)
+            return samples, events
         expected = None if self._pace is None else self._pace * len(indices)
         tasks = block_count(len(indices), self._threads(executor), expected)
         blocks = [indices[i::tasks] for i in range(tasks)]
@@ -660,8 +677,10 @@ class CoarseTimestepper:
             raise
         samples = np.empty((count, self.dim))
         seconds = 0.0
+        events = 0
         for block, future in zip(blocks, futures, strict=True):
-            samples[list(block)], spent = future.result()
+            samples[list(block)], spent, simulated = future.result()
             seconds += spent
+            events += simulated
         self._pace = seconds / len(indices)
-        return samples
+        return samples, events

@@ -289,7 +289,7 @@ class ContinuationConfig:
 
 
 def make_point(correction: Correction, arc: Arc, model: Model, coarse_steps: int,
-               realization_runs: int = 0) -> BranchPoint:
+               realization_runs: int = 0, events: int = 0) -> BranchPoint:
     """The branch point of a successful correction, in physical units (a slow-subspace
     model's point carries no (m + 1)^2 covariance, only the standard errors)."""
     z = arc.scaling.to_physical(correction.z)
@@ -301,7 +301,8 @@ def make_point(correction: Correction, arc: Arc, model: Model, coarse_steps: int
         fields["covariance"] = covariance
     return BranchPoint(x=z[:-1], x_stderr=stderr[:-1], p=z[-1], p_stderr=stderr[-1],
                        stable=is_stable(fields["eigenvalues"]), coarse_steps=coarse_steps,
-                       step_size=arc.step, realization_runs=realization_runs, **fields)
+                       step_size=arc.step, realization_runs=realization_runs,
+                       events=events, **fields)
 
 
 class _Driver:
@@ -525,14 +526,15 @@ class _Driver:
         if not lo <= predictor[-1] <= hi:  # an arc of a detector's choosing may leave them
             return None
         phi, ensemble = self.phi, self.phi.ensemble
-        before, runs = phi.calls, phi.runs
+        before, runs, events = phi.calls, phi.runs, phi.events
         phi.ensemble = self.ensemble_size(arc)
         try:
             _, correction = self.corrected(arc, predictor, rough=rough)
             if not correction.success:
                 return None
             model = self.at_point(correction, arc)
-            return make_point(correction, arc, model, phi.calls - before, phi.runs - runs)
+            return make_point(correction, arc, model, phi.calls - before, phi.runs - runs,
+                              phi.events - events)
         finally:
             phi.ensemble = ensemble
 
@@ -589,7 +591,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
     retry_from: BranchPoint | None = None
     """The last point, linearized at itself, whose tangent the retries of a rejected step
     follow (``retry_along_tangent``)."""
-    calls_at_start, runs_at_start = phi.calls, phi.runs
+    calls_at_start, runs_at_start, events_at_start = phi.calls, phi.runs, phi.events
     driver.measured = points[-1], phi.realizations
     reason, message = "max_points", STOP_REASONS["max_points"]
     lo, hi = config.p_range
@@ -615,7 +617,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         # a step shortened at the end of p_range needs the noise of its own length
         phi.ensemble = driver.ensemble_size(arc)
         predictor = scaling.to_physical(arc.predictor)
-        before, runs = phi.calls, phi.runs
+        before, runs, events = phi.calls, phi.runs, phi.events
         iterations = 0
         try:
             model, correction = driver.corrected(arc, predictor, carry=True)
@@ -636,7 +638,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                 break
             verdict = f"the simulator failed: {exc}"
         if verdict is None:
-            point = make_point(correction, arc, model, phi.calls - before, phi.runs - runs)
+            point = make_point(correction, arc, model, phi.calls - before, phi.runs - runs,
+                               phi.events - events)
             if config.refuse_jumps and jumped([*points[-2:], point]):
                 verdict = ("p turned at the last point, but no real multiplier crossed 1 "
                            "between its neighbours: the step jumped to another branch")
@@ -686,7 +689,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
     branch = Branch(model=name, parameter=phi.model.parameter, points=points,
                     special_points=special, stop_reason=reason,
                     coarse_steps=phi.calls - calls_at_start, rejected_steps=rejections,
-                    continuator=continuator, realization_runs=phi.runs - runs_at_start)
+                    continuator=continuator, realization_runs=phi.runs - runs_at_start,
+                    events=phi.events - events_at_start)
     broadcast.notify("stop", Stop(reason, message, branch))
     return branch
 
@@ -765,13 +769,13 @@ def describe_point(phi: CoarseTimestepper, x: ArrayLike, p: float, linearizer: L
     """A given starting point with its eigenvalues and tangent (from an estimate there), and
     the standard error of a coarse step there. The point itself is taken as exact."""
     x = phi.check_state(x)
-    before, runs = phi.calls, phi.runs
+    before, runs, events = phi.calls, phi.runs, phi.events
     model = linear_model(linearizer, phi, x, phi.check_parameter(p), broadcast)
     fields = model.point_fields()
     point = BranchPoint(x=x, x_stderr=np.zeros_like(x), p=p, p_stderr=0.0,
                         stable=is_stable(fields["eigenvalues"]),
                         coarse_steps=phi.calls - before, realization_runs=phi.runs - runs,
-                        **fields)
+                        events=phi.events - events, **fields)
     return point, model.base.stderr
 
 

@@ -169,12 +169,13 @@ class Start:
                                                                        within))
         points, noises = [], []
         for p in (p0, p1):
-            runs = phi.runs
+            runs, events = phi.runs, phi.events
             steady = _steady_state(phi, x, p, self.transient, broadcast)
             point, noise = describe_point(phi, steady.x, p, linearizer, broadcast)
             points.append(attrs.evolve(point, x_stderr=steady.x_stderr,
                                        coarse_steps=point.coarse_steps + steady.coarse_steps,
-                                       realization_runs=phi.runs - runs))
+                                       realization_runs=phi.runs - runs,
+                                       events=phi.events - events))
             noises.append(noise)
             x = steady.x
         return points, noises

@@ -67,7 +67,8 @@ class Progress:
             self._say(f"[{elapsed:6.1f} s] point {self.points:3d}: {self.parameter}="
                       f"{point.p:.5g} {state} |mu|={mu:.3f} "
                       f"{'stable' if point.stable else 'unstable'} ({point.coarse_steps} steps, "
-                      f"{point.realization_runs} realization-runs)")
+                      f"{point.realization_runs} realization-runs"
+                      f"{f', {point.events:.3g} events' if point.events else ''})")
         elif topic == "branch_point":
             self.rejected += 1
             self._say(f"[{elapsed:6.1f} s] step {record.step:.3g} rejected: {record.reason}")

@@ -56,7 +56,11 @@ class Timestepper(Protocol):
     thousand events). Realization ``i`` must draw only from ``seed.realization(i)`` (a
     :class:`~coarseframe.results.Seed`; it may reimplement that SeedSequence in compiled
     code), so that results do not depend on how an executor splits the ensemble; with it,
-    ``evolve`` serves only direct calls.
+    ``evolve`` serves only direct calls. ``evolve_counted(state, p, horizon, rng) -> (state,
+    events)``, ``evolve`` that also says how many microscopic events (KMC or SSA events,
+    say) it simulated: called in its place, its counts are summed per coarse step
+    (:class:`~coarseframe.results.CoarseStep` ``events``, logged), per branch point and per
+    branch, and reported as the work the trace cost (not with ``run_realizations``).
     A model whose box ``coarse_bounds`` holds states it refuses (coverages summing to more
     than 1, say) declares where to begin instead: ``start_state``, the state a trace simulates
     from by default (else the middle of the bounds), and ``reference_states``, the ``(x, p)``

@@ -68,6 +68,8 @@ class CoarseStep:
             stochastic model ran a single realization).
         samples: per-realization restricted states, shape (realizations, m).
         seed: the random-number record that reproduces this step.
+        events: microscopic events the realizations simulated, summed (a model's optional
+            ``evolve_counted``); 0 where the model does not count them.
     """
 
     x: NDArray[np.float64] = array_field()
@@ -77,6 +79,7 @@ class CoarseStep:
     stderr: NDArray[np.float64] = array_field()
     samples: NDArray[np.float64] = array_field()
     seed: Seed
+    events: int = attrs.field(converter=int, default=0)
 
     @property
     def realizations(self) -> int:
@@ -447,6 +450,8 @@ class BranchPoint:
         realization_runs: realizations simulated for this point, summed over its coarse
             steps (the work an adaptive ensemble varies; 0 in logs written before it was
             counted).
+        events: microscopic events simulated for this point, summed over its coarse steps
+            (0 where the model does not count them, and in logs written before they were).
     """
 
     x: NDArray[np.float64] = array_field()
@@ -465,6 +470,7 @@ class BranchPoint:
     eigenvalues_stderr: NDArray[np.float64] = pairs_field(factory=lambda: np.empty((0, 2)))
     tangent: NDArray[np.float64] = vector_field(factory=lambda: np.empty(0))
     realization_runs: int = attrs.field(converter=int, default=0)
+    events: int = attrs.field(converter=int, default=0)
 
     @property
     def z_covariance(self) -> NDArray[np.float64]:
@@ -529,7 +535,8 @@ def _stop_reason(instance: Any, attribute: attrs.Attribute, value: str) -> None:
 class Branch:
     """A traced branch: its points in order, the special points on it and why it stopped
     (``realization_runs``: the ensemble sizes of its coarse steps summed, after the start
-    as ``coarse_steps``; 0 in logs written before it was counted)."""
+    as ``coarse_steps``; 0 in logs written before it was counted; ``events``: the
+    microscopic events they simulated, likewise, 0 where the model does not count them)."""
 
     model: str
     parameter: str
@@ -540,6 +547,7 @@ class Branch:
     rejected_steps: int = attrs.field(converter=int, default=0)
     continuator: str = ""
     realization_runs: int = attrs.field(converter=int, default=0)
+    events: int = attrs.field(converter=int, default=0)
 
     @property
     def x(self) -> NDArray[np.float64]:

@@ -40,8 +40,9 @@ State = tuple[ArrayLike, float]
 
 def assert_timestepper_conforms(model: object, x: ArrayLike, p: float) -> None:
     """``model`` has every attribute of the Timestepper protocol and lift/evolve/restrict
-    round-trip a coarse state of the declared dimension (and its ``run_realizations``, if
-    any, gives each realization the same numbers however the ensemble is split)."""
+    round-trip a coarse state of the declared dimension (its ``evolve_counted``, if any,
+    too, with a count of events; its ``run_realizations``, if any, gives each realization
+    the same numbers however the ensemble is split)."""
     members = (*Timestepper.__annotations__, "lift", "evolve", "restrict")
     assert isinstance(model, Timestepper), (
         f"{type(model).__name__} lacks Timestepper attributes: "
@@ -56,6 +57,13 @@ def assert_timestepper_conforms(model: object, x: ArrayLike, p: float) -> None:
     evolved = np.asarray(model.restrict(model.evolve(state, p, model.horizon, rng)))
     assert evolved.shape == (dim,) and np.all(np.isfinite(evolved)), (
         f"evolve() then restrict() gave {evolved!r}")
+    if hasattr(model, "evolve_counted"):
+        counted, events = model.evolve_counted(model.lift(x, p, rng), p, model.horizon, rng)
+        assert isinstance(events, int | np.integer) and events >= 0, (
+            f"evolve_counted() must return (state, events), events a non-negative integer; "
+            f"got events = {events!r}")
+        assert np.asarray(model.restrict(counted)).shape == (dim,), (
+            "evolve_counted()'s state does not restrict to the declared dimension")
     if hasattr(model, "run_realizations"):
         _assert_blocks_conform(model, x, p)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -79,6 +80,17 @@ def test_trace_writes_log_json_and_figures(tmp_path, capsys):
     assert data["model"] == "no-oxidation-ode" and data["parameter"] == "kr"
     assert data["stop_reason"] == "p_range" and len(data["special_points"]) == 2
     assert out.stat().st_size > 0 and diagram.stat().st_size > 0 and eigen.stat().st_size > 0
+
+
+def test_trace_reports_the_events_a_model_counts(tmp_path, capsys):
+    """The KMC counts its events: the progress lines and the summary say how many."""
+    assert main(["trace", "no-oxidation-kmc", "--seed", "1", "--out", str(tmp_path / "k.mcap"),
+                 "--set", "sites=2000", "--set", "realizations=4", "--option", "max_points=3",
+                 "--executor", "serial"]) == 0
+    err = capsys.readouterr().err
+    assert re.search(r"point +3: .* realization-runs, [0-9.e+]+ events\)", err), err
+    assert re.search(r"coarse steps after the start \(\d+ realization-runs of T = 0\.5, "
+                     r"[0-9.e+]+ simulated events\)", err), err
 
 
 def test_trace_bad_options_are_one_line_errors(tmp_path, capsys):

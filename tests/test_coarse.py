@@ -14,6 +14,7 @@ import pytest
 
 from coarseframe import CoarseTimestepper, InputError, Seed, SimulatorError
 from coarseframe.observe import Collect
+from coarseframe.testing import assert_timestepper_conforms
 
 
 @attrs.frozen
@@ -96,6 +97,43 @@ def test_a_block_of_the_wrong_shape_is_a_simulator_error():
     with pytest.raises(SimulatorError, match=r"restrict\(\) returned a = nan, not a finite "
                                              r"number, in realization 0"):
         CoarseTimestepper(BlockShift(fail_with=np.nan), executor="serial")([0.0, 0.0], 0.0)
+
+
+@attrs.frozen
+class CountedShift(NoisyShift):
+    """NoisyShift whose realizations say they simulated a Poisson number of events (``bad``:
+    it says something that is not a count)."""
+
+    bad: object = None
+
+    def evolve_counted(self, state, p, horizon, rng):
+        events = int(rng.poisson(50.0)) if self.bad is None else self.bad
+        return self.evolve(state, p, horizon, rng), events
+
+
+@pytest.mark.parametrize("executor", ["serial", "threads", "processes"])
+def test_the_events_a_model_counts_are_summed_per_coarse_step(executor):
+    """Whatever the executor's split, each step's events are its realizations' counts summed
+    (each realization's drawn from its own stream), and the timestepper keeps the total; a
+    model without ``evolve_counted`` reports 0."""
+    seed = Seed(11, (0,))
+    expected = sum(int(np.random.default_rng(seed.realization(i)).poisson(50.0))
+                   for i in range(400))
+    with CoarseTimestepper(CountedShift(), executor=executor, workers=3) as phi:
+        first = phi([0.1, 0.2], 0.3, seed=seed)
+        second = phi([0.1, 0.2], 0.3)
+    assert first.events == expected
+    assert phi.events == first.events + second.events and second.events != first.events
+    assert CoarseTimestepper(NoisyShift(), executor="serial")([0.1, 0.2], 0.3).events == 0
+
+
+@pytest.mark.parametrize("bad", [-1, 2.5, "12"])
+def test_an_event_count_that_is_not_one_is_a_simulator_error(bad):
+    with pytest.raises(SimulatorError, match=r"evolve_counted\(\) must return \(state, events\)"):
+        CoarseTimestepper(CountedShift(bad=bad), executor="serial")([0.0, 0.0], 0.0)
+    with pytest.raises(AssertionError, match=r"events a non-negative integer; got events"):
+        assert_timestepper_conforms(CountedShift(bad=bad), [0.0, 0.0], 0.0)
+    assert_timestepper_conforms(CountedShift(), [0.0, 0.0], 0.0)
 
 
 def test_kmc_same_seed_across_executors(kmc_factory):

@@ -70,8 +70,9 @@ def no_simulator(monkeypatch: pytest.MonkeyPatch) -> None:
         raise AssertionError("the simulator was called")
 
     for cls in (NoOxidationKMC, NoOxidationODE):
-        for name in ("lift", "evolve", "restrict"):
-            monkeypatch.setattr(cls, name, refuse)
+        for name in ("lift", "evolve", "evolve_counted", "restrict"):
+            if hasattr(cls, name):
+                monkeypatch.setattr(cls, name, refuse)
 
 
 RECORD_TYPES = {TraceConfig, CoarseStep, SteadyState, Linearization, LoopIteration,
@@ -116,6 +117,11 @@ def test_kmc_trace_reads_back_equal(kmc_run: Run) -> None:
     rebuilt = rebuild_branch(read_log(kmc_run.path))
     assert rebuilt.stop_reason == INTERRUPTED
     assert attrs.evolve(rebuilt, stop_reason=kmc_run.branch.stop_reason) == kmc_run.branch
+    # the KMC counts its events: each coarse step's are logged, and those after the start
+    # add up to the branch's (the rebuilt branch's sum, equal above), rejected steps and
+    # detectors' solves included
+    assert all(step.events > 0 for step in read_log(kmc_run.path).records("coarse_step"))
+    assert kmc_run.branch.events > sum(pt.events for pt in kmc_run.branch.points[2:]) > 0
 
 
 def test_kmc_replay_reproduces_every_decision_without_the_simulator(

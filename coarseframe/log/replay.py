@@ -113,7 +113,7 @@ class ReplayTimestepper(CoarseTimestepper):
         """Steps simulated after the recorded ones ran out."""
 
     def _run(self, x: Vector, p: float, horizon: float, seed: Seed, count: int
-             ) -> NDArray[np.float64]:
+             ) -> tuple[NDArray[np.float64], int]:
         if self.calls in self.failed:
             failed = self.failed[self.calls]
             problems = _differences(failed, x, p, horizon, seed)
@@ -131,7 +131,7 @@ class ReplayTimestepper(CoarseTimestepper):
                 raise LogError(f"replay diverged at coarse step {self.served + 1}: "
                                + "; ".join(problems))
             self.served += 1
-            return np.array(step.samples)
+            return np.array(step.samples), step.events
         if self.live:
             self.simulated += 1
             return super()._run(x, p, horizon, seed, count)
@@ -238,13 +238,14 @@ def comparable(record: Any) -> Any:
 def as_recorded(new: Any, old: Any) -> Any:
     """``new`` without what ``old`` could not record, so that a replay's is not compared
     against it: format-1 logs have no special point ``x_stderr`` (NaN once read), and logs
-    written before realization-runs were counted have none for points and branches (0)."""
+    written before realization-runs (or events) were counted have none for points and
+    branches (0)."""
     if isinstance(new, SpecialPoint) and isinstance(old, SpecialPoint) and \
             old.x_stderr.size and np.all(np.isnan(old.x_stderr)):
         return attrs.evolve(new, x_stderr=old.x_stderr)
-    if isinstance(new, BranchPoint) and isinstance(old, BranchPoint) and \
-            old.realization_runs == 0:
-        return attrs.evolve(new, realization_runs=0)
+    if isinstance(new, BranchPoint) and isinstance(old, BranchPoint):
+        return attrs.evolve(new, realization_runs=new.realization_runs if old.realization_runs
+                            else 0, events=new.events if old.events else 0)
     if isinstance(new, StepDecision) and isinstance(old, StepDecision) and \
             new.point is not None and old.point is not None:
         return attrs.evolve(new, point=as_recorded(new.point, old.point))
@@ -252,7 +253,8 @@ def as_recorded(new: Any, old: Any) -> Any:
         return attrs.evolve(
             new, special_points=_each_as_recorded(new.special_points, old.special_points),
             points=_each_as_recorded(new.points, old.points),
-            realization_runs=new.realization_runs if old.realization_runs else 0)
+            realization_runs=new.realization_runs if old.realization_runs else 0,
+            events=new.events if old.events else 0)
     if isinstance(new, Stop) and isinstance(old, Stop) and new.branch is not None:
         return attrs.evolve(new, branch=as_recorded(new.branch, old.branch))
     return new

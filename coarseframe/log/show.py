@@ -97,8 +97,8 @@ def rebuild_branch(run_log: RunLog, *, registry: Registry | None = None) -> Bran
 
     Points are the accepted ``branch_point`` records (starting points included), special points the
     ``special_point`` records, ``rejected_steps`` counts the rejected attempts, ``coarse_steps`` the
-    coarse steps recorded after the last starting point and ``realization_runs`` their
-    ensembles' sizes. For a finished run this equals its
+    coarse steps recorded after the last starting point, ``realization_runs`` their
+    ensembles' sizes and ``events`` the events they simulated. For a finished run this equals its
     final branch except for the stop reason, which is always :data:`INTERRUPTED`.
     """
     config = trace_config(run_log)
@@ -119,7 +119,8 @@ def rebuild_branch(run_log: RunLog, *, registry: Registry | None = None) -> Bran
     return Branch(model=config.name, parameter=_parameter_name(config, registry), points=points,
                   special_points=special, stop_reason=INTERRUPTED, coarse_steps=len(steps),
                   rejected_steps=rejected, continuator=config.continuator,
-                  realization_runs=sum(step.realizations for step in steps))
+                  realization_runs=sum(step.realizations for step in steps),
+                  events=sum(step.events for step in steps))
 
 
 def branch_from_run_log(run_log: RunLog, *, registry: Registry | None = None) -> Branch:

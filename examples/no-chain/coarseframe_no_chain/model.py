@@ -160,12 +160,17 @@ class NoChainSSA(ChainKinetics):
     def lift(self, x: Vector, p: float, rng: np.random.Generator) -> np.ndarray:
         return np.rint(np.asarray(x, dtype=np.float64) * self.sites).astype(np.int64)
 
+    def evolve_counted(self, state: np.ndarray, p: float, horizon: float,
+                       rng: np.random.Generator) -> tuple[np.ndarray, int]:
+        """The state after ``horizon`` and the number of events simulated on the way."""
+        n = state.copy()
+        events = ssa_chain(n, self.sites, self.alpha, self.gamma, float(p), self.hop,
+                           self.boundary, float(horizon), rng)
+        return n, int(events)
+
     def evolve(self, state: np.ndarray, p: float, horizon: float,
                rng: np.random.Generator) -> np.ndarray:
-        n = state.copy()
-        ssa_chain(n, self.sites, self.alpha, self.gamma, float(p), self.hop, self.boundary,
-                  float(horizon), rng)
-        return n
+        return self.evolve_counted(state, p, horizon, rng)[0]
 
     def restrict(self, state: np.ndarray) -> Vector:
         return state / self.sites

@@ -106,12 +106,17 @@ class CoOxidationKMC(CoOxidationKinetics):
         """(n_O, n_CO, n_B) = the coverages times N, rounded onto the lattice."""
         return lattice_counts(x, self.sites)
 
+    def evolve_counted(self, state: NDArray[np.int64], p: float, horizon: float,
+                       rng: np.random.Generator) -> tuple[NDArray[np.int64], int]:
+        """The state after ``horizon`` and the number of events simulated on the way."""
+        counts = state.copy()
+        events = ssa_direct(counts, self.sites, self.q1, p, self.q3, self.q4, self.q5, self.q6,
+                            self.k, horizon, rng)
+        return counts, int(events)
+
     def evolve(self, state: NDArray[np.int64], p: float, horizon: float,
                rng: np.random.Generator) -> NDArray[np.int64]:
-        counts = state.copy()
-        ssa_direct(counts, self.sites, self.q1, p, self.q3, self.q4, self.q5, self.q6, self.k,
-                   horizon, rng)
-        return counts
+        return self.evolve_counted(state, p, horizon, rng)[0]
 
     def restrict(self, state: NDArray[np.int64]) -> NDArray[np.float64]:
         return state / self.sites

@@ -58,9 +58,14 @@ class NoOxidationKMC(NoOxidationKinetics):
         """n = round(theta N) occupied sites."""
         return int(round(float(x[0]) * self.sites))
 
+    def evolve_counted(self, state: int, p: float, horizon: float,
+                       rng: np.random.Generator) -> tuple[int, int]:
+        """The state after ``horizon`` and the number of events simulated on the way."""
+        n, events = ssa_direct(state, self.sites, self.alpha, self.gamma, p, horizon, rng)
+        return int(n), int(events)
+
     def evolve(self, state: int, p: float, horizon: float, rng: np.random.Generator) -> int:
-        n, _ = ssa_direct(state, self.sites, self.alpha, self.gamma, p, horizon, rng)
-        return int(n)
+        return self.evolve_counted(state, p, horizon, rng)[0]
 
     def restrict(self, state: int) -> NDArray[np.float64]:
         return np.array([state / self.sites])
