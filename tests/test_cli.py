@@ -83,14 +83,18 @@ def test_trace_writes_log_json_and_figures(tmp_path, capsys):
 
 
 def test_trace_reports_the_events_a_model_counts(tmp_path, capsys):
-    """The KMC counts its events: the progress lines and the summary say how many."""
-    assert main(["trace", "no-oxidation-kmc", "--seed", "1", "--out", str(tmp_path / "k.mcap"),
-                 "--set", "sites=2000", "--set", "realizations=4", "--option", "max_points=3",
+    """The KMC counts its events: the progress lines, the summary and ``show`` say how many."""
+    log = str(tmp_path / "k.mcap")
+    assert main(["trace", "no-oxidation-kmc", "--seed", "1", "--out", log, "--set",
+                 "sites=2000", "--set", "realizations=4", "--option", "max_points=3",
                  "--executor", "serial"]) == 0
     err = capsys.readouterr().err
     assert re.search(r"point +3: .* realization-runs, [0-9.e+]+ events\)", err), err
-    assert re.search(r"coarse steps after the start \(\d+ realization-runs of T = 0\.5, "
-                     r"[0-9.e+]+ simulated events\)", err), err
+    total = re.search(r"coarse steps after the start \(\d+ realization-runs of T = 0\.5, "
+                      r"([0-9.e+]+) simulated events\)", err)
+    assert total, err
+    assert main(["show", log]) == 0
+    assert f", {total.group(1)} simulated events" in capsys.readouterr().out
 
 
 def test_trace_bad_options_are_one_line_errors(tmp_path, capsys):

@@ -124,7 +124,8 @@ def _summary(branch: Branch) -> str:
     return (f"{branch.model}{how}: {_plural(len(branch.points), 'point')}, "
             f"{_plural(len(branch.folds), 'fold')}{others}; {why}; "
             f"{_plural(branch.coarse_steps, 'coarse step')}, "
-            f"{_plural(branch.rejected_steps, 'rejected step')}")
+            f"{_plural(branch.rejected_steps, 'rejected step')}"
+            f"{f', {branch.events:.4g} simulated events' if branch.events else ''}")
 
 
 def _which(number: int, count: int) -> str:
