@@ -8,8 +8,8 @@ reported as a ratio against a baseline measured in the same run: the textbook di
 When GillesPy2 is importable (the ``bench`` extra: ``pip install -e '.[bench]'``, with g++ on
 the machine), the same ensemble also runs through its C++ ``SSACSolver`` on the identical
 model (three channels: adsorption alpha (N - n), desorption gamma n, reaction
-kr n (1 - n/N)^2), as one more row; its events/s count the events our kernel simulated, the
-same process's expected number. GillesPy2 builds its solver with SCons run by the
+kr n (1 - n/N)^2), as one more row; its events/s count the events one coarse step of our
+kernel simulated (its ``evolve_counted``), the same process's expected number. GillesPy2 builds its solver with SCons run by the
 interpreter on the PATH, so this script puts its own interpreter's scripts first there.
 
     python benchmarks/kmc_step.py [--repeats 5]
@@ -105,10 +105,7 @@ def main() -> None:
     serial([THETA], KR)  # compile / load the numba cache
     step = serial([THETA], KR)
     n0 = round(THETA * model.sites)
-    from coarseframe_no_oxidation_kmc import ssa_direct
-
-    events = sum(ssa_direct(n0, model.sites, model.alpha, model.gamma, KR, model.T,
-                            np.random.default_rng(i))[1] for i in range(model.realizations))
+    events = step.events  # the plugin's evolve_counted counts them
 
     def baseline() -> None:
         for i in range(model.realizations):
