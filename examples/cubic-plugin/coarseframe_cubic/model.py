@@ -245,9 +245,14 @@ class SchloglSSA(CubicRate, SchloglRates):
         """n = round(x V) molecules."""
         return int(round(float(x[0]) * self.volume))
 
+    def evolve_counted(self, state: int, p: float, horizon: float,
+                       rng: np.random.Generator) -> tuple[int, int]:
+        """The state after ``horizon`` and the number of events simulated on the way."""
+        n, events = ssa_schlogl(state, self.volume, self.k1, self.k2, p, self.k4, horizon, rng)
+        return int(n), int(events)
+
     def evolve(self, state: int, p: float, horizon: float, rng: np.random.Generator) -> int:
-        n, _ = ssa_schlogl(state, self.volume, self.k1, self.k2, p, self.k4, horizon, rng)
-        return int(n)
+        return self.evolve_counted(state, p, horizon, rng)[0]
 
     def restrict(self, state: int) -> Vector:
         return np.array([state / self.volume])
