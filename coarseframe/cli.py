@@ -26,7 +26,7 @@ import attrs
 import numpy as np
 
 from coarseframe import serialize
-from coarseframe.coarse import CoarseTimestepper, step_timeout
+from coarseframe.coarse import CoarseTimestepper, Work, step_timeout
 from coarseframe.errors import CoarseframeError, InputError, format_range
 from coarseframe.params import describe_parameters, parse_assignments
 from coarseframe.plot import png_argument
@@ -755,7 +755,7 @@ def cmd_point(args: argparse.Namespace, registry: Registry) -> int:
               "transient": [{"k": it.k, "x": it.x.tolist(), "p": it.p, "q": it.q, "g": it.g}
                             for it in correction.history]}
     if correction.success:
-        point = make_point(correction, arc, lin, correction.coarse_steps)
+        point = make_point(correction, arc, lin, Work(correction.coarse_steps))
         result.update(x=point.x.tolist(), x_stderr=point.x_stderr.tolist(), p=point.p,
                       p_stderr=point.p_stderr)
     if args.plot:

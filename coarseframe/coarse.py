@@ -59,6 +59,7 @@ from concurrent.futures import (FIRST_EXCEPTION, BrokenExecutor, Executor, Futur
                                 ProcessPoolExecutor, wait)
 from typing import TYPE_CHECKING, Any, Literal
 
+import attrs
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -259,6 +260,22 @@ def _run_together(model: Timestepper, name: str, x: Vector, p: float, horizon: f
                              f"of shape {shape} (realizations, coarse variables), got "
                              f"{out.shape}, {where}")
     return out
+
+
+@attrs.frozen
+class Work:
+    """What a stretch of a run cost: coarse steps, realization-runs and simulated events (the
+    fields of the same names on branch points and branches; :attr:`CoarseTimestepper.work`
+    is the running total, and one total less an earlier one is a stretch's)."""
+
+    coarse_steps: int = 0
+    realization_runs: int = 0
+    events: int = 0
+
+    def __sub__(self, earlier: Work) -> Work:
+        return Work(self.coarse_steps - earlier.coarse_steps,
+                    self.realization_runs - earlier.realization_runs,
+                    self.events - earlier.events)
 
 
 def _run_block(model: Timestepper, name: str, x: Vector, p: float, horizon: float, seed: Seed,
@@ -522,6 +539,11 @@ class CoarseTimestepper:
         self.close()
 
     # -- the map ---------------------------------------------------------------------------
+    @property
+    def work(self) -> Work:
+        """The calls, realization-runs and events so far."""
+        return Work(self.calls, self.runs, self.events)
+
     @property
     def dim(self) -> int:
         """Number m of coarse variables."""

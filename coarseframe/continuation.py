@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from coarseframe.arc import Arc, Scaling, point_tangent, stacked, stacked_stderr
-from coarseframe.coarse import CoarseTimestepper
+from coarseframe.coarse import CoarseTimestepper, Work
 from coarseframe.correct import (
     Correction,
     Corrector,
@@ -288,8 +288,7 @@ class ContinuationConfig:
                           confirm_max=self.confirm_max)
 
 
-def make_point(correction: Correction, arc: Arc, model: Model, coarse_steps: int,
-               realization_runs: int = 0, events: int = 0) -> BranchPoint:
+def make_point(correction: Correction, arc: Arc, model: Model, spent: Work) -> BranchPoint:
     """The branch point of a successful correction, in physical units (a slow-subspace
     model's point carries no (m + 1)^2 covariance, only the standard errors)."""
     z = arc.scaling.to_physical(correction.z)
@@ -300,9 +299,8 @@ def make_point(correction: Correction, arc: Arc, model: Model, coarse_steps: int
     if isinstance(model, LinearModel):
         fields["covariance"] = covariance
     return BranchPoint(x=z[:-1], x_stderr=stderr[:-1], p=z[-1], p_stderr=stderr[-1],
-                       stable=is_stable(fields["eigenvalues"]), coarse_steps=coarse_steps,
-                       step_size=arc.step, realization_runs=realization_runs,
-                       events=events, **fields)
+                       stable=is_stable(fields["eigenvalues"]), step_size=arc.step,
+                       **attrs.asdict(spent), **fields)
 
 
 class _Driver:
@@ -526,15 +524,14 @@ class _Driver:
         if not lo <= predictor[-1] <= hi:  # an arc of a detector's choosing may leave them
             return None
         phi, ensemble = self.phi, self.phi.ensemble
-        before, runs, events = phi.calls, phi.runs, phi.events
+        before = phi.work
         phi.ensemble = self.ensemble_size(arc)
         try:
             _, correction = self.corrected(arc, predictor, rough=rough)
             if not correction.success:
                 return None
             model = self.at_point(correction, arc)
-            return make_point(correction, arc, model, phi.calls - before, phi.runs - runs,
-                              phi.events - events)
+            return make_point(correction, arc, model, phi.work - before)
         finally:
             phi.ensemble = ensemble
 
@@ -591,13 +588,14 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
     retry_from: BranchPoint | None = None
     """The last point, linearized at itself, whose tangent the retries of a rejected step
     follow (``retry_along_tangent``)."""
-    calls_at_start, runs_at_start, events_at_start = phi.calls, phi.runs, phi.events
+    at_start = phi.work
     driver.measured = points[-1], phi.realizations
     reason, message = "max_points", STOP_REASONS["max_points"]
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
     while len(points) < config.max_points:
-        if config.realization_budget and phi.runs - runs_at_start >= config.realization_budget:
+        if config.realization_budget and phi.runs - at_start.realization_runs >= \
+                config.realization_budget:
             reason, message = "budget", (f"{STOP_REASONS['budget']} "
                                          f"({config.realization_budget} realization-runs)")
             break
@@ -617,7 +615,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         # a step shortened at the end of p_range needs the noise of its own length
         phi.ensemble = driver.ensemble_size(arc)
         predictor = scaling.to_physical(arc.predictor)
-        before, runs, events = phi.calls, phi.runs, phi.events
+        before = phi.work
         iterations = 0
         try:
             model, correction = driver.corrected(arc, predictor, carry=True)
@@ -638,8 +636,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                 break
             verdict = f"the simulator failed: {exc}"
         if verdict is None:
-            point = make_point(correction, arc, model, phi.calls - before, phi.runs - runs,
-                               phi.events - events)
+            point = make_point(correction, arc, model, phi.work - before)
             if config.refuse_jumps and jumped([*points[-2:], point]):
                 verdict = ("p turned at the last point, but no real multiplier crossed 1 "
                            "between its neighbours: the step jumped to another branch")
@@ -673,7 +670,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             step = _next_step(step, turn, config)
             rejected, retry_from = False, None
             continue
-        spent = phi.calls - before
+        spent = phi.calls - before.coarse_steps
         if not (config.slow_retry_chord and isinstance(driver.chord, SlowModel)):
             driver.chord = None  # the model may be what failed: a fresh estimate
         driver.fit = None
@@ -687,10 +684,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             reason, message = "step_underflow", f"{STOP_REASONS['step_underflow']}: {verdict}"
             break
     branch = Branch(model=name, parameter=phi.model.parameter, points=points,
-                    special_points=special, stop_reason=reason,
-                    coarse_steps=phi.calls - calls_at_start, rejected_steps=rejections,
-                    continuator=continuator, realization_runs=phi.runs - runs_at_start,
-                    events=phi.events - events_at_start)
+                    special_points=special, stop_reason=reason, rejected_steps=rejections,
+                    continuator=continuator, **attrs.asdict(phi.work - at_start))
     broadcast.notify("stop", Stop(reason, message, branch))
     return branch
 
@@ -769,13 +764,12 @@ def describe_point(phi: CoarseTimestepper, x: ArrayLike, p: float, linearizer: L
     """A given starting point with its eigenvalues and tangent (from an estimate there), and
     the standard error of a coarse step there. The point itself is taken as exact."""
     x = phi.check_state(x)
-    before, runs, events = phi.calls, phi.runs, phi.events
+    before = phi.work
     model = linear_model(linearizer, phi, x, phi.check_parameter(p), broadcast)
     fields = model.point_fields()
     point = BranchPoint(x=x, x_stderr=np.zeros_like(x), p=p, p_stderr=0.0,
                         stable=is_stable(fields["eigenvalues"]),
-                        coarse_steps=phi.calls - before, realization_runs=phi.runs - runs,
-                        events=phi.events - events, **fields)
+                        **attrs.asdict(phi.work - before), **fields)
     return point, model.base.stderr
 
 

@@ -169,13 +169,14 @@ class Start:
                                                                        within))
         points, noises = [], []
         for p in (p0, p1):
-            runs, events = phi.runs, phi.events
+            before = phi.work
             steady = _steady_state(phi, x, p, self.transient, broadcast)
             point, noise = describe_point(phi, steady.x, p, linearizer, broadcast)
+            spent = phi.work - before
             points.append(attrs.evolve(point, x_stderr=steady.x_stderr,
                                        coarse_steps=point.coarse_steps + steady.coarse_steps,
-                                       realization_runs=phi.runs - runs,
-                                       events=phi.events - events))
+                                       realization_runs=spent.realization_runs,
+                                       events=spent.events))
             noises.append(noise)
             x = steady.x
         return points, noises
