@@ -309,6 +309,16 @@ class FeedbackContinuator(ArclengthContinuator):
         "the default designer, with fewer poles than modes, redoes a whole-spectrum "
         "placement that misses on the slow modes alone, leaving the fast ones in place "
         "(false: the miss is a design failure)"))
+    commensurate: bool = switch(True, doc=(
+        "on the slow subspace the designer sees the slow coordinates in the arc's scaled "
+        "units, as a dense model's state and the arclength coordinate are (false: V^T dx in "
+        "physical units, as before log format 12: where the variables' scales differ, the "
+        "PBH test finds the parameter without authority and LQR weighs unlike units)"))
+    must_move_fallback: bool = switch(True, doc=(
+        "a failed design of every mode with |mu| >= fast (clustered slow modes that one "
+        "input cannot place apart) is redone on the modes that must move, |mu| >= 1, the "
+        "others left to relax at their own pace (false: the failure rejects the step, as "
+        "before log format 12)"))
     noisy_lqr: bool = switch(True, doc=(
         "with no designer and no poles given, a stochastic model's loop is designed by LQR "
         "with default weights (dlqr), an exact model's by pole placement at the default "
@@ -331,6 +341,8 @@ class FeedbackContinuator(ArclengthContinuator):
         return FeedbackCorrector(designer, fast=self.fast, finish=self.finish,
                                  slow_finish=self.slow_finish,
                                  stall_krylov=self.stall_krylov,
+                                 commensurate=self.commensurate,
+                                 must_move_fallback=self.must_move_fallback,
                                  secant_memory=self.secant_memory,
                                  noisy_designer=DiscreteLQR() if default and self.noisy_lqr
                                  else None)

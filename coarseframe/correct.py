@@ -94,12 +94,14 @@ class LinearModel:
         """J with the standard errors of its [A, B] block, as the correctors use it."""
         return DenseJacobian(self.jacobian(arc), self.jacobian_stderr(arc))
 
-    def control_model(self, arc: Arc) -> tuple[NDArray[np.float64], Vector, Vector]:
-        """(A, B, a): the pair and secant row the designer augments, scaled units."""
+    def control_model(self, arc: Arc, commensurate: bool = True
+                      ) -> tuple[NDArray[np.float64], Vector, Vector]:
+        """(A, B, a): the pair and secant row the designer augments, scaled units (so
+        commensurate whatever ``commensurate``, see :meth:`SlowModel.control_model`)."""
         A, B = self.scaled(arc)
         return A, B, arc.a
 
-    def state_gains(self, gains: Vector, arc: Arc) -> Vector:
+    def state_gains(self, gains: Vector, arc: Arc, commensurate: bool = True) -> Vector:
         """The designed gains on the (scaled) state: those of the model itself."""
         return gains
 

@@ -80,6 +80,12 @@ class FeedbackCorrector:
     """With ``slow_finish``, where the carried slow model's loop stalls, the loop goes on by
     Newton-Picard steps refined by up to this many Jacobian-vector products at the iterate
     (:meth:`_rescued`) instead of giving up for a fresh estimate (0: it gives up)."""
+    commensurate: bool = False
+    """A slow model's coordinates measured in the arc's scaled units
+    (:meth:`~coarseframe.reduced.SlowModel.control_model`; false: V^T dx, physical units)."""
+    must_move_fallback: bool = False
+    """A failed design of the modes with |mu| >= ``fast`` is redone on fewer of them, down
+    to those that must move (:meth:`_placed`; false: the failure rejects the step)."""
     secant_memory: int = 1
     """Secants a carried model is fitted to after each iteration (1: Broyden's rank-one
     rule on the last move; see :class:`~coarseframe.correct.CorrectorRun`)."""
@@ -97,24 +103,47 @@ class FeedbackCorrector:
             return self
         return attrs.evolve(self, designer=self.noisy_designer, noisy_designer=None)
 
-    def _designer_for(self, A: np.ndarray, B: np.ndarray, a: np.ndarray, arc: Arc,
-                      floor: float) -> Designer:
-        """The designer placing the modes with |mu| >= floor (and no more poles than that)."""
+    def _critical(self, A: np.ndarray, B: np.ndarray, a: np.ndarray, arc: Arc,
+                  floor: float) -> int:
+        """How many modes of the augmented model have |mu| >= floor."""
+        A_aug, _ = augment(A, B, a, arc.beta)
+        return int(np.sum(np.abs(np.linalg.eigvals(A_aug)) >= floor))
+
+    def _designer_placing(self, count: int) -> Designer:
+        """The designer placing the ``count`` slowest modes (pole placement; any other
+        designer as it is)."""
         if not isinstance(self.designer, PolePlacement):
             return self.designer
-        A_aug, _ = augment(A, B, a, arc.beta)
-        critical = int(np.sum(np.abs(np.linalg.eigvals(A_aug)) >= floor))
         poles = list(self.designer.poles)
-        while len(poles) < critical:  # continue the sequence geometrically (real poles)
+        while len(poles) < count:  # continue the sequence geometrically (real poles)
             poles.append(0.5 * abs(poles[-1]))
-        return attrs.evolve(self.designer, poles=tuple(poles[:critical]))
+        return attrs.evolve(self.designer, poles=tuple(poles[:count]))
+
+    def _placed(self, A: np.ndarray, B: np.ndarray, a: np.ndarray, arc: Arc) -> Design:
+        """Gains for the modes with |mu| >= ``fast``; with ``must_move_fallback``, where that
+        design fails, for fewer of them, slowest first, down to those that must move (|mu| >=
+        1: unstable ones and the integrator); a count that would split a complex pair is
+        skipped."""
+        wanted = self._critical(A, B, a, arc, self.fast)
+        counts = [wanted]
+        if self.must_move_fallback and isinstance(self.designer, PolePlacement):
+            counts += range(wanted - 1, self._critical(A, B, a, arc, 1.0 - 1e-9) - 1, -1)
+        failure: Exception | None = None
+        for count in counts:
+            try:
+                return design_feedback(self._designer_placing(count), A, B, a, arc.beta)
+            except (ControllabilityError, InputError) as exc:
+                if count == wanted:
+                    failure = exc
+        assert failure is not None
+        raise failure
 
     def _design(self, A: np.ndarray, B: np.ndarray, arc: Arc, noise: np.ndarray,
                 observers: Broadcast, a: np.ndarray | None = None,
                 to_state: Callable[[np.ndarray], np.ndarray] | None = None) -> Design:
-        """Gains for the slow modes, unless they would turn the state's noise into parameter
-        moves beyond ``noise_budget`` of the step (weak authority: gains ~ 1/B); then only the
-        modes that must move (|mu| >= 1: unstable ones and the integrator) are placed.
+        """Gains for the slow modes (:meth:`_placed`), unless they would turn the state's
+        noise into parameter moves beyond ``noise_budget`` of the step (weak authority: gains
+        ~ 1/B); then only the modes that must move are placed.
 
         :param a: the secant row of the pair (A, B) (default the arc's own: a dense model).
         :param to_state: the designed state gains as gains on the scaled state (a reduced
@@ -122,12 +151,12 @@ class FeedbackCorrector:
         """
         a = arc.a if a is None else a
         to_state = to_state or (lambda gains: gains)
-        design = design_feedback(self._designer_for(A, B, a, arc, self.fast), A, B, a,
-                                 arc.beta)
+        design = self._placed(A, B, a, arc)
         if (self.noise_budget is not None and float(np.linalg.norm(
                 to_state(design.k1) * noise)) > self.noise_budget * arc.step):
-            design = design_feedback(self._designer_for(A, B, a, arc, 1.0 - 1e-9), A, B,
-                                     a, arc.beta)
+            design = design_feedback(
+                self._designer_placing(self._critical(A, B, a, arc, 1.0 - 1e-9)), A, B, a,
+                arc.beta)
         observers.notify("design", design)
         return design
 
@@ -148,10 +177,10 @@ class FeedbackCorrector:
         if self.noisy_designer is not None and np.any(model.base.stderr > 0):
             return self.for_noisy().correct(phi, arc, model, rule, max_iterations, observers)
         noise = model.base.stderr / arc.scaling.scales[:-1]
-        A, B, a = model.control_model(arc)
+        A, B, a = model.control_model(arc, self.commensurate)
 
         def to_state(gains: np.ndarray) -> np.ndarray:
-            return model.state_gains(gains, arc)
+            return model.state_gains(gains, arc, self.commensurate)
 
         try:
             design = self._design(A, B, arc, noise, observers, a, to_state)

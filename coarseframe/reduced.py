@@ -16,8 +16,9 @@ W_s^T x_s = V^T x are the slow coordinates whatever the scaling.
   multipliers ~ 20) the plain step overshoots out of the linear regime, and
   :func:`krylov_step` refines it by GMRES on Jacobian-vector products at the iterate,
   preconditioned by the slow model.
-* The feedback corrector designs on the reduced augmented model, state (V^T dx, a dx, q)
-  (:meth:`SlowModel.control_model`), so u = -K_c V^T (x - x1) - K_a a (x - x1) - k2 q leaves
+* The feedback corrector designs on the reduced augmented model, state (R V^T dx, a dx, q)
+  (:meth:`SlowModel.control_model`; R measures the slow coordinates in the arc's scaled
+  units), so u = -K_c R V^T (x - x1) - K_a a (x - x1) - k2 q leaves
   the fast complement to the simulator's own damping (and, as for a dense model, the modes
   below the corrector's ``fast`` in place).
 """
@@ -151,24 +152,42 @@ class SlowModel:
         Y, W, B, Y_se, B_se = self._scaled(arc)
         return ReducedJacobian(Y, W, B, arc.a, arc.beta, Y_se, B_se)
 
-    def control_model(self, arc: Arc) -> tuple[Matrix, Vector, Vector]:
+    def _commensurate(self, arc: Arc, commensurate: bool) -> Matrix:
+        """R with |R V^T dx| = |dx_s| for a move dx in the slow span, dx_s = dx / s_x (the
+        upper triangle of QR of V / s_x), or the identity (``commensurate`` false)."""
+        k = self.linearization.basis.shape[1]
+        if not commensurate:
+            return np.eye(k)
+        return np.linalg.qr(self.linearization.basis / arc.scaling.scales[:-1, None],
+                            mode="r")
+
+    def control_model(self, arc: Arc, commensurate: bool = True
+                      ) -> tuple[Matrix, Vector, Vector]:
         """(A_r, B_r, a_r): the reduced pair and secant row the designer augments.
 
-        The state is (c, gamma) = (W_s^T dx, a dx): all the model's future depends on of dx
-        (dx(k+1) = Y_s c + B_s u) and what the arclength condition sees of it, so that
-        c(k+1) = H c + W_s^T B_s u, gamma(k+1) = a Y_s c + a B_s u exactly, and q sums
-        gamma + beta u; the fast complement is not a state (the simulator damps it)."""
+        The state is (c, gamma) = (R W_s^T dx, a dx): all the model's future depends on of dx
+        (dx(k+1) = Y_s V^T dx + B_s u) and what the arclength condition sees of it, so that
+        c(k+1) = R H R^-1 c + R W_s^T B_s u, gamma(k+1) = a Y_s R^-1 c + a B_s u exactly, and q
+        sums gamma + beta u; the fast complement is not a state (the simulator damps it).
+        With ``commensurate``, R (:meth:`_commensurate`) measures c in the scaled units of
+        gamma and of a dense model's state: without it (R = I, V^T dx in physical units) a
+        variable with a small scale makes a Y_s orders of magnitude larger than H, and the
+        PBH test, normalized by the augmented matrix's norm, then finds every mode
+        uncontrollable (the 24-compartment NO chain at its first arc: margins 1e-7 against
+        1e-3 in commensurate units); LQR's unit weights likewise weigh unlike units."""
         Y, W, B, _, _ = self._scaled(arc)
+        R = self._commensurate(arc, commensurate)
         k = Y.shape[1]
         A = np.zeros((k + 1, k + 1))
-        A[:k, :k] = W.T @ Y
-        A[k, :k] = arc.a @ Y
-        return A, np.append(W.T @ B, arc.a @ B), np.eye(k + 1)[k]
+        A[:k, :k] = np.linalg.solve(R.T, (R @ W.T @ Y).T).T
+        A[k, :k] = np.linalg.solve(R.T, arc.a @ Y)
+        return A, np.append(R @ (W.T @ B), arc.a @ B), np.eye(k + 1)[k]
 
-    def state_gains(self, gains: Vector, arc: Arc) -> Vector:
-        """The reduced gains as gains on the scaled state: W_s K_c + a K_gamma."""
+    def state_gains(self, gains: Vector, arc: Arc, commensurate: bool = True) -> Vector:
+        """The reduced gains as gains on the scaled state: W_s R^T K_c + a K_gamma."""
         _, W, _, _, _ = self._scaled(arc)
-        return W @ gains[:-1] + arc.a * gains[-1]
+        R = self._commensurate(arc, commensurate)
+        return W @ (R.T @ gains[:-1]) + arc.a * gains[-1]
 
     def point_fields(self) -> dict[str, NDArray[np.float64]]:
         """What a branch point carries of the model: the Ritz values with their errors, B,

@@ -244,6 +244,24 @@ def test_weak_authority_design_keeps_stable_modes_in_place():
     assert np.abs(forced.k1 * noise).max() > 0.25
 
 
+def test_a_failed_design_is_redone_on_the_modes_that_must_move():
+    """Two slow modes at the same multiplier (a symmetric pair of a chain's modes): one input
+    cannot place them apart, so the design of every mode with |mu| >= fast fails. With
+    ``must_move_fallback`` it is redone on fewer modes, here the integrator alone, and the
+    two keep their place; without, the failure stands."""
+    from coarseframe.arc import Arc, Scaling
+    from coarseframe.errors import ControllabilityError
+
+    arc = Arc(np.zeros(3), np.array([0.3, -0.4, 0.866]), 0.5, Scaling(np.ones(3)))
+    A, B = np.diag([0.7, 0.7]), np.array([0.4, -0.9])
+    fallback = FeedbackCorrector(PolePlacement(poles=(0.05, 0.02)), must_move_fallback=True)
+    design = fallback._design(A, B, arc, np.zeros(2), Broadcast())
+    assert sorted(np.round(design.closed_loop_poles[:, 0], 9)) == [0.05, 0.7, 0.7]
+    with pytest.raises(ControllabilityError):
+        FeedbackCorrector(PolePlacement(poles=(0.05, 0.02)))._design(A, B, arc, np.zeros(2),
+                                                                     Broadcast())
+
+
 def test_the_default_start_runs_through_a_slow_transient(registry):
     """Schlögl's mean field at k3 = 40 from the middle of its bounds (x = 750) creeps past the
     ghost of the vanished upper states and speeds up; with growing horizons the start reaches

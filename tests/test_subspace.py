@@ -15,6 +15,13 @@ import coarseframe
 from coarseframe import CoarseTimestepper, Registry, make_plugin_manager
 from coarseframe.arc import Arc, Scaling
 from coarseframe.continuators import Start
+from coarseframe.design import (
+    DEFAULT_RTOL,
+    PolePlacement,
+    augment,
+    controllability,
+    design_feedback,
+)
 from coarseframe.folds import crosses_one
 from coarseframe.log import Recorder, read_log
 from coarseframe.log.format import FORMAT_VERSION
@@ -128,19 +135,28 @@ def test_stochastic_multipliers_are_honest_with_common_random_numbers() -> None:
     assert 0.6 < np.std(z) < 1.5
 
 
+def _exact_slow_linearization(rng: np.random.Generator, m: int, k: int,
+                              multipliers: np.ndarray | None = None) -> SlowLinearization:
+    """An exact slow linearization with a random orthonormal basis V (m, k) and B; the image
+    Y = A V is random, or V diag(multipliers) (an invariant subspace)."""
+    V, _ = np.linalg.qr(rng.standard_normal((m, k)))
+    Y = rng.standard_normal((m, k)) if multipliers is None else V @ np.diag(multipliers)
+    return SlowLinearization(
+        x=np.zeros(m), p=0.0, horizon=1.0, base_mean=np.zeros(m), base_stderr=np.zeros(m),
+        basis=V, image=Y, image_stderr=np.zeros((m, k)), reduced=V.T @ Y,
+        reduced_covariance=np.zeros((k * k, k * k)), B=rng.standard_normal(m),
+        B_stderr=np.zeros(m), eigenvalues=np.linalg.eigvals(V.T @ Y),
+        eigenvalues_stderr=np.zeros((k, 2)), slow=k, gap=math.nan, converged=True,
+        iterations=1, realizations=1, coarse_steps=k, method="slow-subspace",
+        seed=coarseframe.Seed(0, ()))
+
+
 def test_newton_picard_step_is_the_newton_step_of_the_reduced_jacobian() -> None:
     """The (k + 1) solve equals the dense solve of J = [[A V V^T - I, B], [a, beta]]."""
     rng = np.random.default_rng(3)
-    m, k = 12, 3
-    V, _ = np.linalg.qr(rng.standard_normal((m, k)))
-    Y, B = rng.standard_normal((m, k)), rng.standard_normal(m)
-    lin = SlowLinearization(
-        x=np.zeros(m), p=0.0, horizon=1.0, base_mean=np.zeros(m), base_stderr=np.zeros(m),
-        basis=V, image=Y, image_stderr=np.zeros((m, k)), reduced=V.T @ Y,
-        reduced_covariance=np.zeros((k * k, k * k)), B=B, B_stderr=np.zeros(m),
-        eigenvalues=np.linalg.eigvals(V.T @ Y), eigenvalues_stderr=np.zeros((k, 2)), slow=k,
-        gap=math.nan, converged=True, iterations=1, realizations=1, coarse_steps=k,
-        method="slow-subspace", seed=coarseframe.Seed(0, ()))
+    m = 12
+    lin = _exact_slow_linearization(rng, m, 3)
+    V, Y, B = lin.basis, lin.image, lin.B
     scales = rng.uniform(0.5, 2.0, m + 1)
     tangent = rng.standard_normal(m + 1)
     arc = Arc(np.zeros(m + 1), tangent / np.linalg.norm(tangent), 0.3, Scaling(scales))
@@ -492,3 +508,95 @@ def test_a_stalled_feedback_loop_goes_on_by_krylov_refined_steps() -> None:
     assert refined.rejected_steps < fresh.rejected_steps
     np.testing.assert_allclose([f.p for f in refined.folds], [f.p for f in fresh.folds],
                                rtol=1e-9)
+
+
+@pytest.mark.parametrize("commensurate", [True, False])
+def test_the_reduced_design_is_the_dense_one_on_the_slow_subspace(commensurate: bool) -> None:
+    """Gains designed on the reduced model (:meth:`SlowModel.control_model`) and mapped to the
+    scaled state (:meth:`SlowModel.state_gains`) give the dense model A_s = Y_s W_s^T the
+    closed-loop poles designed, in either coordinates of the slow state."""
+    rng = np.random.default_rng(5)
+    m, k = 10, 3
+    lin = _exact_slow_linearization(rng, m, k, np.array([1.2, 0.8, 0.6]))
+    scales = 10.0 ** rng.uniform(-2, 0, m + 1)
+    tangent = rng.standard_normal(m + 1)
+    arc = Arc(np.zeros(m + 1), tangent / np.linalg.norm(tangent), 0.3, Scaling(scales))
+    model = SlowModel(lin, None)
+    A_r, B_r, a_r = model.control_model(arc, commensurate)
+    design = design_feedback(PolePlacement(poles=(0.3, 0.2, 0.1, 0.05, 0.02)), A_r, B_r, a_r,
+                             arc.beta)
+    s_x, s_p = scales[:-1], scales[-1]
+    A_s = (lin.image @ lin.basis.T) * s_x[None, :] / s_x[:, None]
+    A_aug, B_aug = augment(A_s, lin.B * s_p / s_x, arc.a, arc.beta)
+    K = np.append(model.state_gains(design.k1, arc, commensurate), design.k2)
+    closed = np.linalg.eigvals(A_aug - B_aug @ K[None, :])
+    closed = np.sort_complex(closed[np.abs(closed) > 1e-9])
+    np.testing.assert_allclose(closed, np.sort_complex([0.3, 0.2, 0.1, 0.05, 0.02]),
+                               atol=1e-8)
+
+
+def test_commensurate_slow_coordinates_keep_the_parameters_authority() -> None:
+    """With a variable on a scale 1e-4 of the others, the slow coordinates in physical units
+    put the arclength row's entries 1e4 above the slow block, and the PBH test, normalized by
+    the matrix's norm, finds the parameter without authority (margin below the default
+    tolerance); measured in the arc's scaled
+    units (``commensurate``) the same model is plainly controllable."""
+    rng = np.random.default_rng(6)
+    m, k = 10, 3
+    lin = _exact_slow_linearization(rng, m, k, np.array([0.9, 0.7, 0.6]))
+    scales = np.ones(m + 1)
+    scales[:3] = 1e-4
+    tangent = rng.standard_normal(m + 1)
+    arc = Arc(np.zeros(m + 1), tangent / np.linalg.norm(tangent), 0.3, Scaling(scales))
+    margins = {}
+    for commensurate in (True, False):
+        A_r, B_r, a_r = SlowModel(lin, None).control_model(arc, commensurate)
+        margins[commensurate] = controllability(*augment(A_r, B_r, a_r, arc.beta)).margin
+    assert margins[False] < DEFAULT_RTOL < 1000 * DEFAULT_RTOL < margins[True]
+
+
+@attrs.frozen
+class ScaledSlowFast(SlowFast):
+    """:class:`SlowFast` with its fast coordinates measured in units ``1 / fast_scale`` as
+    large (the same dynamics, the same folds, variables on unlike scales)."""
+
+    fast_scale: float = bounded(1e-4, 0.0, math.inf, lo_open=True, doc="unit of the fast "
+                                                                        "coordinates")
+
+    @property
+    def coupling(self) -> float:  # type: ignore[override]
+        return 0.1 / self.fast_scale
+
+    @property
+    def coarse_bounds(self) -> tuple[tuple[float, float], ...]:
+        bound = 50.0 * self.fast_scale
+        return ((-3.0, 3.0),) + ((-bound, bound),) * self.fast_dim
+
+    def _fast(self) -> tuple[np.ndarray, np.ndarray]:
+        rates, gains = super()._fast()
+        return rates, gains * self.fast_scale
+
+
+@pytest.mark.parametrize("commensurate", [True, False])
+def test_a_feedback_trace_over_unlike_scales_finds_both_folds(commensurate: bool) -> None:
+    """Fast coordinates on a scale 1e-4 of the fold variable: with the default
+    (``commensurate``) the feedback trace runs through both folds to 1e-8, as at equal scales;
+    before log format 12, every design at the first arc found the parameter without
+    authority and the trace stopped after its start."""
+
+    class Plugin:
+        @coarseframe.hookimpl
+        def coarseframe_timesteppers(self) -> dict[str, type]:
+            return {"scaled-slow-fast": ScaledSlowFast}
+
+    model = ScaledSlowFast()
+    config = TraceConfig(model="scaled-slow-fast", continuator="feedback",
+                         continuator_params={"p_range": (-0.8, 0.8),
+                                             "commensurate": commensurate},
+                         start=_start(model), seed=1)
+    branch = run_trace(config, registry=Registry(make_plugin_manager(plugins=[Plugin()])))
+    if not commensurate:
+        assert branch.stop_reason == "step_underflow" and len(branch.points) == 2
+        return
+    assert branch.stop_reason == "p_range"
+    np.testing.assert_allclose(sorted(f.p for f in branch.folds), model.folds(), rtol=1e-8)

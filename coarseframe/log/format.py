@@ -15,7 +15,7 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 11
+FORMAT_VERSION = 12
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
@@ -46,7 +46,9 @@ settle to ``slow_tolerance``, exact folds refined to the fold detector's ``preci
 ``feedback`` loop whose carried slow model stalls goes on by Krylov-refined steps
 (``stall_krylov``), a loop settled with p outside its bounds is no point for a detector either;
 11: a noisy fold's error bar adds only the part of its last change that noise does not
-explain (``denoised_change``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+explain (``denoised_change``); 12: a ``feedback`` loop on the slow subspace is designed in
+commensurate slow coordinates (``commensurate``) and a failed design is redone on fewer modes
+(``must_move_fallback``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -1,5 +1,12 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 12 (:func:`_format_11`): a ``feedback`` loop on the slow subspace is designed on slow
+coordinates measured in the arc's scaled units (``commensurate``; before, V^T dx in physical
+units, so that a variable with a small scale made the PBH test find every mode
+uncontrollable), and a failed design of the modes with |mu| >= ``fast`` is redone on fewer
+of them, down to those that must move (``must_move_fallback``; before, the step was
+rejected).
+
 Format 11 (:func:`_format_10`): the interpolation error that a noisy fold's error bar adds
 to its noise is the part of the refinement's last change that the change's own noise does
 not explain (the fold detector's ``denoised_change``); before, the whole change, so that
@@ -261,6 +268,20 @@ def _format_10(data: Any) -> Any:
             "detectors": _detectors_with(data, {"fold": _FORMAT_10_FOLD})}
 
 
+_FORMAT_11_FEEDBACK = {"commensurate": False, "must_move_fallback": False}
+"""``feedback`` options added with format 12, at the values that redo what format 11 did."""
+
+
+def _format_11(data: Any) -> Any:
+    """A ``feedback`` config of format 11 or older designed a slow model's loop in physical
+    slow coordinates and rejected a step whose design failed: it says so explicitly (its own
+    settings stay)."""
+    if not _arclength_config(data) or data.get("continuator") != "feedback":
+        return data
+    return {**data, "continuator_params": {**_FORMAT_11_FEEDBACK,
+                                           **(data.get("continuator_params") or {})}}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -281,7 +302,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_8(data)
     if version < 10:
         data = _format_9(data)
-    return _format_10(data) if version < 11 else data
+    if version < 11:
+        data = _format_10(data)
+    return _format_11(data) if version < 12 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
