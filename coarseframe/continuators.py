@@ -309,6 +309,11 @@ class FeedbackContinuator(ArclengthContinuator):
         "the default designer, with fewer poles than modes, redoes a whole-spectrum "
         "placement that misses on the slow modes alone, leaving the fast ones in place "
         "(false: the miss is a design failure)"))
+    slow_first_step: bool = switch(True, doc=(
+        "with slow_finish, the loop's first iterate has the carried slow model's "
+        "Newton-Picard step too, taken where the closed-loop move (gains designed on a model "
+        "no secant has checked yet) would run away from the arc or leave the parameter's "
+        "range (false: that move stands and the step is rejected, as before log format 12)"))
     commensurate: bool = switch(True, doc=(
         "on the slow subspace the designer sees the slow coordinates in the arc's scaled "
         "units, as a dense model's state and the arclength coordinate are (false: V^T dx in "
@@ -341,6 +346,7 @@ class FeedbackContinuator(ArclengthContinuator):
         return FeedbackCorrector(designer, fast=self.fast, finish=self.finish,
                                  slow_finish=self.slow_finish,
                                  stall_krylov=self.stall_krylov,
+                                 slow_first_step=self.slow_first_step,
                                  commensurate=self.commensurate,
                                  must_move_fallback=self.must_move_fallback,
                                  secant_memory=self.secant_memory,

@@ -80,6 +80,10 @@ class FeedbackCorrector:
     """With ``slow_finish``, where the carried slow model's loop stalls, the loop goes on by
     Newton-Picard steps refined by up to this many Jacobian-vector products at the iterate
     (:meth:`_rescued`) instead of giving up for a fresh estimate (0: it gives up)."""
+    slow_first_step: bool = False
+    """With ``slow_finish``, the loop has the carried slow model's Newton-Picard step at its
+    first iterate too, for a closed-loop move that would run away (:meth:`_reduced_newton`;
+    false: the closed loop's move, whatever it is)."""
     commensurate: bool = False
     """A slow model's coordinates measured in the arc's scaled units
     (:meth:`~coarseframe.reduced.SlowModel.control_model`; false: V^T dx, physical units)."""
@@ -209,7 +213,8 @@ class FeedbackCorrector:
             if settled is not None:
                 return track.success(settled)
             if reduced:
-                J, newton, last = self._reduced_newton(track, J, last, iterate)
+                J, newton, last = self._reduced_newton(track, J, last, iterate,
+                                                       self.slow_first_step)
             else:
                 newton = self._newton_step(track, iterate)
             if rescued is not None:
@@ -266,7 +271,8 @@ class FeedbackCorrector:
 
     @staticmethod
     def _reduced_newton(track: CorrectorRun, J: ReducedJacobian,
-                        last: tuple[np.ndarray, np.ndarray] | None, iterate: Iterate
+                        last: tuple[np.ndarray, np.ndarray] | None, iterate: Iterate,
+                        first_step: bool = False
                         ) -> tuple[ReducedJacobian, np.ndarray | None,
                                    tuple[np.ndarray, np.ndarray]]:
         """``finish`` on an exact slow-subspace model, which has no dense J to update and
@@ -275,10 +281,15 @@ class FeedbackCorrector:
         coupling the slow model lacks), the model error that move showed set as the
         track's mismatch (as a dense model's secant sets it, for
         :meth:`~coarseframe.correct.CorrectorRun.expected_residual`), and the Newton-Picard
-        step on the updated operator; no step before the loop's first move. Returns the
-        operator, the step (or None) and the iterate's (z, F) for the next move."""
+        step on the updated operator. Before the loop's first move, with ``first_step``, the
+        plain step on the carried operator: no secant has checked it, so the loop takes it
+        only in place of a closed-loop move that would run away (as a dense model's
+        unverified step), and without, none. Returns the operator, the step (or None) and
+        the iterate's (z, F) for the next move."""
         F = np.append(iterate.y - iterate.z[:-1], iterate.g)
         here = (iterate.z, F)
+        if last is None and first_step:
+            return J, J.solve(F), here
         if last is None or not np.any(iterate.z != last[0]):
             return J, None, here
         dz, dF = iterate.z - last[0], F - last[1]

@@ -5,7 +5,9 @@ coordinates measured in the arc's scaled units (``commensurate``; before, V^T dx
 units, so that a variable with a small scale made the PBH test find every mode
 uncontrollable), and a failed design of the modes with |mu| >= ``fast`` is redone on fewer
 of them, down to those that must move (``must_move_fallback``; before, the step was
-rejected).
+rejected); the loop's first iterate on an exact slow model has the carried model's
+Newton-Picard step for a closed-loop move that would run away (``slow_first_step``; before,
+the move was taken and the step rejected).
 
 Format 11 (:func:`_format_10`): the interpolation error that a noisy fold's error bar adds
 to its noise is the part of the refinement's last change that the change's own noise does
@@ -268,14 +270,15 @@ def _format_10(data: Any) -> Any:
             "detectors": _detectors_with(data, {"fold": _FORMAT_10_FOLD})}
 
 
-_FORMAT_11_FEEDBACK = {"commensurate": False, "must_move_fallback": False}
+_FORMAT_11_FEEDBACK = {"slow_first_step": False, "commensurate": False,
+                       "must_move_fallback": False}
 """``feedback`` options added with format 12, at the values that redo what format 11 did."""
 
 
 def _format_11(data: Any) -> Any:
     """A ``feedback`` config of format 11 or older designed a slow model's loop in physical
-    slow coordinates and rejected a step whose design failed: it says so explicitly (its own
-    settings stay)."""
+    slow coordinates, rejected a step whose design failed and took a slow loop's first move
+    whatever it was: it says so explicitly (its own settings stay)."""
     if not _arclength_config(data) or data.get("continuator") != "feedback":
         return data
     return {**data, "continuator_params": {**_FORMAT_11_FEEDBACK,

@@ -122,3 +122,21 @@ def test_mean_field_s_curve_is_traced_through_both_folds_with_defaults(continuat
         CoarseTimestepper(model))
     assert branch.stop_reason == "p_range"
     assert [f.p for f in branch.folds] == pytest.approx(FOLDS, rel=1e-6)
+
+
+@pytest.mark.parametrize("compartments", [24, 32])
+def test_longer_chains_are_traced_by_feedback_on_the_slow_subspace(compartments):
+    """Chains longer than the one the plugin was developed on (16 compartments, whose default
+    estimate is dense) are linearized on the slow subspace, with no clear gap between slow
+    and fast multipliers: ``feedback`` with default options runs through both folds, which
+    agree with the extended-system ones to 1e-6. Before log format 12 its designs found the
+    parameter without authority at the first arc (slow coordinates in physical units), and
+    then, from unchecked models at the predictor, its first closed-loop moves ran away near
+    the upper fold (``slow_first_step``)."""
+    registry = Registry()
+    model = registry.create("timestepper", "no-chain-ode", compartments=compartments)
+    branch = registry.create("continuator", "feedback", p_range=model.trace_range).trace(
+        CoarseTimestepper(model))
+    assert branch.stop_reason == "p_range"
+    assert [f.p for f in branch.folds] == pytest.approx(
+        [kr for kr, _ in folds(compartments)], rel=1e-6)
