@@ -190,10 +190,35 @@ class _Iteration:
         self.lo, self.hi = np.array(phi.model.coarse_bounds, dtype=np.float64).T
 
     def product(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Per-realization slopes (R, m) of Phi_T along the unit direction v (one step)."""
+        """Per-realization slopes (R, m) of Phi_T along the unit direction v: one step
+        forward, or backward where the forward step leaves the coarse bounds (a state at
+        its bound). Where both would (a state at the bounds of coordinates that v moves in
+        opposite senses, as a lattice's fully covered compartments are), v is split: the
+        coordinates the forward step keeps inside move forward, the others backward, a step
+        each, and the slopes add (J v = J v_f + J v_b)."""
         h = 1.0 / float(np.max(np.abs(v) / self.unit_x))
-        if np.any(self.x + h * v > self.hi) or np.any(self.x + h * v < self.lo):
-            h = -h  # step inward (a state at its bound)
+        if self._room(v) >= h:
+            return self._slopes(v, h)
+        if self._room(-v) >= h:
+            return self._slopes(v, -h)
+        outside = (self.x + h * v > self.hi) | (self.x + h * v < self.lo)
+        forward, backward = np.where(outside, 0.0, v), np.where(outside, v, 0.0)
+        h = min(h, self._room(forward), self._room(-backward))
+        if h <= 0:
+            raise InputError(f"the state {self.x.tolist()} lies on its coarse bounds in both "
+                             "senses of a slow-subspace direction: no product there")
+        slopes = self._slopes(backward, -h)
+        return slopes + self._slopes(forward, h) if np.any(forward) else slopes
+
+    def _room(self, v: NDArray[np.float64]) -> float:
+        """The largest t >= 0 with x + t v inside the coarse bounds."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            limits = np.where(v > 0, (self.hi - self.x) / v,
+                              np.where(v < 0, (self.lo - self.x) / v, np.inf))
+        return float(np.min(limits))
+
+    def _slopes(self, v: NDArray[np.float64], h: float) -> NDArray[np.float64]:
+        """(Phi_T(x + h v) - Phi_T(x)) / h per realization, on the base run's seed."""
         samples = self.phi(self.x + h * v, self.p, seed=self.base.seed,
                            realizations=self.base.realizations).samples
         self.steps += 1

@@ -600,3 +600,36 @@ def test_a_feedback_trace_over_unlike_scales_finds_both_folds(commensurate: bool
         return
     assert branch.stop_reason == "p_range"
     np.testing.assert_allclose(sorted(f.p for f in branch.folds), model.folds(), rtol=1e-8)
+
+
+@attrs.frozen
+class UnitBoxMap(LinearMap):
+    """x -> 1/2 + A (x - 1/2) + p b on the unit box, as coverages are."""
+
+    @property
+    def coarse_bounds(self) -> tuple[tuple[float, float], ...]:
+        return ((0.0, 1.0),) * len(self.b)
+
+    def evolve(self, state: np.ndarray, p: float, horizon: float,
+               rng: np.random.Generator) -> np.ndarray:
+        return 0.5 + self.A @ (state - 0.5) + p * self.b
+
+
+def test_products_at_a_state_on_its_bounds_move_each_coordinate_inward() -> None:
+    """Two coordinates at their upper bound, and basis directions moving them in opposite
+    senses (a lattice whose compartments are fully covered): neither sense of such a
+    direction stays inside the bounds, so the product is split into the coordinates that
+    move forward and those that move back, and the image is still A V (before, the trace
+    stopped at its start: "theta[6] = 1.0018 is outside the accepted range [0.0, 1.0]")."""
+    rng = np.random.default_rng(7)
+    m = 20
+    mu = np.concatenate([[0.95, 0.8, 0.6], rng.uniform(-0.01, 0.01, m - 3)])
+    Q, _ = np.linalg.qr(rng.standard_normal((m, m)))
+    model = UnitBoxMap(Q @ np.diag(mu) @ Q.T, 0.01 * rng.standard_normal(m))
+    x = rng.uniform(0.45, 0.55, m)
+    x[:2] = 1.0
+    lin = SlowSubspace().linearize(CoarseTimestepper(model, seed=1), x, 0.1)
+    assert isinstance(lin, SlowLinearization)
+    np.testing.assert_allclose(lin.image, model.A @ lin.basis, atol=1e-6)
+    np.testing.assert_allclose(sorted(np.abs(lin.multipliers))[-3:], [0.6, 0.8, 0.95],
+                               rtol=1e-6)
