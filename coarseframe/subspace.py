@@ -22,6 +22,9 @@ coordinates (for a non-normal A that coupling, V^T A (I - V V^T), is large, and 
 to it destabilizes the loop). A continuation offers the previous point's basis
 (``previous``): nearby, one or two iterations suffice; the warm block is the previous
 basis's leading Schur directions, as many as it needed, and B's new direction (``trim``).
+Where its slow Ritz pairs miss the tolerance, the warm basis grows by their residual
+directions (``expand``: span{V, A V s}, one product per new column, as an Arnoldi step
+would, since A V is known), not by a whole new block.
 B = dPhi_T/dp is one forward difference in p (grown, for stochastic models, until the
 realizations respond, as in :mod:`coarseframe.jacobian`).
 
@@ -138,6 +141,12 @@ class SlowSubspace:
     max_step: float = bounded(DEFAULT_MAX_STEP, 0.0, math.inf,
                               doc="largest stochastic step, relative to max(1, |value|) (0: "
                                   "no cap, as before log format 6)")
+    expand: bool = switch(True, doc=(
+        "a warm basis whose slow Ritz pairs miss the tolerance grows by their residual "
+        "directions, one product each (an Arnoldi-like expansion: A V is known, only the new "
+        "columns need products), rather than being replaced by a whole new block of "
+        "subspace iteration, a product per column (false: a new block, as before log "
+        "format 12)"))
     trim: bool = switch(True, doc=(
         "a warm start keeps only the previous basis's leading Schur directions (the modes "
         "the basis must hold, see contraction), then adds B's direction (false: the whole "
@@ -259,18 +268,28 @@ class _Iteration:
         B = slopes_p.mean(axis=0)
         V = _orthonormal(np.column_stack([self.start(previous), B]))
         converged = False
+        samples = np.empty((self.base.samples.shape[0], m, 0))
         for iteration in range(1, options.iterations + 1):
-            samples = np.stack([self.product(V[:, j]) for j in range(V.shape[1])], axis=2)
+            samples = np.concatenate([samples, np.stack(
+                [self.product(V[:, j]) for j in range(samples.shape[2], V.shape[1])], axis=2)],
+                axis=2)
             Y = samples.mean(axis=0)
             H = V.T @ Y
             mu = _ordered(H)
             slow, need = self.needed(mu)
             # a random block's Ritz values are not yet estimates: it needs one pass first
-            converged = not (cold and iteration == 1) and self._converged(V, Y, H)
+            estimates = not (cold and iteration == 1)
+            converged = estimates and not self._unconverged(V, Y, H)
             if need > V.shape[1] and V.shape[1] < min(options.max_dim, m):
                 converged = False  # the basis holds no fast mode yet: it must grow
             if converged or iteration == options.iterations:
                 break
+            if options.expand and not cold and need <= V.shape[1]:
+                grown = self._expanded(V, Y, H)
+                if grown is not None:
+                    V = grown
+                    continue
+            samples = samples[:, :, :0]
             block = np.column_stack([Y @ _leading(H, mu, min(need, V.shape[1])), B])
             keep = min(max(need + 1, block.shape[1]), options.max_dim, m)
             if keep > block.shape[1]:
@@ -280,16 +299,37 @@ class _Iteration:
             V = _orthonormal(block)
         return self._record(V, samples, slopes_p, slow, converged, iteration)
 
-    def _converged(self, V: Matrix, Y: Matrix, H: Matrix) -> bool:
-        """Whether every slow Ritz pair's residual is within tolerance (relative to |mu|)."""
+    def _unconverged(self, V: Matrix, Y: Matrix, H: Matrix) -> list[NDArray[np.complex128]]:
+        """The residuals Y s - mu V s (|V s| = 1) of the slow Ritz pairs beyond tolerance
+        (relative to |mu|); none when the basis has converged."""
         fast, tolerance = self.options.fast, self.options.tolerance
         mu, vectors = np.linalg.eig(H)
+        missed = []
         for value, s in zip(mu, vectors.T, strict=True):
             image = V @ s
-            residual = float(np.linalg.norm(Y @ s - value * image) / np.linalg.norm(image))
-            if abs(value) >= fast and residual > tolerance * abs(value):
-                return False
-        return True
+            residual = (Y @ s - value * image) / np.linalg.norm(image)
+            if abs(value) >= fast and np.linalg.norm(residual) > tolerance * abs(value):
+                missed.append(residual)
+        return missed
+
+    def _expanded(self, V: Matrix, Y: Matrix, H: Matrix) -> Matrix | None:
+        """V grown by the unconverged slow pairs' residual directions (real and imaginary
+        parts), orthogonalized against it: span{V, A V s} for each such Ritz vector V s, one
+        product per new column (``expand``); None where they add nothing or the basis would
+        outgrow ``max_dim``."""
+        parts = [part for r in self._unconverged(V, Y, H)
+                 for part in ((r.real, r.imag) if np.any(r.imag) else (r.real,))]
+        if not parts:
+            return None
+        Z = np.column_stack(parts)
+        for _ in range(2):  # twice is enough (Kahan-Parlett)
+            Z = Z - V @ (V.T @ Z)
+        q, r = np.linalg.qr(Z)
+        keep = np.abs(np.diag(r)) > 1e-10 * max(1.0, float(np.max(np.abs(np.diag(r)))))
+        if not np.any(keep) or V.shape[1] + int(np.sum(keep)) > min(self.options.max_dim,
+                                                                   self.phi.dim):
+            return None
+        return np.column_stack([V, q[:, keep]])
 
     def _record(self, V: Matrix, samples: NDArray[np.float64], slopes_p: NDArray[np.float64],
                 slow: int, converged: bool, iterations: int) -> SlowLinearization:

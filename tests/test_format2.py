@@ -104,7 +104,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
                                           "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
     assert (read["estimator"]["name"], read["estimator"]["params"]) == (
-        "slow-subspace", {"max_step": 0.0})
+        "slow-subspace", {"expand": False, "max_step": 0.0})
     named = {**config, "estimator": {TYPE_KEY: "coarseframe.run:Choice",
                                      "name": "finite-difference",
                                      "params": {"max_step": 0.2}}}
@@ -287,9 +287,10 @@ def test_a_format_10_config_counts_a_noisy_folds_whole_change() -> None:
 
 def test_a_format_11_feedback_config_designs_as_it_did() -> None:
     """Format 12 designs a slow model's loop in commensurate coordinates, redoes a failed
-    design on fewer modes and has a slow loop's first Newton-Picard step: a format-11
-    ``feedback`` config gets all three switched off, its own
-    settings stay, other continuators and today's configs are left alone."""
+    design on fewer modes, has a slow loop's first Newton-Picard step, and grows a warm slow
+    basis by residual directions: a format-11 ``feedback`` config gets all three loop options
+    switched off and every format-11 config the slow-subspace estimator without ``expand``
+    (named where it chose none); their own settings stay, today's configs are left alone."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
@@ -298,6 +299,11 @@ def test_a_format_11_feedback_config_designs_as_it_did() -> None:
     assert record(config, 11)["continuator_params"] == {"commensurate": True,
                                                         "must_move_fallback": False,
                                                         "slow_first_step": False}
+    blocks = {TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace",
+              "params": {"expand": False}}
+    assert record(config, 11)["estimator"] == blocks
     newton = {**config, "continuator": "newton", "continuator_params": {}}
-    assert record(newton, 11) == newton
+    assert record(newton, 11) == {**newton, "estimator": blocks}
+    chosen = {**newton, "estimator": {**blocks, "params": {"expand": True}}}
+    assert record(chosen, 11) == chosen
     assert record(config, FORMAT_VERSION) == config

@@ -351,7 +351,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     data = upgrade.record(serialize.to_jsonable(config), 4)
     old = serialize.from_jsonable(data)
     assert old.estimator.name == "slow-subspace" and old.estimator.params == {
-        "trim": False, "max_step": 0.0}
+        "expand": False, "trim": False, "max_step": 0.0}
     assert old.continuator_params == {"turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False,
                                       "slow_chord": False, "krylov": 0,
                                       "retry_along_tangent": False, "refuse_jumps": False,
@@ -502,8 +502,12 @@ def test_a_stalled_feedback_loop_goes_on_by_krylov_refined_steps() -> None:
     non-normal middle branch), Krylov-refined Newton-Picard steps at the iterate
     (``stall_krylov``) settle it, where a fresh estimate at the predictor and the loop
     again from there did less often: m = 20, 4037 -> 1262 coarse steps measured (63
-    points, 25 rejected -> 31, 9), the same folds."""
-    fresh, refined = _tubular("feedback", stall_krylov=0), _tubular("feedback")
+    points, 25 rejected -> 31, 9), the same folds. Compared with whole new blocks of
+    subspace iteration (``expand`` off): growing the basis by residual directions makes
+    the fresh estimates cheap enough that the Krylov steps save less (1120 -> 908)."""
+    blocks = SlowSubspace(expand=False)
+    fresh = _tubular("feedback", stall_krylov=0, estimator=blocks)
+    refined = _tubular("feedback", estimator=blocks)
     assert refined.coarse_steps < 0.5 * fresh.coarse_steps
     assert refined.rejected_steps < fresh.rejected_steps
     np.testing.assert_allclose([f.p for f in refined.folds], [f.p for f in fresh.folds],
@@ -633,3 +637,22 @@ def test_products_at_a_state_on_its_bounds_move_each_coordinate_inward() -> None
     np.testing.assert_allclose(lin.image, model.A @ lin.basis, atol=1e-6)
     np.testing.assert_allclose(sorted(np.abs(lin.multipliers))[-3:], [0.6, 0.8, 0.95],
                                rtol=1e-6)
+
+
+def test_a_warm_basis_grows_by_residual_directions() -> None:
+    """Warm-started from a nearby point's basis that misses the tolerance, ``expand`` adds
+    the unconverged slow pairs' residual directions (a product each) where a new block of
+    subspace iteration recomputes every column: the same multipliers, fewer products."""
+    rng = np.random.default_rng(4)
+    mu = np.concatenate([[1.3, 0.9, 0.7, 0.2], rng.uniform(-0.01, 0.01, 56)])
+    model = linear_map(mu)
+    nearby = attrs.evolve(model, A=model.A + 1e-3 * rng.standard_normal(model.A.shape))
+    previous = SlowSubspace().linearize(CoarseTimestepper(nearby), np.zeros(60), 0.0)
+    runs = {expand: SlowSubspace(expand=expand).linearize(
+        CoarseTimestepper(model), np.zeros(60), 0.0, previous=previous)
+        for expand in (True, False)}
+    for lin in runs.values():
+        assert lin.converged and lin.iterations > 1
+        np.testing.assert_allclose(np.abs(lin.multipliers[:3]), [1.3, 0.9, 0.7], rtol=1e-5)
+    assert runs[True].basis.shape[1] > runs[False].basis.shape[1]
+    assert runs[True].coarse_steps < runs[False].coarse_steps

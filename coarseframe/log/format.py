@@ -48,8 +48,8 @@ settle to ``slow_tolerance``, exact folds refined to the fold detector's ``preci
 11: a noisy fold's error bar adds only the part of its last change that noise does not
 explain (``denoised_change``); 12: a ``feedback`` loop on the slow subspace is designed in
 commensurate slow coordinates (``commensurate``) and a failed design is redone on fewer modes
-(``must_move_fallback``), its first iterate has the Newton-Picard step (``slow_first_step``)
-(see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+(``must_move_fallback``), its first iterate has the Newton-Picard step (``slow_first_step``), and a warm slow basis
+grows by its unconverged pairs' residual directions (``expand``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -7,7 +7,9 @@ uncontrollable), and a failed design of the modes with |mu| >= ``fast`` is redon
 of them, down to those that must move (``must_move_fallback``; before, the step was
 rejected); the loop's first iterate on an exact slow model has the carried model's
 Newton-Picard step for a closed-loop move that would run away (``slow_first_step``; before,
-the move was taken and the step rejected).
+the move was taken and the step rejected). A warm slow basis whose Ritz pairs miss their
+tolerance grows by their residual directions, a product each (the ``slow-subspace``
+estimator's ``expand``; before, a whole new block of subspace iteration).
 
 Format 11 (:func:`_format_10`): the interpolation error that a noisy fold's error bar adds
 to its noise is the part of the refinement's last change that the change's own noise does
@@ -275,11 +277,20 @@ _FORMAT_11_FEEDBACK = {"slow_first_step": False, "commensurate": False,
 """``feedback`` options added with format 12, at the values that redo what format 11 did."""
 
 
+_FORMAT_11_SLOW_SUBSPACE = {"expand": False}
+"""``slow-subspace`` option added with format 12, likewise: a new block at every iteration."""
+
+
 def _format_11(data: Any) -> Any:
-    """A ``feedback`` config of format 11 or older designed a slow model's loop in physical
-    slow coordinates, rejected a step whose design failed and took a slow loop's first move
-    whatever it was: it says so explicitly (its own settings stay)."""
-    if not _arclength_config(data) or data.get("continuator") != "feedback":
+    """A config of format 11 or older replaced a slow basis that missed its tolerance by a
+    new block of subspace iteration, and (``feedback``) designed a slow model's loop in
+    physical slow coordinates, rejected a step whose design failed and took a slow loop's
+    first move whatever it was: it says so explicitly (its own settings stay)."""
+    if not _arclength_config(data):
+        return data
+    data = {**data, "estimator": _estimator_with(data, ("slow-subspace",),
+                                                 _FORMAT_11_SLOW_SUBSPACE)}
+    if data.get("continuator") != "feedback":
         return data
     return {**data, "continuator_params": {**_FORMAT_11_FEEDBACK,
                                            **(data.get("continuator_params") or {})}}
