@@ -594,7 +594,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
     while len(points) < config.max_points:
-        if config.realization_budget and phi.runs - at_start.realization_runs >= \
+        if config.realization_budget and (phi.work - at_start).realization_runs >= \
                 config.realization_budget:
             reason, message = "budget", (f"{STOP_REASONS['budget']} "
                                          f"({config.realization_budget} realization-runs)")
@@ -670,7 +670,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             step = _next_step(step, turn, config)
             rejected, retry_from = False, None
             continue
-        spent = phi.calls - before.coarse_steps
+        spent = (phi.work - before).coarse_steps
         if not (config.slow_retry_chord and isinstance(driver.chord, SlowModel)):
             driver.chord = None  # the model may be what failed: a fresh estimate
         driver.fit = None

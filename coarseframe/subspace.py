@@ -277,15 +277,15 @@ class _Iteration:
             H = V.T @ Y
             mu = _ordered(H)
             slow, need = self.needed(mu)
+            missed = self._unconverged(V, Y, H)
             # a random block's Ritz values are not yet estimates: it needs one pass first
-            estimates = not (cold and iteration == 1)
-            converged = estimates and not self._unconverged(V, Y, H)
+            converged = not (cold and iteration == 1) and not missed
             if need > V.shape[1] and V.shape[1] < min(options.max_dim, m):
                 converged = False  # the basis holds no fast mode yet: it must grow
             if converged or iteration == options.iterations:
                 break
             if options.expand and not cold and need <= V.shape[1]:
-                grown = self._expanded(V, Y, H)
+                grown = self._expanded(V, missed)
                 if grown is not None:
                     V = grown
                     continue
@@ -312,12 +312,12 @@ class _Iteration:
                 missed.append(residual)
         return missed
 
-    def _expanded(self, V: Matrix, Y: Matrix, H: Matrix) -> Matrix | None:
-        """V grown by the unconverged slow pairs' residual directions (real and imaginary
+    def _expanded(self, V: Matrix, missed: list[NDArray[np.complex128]]) -> Matrix | None:
+        """V grown by the unconverged slow pairs' residuals ``missed`` (real and imaginary
         parts), orthogonalized against it: span{V, A V s} for each such Ritz vector V s, one
         product per new column (``expand``); None where they add nothing or the basis would
         outgrow ``max_dim``."""
-        parts = [part for r in self._unconverged(V, Y, H)
+        parts = [part for r in missed
                  for part in ((r.real, r.imag) if np.any(r.imag) else (r.real,))]
         if not parts:
             return None

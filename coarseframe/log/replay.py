@@ -235,6 +235,12 @@ def comparable(record: Any) -> Any:
     return attrs.evolve(record, versions={}) if isinstance(record, TraceConfig) else record
 
 
+def _counted(new: BranchPoint | Branch, old: BranchPoint | Branch) -> dict[str, int]:
+    """``new``'s realization-runs and events, each 0 where ``old`` did not count it."""
+    return {name: getattr(new, name) if getattr(old, name) else 0
+            for name in ("realization_runs", "events")}
+
+
 def as_recorded(new: Any, old: Any) -> Any:
     """``new`` without what ``old`` could not record, so that a replay's is not compared
     against it: format-1 logs have no special point ``x_stderr`` (NaN once read), and logs
@@ -244,17 +250,14 @@ def as_recorded(new: Any, old: Any) -> Any:
             old.x_stderr.size and np.all(np.isnan(old.x_stderr)):
         return attrs.evolve(new, x_stderr=old.x_stderr)
     if isinstance(new, BranchPoint) and isinstance(old, BranchPoint):
-        return attrs.evolve(new, realization_runs=new.realization_runs if old.realization_runs
-                            else 0, events=new.events if old.events else 0)
+        return attrs.evolve(new, **_counted(new, old))
     if isinstance(new, StepDecision) and isinstance(old, StepDecision) and \
             new.point is not None and old.point is not None:
         return attrs.evolve(new, point=as_recorded(new.point, old.point))
     if isinstance(new, Branch) and isinstance(old, Branch):
         return attrs.evolve(
             new, special_points=_each_as_recorded(new.special_points, old.special_points),
-            points=_each_as_recorded(new.points, old.points),
-            realization_runs=new.realization_runs if old.realization_runs else 0,
-            events=new.events if old.events else 0)
+            points=_each_as_recorded(new.points, old.points), **_counted(new, old))
     if isinstance(new, Stop) and isinstance(old, Stop) and new.branch is not None:
         return attrs.evolve(new, branch=as_recorded(new.branch, old.branch))
     return new
