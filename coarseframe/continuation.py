@@ -536,21 +536,24 @@ class _Driver:
             phi.ensemble = ensemble
 
     def detect(self, points: Sequence[BranchPoint], noise: np.ndarray | None,
-               special: Sequence[SpecialPoint] = ()
-               ) -> tuple[list[SpecialPoint], SimulatorError | None]:
-        """What the detectors find after the newest point (``special``: what they found
-        before), and a simulator failure that ended one of their solves."""
+               special: Sequence[SpecialPoint] = (), refutable: bool = True
+               ) -> DetectionContext:
+        """The detectors run after the newest point (``special``: what they found before):
+        their context holds what they found (``found`` past ``special``), a simulator
+        failure that ended one of their solves, and why the newest point was refuted, if it
+        was (``refutable``: the continuation would reject it, so the detectors after the
+        refuting one do not run, and what it found is dropped)."""
         context = DetectionContext(self.phi, tuple(points),
                                    self.scaling(points, noise),
                                    self.config.tolerance, self.solve,
                                    linearizer=self.linearized_at, found=tuple(special),
                                    rough_solver=functools.partial(self.solve, rough=True))
-        found = []
         for detector in self.stages.detectors:
-            for special in detector.detect(context):
-                found.append(special)
-                self.broadcast.notify("special_point", special)
-        return found, context.failure
+            found = tuple(detector.detect(context))
+            if refutable and context.refuted is not None:
+                break
+            context.found += found
+        return context
 
 
 def trace_branch(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
@@ -640,18 +643,28 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             if config.refuse_jumps and jumped([*points[-2:], point]):
                 verdict = ("p turned at the last point, but no real multiplier crossed 1 "
                            "between its neighbours: the step jumped to another branch")
-        if verdict is None:
-            failures = 0
-            points.append(point)
+        if verdict is None:  # the detectors see the point before it is accepted
+            kept = driver.chord, driver.measured
             driver.measured = point, phi.ensemble
             driver.chord = model if not phi.stochastic and (
                 config.chord and isinstance(model, LinearModel)
                 or config.slow_chord and isinstance(model, SlowModel)) else None
+            refutable = step * config.shrink >= config.step_min  # a shorter step is left
+            detection = driver.detect([*points, point], noise, special, refutable)
+            if refutable and detection.refuted is not None:
+                verdict = detection.refuted
+                driver.chord, driver.measured = kept
+        if verdict is None:
+            failures = 0
+            points.append(point)
             broadcast.notify("branch_point", StepDecision(
                 True, "accepted", step, len(points) - 1, predictor, point,
                 correction.iterations, point.coarse_steps))
-            found, failure = driver.detect(points, noise, special)
+            found = list(detection.found[len(special):])
+            for found_point in found:
+                broadcast.notify("special_point", found_point)
             special.extend(found)
+            failure = detection.failure
             if failure is not None:
                 failures += 1
                 if not config.detector_retries or failures > config.failure_retries:

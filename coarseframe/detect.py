@@ -38,6 +38,8 @@ class DetectionContext:
             detectors have returned it counts as one of the continuation's
             ``failure_retries`` (with ``detector_retries``; otherwise the trace stops with
             ``simulator_error``).
+        refuted: why the newest point does not continue the branch, if a detector's extra
+            points showed it (:meth:`refute`).
     """
 
     phi: CoarseTimestepper
@@ -53,6 +55,14 @@ class DetectionContext:
     rough_solver: Callable[[Arc], BranchPoint | None] | None = None
     """Solves a point only as precisely as the trace's own (see :meth:`solve`; None:
     ``solver``)."""
+    refuted: str | None = None
+
+    def refute(self, reason: str) -> None:
+        """Say that the newest point is not on the branch the others are (the extra points
+        between it and the one before show the step jumped to another): the continuation
+        then rejects it, retries a shorter step, and drops what the detectors found after
+        it; at its smallest step it keeps the point, and what the detector returned."""
+        self.refuted = reason
 
     def relinearized(self, point: BranchPoint) -> BranchPoint:
         """``point`` with a linearization made at the point itself, or as it is where that is

@@ -333,7 +333,8 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
                 draws: int = DRAWS, two_sided: bool = False,
                 bracket: tuple[BranchPoint, BranchPoint] | None = None,
                 by_points: bool = False, precision: float = 0.0,
-                tangent_retry: bool = False, denoised_change: bool = False) -> SpecialPoint:
+                tangent_retry: bool = False, denoised_change: bool = False
+                ) -> tuple[SpecialPoint, tuple[BranchPoint, BranchPoint]]:
     """Shrink the ``bracket`` around ``fold`` (default: the last two points): solve for the
     branch point on the hyperplane through the interpolated fold (across the bracket's
     chord), keep the half where p still turns, and interpolate again, up to ``refinements``
@@ -352,7 +353,9 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     With ``by_points``, where a point around the fold (the bracket, the trace's last three,
     the extra ones) lies beyond the location in p (:func:`_overtaken`: noisy tangents, a
     bracket far from the tip), the fold is fitted to all of them (:func:`fit_fold`), its
-    error bar including the distance between the two locations."""
+    error bar including the distance between the two locations.
+
+    Returns the fold and the bracket it was last located from."""
     scaling = context.scaling
     left, right = bracket or context.points[-2:]
     after = fold.after
@@ -404,7 +407,8 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
                 functools.partial(_fitted_turn_of, scaling=scaling), scaling, draws))
         interpolation = max(interpolation, distance)
         fold = fitted
-    return attrs.evolve(fold, p_stderr=math.hypot(fold.p_stderr, interpolation), after=after)
+    return (attrs.evolve(fold, p_stderr=math.hypot(fold.p_stderr, interpolation), after=after),
+            (left, right))
 
 
 def _crossing_value(point: BranchPoint, parity: bool) -> float:
@@ -543,6 +547,13 @@ class FoldDetector:
         "themselves before it is located, pooled with the linearization they carry where "
         "the two agree (a noisy point's is made at its predictor, which its corrector may "
         "have left far behind; false: located with those)"))
+    refute_unlocated: bool = switch(True, doc=(
+        "deterministic models: where a fold (or a multiplier crossing) between the last two "
+        "points is not located to precision, or no extra point was found, and none landed "
+        "on the newest point's side, that point is refuted, and the continuation retries a "
+        "shorter step: the step jumped to another branch that the hyperplanes between the "
+        "two do not reach (false: such a fold is reported where the jump left it, as "
+        "before log format 13)"))
 
     def _around(self, context: DetectionContext, exact: bool) -> tuple[BranchPoint, ...]:
         """The points, the last two linearized at themselves with ``relinearize`` (noisy)."""
@@ -569,7 +580,9 @@ class FoldDetector:
             bracket, budget = _close_in(context, (points[-2], points[-1]), max(budget, 1),
                                         self.parity)
             if not turns_between(list(bracket), scaling):
-                return [_crossing(bracket, len(points) - 2, self.parity)]
+                crossing = _crossing(bracket, len(points) - 2, self.parity)
+                self._judge(context, crossing, bracket, exact)
+                return [crossing]
             fold = locate_fold(list(bracket), scaling, draws=self.draws)
             fold = fold and attrs.evolve(fold, after=len(points) - 2)
         elif self.missed_turns and not exact and missed_turn(points, scaling):
@@ -579,8 +592,27 @@ class FoldDetector:
             return []
         if fold is None:
             return []
-        return [refine_fold(context, fold, budget, self.draws, self.two_sided and exact,
-                            bracket, self.refine_by_points and not exact,
-                            self.precision if exact else 0.0,
-                            self.tangent_retry and exact,
-                            self.denoised_change and not exact) if budget else fold]
+        if not budget:
+            return [fold]
+        fold, bracket = refine_fold(context, fold, budget, self.draws, self.two_sided and exact,
+                                    bracket, self.refine_by_points and not exact,
+                                    self.precision if exact else 0.0,
+                                    self.tangent_retry and exact,
+                                    self.denoised_change and not exact)
+        self._judge(context, fold, bracket, exact)
+        return [fold]
+
+    def _judge(self, context: DetectionContext, special: SpecialPoint,
+               bracket: tuple[BranchPoint, BranchPoint], exact: bool) -> None:
+        """Refute the newest point (``refute_unlocated``) where an exact model's ``special``
+        point is known only to within an error bar, or not refined at all, from a bracket
+        whose far end is still that point: no extra point reached the far side of a turn
+        between the two."""
+        precision = max(context.tolerance, self.precision) * (1.0 + abs(special.p))
+        unrefined = bracket[0] is context.points[-2]
+        if (self.refute_unlocated and exact and bracket[1] is context.points[-1]
+                and (unrefined or special.p_stderr > precision)):
+            context.refute(f"the {special.kind} between the last point and this one could "
+                           f"not be located (at {special.p:.6g} +- "
+                           f"{special.p_stderr:.2g}): no extra point "
+                           f"reached this one's side, so the step jumped to another branch")

@@ -137,6 +137,9 @@ class Detector(Protocol):
     points so far (each with its linearization and noise), the scaling the step control uses,
     and a way to solve for extra points (to refine a location). Return the special points
     located since the previous call, with their uncertainty; an empty sequence otherwise.
+    A detector whose extra points show that the newest point lies on another branch says so
+    by :meth:`~coarseframe.detect.DetectionContext.refute`; the continuation then rejects it
+    (the point is not yet accepted while the detectors run) and retries a shorter step.
     """
 
     def detect(self, context: DetectionContext) -> Sequence[SpecialPoint]:

@@ -573,3 +573,56 @@ def test_lqr_designs_stochastic_loops_and_exact_ones_are_unchanged(registry):
     assert noisy.of("design") and {d.method for d in noisy.of("design")} == {"dlqr"}
     chosen = FeedbackContinuator(poles=(0.5, 0.4)).corrector()
     assert chosen.noisy_designer is None and chosen.for_noisy() is chosen
+
+
+@attrs.define
+class RefutingAbove:
+    """A detector that refutes the newest point where p is above ``p`` (``times`` times at
+    most), and otherwise reports a fake special point at every point it sees."""
+
+    p: float
+    times: int = 1
+    refuted: list[float] = attrs.field(factory=list)
+
+    def detect(self, context):
+        from coarseframe.results import SpecialPoint
+
+        newest = context.points[-1]
+        if newest.p > self.p and len(self.refuted) < self.times:
+            self.refuted.append(newest.p)
+            context.refute(f"refuted at {newest.p}")
+        return [SpecialPoint(kind="seen", x=newest.x, x_stderr=np.zeros_like(newest.x),
+                             p=newest.p, p_stderr=0.0, after=len(context.points) - 2,
+                             detector="seen")]
+
+
+@pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
+def test_a_refuted_point_is_rejected_and_the_step_retried_shorter(ode, continuator):
+    """A detector that refutes the newest point (``DetectionContext.refute``) makes the
+    continuation reject it before it is accepted: the branch never holds it, nor what the
+    detectors found after it, the rejection gives the detector's reason, and the retry is a
+    shorter step from the same point."""
+    detector = RefutingAbove(10.0)
+    seen = Collect()
+    branch = continuator(p_range=(2.0, 30.0), detectors=(detector,)).trace(
+        CoarseTimestepper(ode), observers=[seen])
+    assert branch.stop_reason == "p_range" and len(detector.refuted) == 1
+    assert detector.refuted[0] not in [pt.p for pt in branch.points]
+    assert detector.refuted[0] not in [s.p for s in branch.special_points]
+    assert len(branch.special_points) == len(branch.points) - 2  # one per accepted point
+    decisions = seen.of("branch_point")
+    refused = [i for i, d in enumerate(decisions) if d.reason.startswith("refuted at")]
+    assert len(refused) == 1 and not decisions[refused[0]].accepted
+    retry = decisions[refused[0] + 1]
+    assert retry.index == decisions[refused[0]].index
+    assert retry.step == pytest.approx(decisions[refused[0]].step * 0.5)
+
+
+def test_at_the_smallest_step_a_refuted_point_is_kept(ode):
+    """Where no shorter step is left (step * shrink < step_min), the refuted point is kept
+    with what the detectors found: refutation alone never ends a trace."""
+    detector = RefutingAbove(2.0, times=1_000)
+    branch = NewtonContinuator(p_range=(2.0, 30.0), max_points=5, step=0.1, step_min=0.1,
+                               detectors=(detector,)).trace(CoarseTimestepper(ode))
+    assert branch.stop_reason == "max_points" and branch.rejected_steps == 0
+    assert len(branch.special_points) == 3

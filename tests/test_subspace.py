@@ -359,7 +359,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
         "refresh_diverged": True, "slow_retry_chord": False}
     assert [(d.name, d.params) for d in old.detectors] == [
-        ("fold", {"denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]

@@ -15,7 +15,7 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 12
+FORMAT_VERSION = 13
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
@@ -49,7 +49,9 @@ settle to ``slow_tolerance``, exact folds refined to the fold detector's ``preci
 explain (``denoised_change``); 12: a ``feedback`` loop on the slow subspace is designed in
 commensurate slow coordinates (``commensurate``) and a failed design is redone on fewer modes
 (``must_move_fallback``), its first iterate has the Newton-Picard step (``slow_first_step``), and a warm slow basis
-grows by its unconverged pairs' residual directions (``expand``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+grows by its unconverged pairs' residual directions (``expand``); 13: an exact fold that no
+extra point can reach refutes the newest point, retried by a shorter step
+(``refute_unlocated``), and the detectors run before a point is accepted (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

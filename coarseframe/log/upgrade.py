@@ -1,5 +1,13 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 13 (:func:`_format_12`): where an exact model's fold (or multiplier crossing)
+between the last two points cannot be located because no extra point reaches the newest
+point's side, that point is refuted and the step retried shorter (the fold detector's
+``refute_unlocated``): the step had jumped to another branch; before, the fold was reported
+with an error bar where the jump left it. The detectors now run before a point is accepted,
+so a log holds a point's record after its detectors' coarse steps (no translation: records
+are read by topic, and a replay recomputes the order).
+
 Format 12 (:func:`_format_11`): a ``feedback`` loop on the slow subspace is designed on slow
 coordinates measured in the arc's scaled units (``commensurate``; before, V^T dx in physical
 units, so that a variable with a small scale made the PBH test find every mode
@@ -296,6 +304,18 @@ def _format_11(data: Any) -> Any:
                                            **(data.get("continuator_params") or {})}}
 
 
+_FORMAT_12_FOLD = {"refute_unlocated": False}
+"""Fold detector option added with format 13, at the value that redoes what format 12 did."""
+
+
+def _format_12(data: Any) -> Any:
+    """A config of format 12 or older reported an exact fold its extra points could not
+    reach as located, with an error bar: its fold detector says so (its own settings stay)."""
+    if not _arclength_config(data):
+        return data
+    return {**data, "detectors": _detectors_with(data, {"fold": _FORMAT_12_FOLD})}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -318,7 +338,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_9(data)
     if version < 11:
         data = _format_10(data)
-    return _format_11(data) if version < 12 else data
+    if version < 12:
+        data = _format_11(data)
+    return _format_12(data) if version < 13 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")

@@ -140,3 +140,22 @@ def test_longer_chains_are_traced_by_feedback_on_the_slow_subspace(compartments)
     assert branch.stop_reason == "p_range"
     assert [f.p for f in branch.folds] == pytest.approx(
         [kr for kr, _ in folds(compartments)], rel=1e-6)
+
+
+@pytest.mark.parametrize("continuator", ["feedback", "newton"])
+def test_a_step_that_jumps_to_another_branch_at_the_lower_fold_is_retried(continuator):
+    """20 compartments with boundary coverage 0.5: past the lower fold's sharp corner a
+    default step lands on another unstable branch (a closed one, whose folds are 4.66246 and
+    4.00815). The fold detector's extra points between the two never reach the far point,
+    which refutes it (``refute_unlocated``), and the shorter retry rounds the corner: both
+    folds of the branch from the poisoned end, to 1e-6, and nothing else. Before log format
+    13 the lower fold came out at 3.97001 +- 0.00062 (newton; feedback a multiplier crossing
+    at 3.983 +- 0.031) and the trace went round the other branch to ``max_points``."""
+    registry = Registry()
+    model = registry.create("timestepper", "no-chain-ode", compartments=20, boundary=0.5)
+    branch = registry.create("continuator", continuator, p_range=model.trace_range).trace(
+        CoarseTimestepper(model))
+    assert branch.stop_reason == "p_range"
+    assert not [s for s in branch.special_points if s.kind != "fold"]
+    assert [f.p for f in branch.folds] == pytest.approx(
+        [kr for kr, _ in folds(20, boundary=0.5)], rel=1e-6)
