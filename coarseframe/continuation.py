@@ -39,7 +39,7 @@ from coarseframe.correct import (
 from coarseframe.detect import DetectionContext
 from coarseframe.errors import InputError, SimulatorError
 from coarseframe.jacobian import FiniteDifference
-from coarseframe.folds import jumped, side_of_one
+from coarseframe.folds import hairpin, jumped, side_of_one, turns_back
 from coarseframe.loopfit import LoopFit, absorb, change_rate
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, switch
@@ -190,6 +190,13 @@ class ContinuationConfig:
         "decided): a fold lies between them only if one crossed, so the step jumped to "
         "another branch (false: accept it; the fold detector's missed_turns then reports "
         "the turn)"))
+    refuse_hairpins: bool = switch(True, doc=(
+        "deterministic models: a point is refused, and a shorter step tried, where the "
+        "cubic Hermite curve through it and the last point (with their tangents) turns "
+        "twice in p: the step passed over a pair of folds (a narrow hysteresis loop), "
+        "whose ends agree in stability and in the sign of dp/ds, so that no detector sees "
+        "them; at the smallest step the point is kept (false: accepted, the folds "
+        "unreported, as before log format 13)"))
     turn_noise_chord: bool = switch(True, doc=(
         "the turn a point's noise explains is that noise over its chord's length, not the "
         "step's: a loop that settled far along the arc's hyperplane (where the predictor "
@@ -535,6 +542,25 @@ class _Driver:
         finally:
             phi.ensemble = ensemble
 
+    def passed_hairpin(self, first: BranchPoint, last: BranchPoint, scaling: Scaling) -> bool:
+        """Whether a step from ``first`` to ``last`` passed over a pair of folds: their
+        Hermite curve turns back in p (:func:`~coarseframe.folds.hairpin`), and so does the
+        branch at the point solved on the chord's hyperplane between its two turns (a long
+        step on a curved branch can fit such a curve; where that point is not found, or the
+        simulator fails, nothing is confirmed)."""
+        fraction = hairpin(first, last, scaling)
+        if fraction is None:
+            return False
+        z0 = scaling.to_scaled(stacked(first))
+        chord = scaling.to_scaled(stacked(last)) - z0
+        length = float(np.linalg.norm(chord))
+        try:
+            middle = self.solve(Arc(z0, chord / length, fraction * length, scaling))
+        except SimulatorError as exc:
+            log.debug("the point between a step's two turns of p failed: %s", exc)
+            return False
+        return middle is not None and turns_back(first, middle, last, scaling)
+
     def detect(self, points: Sequence[BranchPoint], noise: np.ndarray | None,
                special: Sequence[SpecialPoint] = (), refutable: bool = True
                ) -> DetectionContext:
@@ -643,6 +669,11 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             if config.refuse_jumps and jumped([*points[-2:], point]):
                 verdict = ("p turned at the last point, but no real multiplier crossed 1 "
                            "between its neighbours: the step jumped to another branch")
+            elif (config.refuse_hairpins and not phi.stochastic
+                  and step * config.shrink >= config.step_min
+                  and driver.passed_hairpin(points[-1], point, scaling)):
+                verdict = ("p turns back between the last point and this one: the step "
+                           "passed over a pair of folds")
         if verdict is None:  # the detectors see the point before it is accepted
             kept = driver.chord, driver.measured
             driver.measured = point, phi.ensemble

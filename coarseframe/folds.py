@@ -117,21 +117,70 @@ def noise_flip(points: Sequence[BranchPoint], found: Sequence[SpecialPoint],
         points[start], parity)
 
 
+HAIRPIN_DEPTH = 1e-6
+"""How far dp/du must turn back between two turns of a step's Hermite curve, relative to its
+slopes, for :func:`hairpin` (a linearization's tangent is accurate to about 1e-8)."""
+
+
+def _hermite_turns(p0: float, p1: float, a0: float, a1: float) -> NDArray[np.float64]:
+    """Where in [0, 1] the cubic Hermite polynomial from p0 to p1, with slopes a0 and a1 at
+    its ends (per unit of its parameter), turns."""
+    # dp/dtau = (6t^2 - 6t)(p0 - p1) + (3t^2 - 4t + 1) a0 + (3t^2 - 2t) a1
+    dp = p0 - p1
+    coefficients = [6 * dp + 3 * a0 + 3 * a1, -6 * dp - 4 * a0 - 2 * a1, a0]
+    roots = np.roots(coefficients) if abs(coefficients[0]) > 1e-300 else np.roots(coefficients[1:])
+    return roots[(np.abs(roots.imag) < 1e-12) & (roots.real >= 0) & (roots.real <= 1)].real
+
+
 def _hermite_turn(z0: Vector, z1: Vector, t0: Vector, t1: Vector) -> Vector | None:
     """Point of the cubic Hermite curve (z0, t0) -> (z1, t1) where its last coordinate turns."""
     length = float(np.linalg.norm(z1 - z0))
     m0, m1 = length * t0, length * t1
-    # dp/dtau = (6t^2 - 6t)(p0 - p1) + (3t^2 - 4t + 1) m0 + (3t^2 - 2t) m1 for the p coordinate
-    dp, a0, a1 = z0[-1] - z1[-1], m0[-1], m1[-1]
-    coefficients = [6 * dp + 3 * a0 + 3 * a1, -6 * dp - 4 * a0 - 2 * a1, a0]
-    roots = np.roots(coefficients) if abs(coefficients[0]) > 1e-300 else np.roots(coefficients[1:])
-    real = roots[(np.abs(roots.imag) < 1e-12) & (roots.real >= 0) & (roots.real <= 1)].real
+    real = _hermite_turns(z0[-1], z1[-1], m0[-1], m1[-1])
     if real.size == 0:
         return None
     tau = float(real[np.argmin(np.abs(real - 0.5))])
     h = np.array([2 * tau**3 - 3 * tau**2 + 1, tau**3 - 2 * tau**2 + tau,
                   -2 * tau**3 + 3 * tau**2, tau**3 - tau**2])
     return h[0] * z0 + h[1] * m0 + h[2] * z1 + h[3] * m1
+
+
+def hairpin(first: BranchPoint, last: BranchPoint, scaling: Scaling) -> float | None:
+    """Where p turns back between two points whose tangents' dp/ds agree in sign: p as a
+    cubic Hermite polynomial of the state's position u along the chord's x part (u = 0 to 1,
+    slopes dp/du from the tangents) turns twice inside (a pair of folds, a narrow hysteresis
+    loop, that a step passed over; on a cubic branch p(u) is the branch itself); the u
+    between the two turns, or None (also where a tangent does not move the state forwards
+    along the chord). A long step on a curved branch can fit such a cubic too."""
+    z0, z1 = scaling.to_scaled(stacked(first)), scaling.to_scaled(stacked(last))
+    t0, t1 = point_tangent(first, scaling, z1 - z0), point_tangent(last, scaling, z1 - z0)
+    if t0 is None or t1 is None or t0[-1] * t1[-1] <= 0:
+        return None
+    dx = z1[:-1] - z0[:-1]
+    forwards = [float(t[:-1] @ dx) for t in (t0, t1)]
+    if min(forwards) <= 0:
+        return None
+    square = float(dx @ dx)
+    a0, a1 = (t[-1] * square / along for t, along in zip((t0, t1), forwards, strict=True))
+    inside = _hermite_turns(z0[-1], z1[-1], a0, a1)
+    inside = inside[(inside > 0) & (inside < 1)]
+    if inside.size != 2:
+        return None
+    u = float(inside.mean())  # p turns back between the two by more than rounding (and
+    dp = z0[-1] - z1[-1]      # the tangents' own error): not a double root, an inflection
+    back = (6 * u**2 - 6 * u) * dp + (3 * u**2 - 4 * u + 1) * a0 + (3 * u**2 - 2 * u) * a1
+    deep = back * np.sign(a0) < -HAIRPIN_DEPTH * (abs(a0) + abs(a1) + 6 * abs(dp))
+    return u if deep else None
+
+
+def turns_back(first: BranchPoint, middle: BranchPoint, last: BranchPoint,
+               scaling: Scaling) -> bool:
+    """Whether p runs backwards at ``middle``, a point solved between ``first`` and
+    ``last``: its tangent's dp/ds has the other sign (the chord's orientation), as between
+    the two folds of a :func:`hairpin`."""
+    chord = scaling.to_scaled(stacked(last)) - scaling.to_scaled(stacked(first))
+    t0, tm = point_tangent(first, scaling, chord), point_tangent(middle, scaling, chord)
+    return t0 is not None and tm is not None and bool(t0[-1] * tm[-1] < 0)
 
 
 def _quadratic_turn(values: NDArray[np.float64]) -> Vector | None:
@@ -607,10 +656,11 @@ class FoldDetector:
         """Refute the newest point (``refute_unlocated``) where an exact model's ``special``
         point is known only to within an error bar, or not refined at all, from a bracket
         whose far end is still that point: no extra point reached the far side of a turn
-        between the two."""
+        between the two (unless the simulator failed: then no extra point could)."""
         precision = max(context.tolerance, self.precision) * (1.0 + abs(special.p))
         unrefined = bracket[0] is context.points[-2]
-        if (self.refute_unlocated and exact and bracket[1] is context.points[-1]
+        if (self.refute_unlocated and exact and context.failure is None
+                and bracket[1] is context.points[-1]
                 and (unrefined or special.p_stderr > precision)):
             context.refute(f"the {special.kind} between the last point and this one could "
                            f"not be located (at {special.p:.6g} +- "

@@ -384,3 +384,33 @@ def test_an_extra_point_the_chord_misses_is_solved_along_the_tangent(retry: bool
         assert fold.p == pytest.approx(P0, abs=1e-12)
     else:
         assert len(arcs) == 1 and abs(fold.p - P0) > 1e-6
+
+
+def on_cubic(x: float, a: float) -> BranchPoint:
+    """The branch point of p = x^3 - a x at x, with the A and B whose tangent is its slope
+    (dp/dx = -(A - 1)/B with B = 1): folds at x = +-sqrt(a / 3) where a > 0."""
+    A = 1 - (3 * x**2 - a)
+    return BranchPoint(x=[x], x_stderr=[0.0], p=x**3 - a * x, p_stderr=0.0,
+                       eigenvalues=[[A, 0.0]], stable=abs(A) < 1, coarse_steps=1, A=[[A]],
+                       B=[1.0])
+
+
+@pytest.mark.parametrize("scaling", [UNIT, SKEWED], ids=["unit", "skewed"])
+def test_a_pair_of_folds_inside_a_step_is_seen(scaling: Scaling) -> None:
+    """Between x = -0.3 and 0.5 on p = x^3 - a x both ends have dp/dx > 0: with a = 0.01
+    p turns twice in between (folds at x = +-0.058), which the cubic Hermite curve in the
+    position along the chord holds exactly, p running back around x = 0 (u = 0.375); not
+    with a = 0 (an inflection, no fold) or a < 0, nor where the folds lie outside the step,
+    nor across a single fold. A point solved there confirms it by its tangent."""
+    from coarseframe.folds import hairpin, turns_back
+
+    assert hairpin(on_cubic(-0.3, 0.01), on_cubic(0.5, 0.01), scaling) == pytest.approx(0.375)
+    assert hairpin(on_cubic(-0.05, 1e-4), on_cubic(0.02, 1e-4), scaling) == pytest.approx(
+        0.05 / 0.07)
+    assert hairpin(on_cubic(-0.3, 0.0), on_cubic(0.5, 0.0), scaling) is None
+    assert hairpin(on_cubic(-0.3, -0.01), on_cubic(0.5, -0.01), scaling) is None
+    assert hairpin(on_cubic(0.1, 0.01), on_cubic(0.5, 0.01), scaling) is None
+    assert hairpin(on_cubic(-0.3, 0.01), on_cubic(0.0, 0.01), scaling) is None
+    ends = on_cubic(-0.3, 0.01), on_cubic(0.5, 0.01)
+    assert turns_back(ends[0], on_cubic(0.0, 0.01), ends[1], scaling)
+    assert not turns_back(ends[0], on_cubic(0.1, 0.01), ends[1], scaling)

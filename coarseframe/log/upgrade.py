@@ -4,7 +4,9 @@ Format 13 (:func:`_format_12`): where an exact model's fold (or multiplier cross
 between the last two points cannot be located because no extra point reaches the newest
 point's side, that point is refuted and the step retried shorter (the fold detector's
 ``refute_unlocated``): the step had jumped to another branch; before, the fold was reported
-with an error bar where the jump left it. The detectors now run before a point is accepted,
+with an error bar where the jump left it. An exact trace's step whose cubic Hermite curve
+turns twice in p is refused and retried shorter (``refuse_hairpins``): it passed over a pair
+of folds, which went unreported. The detectors now run before a point is accepted,
 so a log holds a point's record after its detectors' coarse steps (no translation: records
 are read by topic, and a replay recomputes the order).
 
@@ -307,13 +309,19 @@ def _format_11(data: Any) -> Any:
 _FORMAT_12_FOLD = {"refute_unlocated": False}
 """Fold detector option added with format 13, at the value that redoes what format 12 did."""
 
+_FORMAT_12_CONTINUATION = {"refuse_hairpins": False}
+"""Continuation option added with format 13, likewise."""
+
 
 def _format_12(data: Any) -> Any:
     """A config of format 12 or older reported an exact fold its extra points could not
-    reach as located, with an error bar: its fold detector says so (its own settings stay)."""
+    reach as located, with an error bar, and accepted a step over a pair of folds: its
+    continuator and its fold detector say so (their own settings stay)."""
     if not _arclength_config(data):
         return data
-    return {**data, "detectors": _detectors_with(data, {"fold": _FORMAT_12_FOLD})}
+    return {**data, "continuator_params": {**_FORMAT_12_CONTINUATION,
+                                           **(data.get("continuator_params") or {})},
+            "detectors": _detectors_with(data, {"fold": _FORMAT_12_FOLD})}
 
 
 def record(data: Any, version: int) -> Any:

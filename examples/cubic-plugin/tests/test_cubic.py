@@ -140,3 +140,20 @@ def test_a_fold_the_step_went_over_is_still_located():
     found = [f.p for f in branch.folds]
     assert all(min(abs(p - e) for e in expected) <= 1e-9 for p in found)
     assert all(min(abs(p - e) for p in found) <= 1e-9 for e in expected)
+
+
+@pytest.mark.parametrize("continuator", ["feedback", "newton"])
+@pytest.mark.parametrize("a", [0.01, 1e-4])
+def test_a_narrow_hysteresis_loop_is_traced_with_defaults(continuator, a):
+    """a = 0.01 and 1e-4 put both folds within |x| < 0.06 and |p| < 4e-4 of a branch traced
+    over p in [-1, 1]: a default step from x = -0.29 lands at x = 0.48, beyond both, with
+    both ends stable and dp/ds > 0. The step's cubic Hermite curve turns twice in p, so it
+    is refused and retried shorter (``refuse_hairpins``): both folds, to 1e-8 relative.
+    Before log format 13 the trace stepped over them and reported none."""
+    registry = Registry()
+    model = registry.create("timestepper", "cubic", a=a)
+    branch = registry.create("continuator", continuator, p_range=model.trace_range).trace(
+        CoarseTimestepper(model))
+    assert branch.stop_reason == "p_range"
+    assert [f.p for f in branch.folds] == pytest.approx([p for _, p in model.folds()],
+                                                         rel=1e-8)
