@@ -190,6 +190,12 @@ class ContinuationConfig:
         "decided): a fold lies between them only if one crossed, so the step jumped to "
         "another branch (false: accept it; the fold detector's missed_turns then reports "
         "the turn)"))
+    jump_margin: float = bounded(1e-5, 0.0, 1.0, doc=(
+        "exact models: refuse_jumps counts a point's side of 1 only where its real "
+        "multipliers lie farther than this from 1: a slow-subspace point's Ritz values are "
+        "accurate to the estimator's tolerance (1e-5), and along a flat fold, where |1 - mu| "
+        "is about that, the points' tiny turns of p are their own error (0: every side "
+        "counts, as before log format 13)"))
     refuse_hairpins: bool = switch(True, doc=(
         "deterministic models: a point is refused, and a shorter step tried, where the "
         "cubic Hermite curve through it and the last point (with their tangents) turns "
@@ -666,7 +672,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             verdict = f"the simulator failed: {exc}"
         if verdict is None:
             point = make_point(correction, arc, model, phi.work - before)
-            if config.refuse_jumps and jumped([*points[-2:], point]):
+            if config.refuse_jumps and jumped([*points[-2:], point], config.jump_margin):
                 verdict = ("p turned at the last point, but no real multiplier crossed 1 "
                            "between its neighbours: the step jumped to another branch")
             elif (config.refuse_hairpins and not phi.stochastic

@@ -74,16 +74,28 @@ def _p_turns(points: Sequence[BranchPoint]) -> bool:
             and abs(second) > Z_SIDE * math.hypot(b.p_stderr, c.p_stderr))
 
 
-def jumped(points: Sequence[BranchPoint]) -> bool:
+def jumped(points: Sequence[BranchPoint], margin: float = 0.0) -> bool:
     """Whether the newest of ``points`` lies on another branch: p turned at the point before
     it beyond the noise, as at a fold, yet its neighbours lie on one side of a real
-    multiplier at 1, both sides decided beyond their noise; across a fold one multiplier
+    multiplier at 1, both sides decided beyond their noise (an exact point's, where its
+    real multipliers lie farther than ``margin`` from 1); across a fold one multiplier
     crosses 1. (A long step from a fold can land on the next branch over, whose chord the
     fold's tangent does not tell from the branch's own.)"""
     if len(points) < 3:
         return False
-    sides = side_of_one(points[-3]), side_of_one(points[-1])
+    sides = [side_of_one(pt) if _clear_of_one(pt, margin) else 0
+             for pt in (points[-3], points[-1])]
     return _p_turns(points) and 0 not in sides and sides[0] == sides[1]
+
+
+def _clear_of_one(point: BranchPoint, margin: float) -> bool:
+    """Whether an exact point's real multipliers all lie farther than ``margin`` from 1 (a
+    noisy point's side is judged by its noise instead)."""
+    if not margin or _noisy([point]):
+        return True
+    mu = point.multipliers
+    real = mu[np.abs(mu.imag) <= margin].real
+    return bool(np.all(np.abs(real - 1) > margin))
 
 
 def missed_turn(points: Sequence[BranchPoint], scaling: Scaling) -> bool:

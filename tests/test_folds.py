@@ -283,6 +283,22 @@ def test_a_turn_of_p_without_a_multiplier_crossing_is_a_jump() -> None:
     assert not jumped(noisy)
 
 
+def test_an_exact_points_side_of_one_counts_for_a_jump_only_clear_of_one() -> None:
+    """With a ``margin``, an exact point whose real multiplier lies within it of 1 (a Ritz
+    value known to the estimator's tolerance, along a flat fold) decides no side: the turn
+    of p at the middle point is then no jump; multipliers clear of 1 still make one."""
+    from coarseframe.folds import jumped
+
+    def with_mu(point: BranchPoint, mu: float) -> BranchPoint:
+        return attrs.evolve(point, eigenvalues=[[mu, 0.0]], A=[[mu]])
+
+    below, at, beyond = on_parabola(X0 - 0.3), on_parabola(X0), on_parabola(X0 + 0.3)
+    flat = [with_mu(below, 1 - 4e-6), at, with_mu(beyond, 1 - 3e-6)]
+    assert jumped(flat) and not jumped(flat, margin=1e-5)
+    clear = [with_mu(below, 0.9), at, with_mu(beyond, 0.95)]
+    assert jumped(clear) and jumped(clear, margin=1e-5)
+
+
 @pytest.mark.parametrize("relinearize", [True, False])
 def test_a_noisy_fold_is_located_with_its_points_linearized_at_themselves(relinearize):
     """A noisy point carries the linearization made at its predictor; with ``relinearize``

@@ -352,7 +352,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     old = serialize.from_jsonable(data)
     assert old.estimator.name == "slow-subspace" and old.estimator.params == {
         "expand": False, "trim": False, "max_step": 0.0}
-    assert old.continuator_params == {"refuse_hairpins": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False,
+    assert old.continuator_params == {"refuse_hairpins": False, "jump_margin": 0.0, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False,
                                       "slow_chord": False, "krylov": 0,
                                       "retry_along_tangent": False, "refuse_jumps": False,
                                       "detector_retries": False,

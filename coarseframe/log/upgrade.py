@@ -6,7 +6,9 @@ point's side, that point is refuted and the step retried shorter (the fold detec
 ``refute_unlocated``): the step had jumped to another branch; before, the fold was reported
 with an error bar where the jump left it. An exact trace's step whose cubic Hermite curve
 turns twice in p is refused and retried shorter (``refuse_hairpins``): it passed over a pair
-of folds, which went unreported. The detectors now run before a point is accepted,
+of folds, which went unreported. The jump test counts an exact point's side of 1 only where
+its real multipliers lie farther than ``jump_margin`` (1e-5) from 1; before, every side
+counted, and along a flat fold the points' own errors read as jumps. The detectors now run before a point is accepted,
 so a log holds a point's record after its detectors' coarse steps (no translation: records
 are read by topic, and a replay recomputes the order).
 
@@ -309,14 +311,15 @@ def _format_11(data: Any) -> Any:
 _FORMAT_12_FOLD = {"refute_unlocated": False}
 """Fold detector option added with format 13, at the value that redoes what format 12 did."""
 
-_FORMAT_12_CONTINUATION = {"refuse_hairpins": False}
+_FORMAT_12_CONTINUATION = {"refuse_hairpins": False, "jump_margin": 0.0}
 """Continuation option added with format 13, likewise."""
 
 
 def _format_12(data: Any) -> Any:
     """A config of format 12 or older reported an exact fold its extra points could not
-    reach as located, with an error bar, and accepted a step over a pair of folds: its
-    continuator and its fold detector say so (their own settings stay)."""
+    reach as located, with an error bar, accepted a step over a pair of folds and judged
+    every exact point's side of 1 in the jump test: its continuator and its fold detector
+    say so (their own settings stay)."""
     if not _arclength_config(data):
         return data
     return {**data, "continuator_params": {**_FORMAT_12_CONTINUATION,

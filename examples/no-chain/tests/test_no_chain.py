@@ -159,3 +159,18 @@ def test_a_step_that_jumps_to_another_branch_at_the_lower_fold_is_retried(contin
     assert not [s for s in branch.special_points if s.kind != "fold"]
     assert [f.p for f in branch.folds] == pytest.approx(
         [kr for kr, _ in folds(20, boundary=0.5)], rel=1e-6)
+
+
+def test_newton_runs_along_the_flat_upper_fold_of_a_long_chain():
+    """At 32 compartments the branch before the upper fold is so flat (|1 - mu| below 1e-5
+    over a fifth of the coverage range) that newton's points, settled to ``slow_tolerance``,
+    are off it by up to 5e-6 in kr, and their tiny turns of p read as jumps to another
+    branch, both sides of 1 decided by Ritz values known only to 1e-5. The jump test counts
+    only sides clear of 1 (``jump_margin``): both folds, to 1e-8. Before log format 13,
+    ``step_underflow`` after the upper fold."""
+    registry = Registry()
+    model = registry.create("timestepper", "no-chain-ode", compartments=32)
+    branch = registry.create("continuator", "newton", p_range=model.trace_range).trace(
+        CoarseTimestepper(model))
+    assert branch.stop_reason == "p_range"
+    assert [f.p for f in branch.folds] == pytest.approx([kr for kr, _ in folds(32)], rel=1e-8)
