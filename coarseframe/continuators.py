@@ -324,6 +324,12 @@ class FeedbackContinuator(ArclengthContinuator):
         "input cannot place apart) is redone on the modes that must move, |mu| >= 1, the "
         "others left to relax at their own pace (false: the failure rejects the step, as "
         "before log format 12)"))
+    newton_fallback: bool = switch(True, doc=(
+        "deterministic models: where no design exists because the parameter has no "
+        "authority over a mode that must move (an unstable mode p does not reach, such as a "
+        "spatial mode of a uniformly actuated PDE), the arc's point is found by "
+        "Newton(-Picard) steps on the same model, as newton finds it (false: the step is "
+        "rejected, and such a stretch of branch ends the trace, as before log format 13)"))
     noisy_lqr: bool = switch(True, doc=(
         "with no designer and no poles given, a stochastic model's loop is designed by LQR "
         "with default weights (dlqr), an exact model's by pole placement at the default "
@@ -349,6 +355,7 @@ class FeedbackContinuator(ArclengthContinuator):
                                  slow_first_step=self.slow_first_step,
                                  commensurate=self.commensurate,
                                  must_move_fallback=self.must_move_fallback,
+                                 newton_fallback=self.newton_fallback,
                                  secant_memory=self.secant_memory,
                                  noisy_designer=DiscreteLQR() if default and self.noisy_lqr
                                  else None)

@@ -29,6 +29,7 @@ so that it is right after as many of them as it has unknowns per row.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 
 import attrs
@@ -39,6 +40,7 @@ from coarseframe.coarse import CoarseTimestepper
 from coarseframe.correct import Correction, CorrectorRun, Model
 from coarseframe.design import Design, PolePlacement, augment, design_feedback
 from coarseframe.errors import ControllabilityError, InputError
+from coarseframe.newton import NewtonCorrector
 from coarseframe.observe import Broadcast
 from coarseframe.protocols import Designer
 from coarseframe.reduced import (
@@ -49,6 +51,8 @@ from coarseframe.reduced import (
     krylov_step,
 )
 from coarseframe.settle import Iterate, SettleRule
+
+log = logging.getLogger(__name__)
 
 
 @attrs.frozen
@@ -90,6 +94,11 @@ class FeedbackCorrector:
     must_move_fallback: bool = False
     """A failed design of the modes with |mu| >= ``fast`` is redone on fewer of them, down
     to those that must move (:meth:`_placed`; false: the failure rejects the step)."""
+    newton_fallback: bool = False
+    """An exact model's arc whose design fails for want of authority
+    (:class:`~coarseframe.errors.ControllabilityError`) is corrected by Newton(-Picard)
+    steps on the same model (:class:`~coarseframe.newton.NewtonCorrector`, refined by up to
+    ``stall_krylov`` Jacobian-vector products; false: the step is rejected)."""
     secant_memory: int = 1
     """Secants a carried model is fitted to after each iteration (1: Broyden's rank-one
     rule on the last move; see :class:`~coarseframe.correct.CorrectorRun`)."""
@@ -188,7 +197,13 @@ class FeedbackCorrector:
 
         try:
             design = self._design(A, B, arc, noise, observers, a, to_state)
-        except (ControllabilityError, InputError) as exc:
+        except ControllabilityError as exc:
+            if self.newton_fallback and not np.any(model.base.stderr > 0):
+                log.info("design failed (%s): the point is found by Newton steps", exc)
+                return NewtonCorrector(self.stall_krylov).correct(
+                    phi, arc, model, rule, max_iterations, observers)
+            return Correction(False, f"design failed: {exc}", 0, 0)
+        except InputError as exc:
             return Correction(False, f"design failed: {exc}", 0, 0)
         if design.spectral_radius >= 1:
             return Correction(False, f"designed loop is unstable (spectral radius "

@@ -626,3 +626,46 @@ def test_at_the_smallest_step_a_refuted_point_is_kept(ode):
                                detectors=(detector,)).trace(CoarseTimestepper(ode))
     assert branch.stop_reason == "max_points" and branch.rejected_steps == 0
     assert len(branch.special_points) == 3
+
+
+class UnreachableUnstableMode:
+    """x' = p - x beside y' = y / 2, exactly: the branch (p, 0) at every p, its y mode
+    unstable (multiplier e^(T/2)) and out of p's reach (dPhi/dp has no y part), as a
+    uniformly actuated PDE's spatial modes are."""
+
+    coarse_names = ("x", "y")
+    coarse_bounds = ((-10.0, 10.0), (-10.0, 10.0))
+    parameter = "p"
+    parameter_bounds = (-5.0, 5.0)
+    parameter_default = -1.0
+    trace_range = (-1.0, 1.0)
+    horizon = 0.5
+    stochastic = False
+    realizations = 1
+
+    def lift(self, x, p, rng):
+        return np.array(x, dtype=float)
+
+    def evolve(self, state, p, horizon, rng):
+        x, y = state
+        return np.array([p + (x - p) * np.exp(-horizon), y * np.exp(horizon / 2)])
+
+    def restrict(self, state):
+        return state
+
+
+@pytest.mark.parametrize("fallback", [True, False])
+def test_a_point_the_parameter_cannot_stabilize_is_found_by_newton(fallback):
+    """Where the parameter has no authority over an unstable mode, no feedback design
+    exists: with ``newton_fallback`` (exact models) the arc's point is found by Newton steps
+    on the same model and the trace runs through the window; without, every step's design
+    fails and the trace ends at its start."""
+    start = Start.from_points([-1.0, 0.0], -1.0, [-0.9, 0.0], -0.9)
+    branch = FeedbackContinuator(p_range=(-1.0, 1.0), newton_fallback=fallback).trace(
+        CoarseTimestepper(UnreachableUnstableMode()), start)
+    if fallback:
+        assert branch.stop_reason == "p_range" and branch.points[-1].p > 0.99
+        for point in branch.points:
+            assert point.x == pytest.approx([point.p, 0.0], abs=1e-9) and not point.stable
+    else:
+        assert branch.stop_reason == "step_underflow" and len(branch.points) == 2

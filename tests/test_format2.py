@@ -123,7 +123,7 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "stall_krylov": 0,
+    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "stall_krylov": 0,
                                           "verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
@@ -203,7 +203,7 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
+    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
                                           "slow_finish": False, "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
@@ -233,7 +233,7 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
         ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 8)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "slow_retry_chord": False,
+    assert record(feedback, 8)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "slow_retry_chord": False,
                                                          "slow_finish": False,
                                                          "verify_points": False,
                                                          "turn_noise_chord": False, "slow_tolerance": 0.0,
@@ -259,7 +259,7 @@ def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 9)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
+    assert record(feedback, 9)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
                                                          "stall_krylov": 0}
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -282,9 +282,9 @@ def test_a_format_10_config_counts_a_noisy_folds_whole_change() -> None:
                                        "params": {"denoised_change": True}}]}
     assert record(chosen, 10)["detectors"][0]["params"] == {"refute_unlocated": False,
                                                              "denoised_change": True}
-    assert record(config, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False}
+    assert record(config, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False}
     own = {**config, "continuator_params": {"turn_noise_chord": True}}
-    assert record(own, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": True}
+    assert record(own, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": True}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -300,6 +300,7 @@ def test_a_format_11_feedback_config_designs_as_it_did() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "feedback", "continuator_params": {"commensurate": True}}
     assert record(config, 11)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "commensurate": True,
+                                                        "newton_fallback": False,
                                                         "must_move_fallback": False,
                                                         "slow_first_step": False}
     blocks = {TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace",

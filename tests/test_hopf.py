@@ -306,3 +306,86 @@ def test_a_crossing_is_judged_by_the_points_own_linearizations(relinearize):
     nowhere = _Relinearizing((_noisy(at(-0.5)), outside), own={-0.3: _noisy(at(-0.3))})
     assert len(HopfDetector(relinearize=relinearize, refinements=0).detect(nowhere)) == (
         0 if relinearize else 1)
+
+
+class BrusselatorChain:
+    """The Brusselator u' = a - (b + 1) u + u^2 v + Du u'', v' = b u - u^2 v + Dv v'' on N
+    cells with no-flux ends (m = 2N: the slow subspace), by classical RK4: its uniform state
+    (a, b / a) loses stability to the uniform oscillation at b = 1 + a^2 (frequency a), and
+    to a Turing mode at :meth:`turing`, neither of which p, acting on every cell alike, can
+    hold once it is unstable (spatial modes, and the oscillation beside them)."""
+
+    a, Du, Dv, cells = 1.0, 0.01, 0.02, 32
+    parameter = "b"
+    parameter_bounds = (0.0, 10.0)
+    parameter_default = 1.0
+    horizon = 0.5
+    stochastic = False
+    realizations = 1
+
+    @property
+    def coarse_names(self) -> tuple[str, ...]:
+        return (*(f"u{i}" for i in range(self.cells)), *(f"v{i}" for i in range(self.cells)))
+
+    @property
+    def coarse_bounds(self) -> tuple[tuple[float, float], ...]:
+        return ((0.0, 20.0),) * (2 * self.cells)
+
+    def lift(self, x, p, rng):
+        return np.array(x, dtype=float)
+
+    def restrict(self, state):
+        return state
+
+    def _rate(self, y: np.ndarray, b: float) -> np.ndarray:
+        u, v = y[:self.cells], y[self.cells:]
+        padded = np.pad(y.reshape(2, -1), ((0, 0), (1, 1)), mode="edge")
+        lap = (padded[:, 2:] - 2 * padded[:, 1:-1] + padded[:, :-2]) * self.cells**2
+        return np.concatenate([self.a - (b + 1) * u + u * u * v + self.Du * lap[0],
+                               b * u - u * u * v + self.Dv * lap[1]])
+
+    def evolve(self, state, p, horizon, rng):
+        y, steps = np.array(state, dtype=float), 50
+        h = horizon / steps
+        for _ in range(steps):
+            k1 = self._rate(y, p)
+            k2 = self._rate(y + h / 2 * k1, p)
+            k3 = self._rate(y + h / 2 * k2, p)
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + self._rate(y + h * k3, p))
+        return y
+
+    def turing(self) -> float:
+        """The least b at which det(J - lambda_n D) of a cosine mode n >= 1 of the cells'
+        Laplacian (eigenvalue -lambda_n) vanishes: a real eigenvalue crosses 0."""
+        from scipy.optimize import brentq
+
+        def det(b: float, n: int) -> float:
+            lam = (2 - 2 * math.cos(n * math.pi / self.cells)) * self.cells**2
+            return ((b - 1 - self.Du * lam) * (-self.a**2 - self.Dv * lam)
+                    + b * self.a**2)
+
+        grid = np.linspace(1.0, 5.0, 401)
+        return min(brentq(det, lo, hi, args=(n,)) for n in range(1, self.cells)
+                   for lo, hi in zip(grid[:-1], grid[1:], strict=True)
+                   if det(lo, n) * det(hi, n) < 0)
+
+
+@pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
+def test_a_pde_beyond_its_hopf_and_turing_points_is_traced_with_defaults(continuator):
+    """64 variables, default options: the Hopf point at b = 2 with frequency 1 and the
+    Turing crossing, both located, and the trace runs on to the end of its window. Beyond
+    the Hopf point p has no authority over the modes that must move; ``feedback`` then finds
+    each point by Newton steps on its model (``newton_fallback``): before log format 13 it
+    stopped with ``step_underflow``, every design failing, its Hopf point unrefined at
+    2.14 +- 0.27."""
+    model = BrusselatorChain()
+    uniform = np.concatenate([np.full(model.cells, model.a), np.full(model.cells, 1 / model.a)])
+    branch = continuator(p_range=(1.0, 3.0)).trace(CoarseTimestepper(model),
+                                                   Start.at_parameter(1.0, uniform))
+    assert branch.stop_reason == "p_range"
+    hopf = [s for s in branch.special_points if s.kind == "hopf"]
+    assert len(hopf) == 1 and hopf[0].p == pytest.approx(1 + model.a**2, rel=1e-5)
+    assert hopf[0].frequency == pytest.approx(model.a, rel=1e-5)
+    crossing = [s for s in branch.special_points if s.kind == "multiplier-crossing"]
+    assert len(crossing) == 1
+    assert abs(crossing[0].p - model.turing()) <= max(crossing[0].p_stderr, 1e-6)

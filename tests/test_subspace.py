@@ -586,7 +586,8 @@ def test_a_feedback_trace_over_unlike_scales_finds_both_folds(commensurate: bool
     """Fast coordinates on a scale 1e-4 of the fold variable: with the default
     (``commensurate``) the feedback trace runs through both folds to 1e-8, as at equal scales;
     before log format 12, every design at the first arc found the parameter without
-    authority and the trace stopped after its start."""
+    authority and the trace stopped after its start (Newton steps in place of the loop,
+    ``newton_fallback``, off here: this is about the loop's design)."""
 
     class Plugin:
         @coarseframe.hookimpl
@@ -596,7 +597,8 @@ def test_a_feedback_trace_over_unlike_scales_finds_both_folds(commensurate: bool
     model = ScaledSlowFast()
     config = TraceConfig(model="scaled-slow-fast", continuator="feedback",
                          continuator_params={"p_range": (-0.8, 0.8),
-                                             "commensurate": commensurate},
+                                             "commensurate": commensurate,
+                                             "newton_fallback": False},
                          start=_start(model), seed=1)
     branch = run_trace(config, registry=Registry(make_plugin_manager(plugins=[Plugin()])))
     if not commensurate:

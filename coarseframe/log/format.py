@@ -51,7 +51,9 @@ commensurate slow coordinates (``commensurate``) and a failed design is redone o
 (``must_move_fallback``), its first iterate has the Newton-Picard step (``slow_first_step``), and a warm slow basis
 grows by its unconverged pairs' residual directions (``expand``); 13: an exact fold that no
 extra point can reach refutes the newest point, retried by a shorter step
-(``refute_unlocated``), a step over a pair of folds is refused (``refuse_hairpins``), and
+(``refute_unlocated``), a step over a pair of folds is refused (``refuse_hairpins``), the
+jump test judges an exact point's side of 1 only clear of it (``jump_margin``), a
+``feedback`` arc without a design is corrected by Newton steps (``newton_fallback``), and
 the detectors run before a point is accepted (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

@@ -8,7 +8,10 @@ with an error bar where the jump left it. An exact trace's step whose cubic Herm
 turns twice in p is refused and retried shorter (``refuse_hairpins``): it passed over a pair
 of folds, which went unreported. The jump test counts an exact point's side of 1 only where
 its real multipliers lie farther than ``jump_margin`` (1e-5) from 1; before, every side
-counted, and along a flat fold the points' own errors read as jumps. The detectors now run before a point is accepted,
+counted, and along a flat fold the points' own errors read as jumps. A ``feedback`` arc of
+an exact model whose design fails because the parameter has no authority over a mode that
+must move is corrected by Newton steps on the same model (``newton_fallback``); before, the
+step was rejected. The detectors now run before a point is accepted,
 so a log holds a point's record after its detectors' coarse steps (no translation: records
 are read by topic, and a replay recomputes the order).
 
@@ -312,17 +315,23 @@ _FORMAT_12_FOLD = {"refute_unlocated": False}
 """Fold detector option added with format 13, at the value that redoes what format 12 did."""
 
 _FORMAT_12_CONTINUATION = {"refuse_hairpins": False, "jump_margin": 0.0}
-"""Continuation option added with format 13, likewise."""
+"""Continuation options added with format 13, likewise."""
+
+_FORMAT_12_FEEDBACK = {"newton_fallback": False}
+"""``feedback`` option added with format 13, likewise."""
 
 
 def _format_12(data: Any) -> Any:
     """A config of format 12 or older reported an exact fold its extra points could not
-    reach as located, with an error bar, accepted a step over a pair of folds and judged
-    every exact point's side of 1 in the jump test: its continuator and its fold detector
-    say so (their own settings stay)."""
+    reach as located, with an error bar, accepted a step over a pair of folds, judged
+    every exact point's side of 1 in the jump test and (``feedback``) rejected a step whose
+    design failed for want of authority: its continuator and its fold detector say so
+    (their own settings stay)."""
     if not _arclength_config(data):
         return data
-    return {**data, "continuator_params": {**_FORMAT_12_CONTINUATION,
+    options = {**_FORMAT_12_CONTINUATION,
+               **(_FORMAT_12_FEEDBACK if data.get("continuator") == "feedback" else {})}
+    return {**data, "continuator_params": {**options,
                                            **(data.get("continuator_params") or {})},
             "detectors": _detectors_with(data, {"fold": _FORMAT_12_FOLD})}
 
