@@ -173,3 +173,27 @@ def point_tangent(point: BranchPoint, scaling: Scaling, along: Vector) -> Vector
         return None
     direction /= np.linalg.norm(direction)
     return direction if direction @ along >= 0 else -direction
+
+
+CLOSING = 0.25
+"""How near (a fraction of the newest chord's length) the newest chord must pass to the first
+point for the branch to have closed (:func:`returns_to_start`)."""
+
+
+def returns_to_start(points: Sequence[BranchPoint], scaling: Scaling) -> bool:
+    """Whether the branch has closed on itself: its newest chord passes within
+    :data:`CLOSING` of its length over the first point, heading the way the branch left it
+    (an isola; a branch is the solution of an ODE in its arclength, so once back at a point
+    with the same heading it repeats). Needs four points."""
+    if len(points) < 4:
+        return False
+    start, second, before, newest = (scaling.to_scaled(stacked(pt)) for pt in
+                                     (points[0], points[1], points[-2], points[-1]))
+    chord = newest - before
+    length = float(np.linalg.norm(chord))
+    if length == 0 or float((second - start) @ chord) <= 0:
+        return False
+    along = float((start - before) @ chord) / length**2
+    if not 0.0 <= along <= 1.0:
+        return False
+    return float(np.linalg.norm(before + along * chord - start)) <= CLOSING * length

@@ -26,7 +26,14 @@ import attrs
 import numpy as np
 from numpy.typing import ArrayLike
 
-from coarseframe.arc import Arc, Scaling, point_tangent, stacked, stacked_stderr
+from coarseframe.arc import (
+    Arc,
+    Scaling,
+    point_tangent,
+    returns_to_start,
+    stacked,
+    stacked_stderr,
+)
 from coarseframe.coarse import CoarseTimestepper, Work
 from coarseframe.correct import (
     Correction,
@@ -196,6 +203,10 @@ class ContinuationConfig:
         "accurate to the estimator's tolerance (1e-5), and along a flat fold, where |1 - mu| "
         "is about that, the points' tiny turns of p are their own error (0: every side "
         "counts, as before log format 13)"))
+    stop_closed: bool = switch(True, doc=(
+        "the trace stops, reason closed, once a step passes back over its first point "
+        "heading the way the branch left it: the branch is closed (an isola), and going on "
+        "would trace it again (false: on until another stop, as before log format 13)"))
     refuse_hairpins: bool = switch(True, doc=(
         "deterministic models: a point is refused, and a shorter step tried, where the "
         "cubic Hermite curve through it and the last point (with their tangents) turns "
@@ -716,6 +727,11 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             if not lo <= point.p <= hi:  # the predictor stayed inside, the loop settled past
                 reason, message = "p_range", (f"{phi.model.parameter} = {point.p:.6g} settled "
                                               f"beyond the end of p_range [{lo}, {hi}]")
+                break
+            if config.stop_closed and returns_to_start(points, scaling):
+                reason, message = "closed", (f"{STOP_REASONS['closed']}: the last step passed "
+                                             f"over it, at {phi.model.parameter} = "
+                                             f"{points[0].p:.6g}")
                 break
             step = _next_step(step, turn, config)
             rejected, retry_from = False, None

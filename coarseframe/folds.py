@@ -394,7 +394,8 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
                 draws: int = DRAWS, two_sided: bool = False,
                 bracket: tuple[BranchPoint, BranchPoint] | None = None,
                 by_points: bool = False, precision: float = 0.0,
-                tangent_retry: bool = False, denoised_change: bool = False
+                tangent_retry: bool = False, denoised_change: bool = False,
+                unrefined_reach: bool = False
                 ) -> tuple[SpecialPoint, tuple[BranchPoint, BranchPoint]]:
     """Shrink the ``bracket`` around ``fold`` (default: the last two points): solve for the
     branch point on the hyperplane through the interpolated fold (across the bracket's
@@ -405,6 +406,9 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     combines the noise with the last change of the location (the interpolation error); with
     ``denoised_change``, with the part of that change its own noise does not explain
     (:func:`_bias`): on a noisy branch the change is mostly noise, already in the stderr.
+    Where no extra point was found, with ``unrefined_reach``, the stderr holds the fold's
+    distance in p from the nearer end of the bracket: how far the interpolation reached
+    beyond the points, unchecked.
 
     With ``two_sided``, after the same end of the bracket has been replaced twice in a row
     (the far end stays, and the interpolation converges only linearly towards it), the next
@@ -455,6 +459,8 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
     bracketed = functools.partial(_turn, scaling=scaling)
     denoise = denoised_change and _noisy(around)
     interpolation = 0.0 if change == math.inf else change
+    if change == math.inf and unrefined_reach:
+        interpolation = min(abs(fold.p - left.p), abs(fold.p - right.p))
     if denoise and change != math.inf:
         interpolation = _bias(change, _difference_noise(
             previous, (left, right), bracketed, bracketed, scaling, draws))
@@ -608,6 +614,11 @@ class FoldDetector:
         "themselves before it is located, pooled with the linearization they carry where "
         "the two agree (a noisy point's is made at its predictor, which its corrector may "
         "have left far behind; false: located with those)"))
+    unrefined_reach: bool = switch(True, doc=(
+        "a fold that no extra point refined (the simulator failed, or the corrector found "
+        "none) has in its error bar its distance in p from the nearer end of its bracket, "
+        "how far the interpolation reached unchecked (false: the noise alone, none for an "
+        "exact model, as before log format 13)"))
     refute_unlocated: bool = switch(True, doc=(
         "deterministic models: where a fold (or a multiplier crossing) between the last two "
         "points is not located to precision, or no extra point was found, and none landed "
@@ -659,7 +670,7 @@ class FoldDetector:
                                     bracket, self.refine_by_points and not exact,
                                     self.precision if exact else 0.0,
                                     self.tangent_retry and exact,
-                                    self.denoised_change and not exact)
+                                    self.denoised_change and not exact, self.unrefined_reach)
         self._judge(context, fold, bracket, exact)
         return [fold]
 

@@ -521,6 +521,7 @@ STOP_REASONS: Mapping[str, str] = {
     "special_point": "a special point of a kind in stop_on was found",
     "budget": "the trace spent its realization_budget",
     "vanished": "the special points followed were found no more (past a cusp, or lost)",
+    "closed": "the branch closed on itself (it came back to its first point)",
 }
 """The closed set of reasons a trace stops for."""
 

@@ -11,6 +11,9 @@ from coarseframe.arc import Arc, Scaling, point_tangent, tangent
 from coarseframe.results import BranchPoint
 
 
+UNIT = Scaling(np.ones(2))
+
+
 def point(x: float, p: float, stderr: float = 0.0) -> BranchPoint:
     return BranchPoint(x=[x], x_stderr=[stderr], p=p, p_stderr=stderr,
                        eigenvalues=np.empty((0, 2)), stable=True, coarse_steps=1)
@@ -100,3 +103,22 @@ def test_tangent_is_the_null_vector_oriented_along_the_branch() -> None:
         oriented = point_tangent(at, Scaling(np.ones(2)), along)
         assert oriented @ along > 0
     assert point_tangent(point(0.5, 1.0), Scaling(np.ones(2)), np.ones(2)) is None
+
+
+def test_a_branch_that_came_back_over_its_first_point_has_closed() -> None:
+    """Points round the unit circle (x, p) = (cos t, sin t): the chord that passes back over
+    the first point, heading the way the branch left it, closes the branch; one that ends
+    short of it does not, nor one that passes it heading the other way, nor one that passes
+    a long way off."""
+    from coarseframe.arc import returns_to_start
+
+    def around(*angles: float) -> list[BranchPoint]:
+        return [point(math.cos(t), math.sin(t)) for t in angles]
+
+    lap = [0.0, 0.3, *np.linspace(0.8, 5.9, 8)]
+    assert returns_to_start(around(*lap, 2 * math.pi + 0.2), UNIT)
+    assert not returns_to_start(around(*lap, 6.2), UNIT)
+    assert not returns_to_start(around(0.0, 0.3, 0.8, 0.5, 0.1, -0.2), UNIT)  # retraced
+    assert not returns_to_start(around(*lap, 2 * math.pi + 0.2)[:3], UNIT)
+    far = [*around(*lap), point(1.5, -0.1), point(1.5, 0.2)]
+    assert not returns_to_start(far, UNIT)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import attrs
 import numpy as np
@@ -669,3 +670,45 @@ def test_a_point_the_parameter_cannot_stabilize_is_found_by_newton(fallback):
             assert point.x == pytest.approx([point.p, 0.0], abs=1e-9) and not point.stable
     else:
         assert branch.stop_reason == "step_underflow" and len(branch.points) == 2
+
+
+class Isola:
+    """The map x -> x + (1 - x^2 - p^2) / (5 (1 + x^2)): its fixed points are the circle
+    x^2 + p^2 = 1, a closed branch with folds at p = +-1, stable where x > 0 (multiplier
+    1 - 2x / (5 (1 + x^2))); kept within its coarse bounds far from the circle."""
+
+    coarse_names = ("x",)
+    coarse_bounds = ((-4.0, 4.0),)
+    parameter = "p"
+    parameter_bounds = (-3.0, 3.0)
+    parameter_default = 0.0
+    horizon = 1.0
+    stochastic = False
+    realizations = 1
+
+    def lift(self, x, p, rng):
+        return np.array(x, dtype=float)
+
+    def evolve(self, state, p, horizon, rng):
+        return np.clip(state + (1 - state**2 - p**2) / (5 * (1 + state**2)), -4.0, 4.0)
+
+    def restrict(self, state):
+        return state
+
+
+@pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
+def test_a_closed_branch_is_traced_once_round(continuator):
+    """From (1, 0) on the isola: once round, both folds once each (exact), and the trace
+    stops, reason closed, when a step passes back over its first point (``stop_closed``);
+    without it the trace goes round again and reports each fold anew."""
+    start = Start.from_points([1.0], 0.0, [math.sqrt(0.99)], 0.1)
+    for closing in (True, False):
+        branch = continuator(p_range=(-2.0, 2.0), stop_closed=closing, max_points=60).trace(
+            CoarseTimestepper(Isola()), start)
+        for point in branch.points:
+            assert point.x[0] ** 2 + point.p**2 == pytest.approx(1.0, abs=1e-9)
+        if closing:
+            assert branch.stop_reason == "closed"
+            assert sorted(f.p for f in branch.folds) == pytest.approx([-1.0, 1.0], abs=1e-9)
+        else:
+            assert branch.stop_reason == "max_points" and len(branch.folds) > 2

@@ -402,6 +402,27 @@ def test_an_extra_point_the_chord_misses_is_solved_along_the_tangent(retry: bool
         assert len(arcs) == 1 and abs(fold.p - P0) > 1e-6
 
 
+@pytest.mark.parametrize("reach", [True, False])
+def test_an_unrefined_exact_folds_error_bar_holds_the_interpolations_reach(reach: bool) -> None:
+    """Where the simulator fails at the first extra point, an exact fold stays where the
+    Hermite interpolation put it, beyond the bracket's points: its error bar holds that
+    distance in p from the nearer end (``unrefined_reach``), not 0 (an exact model's noise);
+    the failure refutes nothing (no extra point could be found)."""
+    from coarseframe.detect import DetectionContext
+    from coarseframe.errors import SimulatorError
+    from coarseframe.folds import FoldDetector
+
+    def solve(arc: Arc) -> BranchPoint | None:
+        raise SimulatorError("the simulator blew up")
+
+    points = tuple(on_parabola(x) for x in (X0 - 0.6, X0 - 0.2, X0 + 0.5))
+    context = DetectionContext(None, points, UNIT, 1e-12, solve)
+    (fold,) = FoldDetector(unrefined_reach=reach).detect(context)
+    assert context.failure is not None and context.refuted is None
+    nearer = min(abs(fold.p - pt.p) for pt in points[-2:])
+    assert fold.p_stderr == (pytest.approx(nearer) if reach else 0.0) and nearer > 0
+
+
 def on_cubic(x: float, a: float) -> BranchPoint:
     """The branch point of p = x^3 - a x at x, with the A and B whose tangent is its slope
     (dp/dx = -(A - 1)/B with B = 1): folds at x = +-sqrt(a / 3) where a > 0."""

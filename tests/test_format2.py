@@ -59,7 +59,7 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     (``missed_turns``); a format-2 run did not, and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
-    assert config.detectors[0].params == {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "two_sided": False, "missed_turns": False,
+    assert config.detectors[0].params == {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "two_sided": False, "missed_turns": False,
                                           "parity": False, "refine_by_points": False, "relinearize": False}
 
 
@@ -74,14 +74,14 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
-        ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
-        "refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
+        "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -97,9 +97,9 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
+    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
                                           "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
@@ -123,12 +123,12 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "stall_krylov": 0,
+    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "stall_krylov": 0,
                                           "verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -148,9 +148,10 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0,
+                                          "stop_closed": False,
                                           **config["continuator_params"], "krylov": 3,
                                           "verify_points": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
                                           "refresh_diverged": True, "slow_retry_chord": False}
@@ -202,13 +203,14 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
+    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
                                           "slow_finish": False, "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
     assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True,
                                                            "refute_unlocated": False,
+                                                           "unrefined_reach": False,
                                                            "denoised_change": False, "precision": 0.0,
                                                            "tangent_retry": False}
     assert record(config, FORMAT_VERSION) == config
@@ -227,13 +229,13 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "newton", "continuator_params": {"krylov": 4}}
-    assert record(config, 8)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, 
+    assert record(config, 8)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, 
         "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False,
         "turn_noise_chord": False, "slow_tolerance": 0.0}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 8)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "slow_retry_chord": False,
+    assert record(feedback, 8)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "slow_retry_chord": False,
                                                          "slow_finish": False,
                                                          "verify_points": False,
                                                          "turn_noise_chord": False, "slow_tolerance": 0.0,
@@ -255,11 +257,11 @@ def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "newton", "continuator_params": {"slow_tolerance": 1e-6}}
     read = record(config, 9)
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "turn_noise_chord": False, "slow_tolerance": 1e-6}
+    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 1e-6}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {})]
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 9)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
+    assert record(feedback, 9)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
                                                          "stall_krylov": 0}
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -277,14 +279,15 @@ def test_a_format_10_config_counts_a_noisy_folds_whole_change() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {}}
     assert [(d["name"], d["params"]) for d in record(config, 10)["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "denoised_change": False}), ("hopf", {})]
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False}), ("hopf", {})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"denoised_change": True}}]}
     assert record(chosen, 10)["detectors"][0]["params"] == {"refute_unlocated": False,
+                                                             "unrefined_reach": False,
                                                              "denoised_change": True}
-    assert record(config, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False}
+    assert record(config, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False}
     own = {**config, "continuator_params": {"turn_noise_chord": True}}
-    assert record(own, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": True}
+    assert record(own, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": True}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -299,7 +302,7 @@ def test_a_format_11_feedback_config_designs_as_it_did() -> None:
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "feedback", "continuator_params": {"commensurate": True}}
-    assert record(config, 11)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "commensurate": True,
+    assert record(config, 11)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "commensurate": True,
                                                         "newton_fallback": False,
                                                         "must_move_fallback": False,
                                                         "slow_first_step": False}
@@ -309,7 +312,8 @@ def test_a_format_11_feedback_config_designs_as_it_did() -> None:
     newton = {**config, "continuator": "newton", "continuator_params": {}}
     assert record(newton, 11)["estimator"] == blocks
     assert record(newton, 11)["continuator_params"] == {"refuse_hairpins": False,
-                                                         "jump_margin": 0.0}
+                                                         "jump_margin": 0.0,
+                                                         "stop_closed": False}
     chosen = {**newton, "estimator": {**blocks, "params": {"expand": True}}}
     assert record(chosen, 11)["estimator"] == chosen["estimator"]
     assert record(config, FORMAT_VERSION) == config
@@ -318,20 +322,25 @@ def test_a_format_11_feedback_config_designs_as_it_did() -> None:
 def test_a_format_12_config_reports_an_unreachable_fold_as_located() -> None:
     """Format 13 refutes the newest point of an exact trace where no extra point reaches its
     side of a fold (``refute_unlocated``), refuses a step over a pair of folds
-    (``refuse_hairpins``) and lets the jump test judge an exact point's side of 1 only clear
-    of it (``jump_margin``): a format-12 config's fold detector (named where it chose none)
-    and continuator do none of these; their own settings stay, today's are left alone."""
+    (``refuse_hairpins``), lets the jump test judge an exact point's side of 1 only clear
+    of it (``jump_margin``), gives an unrefined fold its interpolation's reach as error
+    (``unrefined_reach``) and stops once the branch closes (``stop_closed``): a format-12
+    config's fold detector (named where it chose none) and continuator do none of these;
+    their own settings stay, today's are left alone."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-chain-ode",
               "continuator": "newton", "continuator_params": {}}
     assert [(d["name"], d["params"]) for d in record(config, 12)["detectors"]] == [
-        ("fold", {"refute_unlocated": False}), ("hopf", {})]
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False}), ("hopf", {})]
     assert record(config, 12)["continuator_params"] == {"refuse_hairpins": False,
-                                                         "jump_margin": 0.0}
-    chosen = {**config, "continuator_params": {"refuse_hairpins": True, "jump_margin": 1e-6},
+                                                         "jump_margin": 0.0,
+                                                         "stop_closed": False}
+    chosen = {**config, "continuator_params": {"refuse_hairpins": True, "jump_margin": 1e-6,
+                                               "stop_closed": True},
               "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
-                             "params": {"refute_unlocated": True}}]}
+                             "params": {"refute_unlocated": True,
+                                        "unrefined_reach": True}}]}
     assert record(chosen, 12) == chosen
     assert record(config, FORMAT_VERSION) == config

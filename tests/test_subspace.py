@@ -352,14 +352,14 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     old = serialize.from_jsonable(data)
     assert old.estimator.name == "slow-subspace" and old.estimator.params == {
         "expand": False, "trim": False, "max_step": 0.0}
-    assert old.continuator_params == {"refuse_hairpins": False, "jump_margin": 0.0, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False,
+    assert old.continuator_params == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False,
                                       "slow_chord": False, "krylov": 0,
                                       "retry_along_tangent": False, "refuse_jumps": False,
                                       "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
         "refresh_diverged": True, "slow_retry_chord": False}
     assert [(d.name, d.params) for d in old.detectors] == [
-        ("fold", {"refute_unlocated": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]

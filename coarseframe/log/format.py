@@ -53,8 +53,9 @@ grows by its unconverged pairs' residual directions (``expand``); 13: an exact f
 extra point can reach refutes the newest point, retried by a shorter step
 (``refute_unlocated``), a step over a pair of folds is refused (``refuse_hairpins``), the
 jump test judges an exact point's side of 1 only clear of it (``jump_margin``), a
-``feedback`` arc without a design is corrected by Newton steps (``newton_fallback``), and
-the detectors run before a point is accepted (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+``feedback`` arc without a design is corrected by Newton steps (``newton_fallback``), an
+unrefined fold's error bar holds its interpolation's reach (``unrefined_reach``), a closed
+branch stops the trace (``stop_closed``, stop reason ``closed``), and the detectors run before a point is accepted (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -11,7 +11,10 @@ its real multipliers lie farther than ``jump_margin`` (1e-5) from 1; before, eve
 counted, and along a flat fold the points' own errors read as jumps. A ``feedback`` arc of
 an exact model whose design fails because the parameter has no authority over a mode that
 must move is corrected by Newton steps on the same model (``newton_fallback``); before, the
-step was rejected. The detectors now run before a point is accepted,
+step was rejected. A fold no extra point refined has its interpolation's reach beyond its
+bracket in its error bar (``unrefined_reach``; before, an exact one had none). A trace
+whose step passes back over its first point stops, reason ``closed`` (``stop_closed``:
+the branch is an isola; before, it went round again). The detectors now run before a point is accepted,
 so a log holds a point's record after its detectors' coarse steps (no translation: records
 are read by topic, and a replay recomputes the order).
 
@@ -311,10 +314,10 @@ def _format_11(data: Any) -> Any:
                                            **(data.get("continuator_params") or {})}}
 
 
-_FORMAT_12_FOLD = {"refute_unlocated": False}
-"""Fold detector option added with format 13, at the value that redoes what format 12 did."""
+_FORMAT_12_FOLD = {"refute_unlocated": False, "unrefined_reach": False}
+"""Fold detector options added with format 13, at the values that redo what format 12 did."""
 
-_FORMAT_12_CONTINUATION = {"refuse_hairpins": False, "jump_margin": 0.0}
+_FORMAT_12_CONTINUATION = {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False}
 """Continuation options added with format 13, likewise."""
 
 _FORMAT_12_FEEDBACK = {"newton_fallback": False}
