@@ -629,17 +629,11 @@ def test_at_the_smallest_step_a_refuted_point_is_kept(ode):
     assert len(branch.special_points) == 3
 
 
-class UnreachableUnstableMode:
-    """x' = p - x beside y' = y / 2, exactly: the branch (p, 0) at every p, its y mode
-    unstable (multiplier e^(T/2)) and out of p's reach (dPhi/dp has no y part), as a
-    uniformly actuated PDE's spatial modes are."""
+class ExactMap:
+    """A deterministic timestepper whose microscopic state is the coarse one (subclasses
+    give the map, ``evolve``, and the coarse variables)."""
 
-    coarse_names = ("x", "y")
-    coarse_bounds = ((-10.0, 10.0), (-10.0, 10.0))
     parameter = "p"
-    parameter_bounds = (-5.0, 5.0)
-    parameter_default = -1.0
-    trace_range = (-1.0, 1.0)
     horizon = 0.5
     stochastic = False
     realizations = 1
@@ -647,12 +641,23 @@ class UnreachableUnstableMode:
     def lift(self, x, p, rng):
         return np.array(x, dtype=float)
 
+    def restrict(self, state):
+        return state
+
+
+class UnreachableUnstableMode(ExactMap):
+    """x' = p - x beside y' = y / 2, exactly: the branch (p, 0) at every p, its y mode
+    unstable (multiplier e^(T/2)) and out of p's reach (dPhi/dp has no y part), as a
+    uniformly actuated PDE's spatial modes are."""
+
+    coarse_names = ("x", "y")
+    coarse_bounds = ((-10.0, 10.0), (-10.0, 10.0))
+    parameter_bounds = (-5.0, 5.0)
+    parameter_default = -1.0
+
     def evolve(self, state, p, horizon, rng):
         x, y = state
         return np.array([p + (x - p) * np.exp(-horizon), y * np.exp(horizon / 2)])
-
-    def restrict(self, state):
-        return state
 
 
 @pytest.mark.parametrize("fallback", [True, False])
@@ -672,28 +677,18 @@ def test_a_point_the_parameter_cannot_stabilize_is_found_by_newton(fallback):
         assert branch.stop_reason == "step_underflow" and len(branch.points) == 2
 
 
-class Isola:
+class Isola(ExactMap):
     """The map x -> x + (1 - x^2 - p^2) / (5 (1 + x^2)): its fixed points are the circle
     x^2 + p^2 = 1, a closed branch with folds at p = +-1, stable where x > 0 (multiplier
     1 - 2x / (5 (1 + x^2))); kept within its coarse bounds far from the circle."""
 
     coarse_names = ("x",)
     coarse_bounds = ((-4.0, 4.0),)
-    parameter = "p"
     parameter_bounds = (-3.0, 3.0)
     parameter_default = 0.0
-    horizon = 1.0
-    stochastic = False
-    realizations = 1
-
-    def lift(self, x, p, rng):
-        return np.array(x, dtype=float)
 
     def evolve(self, state, p, horizon, rng):
         return np.clip(state + (1 - state**2 - p**2) / (5 * (1 + state**2)), -4.0, 4.0)
-
-    def restrict(self, state):
-        return state
 
 
 @pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
