@@ -5,6 +5,7 @@ from __future__ import annotations
 from coarseframe.continuators import FeedbackContinuator, NewtonContinuator
 from coarseframe.design import DiscreteLQR, PolePlacement
 from coarseframe.folds import FoldDetector
+from coarseframe.flip import FlipDetector
 from coarseframe.hopf import HopfDetector
 from coarseframe.hookspecs import hookimpl
 from coarseframe.jacobian import FiniteDifference, Regression, Stability
@@ -29,9 +30,9 @@ def coarseframe_estimators() -> dict[str, type]:
 
 @hookimpl
 def coarseframe_detectors() -> dict[str, type]:
-    """Turning points in the parameter ("fold") and complex pairs of multipliers crossing the
-    unit circle ("hopf")."""
-    return {"fold": FoldDetector, "hopf": HopfDetector}
+    """Turning points in the parameter ("fold"), complex pairs of multipliers crossing the
+    unit circle ("hopf") and real ones crossing -1 ("flip")."""
+    return {"fold": FoldDetector, "hopf": HopfDetector, "flip": FlipDetector}
 
 
 @hookimpl

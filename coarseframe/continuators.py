@@ -30,6 +30,7 @@ from coarseframe.design import DiscreteLQR, PolePlacement, _check_poles, _to_pol
 from coarseframe.errors import InputError
 from coarseframe.feedback import FeedbackCorrector
 from coarseframe.folds import FoldDetector
+from coarseframe.flip import FlipDetector
 from coarseframe.hopf import HopfDetector
 from coarseframe.newton import NewtonCorrector
 from coarseframe.observe import Broadcast, Observer
@@ -212,8 +213,9 @@ class ArclengthContinuator(ContinuationConfig):
             "finite differences up to m = 16, the matrix-free slow subspace above)",
         accepted="an estimator with linearize() (registry name or object)")
     detectors: tuple[Detector, ...] = component_field(
-        "detector", lambda: (FoldDetector(), HopfDetector()), many=True,
-        doc="detectors of special points, run after every accepted point",
+        "detector", lambda: (FoldDetector(), HopfDetector(), FlipDetector()), many=True,
+        doc="detectors of special points, run at every corrected point before it is "
+            "accepted",
         accepted="detectors (registry names, comma-separated, or objects)")
 
     kind = ""

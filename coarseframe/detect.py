@@ -103,3 +103,27 @@ class DetectionContext:
         except SimulatorError as exc:
             self.failure = exc
             return None
+
+
+def narrowed(bracket: tuple[BranchPoint, BranchPoint], inner: BranchPoint,
+             crosses: Callable[[BranchPoint, BranchPoint], bool], weights: list[float],
+             kept: int, illinois: bool = True
+             ) -> tuple[tuple[BranchPoint, BranchPoint], list[float], int] | None:
+    """One regula-falsi step of a detector's bracket: the half of it (left end to ``inner``,
+    or ``inner`` to the right end) that ``crosses`` says the special point lies in, with the
+    ends' interpolation weights and which end was kept (0 left, 1 right); None where
+    neither half holds it. With ``illinois``, an end kept twice in a row has its weight
+    halved, so that the bracket closes from both sides."""
+    left, right = bracket
+    if crosses(left, inner):
+        bracket, end = (left, inner), 0
+    elif crosses(inner, right):
+        bracket, end = (inner, right), 1
+    else:
+        return None
+    if not illinois:
+        return bracket, weights, kept
+    halved = weights[end] / 2 if end == kept else 1.0
+    weights = [1.0, 1.0]
+    weights[end] = halved
+    return bracket, weights, end

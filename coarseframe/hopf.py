@@ -44,6 +44,7 @@ set by the noise) is in no standard error here, as in none of A's.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import attrs
@@ -51,7 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.arc import stacked
-from coarseframe.detect import DetectionContext
+from coarseframe.detect import DetectionContext, narrowed
 from coarseframe.errors import InputError
 from coarseframe.jacobian import eigen_sensitivities
 from coarseframe.params import bounded, switch
@@ -482,18 +483,12 @@ class HopfDetector:
                                           rough=True)
             if inner is None:
                 break
-            if crosses_circle(left, inner, self.counted, real_pairs=self.real_pairs,
-                              continued=self.continued):
-                right, end = inner, 0
-            elif crosses_circle(inner, right, self.counted, real_pairs=self.real_pairs,
-                                continued=self.continued):
-                left, end = inner, 1
-            else:
+            step = narrowed((left, right), inner, functools.partial(
+                crosses_circle, counted=self.counted, real_pairs=self.real_pairs,
+                continued=self.continued), weights, kept, self.illinois)
+            if step is None:
                 break
-            if self.illinois:  # ``end`` was kept: halve its weight if it was kept before
-                halved = weights[end] / 2 if end == kept else 1.0
-                weights, kept = [1.0, 1.0], end
-                weights[end] = halved
+            (left, right), weights, kept = step
             pairs = _pairs(left, right, real_pairs=self.real_pairs, continued=self.continued)
             moved, _ = _located(left, right, pairs)
             change = float(abs(moved[-1] - z[-1]))

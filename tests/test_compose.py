@@ -73,7 +73,7 @@ def test_options_of_a_default_detector_choose_it(tmp_path):
     refined, _ = trace_cli(tmp_path)
     rough, run_log = trace_cli(tmp_path, "--option", "fold.refinements=0")
     assert run_log.records("config")[0].detectors == (Choice("fold", {"refinements": 0}),
-                                                      Choice("hopf", {}))
+                                                      Choice("hopf", {}), Choice("flip", {}))
     errors = [abs(p - f) for p, f in zip(fold_ps(rough), ODE_FOLDS, strict=True)]
     assert max(errors) > 1e-6  # interpolation alone: refinement is what reaches 1e-9
     assert fold_ps(refined) == pytest.approx(ODE_FOLDS, rel=1e-9)
@@ -104,7 +104,7 @@ def test_plugins_options_lists_meaning_default_and_range(capsys):
     out = capsys.readouterr().out
     assert "continuator 'feedback'" in out
     assert "max_turn = 35.0  (0, 90]" in out and "largest angle (degrees)" in out
-    assert "estimator = 'slow-subspace'" in out and "detectors = ('fold', 'hopf')" in out
+    assert "estimator = 'slow-subspace'" in out and "detectors = ('fold', 'hopf', 'flip')" in out
     assert main(["plugins", "--options", "fold", "--json"]) == 0
     listed = {p["name"]: p for p in json.loads(capsys.readouterr().out)["detector"]}
     assert listed["refinements"]["default"] == "3" and listed["refinements"]["accepted"] == "[0, 50]"

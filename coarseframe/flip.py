@@ -1,0 +1,200 @@
+"""Period doublings: a real multiplier crossing -1 between two branch points.
+
+A fixed point of a map (a timestepper that is itself a discrete-time system, or an
+experiment sampled once per forcing period) loses its stability there to a 2-cycle. The
+time-T map of an ODE's flow has no lone real negative multiplier, so on such models this
+detector finds nothing and costs nothing. The crossing is seen by the sign of prod(1 + mu)
+over the real multipliers (the parity of those below -1, which the number of Ritz values of
+a slow-subspace point does not change), judged only where the real multiplier nearest -1
+lies beyond the noise from it, located by regula falsi (Illinois) on 1 + mu of that
+multiplier with extra points solved along the branch, and reported with a standard error: an
+exact model's last change of location (half the bracket where nothing refined it), a noisy
+one's from the two ends' multiplier errors carried through the interpolation and from how
+their position errors move the multiplier (linearizations either side of the crossing).
+"""
+
+from __future__ import annotations
+
+import math
+
+import attrs
+import numpy as np
+
+from coarseframe.arc import stacked, stacked_stderr
+from coarseframe.detect import DetectionContext, narrowed
+from coarseframe.errors import InputError
+from coarseframe.hopf import PROBE_SIGMAS
+from coarseframe.params import bounded, switch
+from coarseframe.results import BranchPoint, SpecialPoint
+
+KIND = "flip"
+Z_SIDE = 3.0
+"""Standard errors 1 + mu must be from 0 for a noisy point's side of -1 to count."""
+
+
+def _nearest(point: BranchPoint) -> tuple[float, float] | None:
+    """(1 + mu, its standard error) for the point's real multiplier nearest -1; None where it
+    has no real multiplier."""
+    mu = point.multipliers
+    if not mu.size:
+        return None
+    stderr = (point.eigenvalues_stderr[:, 0] if point.eigenvalues_stderr.shape[0] == mu.size
+              else np.zeros(mu.size))
+    real = np.abs(mu.imag) <= 1e-12 * np.maximum(1.0, np.abs(mu))
+    if not np.any(real):
+        return None
+    index = np.flatnonzero(real)[np.argmin(np.abs(mu.real[real] + 1))]
+    return float(mu.real[index] + 1), float(stderr[index])
+
+
+def side_of_minus_one(point: BranchPoint) -> int:
+    """The sign of prod(1 + mu) over the point's real multipliers, (-1)^(those below -1);
+    0 where it has none, or where the one nearest -1 lies within :data:`Z_SIDE` standard
+    errors of it."""
+    nearest = _nearest(point)
+    if nearest is None or abs(nearest[0]) <= Z_SIDE * nearest[1]:
+        return 0
+    mu = point.multipliers
+    real = mu.real[np.abs(mu.imag) <= 1e-12 * np.maximum(1.0, np.abs(mu))]
+    return int(np.sign(np.prod(1 + real)))
+
+
+def crosses_minus_one(first: BranchPoint, second: BranchPoint) -> bool:
+    """Whether a real multiplier crossed -1 between two points, beyond their noise."""
+    sides = side_of_minus_one(first), side_of_minus_one(second)
+    return 0 not in sides and sides[0] != sides[1]
+
+
+@attrs.frozen
+class FlipDetector:
+    """Period doublings: a real multiplier crossing -1, located by regula falsi on 1 + mu
+    with extra points (``refinements`` for noisy models, at most ``exact_refinements`` for
+    exact ones)."""
+
+    refinements: int = bounded(3, 0, 50, integer=True,
+                               doc="noisy models: extra points solved near each flip")
+    exact_refinements: int = bounded(12, 0, 50, integer=True,
+                                     doc="deterministic models: most extra points per flip")
+    precision: float = bounded(1e-8, 0.0, 1.0, doc=(
+        "deterministic models: refinement stops once the location moves by less than this "
+        "(relative; never below the continuation's tolerance)"))
+    relinearize: bool = switch(True, doc=(
+        "noisy models: the bracket's points are linearized again at themselves before the "
+        "crossing is judged and located (a noisy point carries the linearization made at "
+        "its predictor, whose multipliers may differ from the point's by many times their "
+        "noise; false: judged and located with those)"))
+    position_noise: bool = switch(True, doc=(
+        "noisy models: the standard error includes how the bracket's position errors move "
+        "the crossing, through its ends' p and, by linearizations either side of it along "
+        "the principal directions of those errors (2 (m + 1) of them), their 1 + mu (false: "
+        "the ends' p errors alone, which left the intervals 1.55 times too narrow on the "
+        "noisy logistic map, 80-85 % coverage at 2 sigma against 95 %: "
+        "benchmarks/flip_coverage.py)"))
+    illinois: bool = switch(True, doc=(
+        "an end of the bracket kept twice in a row has its 1 + mu halved in the next "
+        "interpolation, so that the bracket closes from both sides (false: plain regula "
+        "falsi)"))
+
+    def detect(self, context: DetectionContext) -> list[SpecialPoint]:
+        points = context.points
+        if len(points) < 2 or not crosses_minus_one(points[-2], points[-1]):
+            return []
+        left, right = points[-2:]
+        noisy = any(np.any(stacked_stderr(pt) > 0) or np.any(pt.A_stderr > 0)
+                    or np.any(pt.eigenvalues_stderr > 0) for pt in (left, right))
+        if noisy and self.relinearize:
+            left, right = (context.relinearized(pt) for pt in (left, right))
+            if not crosses_minus_one(left, right):
+                return []
+        budget = self.refinements if noisy else self.exact_refinements
+        outer = left, right  # the step's own bracket: 1 + mu's slope along it
+        weights, kept, change = [1.0, 1.0], -1, math.inf
+        fraction = _fraction(left, right, weights)
+        p = _at(left, right, fraction)[-1]
+        for _ in range(budget):
+            inner = context.solve_between(left, right, fraction, rough=True)
+            if inner is None or side_of_minus_one(inner) == 0:
+                break
+            step = narrowed((left, right), inner, crosses_minus_one, weights, kept,
+                            self.illinois)
+            if step is None:
+                break
+            (left, right), weights, kept = step
+            fraction = _fraction(left, right, weights)
+            moved = _at(left, right, _fraction(left, right, [1.0, 1.0]))[-1]
+            change, p = abs(moved - p), moved
+            if change <= max(context.tolerance, self.precision) * (1.0 + abs(p)):
+                break
+        t = _fraction(left, right, [1.0, 1.0])
+        z = _at(left, right, t)
+        errors = (1 - t) * stacked_stderr(left) + t * stacked_stderr(right)
+        width = abs(right.p - left.p)
+        if noisy:  # 1 + mu's noise at the crossing, over its slope across the step's bracket
+            (_, sa), (_, sb) = _value(left), _value(right)
+            (a0, _), (b0, _) = (_value(pt) for pt in outer)
+            slope = (b0 - a0) / (outer[1].p - outer[0].p)
+            spread = math.hypot((1 - t) * sa, t * sb) / abs(slope)
+            moved = (_position_spread(context, left, right, z, slope, t)
+                     if self.position_noise else None)
+            p_stderr = math.hypot(spread, errors[-1] if moved is None else moved,
+                                  width / 2 if change == math.inf else 0.0)
+        else:
+            p_stderr = width / 2 if change == math.inf else change
+        return [SpecialPoint(kind=KIND, x=z[:-1], x_stderr=errors[:-1], p=float(z[-1]),
+                             p_stderr=float(p_stderr), after=len(points) - 2, detector=KIND)]
+
+
+def _position_spread(context: DetectionContext, left: BranchPoint, right: BranchPoint,
+                     z: np.ndarray, slope: float, t: float) -> float | None:
+    """The standard error in p of the crossing a fraction ``t`` along the bracket, at ``z``,
+    from its ends' position errors: an end moved by e moves its p by e_p and its 1 + mu by
+    grad(1 + mu) . e, and the interpolated crossing by its weight times e_p - grad . e /
+    ``slope`` (1 + mu's slope along the branch, taken across the step's own bracket: a
+    refined one is narrower than its ends' noise). The gradient is by central differences
+    along each principal direction of the ends' mean covariance of (x, p) (linearizations
+    :data:`~coarseframe.hopf.PROBE_SIGMAS` deviations either side of the crossing); the two
+    ends' errors independent. None where a probe cannot be linearized or has no real
+    multiplier."""
+    covariance = (left.z_covariance + right.z_covariance) / 2
+    if slope == 0 or not np.all(np.isfinite(covariance)) or not np.any(covariance):
+        return None
+    values, vectors = np.linalg.eigh(covariance)
+    variance = 0.0
+    for value, direction in zip(values, vectors.T, strict=True):
+        if value <= 1e-12 * values[-1]:
+            continue
+        step = PROBE_SIGMAS * math.sqrt(value)
+        probes = []
+        for at in (z + step * direction, z - step * direction):
+            probe = attrs.evolve(left, x=at[:-1], p=float(at[-1]))
+            try:
+                linearized = context.relinearized(probe)
+            except InputError:  # outside the model's bounds
+                return None
+            nearest = None if linearized is probe else _nearest(linearized)
+            if nearest is None:
+                return None
+            probes.append(nearest[0])
+        gradient = (probes[0] - probes[1]) / (2 * step)
+        variance += (direction[-1] - gradient / slope) ** 2 * value
+    return math.sqrt(variance * ((1 - t) ** 2 + t**2))
+
+
+def _fraction(left: BranchPoint, right: BranchPoint, weights: list[float]) -> float:
+    """Where along the bracket 1 + mu of the multiplier nearest -1 vanishes, by linear
+    interpolation of the ends' values times ``weights`` (Illinois)."""
+    a, b = _value(left)[0] * weights[0], _value(right)[0] * weights[1]
+    return float(np.clip(a / (a - b), 0.0, 1.0))
+
+
+def _value(point: BranchPoint) -> tuple[float, float]:
+    """:func:`_nearest` of a point whose side of -1 was decided (so it has one)."""
+    nearest = _nearest(point)
+    if nearest is None:
+        raise ValueError("a point without real multipliers has no side of -1")
+    return nearest
+
+
+def _at(left: BranchPoint, right: BranchPoint, t: float) -> np.ndarray:
+    """(x, p) a fraction ``t`` of the way from ``left`` to ``right``."""
+    return (1 - t) * stacked(left) + t * stacked(right)
