@@ -581,11 +581,11 @@ class _Driver:
     def detect(self, points: Sequence[BranchPoint], noise: np.ndarray | None,
                special: Sequence[SpecialPoint] = (), refutable: bool = True
                ) -> DetectionContext:
-        """The detectors run after the newest point (``special``: what they found before):
-        their context holds what they found (``found`` past ``special``), a simulator
-        failure that ended one of their solves, and why the newest point was refuted, if it
-        was (``refutable``: the continuation would reject it, so the detectors after the
-        refuting one do not run, and what it found is dropped)."""
+        """The detectors run at the newest point, before it is accepted (``special``: what
+        they found before): their context holds what they found (``found`` past
+        ``special``), a simulator failure that ended one of their solves, and why the newest
+        point was refuted, if it was (``refutable``: the continuation would reject it, so
+        the detectors after the refuting one do not run, and what it found is dropped)."""
         context = DetectionContext(self.phi, tuple(points),
                                    self.scaling(points, noise),
                                    self.config.tolerance, self.solve,
@@ -681,13 +681,13 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                 reason, message = "simulator_error", str(exc)
                 break
             verdict = f"the simulator failed: {exc}"
+        shorter = step * config.shrink >= config.step_min  # a retry would have a step left
         if verdict is None:
             point = make_point(correction, arc, model, phi.work - before)
             if config.refuse_jumps and jumped([*points[-2:], point], config.jump_margin):
                 verdict = ("p turned at the last point, but no real multiplier crossed 1 "
                            "between its neighbours: the step jumped to another branch")
-            elif (config.refuse_hairpins and not phi.stochastic
-                  and step * config.shrink >= config.step_min
+            elif (config.refuse_hairpins and not phi.stochastic and shorter
                   and driver.passed_hairpin(points[-1], point, scaling)):
                 verdict = ("p turns back between the last point and this one: the step "
                            "passed over a pair of folds")
@@ -697,9 +697,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             driver.chord = model if not phi.stochastic and (
                 config.chord and isinstance(model, LinearModel)
                 or config.slow_chord and isinstance(model, SlowModel)) else None
-            refutable = step * config.shrink >= config.step_min  # a shorter step is left
-            detection = driver.detect([*points, point], noise, special, refutable)
-            if refutable and detection.refuted is not None:
+            detection = driver.detect([*points, point], noise, special, shorter)
+            if shorter and detection.refuted is not None:
                 verdict = detection.refuted
                 driver.chord, driver.measured = kept
         if verdict is None:
