@@ -9,7 +9,7 @@ the continuation's own estimator and corrector.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import attrs
@@ -103,6 +103,12 @@ class DetectionContext:
         except SimulatorError as exc:
             self.failure = exc
             return None
+
+
+def noisy(points: Sequence[BranchPoint]) -> bool:
+    """Whether any of the points carries noise (in x, p, or its linearization)."""
+    return any(np.any(pt.x_stderr > 0) or pt.p_stderr > 0 or np.any(pt.A_stderr > 0)
+               for pt in points)
 
 
 def narrowed(bracket: tuple[BranchPoint, BranchPoint], inner: BranchPoint,

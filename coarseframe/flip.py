@@ -21,7 +21,7 @@ import attrs
 import numpy as np
 
 from coarseframe.arc import stacked, stacked_stderr
-from coarseframe.detect import DetectionContext, narrowed
+from coarseframe.detect import DetectionContext, narrowed, noisy
 from coarseframe.errors import InputError
 from coarseframe.hopf import PROBE_SIGMAS
 from coarseframe.params import bounded, switch
@@ -40,7 +40,7 @@ def _nearest(point: BranchPoint) -> tuple[float, float] | None:
         return None
     stderr = (point.eigenvalues_stderr[:, 0] if point.eigenvalues_stderr.shape[0] == mu.size
               else np.zeros(mu.size))
-    real = np.abs(mu.imag) <= 1e-12 * np.maximum(1.0, np.abs(mu))
+    real = _real(mu)
     if not np.any(real):
         return None
     index = np.flatnonzero(real)[np.argmin(np.abs(mu.real[real] + 1))]
@@ -55,8 +55,12 @@ def side_of_minus_one(point: BranchPoint) -> int:
     if nearest is None or abs(nearest[0]) <= Z_SIDE * nearest[1]:
         return 0
     mu = point.multipliers
-    real = mu.real[np.abs(mu.imag) <= 1e-12 * np.maximum(1.0, np.abs(mu))]
-    return int(np.sign(np.prod(1 + real)))
+    return int(np.sign(np.prod(1 + mu.real[_real(mu)])))
+
+
+def _real(mu: np.ndarray) -> np.ndarray:
+    """Which of the multipliers ``mu`` are real (to rounding)."""
+    return np.abs(mu.imag) <= 1e-12 * np.maximum(1.0, np.abs(mu))
 
 
 def crosses_minus_one(first: BranchPoint, second: BranchPoint) -> bool:
@@ -100,13 +104,12 @@ class FlipDetector:
         if len(points) < 2 or not crosses_minus_one(points[-2], points[-1]):
             return []
         left, right = points[-2:]
-        noisy = any(np.any(stacked_stderr(pt) > 0) or np.any(pt.A_stderr > 0)
-                    or np.any(pt.eigenvalues_stderr > 0) for pt in (left, right))
-        if noisy and self.relinearize:
+        exact = not noisy((left, right))
+        if not exact and self.relinearize:
             left, right = (context.relinearized(pt) for pt in (left, right))
             if not crosses_minus_one(left, right):
                 return []
-        budget = self.refinements if noisy else self.exact_refinements
+        budget = self.exact_refinements if exact else self.refinements
         outer = left, right  # the step's own bracket: 1 + mu's slope along it
         weights, kept, change = [1.0, 1.0], -1, math.inf
         fraction = _fraction(left, right, weights)
@@ -129,7 +132,7 @@ class FlipDetector:
         z = _at(left, right, t)
         errors = (1 - t) * stacked_stderr(left) + t * stacked_stderr(right)
         width = abs(right.p - left.p)
-        if noisy:  # 1 + mu's noise at the crossing, over its slope across the step's bracket
+        if not exact:  # 1 + mu's noise at the crossing, over its slope across the bracket
             (_, sa), (_, sb) = _value(left), _value(right)
             (a0, _), (b0, _) = (_value(pt) for pt in outer)
             slope = (b0 - a0) / (outer[1].p - outer[0].p)

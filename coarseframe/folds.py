@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.arc import Arc, Scaling, point_tangent, stacked
-from coarseframe.detect import DetectionContext
+from coarseframe.detect import DetectionContext, noisy
 from coarseframe.params import bounded, switch
 from coarseframe.results import BranchPoint, SpecialPoint
 
@@ -91,7 +91,7 @@ def jumped(points: Sequence[BranchPoint], margin: float = 0.0) -> bool:
 def _clear_of_one(point: BranchPoint, margin: float) -> bool:
     """Whether an exact point's real multipliers all lie farther than ``margin`` from 1 (a
     noisy point's side is judged by its noise instead)."""
-    if not margin or _noisy([point]):
+    if not margin or noisy([point]):
         return True
     mu = point.multipliers
     real = mu[np.abs(mu.imag) <= margin].real
@@ -244,12 +244,12 @@ def _draw(point: BranchPoint, rng: np.random.Generator) -> BranchPoint:
     from their standard errors."""
     z = rng.multivariate_normal(np.append(point.x, point.p), point.z_covariance,
                                 method="eigh")
-    noisy = attrs.evolve(point, x=z[:-1], p=z[-1])
+    drawn = attrs.evolve(point, x=z[:-1], p=z[-1])
     if point.A.size:
-        noisy = attrs.evolve(
-            noisy, A=point.A + point.A_stderr * rng.standard_normal(point.A.shape),
+        drawn = attrs.evolve(
+            drawn, A=point.A + point.A_stderr * rng.standard_normal(point.A.shape),
             B=point.B + point.B_stderr * rng.standard_normal(point.B.shape))
-    return noisy
+    return drawn
 
 
 POOLING_ALPHA = 0.01
@@ -282,12 +282,6 @@ def pooled(point: BranchPoint, again: BranchPoint) -> BranchPoint:
     A = mean[:m * m].reshape(m, m)
     return attrs.evolve(again, A=A, A_stderr=stderr[:m * m].reshape(m, m), B=mean[m * m:],
                         B_stderr=stderr[m * m:], eigenvalues=np.linalg.eigvals(A))
-
-
-def _noisy(points: Sequence[BranchPoint]) -> bool:
-    """Whether any of the points carries noise (in x, p, or its linearization)."""
-    return any(np.any(pt.x_stderr > 0) or pt.p_stderr > 0 or np.any(pt.A_stderr > 0)
-               for pt in points)
 
 
 def locate_fold(points: Sequence[BranchPoint], scaling: Scaling, seed: int = 0,
@@ -338,7 +332,7 @@ def _located(local: list[BranchPoint],
     if centre is None:
         return None
     spread = np.zeros_like(centre)
-    if _noisy(local):
+    if noisy(local):
         rng = np.random.default_rng(seed)
         turns = [turn([_draw(pt, rng) for pt in local]) for _ in range(draws)]
         values = np.array([t for t in turns if t is not None])
@@ -457,7 +451,7 @@ def refine_fold(context: DetectionContext, fold: SpecialPoint, refinements: int,
         if change <= max(context.tolerance, precision) * (1.0 + abs(fold.p)):
             break
     bracketed = functools.partial(_turn, scaling=scaling)
-    denoise = denoised_change and _noisy(around)
+    denoise = denoised_change and noisy(around)
     interpolation = 0.0 if change == math.inf else change
     if change == math.inf and unrefined_reach:
         interpolation = min(abs(fold.p - left.p), abs(fold.p - right.p))
@@ -636,7 +630,7 @@ class FoldDetector:
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points, scaling = context.points, context.scaling
-        exact = not _noisy(points[-3:])
+        exact = not noisy(points[-3:])
         budget = self.exact_refinements if exact and self.refinements else self.refinements
         bracket = None
         if turns_between(points, scaling):
