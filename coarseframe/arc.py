@@ -175,6 +175,25 @@ def point_tangent(point: BranchPoint, scaling: Scaling, along: Vector) -> Vector
     return direction if direction @ along >= 0 else -direction
 
 
+def tangent_turn(first: BranchPoint, second: BranchPoint, scaling: Scaling) -> float | None:
+    """Angle (degrees) between the branch tangents at two points, in scaled units, each
+    oriented along the chord from ``first`` to ``second``: how far the branch turned over
+    the step (None where a tangent is unknown)."""
+    chord = scaling.to_scaled(stacked(second)) - scaling.to_scaled(stacked(first))
+    ends = [point_tangent(point, scaling, chord) for point in (first, second)]
+    if ends[0] is None or ends[1] is None:
+        return None
+    return math.degrees(float(np.arccos(np.clip(ends[0] @ ends[1], -1.0, 1.0))))
+
+
+def stretch(points: Sequence[BranchPoint], old: Scaling, new: Scaling) -> float:
+    """How many times longer the newest chord is in ``new`` scaled units than in ``old``
+    ones: the factor that keeps a step's physical length across a change of scales."""
+    chord = stacked(points[-1]) - stacked(points[-2])
+    before = float(np.linalg.norm(old.to_scaled(chord)))
+    return float(np.linalg.norm(new.to_scaled(chord))) / before if before > 0 else 1.0
+
+
 CLOSING = 0.25
 """How near (a fraction of the newest chord's length) the newest chord must pass to the first
 point for the branch to have closed (:func:`returns_to_start`)."""

@@ -33,6 +33,8 @@ from coarseframe.arc import (
     returns_to_start,
     stacked,
     stacked_stderr,
+    stretch,
+    tangent_turn,
 )
 from coarseframe.coarse import CoarseTimestepper, Work
 from coarseframe.correct import (
@@ -286,6 +288,29 @@ class ContinuationConfig:
         "deterministic models: judge a step by the smaller of its turns from the "
         "secant and from the last point's tangent (a step that crossed a fold leaves "
         "a secant that cuts across it)"))
+    turn_between_tangents: bool = switch(True, doc=(
+        "deterministic models: step control aims at max_turn/3 of the angle between the "
+        "branch tangents at a step's two ends (each oriented along its chord), the whole "
+        "turn of the branch over it. The turn from one end's tangent to the chord, which "
+        "still decides whether a step is refused, is half that on a circle and blind to "
+        "where the branch bends after the chord: steps of the cubic S-curve went over a "
+        "fold and along the whole unstable branch in two (false: step control by that "
+        "turn too, as before log format 14)"))
+    inner_points: bool = switch(True, doc=(
+        "a detector's extra point between two points, solved by a step along the first "
+        "one's tangent, that lands beyond either of them (projected on their chord: where "
+        "the branch curves away from the tangent over a long bracket) is solved again on "
+        "the chord's hyperplane at the same fraction, and none is taken where that one "
+        "too lands outside (false: taken, as before log format 14: the Hopf detector's "
+        "regula falsi then closed in on a place outside the crossing, 8e-5 off near the CO "
+        "model's Bogdanov-Takens point, with an error bar of 6e-7)"))
+    keep_step_length: bool = switch(True, doc=(
+        "after a point, the step (in scaled units: recent spacings) grows by as much as the "
+        "new scales measure the last chord longer than the old ones did (within step_max): "
+        "the step's physical length then shrinks only when step control shrinks it. The "
+        "scales are the recent spacings; after short steps at a fold they shrink with "
+        "them, and a step in their units, growing by grow per point, shrank physically for "
+        "a dozen points more (false: as before log format 14)"))
 
     @settle_window.validator
     def _no_contradictions(self, attribute: attrs.Attribute, value: int) -> None:
@@ -590,7 +615,8 @@ class _Driver:
                                    self.scaling(points, noise),
                                    self.config.tolerance, self.solve,
                                    linearizer=self.linearized_at, found=tuple(special),
-                                   rough_solver=functools.partial(self.solve, rough=True))
+                                   rough_solver=functools.partial(self.solve, rough=True),
+                                   inner_points=self.config.inner_points)
         for detector in self.stages.detectors:
             found = tuple(detector.detect(context))
             if refutable and context.refuted is not None:
@@ -639,6 +665,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
     reason, message = "max_points", STOP_REASONS["max_points"]
     lo, hi = config.p_range
     noise = np.max(start_noise, axis=0) if start_noise else None
+    stretch_from: Scaling | None = None
+    """The scaling of the arc that found the newest point (``keep_step_length``)."""
     while len(points) < config.max_points:
         if config.realization_budget and (phi.work - at_start).realization_runs >= \
                 config.realization_budget:
@@ -646,6 +674,10 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                                          f"({config.realization_budget} realization-runs)")
             break
         scaling = driver.scaling(points, noise)
+        if stretch_from is not None:
+            step = min(step * max(1.0, stretch(points, stretch_from, scaling)),
+                       max(step, config.step_max))
+            stretch_from = None
         arc = Arc.through(points, step, scaling)
         phi.ensemble = driver.ensemble_size(arc)
         if rejected and config.retry_along_tangent:
@@ -684,6 +716,9 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         shorter = step * config.shrink >= config.step_min  # a retry would have a step left
         if verdict is None:
             point = make_point(correction, arc, model, phi.work - before)
+            if config.turn_between_tangents and not phi.stochastic:
+                across = tangent_turn(points[-1], point, scaling)
+                turn = turn if across is None else across
             if config.refuse_jumps and jumped([*points[-2:], point], config.jump_margin):
                 verdict = ("p turned at the last point, but no real multiplier crossed 1 "
                            "between its neighbours: the step jumped to another branch")
@@ -733,6 +768,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                                              f"{points[0].p:.6g}")
                 break
             step = _next_step(step, turn, config)
+            stretch_from = scaling if config.keep_step_length else None
             rejected, retry_from = False, None
             continue
         spent = (phi.work - before).coarse_steps

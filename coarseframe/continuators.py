@@ -27,11 +27,12 @@ from coarseframe.coarse import CoarseTimestepper
 from coarseframe.continuation import ContinuationConfig, Stages, describe_point, trace_branch
 from coarseframe.correct import Corrector
 from coarseframe.design import DiscreteLQR, PolePlacement, _check_poles, _to_poles
-from coarseframe.errors import InputError
+from coarseframe.errors import InputError, SimulatorError
 from coarseframe.feedback import FeedbackCorrector
 from coarseframe.folds import FoldDetector
 from coarseframe.flip import FlipDetector
 from coarseframe.hopf import HopfDetector
+from coarseframe.jacobian import linearize, spectrum
 from coarseframe.newton import NewtonCorrector
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.params import bounded, component_field, switch
@@ -46,21 +47,57 @@ def _optional_vector(value: Any) -> tuple[float, ...] | None:
     return None if value is None else tuple(float(v) for v in np.atleast_1d(value))
 
 
+START_ATTEMPTS = 3
+"""Deterministic models: simulations a start runs at one parameter value, each going on from
+where the last one stopped, before it gives up."""
+
+
 def _steady_state(phi: CoarseTimestepper, x: np.ndarray, p: float, transient: float,
                   broadcast: Broadcast) -> SteadyState:
     """A stable steady state at ``p`` to start from: the slow transient from ``x`` run
     through with growing horizons for up to ``transient`` horizons of simulated time
     (:func:`~coarseframe.steady.approach`), then simulation at the model's horizon until
-    nothing visibly changes (:func:`~coarseframe.steady.relax`)."""
-    near, spent = approach(phi, x, p, budget=transient) if transient > 0 else (x, 0)
-    steady = relax(phi, near, p)
-    steady = attrs.evolve(steady, coarse_steps=steady.coarse_steps + spent)
+    nothing visibly changes (:func:`~coarseframe.steady.relax`). A deterministic model's
+    simulation that does not settle is finished by coarse Newton from where it stopped,
+    taken where the state it finds is stable (a slow approach the iteration's tolerance
+    would need thousands of steps for); where that fails too, the simulation goes on from
+    there, up to :data:`START_ATTEMPTS` times (a transient that passed near a saddle, say,
+    and was leaving it)."""
+    spent = 0
+    for _ in range(1 if phi.stochastic else START_ATTEMPTS):
+        near, used = approach(phi, x, p, budget=transient) if transient > 0 else (x, 0)
+        steady = relax(phi, near, p)
+        spent += used + steady.coarse_steps
+        if steady.success or phi.stochastic:
+            break
+        solved = _stable_newton(phi, steady)
+        spent += solved.coarse_steps
+        if solved.success:
+            steady = solved
+            break
+        x = steady.x
+    steady = attrs.evolve(steady, coarse_steps=spent)
     broadcast.notify("estimate", steady)
     if not steady.success:
         raise InputError(f"no stable steady state found by simulation at "
                          f"{phi.model.parameter} = {p:g} from x = {x.tolist()}: "
                          f"{steady.message}; give --x-start or two starting points instead")
     return steady
+
+
+def _stable_newton(phi: CoarseTimestepper, simulated: SteadyState) -> SteadyState:
+    """The steady state coarse Newton finds from where a simulation stopped, successful only
+    where a linearization there has every |mu| < 1."""
+    solved = _newton_quietly(phi, simulated.x, simulated.p)
+    if not solved.success:
+        return solved
+    linearization = linearize(phi, solved.x, solved.p, parameter=False)
+    radius = spectrum(linearization).spectral_radius
+    steps = solved.coarse_steps + linearization.coarse_steps
+    message = (f"{simulated.message}; coarse Newton from there: {solved.message}, "
+               f"|mu| = {radius:.4g}")
+    return attrs.evolve(solved, success=bool(radius < 1), spectral_radius=radius,
+                        coarse_steps=steps, message=message)
 
 
 def _polished(phi: CoarseTimestepper, x: np.ndarray, p: float, iterations: int) -> np.ndarray:
@@ -70,25 +107,37 @@ def _polished(phi: CoarseTimestepper, x: np.ndarray, p: float, iterations: int) 
     if not lo <= p <= hi:
         raise InputError(f"a start point's {phi.model.parameter} = {p:.6g} lies outside the "
                          "parameter's bounds")
-    steady = logging.getLogger("coarseframe.steady")
-    level = steady.level
-    steady.setLevel(logging.ERROR)  # a failed polish is expected, and handled
-    try:
-        solved = coarse_newton(phi, x, p, max_iter=iterations)
-    finally:
-        steady.setLevel(level)
+    solved = _newton_quietly(phi, x, p, max_iter=iterations)
     return phi.clip(solved.x) if solved.success else x
 
 
-def default_start_state(model: Any) -> np.ndarray:
-    """Where a start simulates from when it names no state: the model's optional
-    ``start_state`` (for a model whose box holds states it refuses, e.g. coverages that must
-    sum to at most 1), else the middle of its coarse bounds (0 where unbounded)."""
+def _newton_quietly(phi: CoarseTimestepper, x: np.ndarray, p: float,
+                    max_iter: int = 30) -> SteadyState:
+    """Coarse Newton without its warning on failure: here a failed attempt is expected, and
+    handled."""
+    steady = logging.getLogger("coarseframe.steady")
+    level = steady.level
+    steady.setLevel(logging.ERROR)
+    try:
+        return coarse_newton(phi, x, p, max_iter=max_iter)
+    finally:
+        steady.setLevel(level)
+
+
+def default_start_states(model: Any) -> list[np.ndarray]:
+    """Where a start simulates from when it names no state, in the order tried: the model's
+    optional ``start_state`` alone (for a model whose box holds states it refuses, e.g.
+    coverages that must sum to at most 1), else the middle of its coarse bounds (0 where
+    unbounded), then the box's lower and upper corners (where finite): from the middle a
+    simulator may blow up (a stiff reaction at a high temperature) or the simulation find
+    no stable state, from a corner another basin."""
     declared = getattr(model, "start_state", None)
     if declared is not None:
-        return np.asarray(declared, dtype=np.float64)
+        return [np.asarray(declared, dtype=np.float64)]
     lo, hi = np.array(model.coarse_bounds, dtype=np.float64).T
-    return np.where(np.isfinite(lo + hi), (lo + hi) / 2, 0.0)
+    states = [np.where(np.isfinite(lo + hi), (lo + hi) / 2, 0.0)]
+    states += [corner for corner in (lo, hi) if np.all(np.isfinite(corner))]
+    return states
 
 
 def parameter_step(p: float, fraction: float, window: tuple[float, float]) -> float:
@@ -108,7 +157,7 @@ class Start:
     is part of the run and its log.
 
     From a parameter value the first point is the stable steady state reached by simulation
-    from ``x`` (default: :func:`default_start_state`), the second the one reached at
+    from ``x`` (default: each of :func:`default_start_states` until one settles), the second the one reached at
     ``p + direction * first_step * min(max(1, |p|), w)`` from the first, w the width of the
     trace's window in p (its p_range within the parameter's bounds): a parameter whose whole
     range is narrower than 1 is not stepped out of it. The simulation first runs
@@ -162,16 +211,19 @@ class Start:
             if np.allclose(np.append(*known[0]), np.append(*known[1])):
                 raise InputError("the two starting points coincide; give two distinct points")
             return [d[0] for d in described], [d[1] for d in described]
-        x = default_start_state(phi.model) if self.x is None else self.x
         p0 = phi.check_parameter(default_p if self.p is None else self.p)
         lo, hi = phi.model.parameter_bounds
         within = (max(window[0], lo), min(window[1], hi))
         p1 = phi.check_parameter(p0 + self.direction * parameter_step(p0, self.first_step,
                                                                        within))
         points, noises = [], []
+        x = None
         for p in (p0, p1):
             before = phi.work
-            steady = _steady_state(phi, x, p, self.transient, broadcast)
+            if x is None:
+                steady = self._first_steady_state(phi, p, broadcast)
+            else:
+                steady = _steady_state(phi, x, p, self.transient, broadcast)
             point, noise = describe_point(phi, steady.x, p, linearizer, broadcast)
             spent = phi.work - before
             points.append(attrs.evolve(point, x_stderr=steady.x_stderr,
@@ -181,6 +233,26 @@ class Start:
             noises.append(noise)
             x = steady.x
         return points, noises
+
+
+    def _first_steady_state(self, phi: CoarseTimestepper, p: float,
+                            broadcast: Broadcast) -> SteadyState:
+        """The steady state the first point starts at: from ``x``, or else from each of
+        :func:`default_start_states` in turn until one settles (a simulator failure there
+        counts as that state's failure; where all fail, the error names each)."""
+        if self.x is not None:
+            return _steady_state(phi, np.asarray(self.x), p, self.transient, broadcast)
+        failures = []
+        for x in default_start_states(phi.model):
+            try:
+                return _steady_state(phi, x, p, self.transient, broadcast)
+            except (InputError, SimulatorError) as exc:
+                failures.append(str(exc))
+        if len(failures) == 1:
+            raise InputError(failures[0])
+        raise InputError(f"no stable steady state found by simulation at "
+                         f"{phi.model.parameter} = {p:g} from any default start state: "
+                         + "; ".join(failures))
 
 
 def _label(value: Any) -> str:

@@ -55,6 +55,9 @@ class DetectionContext:
     rough_solver: Callable[[Arc], BranchPoint | None] | None = None
     """Solves a point only as precisely as the trace's own (see :meth:`solve`; None:
     ``solver``)."""
+    inner_points: bool = False
+    """Whether :meth:`solve_between` keeps its points between the two it is given (the
+    continuation's ``inner_points``)."""
     refuted: str | None = None
 
     def refute(self, reason: str) -> None:
@@ -80,13 +83,26 @@ class DetectionContext:
                       fraction: float, rough: bool = False) -> BranchPoint | None:
         """The branch point ``fraction`` of the chord's length on from ``left`` along
         ``left``'s own tangent (a continuation step, which stays on a branch that turns
-        between the two, as the chord's inner points may not); None as for :meth:`solve`."""
+        between the two, as the chord's inner points may not); None as for :meth:`solve`.
+        With :attr:`inner_points`, a point that lands beyond either of the two (projected on
+        their chord) is solved again on the chord's hyperplane at that fraction, and None
+        where that one too lies outside."""
         z_left = self.scaling.to_scaled(stacked(left))
         chord = self.scaling.to_scaled(stacked(right)) - z_left
         length = float(np.linalg.norm(chord))
         tangent = point_tangent(left, self.scaling, chord)
         direction = chord / length if tangent is None else tangent
-        return self.solve(Arc(z_left, direction, fraction * length, self.scaling), rough)
+        point = self.solve(Arc(z_left, direction, fraction * length, self.scaling), rough)
+        if point is None or not self.inner_points or self._between(point, z_left, chord):
+            return point
+        # along the tangent the step overshot the right end (the branch curves away from it)
+        point = self.solve(Arc(z_left, chord / length, fraction * length, self.scaling), rough)
+        return point if point is not None and self._between(point, z_left, chord) else None
+
+    def _between(self, point: BranchPoint, z_left: np.ndarray, chord: np.ndarray) -> bool:
+        """Whether ``point`` projects onto the chord from ``z_left`` (scaled) within it."""
+        along = float((self.scaling.to_scaled(stacked(point)) - z_left) @ chord)
+        return 0.0 <= along <= float(chord @ chord)
 
     def solve(self, arc: Arc, rough: bool = False) -> BranchPoint | None:
         """The branch point on ``arc`` (linearized at its predictor, corrected, and with the

@@ -40,6 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.sparse.linalg import LinearOperator, gmres
 
 from coarseframe.coarse import CoarseTimestepper
+from coarseframe.errors import SimulatorError
 from coarseframe.jacobian import linearize, require_spread, spectrum
 from coarseframe.observe import Broadcast, announce
 from coarseframe.params import bounded
@@ -221,7 +222,12 @@ def approach(phi: CoarseTimestepper, x: ArrayLike, p: float, *, budget: float = 
     previous: Vector | None = None
     spent = 0
     while left >= horizon:
-        step = phi(x, p, horizon=horizon)
+        try:
+            step = phi(x, p, horizon=horizon)
+        except SimulatorError:
+            if horizon == phi.horizon:
+                raise
+            break  # the simulator cannot take so long a step: relax goes on from x
         spent += 1
         left -= horizon
         move = step.mean - x

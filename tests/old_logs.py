@@ -9,6 +9,9 @@ import pytest
 from coarseframe.log import read_log
 from coarseframe.log.replay import as_recorded, check_replay, resume
 
+FORMAT_13 = {"turn_between_tangents": False, "keep_step_length": False, "inner_points": False}
+"""The continuation options a trace config of format 13 or older reads back with."""
+
 
 def assert_replays_every_record(old_log: Path) -> None:
     """Replaying the log redoes every record it holds, and no other."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import attrs
 import numpy as np
 import pytest
 
@@ -122,3 +123,28 @@ def test_a_branch_that_came_back_over_its_first_point_has_closed() -> None:
     assert not returns_to_start(around(*lap, 2 * math.pi + 0.2)[:3], UNIT)
     far = [*around(*lap), point(1.5, -0.1), point(1.5, 0.2)]
     assert not returns_to_start(far, UNIT)
+
+
+def test_the_turn_between_tangents_is_the_arc_angle_of_a_circle() -> None:
+    """On the circle (x, p) = (cos t, sin t) the tangents at t0 and t1 differ by t1 - t0,
+    twice the angle between either and the chord; unknown tangents give None."""
+    from coarseframe.arc import tangent_turn
+
+    def on_circle(t: float) -> BranchPoint:
+        return attrs.evolve(point(math.cos(t), math.sin(t)),
+                            tangent=np.array([-math.sin(t), math.cos(t)]))
+
+    for t0, t1 in ((0.0, 0.5), (1.0, 0.4), (2.0, 2.9)):
+        assert tangent_turn(on_circle(t0), on_circle(t1), UNIT) == pytest.approx(
+            math.degrees(abs(t1 - t0)))
+    assert tangent_turn(point(0.0, 0.0), on_circle(0.3), UNIT) is None
+
+
+def test_stretch_keeps_a_chord_physical_length_across_scales() -> None:
+    from coarseframe.arc import stretch
+
+    points = [point(0.0, 0.0), point(0.3, 0.4)]
+    old, new = Scaling(np.array([1.0, 1.0])), Scaling(np.array([0.1, 0.1]))
+    assert stretch(points, old, new) == pytest.approx(10.0)
+    assert stretch(points, new, old) == pytest.approx(0.1)
+    assert stretch([point(1.0, 1.0)] * 2, old, new) == 1.0

@@ -10,6 +10,7 @@ import numpy as np
 
 from coarseframe import serialize
 import pytest
+from exact_models import Deterministic
 from scipy.optimize import brentq
 
 from coarseframe import CoarseTimestepper, InputError, Registry
@@ -152,12 +153,23 @@ class FailingOnce(Failing):
         return self.inner.evolve(state, p, horizon, rng)
 
 
+@attrs.frozen
+class FailingOnceAbove(Failing):
+    """The ODE, failing once, at its first coarse step with p above ``after`` (a transient
+    crash where the trace is stepping, not where a detector is solving)."""
+
+    def evolve(self, state, p, horizon, rng):
+        if p > self.after and not self.calls:
+            self.calls.append(1)
+            raise RuntimeError("simulator crashed")
+        return self.inner.evolve(state, p, horizon, rng)
+
+
 @pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
 def test_a_failed_step_is_retried_smaller_and_replays(ode, continuator):
-    clean = CoarseTimestepper(ode)
-    whole = continuator(p_range=(2.0, 30.0)).trace(clean)
+    whole = continuator(p_range=(2.0, 30.0)).trace(CoarseTimestepper(ode))
     collect = Collect()
-    phi = CoarseTimestepper(FailingOnce(ode, after=clean.calls // 2), observers=[collect])
+    phi = CoarseTimestepper(FailingOnceAbove(ode, after=10), observers=[collect])
     branch = continuator(p_range=(2.0, 30.0)).trace(phi, observers=[collect], name="ode")
     assert branch.stop_reason == "p_range"
     failed = collect.of("failed_step")
@@ -629,20 +641,11 @@ def test_at_the_smallest_step_a_refuted_point_is_kept(ode):
     assert len(branch.special_points) == 3
 
 
-class ExactMap:
-    """A deterministic timestepper whose microscopic state is the coarse one (subclasses
-    give the map, ``evolve``, and the coarse variables)."""
+class ExactMap(Deterministic):
+    """Subclasses give the map, ``evolve``, and the coarse variables."""
 
     parameter = "p"
     horizon = 0.5
-    stochastic = False
-    realizations = 1
-
-    def lift(self, x, p, rng):
-        return np.array(x, dtype=float)
-
-    def restrict(self, state):
-        return state
 
 
 class UnreachableUnstableMode(ExactMap):

@@ -106,9 +106,9 @@ def test_show_summarises_every_run(fold_log, capsys: pytest.CaptureFixture[str])
     log, _ = fold_log
     assert main(["show", str(log)]) == 0
     text = capsys.readouterr().out
-    assert f"{log} run 1 of 2: no-oxidation-ode, newton continuation: 29 points, 2 folds; " \
+    assert f"{log} run 1 of 2: no-oxidation-ode, newton continuation: 33 points, 2 folds; " \
            "stopped: p_range" in text
-    assert f"{log} run 2 of 2: folds of no-oxidation-ode, newton continuation: 23 points, " \
+    assert f"{log} run 2 of 2: folds of no-oxidation-ode, newton continuation: 19 points, " \
            "0 folds, 1 cusp; stopped: p_range" in text
     assert "  cusp: gamma = 0.125 " in text and "#            gamma         theta" in text
     assert main(["show", str(log), "--json"]) == 0
@@ -308,7 +308,7 @@ def test_curves_stopped_by_max_points_resume_to_more_points(hopf_log, tmp_path: 
     assert main(["resume", str(longer), "--max-points", "10", "--out",
                  str(tmp_path / "fewer.mcap")]) == 2
     assert capsys.readouterr().err == ("coarseframe: error: max_points = 10: the log's run "
-                                       "already holds 14 points; give 14 or more\n")
+                                       "already holds 13 points; give 13 or more\n")
     assert not (tmp_path / "fewer.mcap").exists()
 
 

@@ -451,3 +451,20 @@ def test_a_pair_of_folds_inside_a_step_is_seen(scaling: Scaling) -> None:
     ends = on_cubic(-0.3, 0.01), on_cubic(0.5, 0.01)
     assert turns_back(ends[0], on_cubic(0.0, 0.01), ends[1], scaling)
     assert not turns_back(ends[0], on_cubic(0.1, 0.01), ends[1], scaling)
+
+
+def test_an_extra_point_beyond_the_bracket_is_solved_again_on_the_chord() -> None:
+    """On the parabola p = P0 - C (x - X0)^2, from x = X0 + 0.2 towards X0 + 2 the branch
+    curves away from the left end's tangent: a step along it, 0.9 of the chord's length,
+    lands beyond the right end. With ``inner_points`` (the continuation's default) the
+    point is solved again on the chord's hyperplane, inside."""
+    from coarseframe.detect import DetectionContext
+
+    left, right = on_parabola(X0 + 0.2), on_parabola(X0 + 2.0)
+    found = {}
+    for inner in (False, True):
+        context = DetectionContext(None, (), UNIT, 1e-12, _on_hyperplane(on_parabola),
+                                   inner_points=inner)
+        found[inner] = context.solve_between(left, right, 0.9).x[0] - X0
+    assert found[False] > 2.0
+    assert 0.2 < found[True] < 2.0

@@ -15,7 +15,7 @@ import pytest
 
 from coarseframe.log import read_log
 from coarseframe.log.format import FORMAT_VERSION
-from old_logs import assert_replays_every_record, assert_resumes_from_its_first_half
+from old_logs import FORMAT_13, assert_replays_every_record, assert_resumes_from_its_first_half
 
 DATA = Path(__file__).parent / "data"
 FIXTURES = {"format2-ode.mcap": (16, "max_points"), "format2-kmc.mcap": (10, "step_underflow")}
@@ -99,7 +99,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
+    assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
                                           "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
@@ -123,7 +123,7 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 6)
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "stall_krylov": 0,
+    assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "stall_krylov": 0,
                                           "verify_points": False, "step": 0.5, "reuse_point_linearizations": False,
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
@@ -150,8 +150,8 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0,
-                                          "stop_closed": False,
+    assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False,
+                                          "jump_margin": 0.0, "stop_closed": False,
                                           **config["continuator_params"], "krylov": 3,
                                           "verify_points": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
                                           "refresh_diverged": True, "slow_retry_chord": False}
@@ -204,7 +204,7 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
+    assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
                                           "slow_finish": False, "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
@@ -229,13 +229,13 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "newton", "continuator_params": {"krylov": 4}}
-    assert record(config, 8)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, 
+    assert record(config, 8)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, 
         "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False,
         "turn_noise_chord": False, "slow_tolerance": 0.0}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
         ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 8)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "slow_retry_chord": False,
+    assert record(feedback, 8)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "slow_retry_chord": False,
                                                          "slow_finish": False,
                                                          "verify_points": False,
                                                          "turn_noise_chord": False, "slow_tolerance": 0.0,
@@ -257,11 +257,11 @@ def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "newton", "continuator_params": {"slow_tolerance": 1e-6}}
     read = record(config, 9)
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 1e-6}
+    assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 1e-6}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
         ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
-    assert record(feedback, 9)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
+    assert record(feedback, 9)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
                                                          "stall_krylov": 0}
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -285,9 +285,9 @@ def test_a_format_10_config_counts_a_noisy_folds_whole_change() -> None:
     assert record(chosen, 10)["detectors"][0]["params"] == {"refute_unlocated": False,
                                                              "unrefined_reach": False,
                                                              "denoised_change": True}
-    assert record(config, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False}
+    assert record(config, 10)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False}
     own = {**config, "continuator_params": {"turn_noise_chord": True}}
-    assert record(own, 10)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": True}
+    assert record(own, 10)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": True}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -302,7 +302,7 @@ def test_a_format_11_feedback_config_designs_as_it_did() -> None:
 
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "tubular-reactor",
               "continuator": "feedback", "continuator_params": {"commensurate": True}}
-    assert record(config, 11)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "commensurate": True,
+    assert record(config, 11)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "commensurate": True,
                                                         "newton_fallback": False,
                                                         "must_move_fallback": False,
                                                         "slow_first_step": False}
@@ -311,7 +311,7 @@ def test_a_format_11_feedback_config_designs_as_it_did() -> None:
     assert record(config, 11)["estimator"] == blocks
     newton = {**config, "continuator": "newton", "continuator_params": {}}
     assert record(newton, 11)["estimator"] == blocks
-    assert record(newton, 11)["continuator_params"] == {"refuse_hairpins": False,
+    assert record(newton, 11)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False,
                                                          "jump_margin": 0.0,
                                                          "stop_closed": False}
     chosen = {**newton, "estimator": {**blocks, "params": {"expand": True}}}
@@ -334,7 +334,7 @@ def test_a_format_12_config_reports_an_unreachable_fold_as_located() -> None:
               "continuator": "newton", "continuator_params": {}}
     assert [(d["name"], d["params"]) for d in record(config, 12)["detectors"]] == [
         ("fold", {"refute_unlocated": False, "unrefined_reach": False}), ("hopf", {})]
-    assert record(config, 12)["continuator_params"] == {"refuse_hairpins": False,
+    assert record(config, 12)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False,
                                                          "jump_margin": 0.0,
                                                          "stop_closed": False}
     chosen = {**config, "continuator_params": {"refuse_hairpins": True, "jump_margin": 1e-6,
@@ -342,5 +342,29 @@ def test_a_format_12_config_reports_an_unreachable_fold_as_located() -> None:
               "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                              "params": {"refute_unlocated": True,
                                         "unrefined_reach": True}}]}
-    assert record(chosen, 12) == chosen
+    assert record(chosen, 12) == {**chosen, "continuator_params": {
+        **FORMAT_13, **chosen["continuator_params"]}}
     assert record(config, FORMAT_VERSION) == config
+
+
+def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink() -> None:
+    """Format 14 controls an exact step by its two ends' tangents (``turn_between_tangents``),
+    keeps a step's physical length when the scales shrink (``keep_step_length``) and keeps
+    a detector's extra points inside their bracket (``inner_points``): a format-13 config
+    of either continuator does none of these; its own settings stay, today's are left
+    alone, and other records are untouched."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    for continuator in ("feedback", "newton"):
+        config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "cubic",
+                  "continuator": continuator, "continuator_params": {"max_turn": 20.0}}
+        assert record(config, 13)["continuator_params"] == {
+            "turn_between_tangents": False, "keep_step_length": False, "inner_points": False,
+            "max_turn": 20.0}
+        chosen = {**config, "continuator_params": {"turn_between_tangents": True,
+                                                   "keep_step_length": True,
+                                                   "inner_points": True}}
+        assert record(chosen, 13) == chosen
+        assert record(config, FORMAT_VERSION) == config
+    assert record({"kind": "something else"}, 13) == {"kind": "something else"}

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from coarseframe.log import read_log
-from old_logs import assert_replays_every_record, assert_resumes_from_its_first_half
+from old_logs import FORMAT_13, assert_replays_every_record, assert_resumes_from_its_first_half
 
 DATA = Path(__file__).parent / "data"
 
@@ -62,7 +62,7 @@ def test_a_format_4_feedback_config_with_a_chosen_designer_reads_back_as_it_ran(
                          continuator_params={"finish": 0.5},
                          designer=Choice("pole-placement", {"poles": (0.5, 0.4)}))
     read = record(serialize.to_jsonable(chosen), 4)
-    assert read["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "stall_krylov": 0, "verify_points": False, "finish": 0.5, "secant_memory": 1,
+    assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "stall_krylov": 0, "verify_points": False, "finish": 0.5, "secant_memory": 1,
                                           "slow_fallback": False, "slow_chord": False,
                                           "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
@@ -70,7 +70,7 @@ def test_a_format_4_feedback_config_with_a_chosen_designer_reads_back_as_it_ran(
         "noisy_lqr": False, "slow_retry_chord": False, "slow_finish": False}
     assert read["designer"]["params"] == {"poles": [0.5, 0.4], "slow_fallback": False}
     newton = serialize.to_jsonable(TraceConfig(model="cubic", continuator="newton", seed=1))
-    assert record(newton, 4)["continuator_params"] == {"refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, 
+    assert record(newton, 4)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, 
         "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_chord": False, "krylov": 0, "retry_along_tangent": False, "refuse_jumps": False,
         "detector_retries": False,
         "max_point_noise": 0.0, "reuse_point_linearizations": False,

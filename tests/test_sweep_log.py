@@ -60,7 +60,7 @@ def test_the_log_holds_the_command_the_branch_and_each_local_trace_as_a_run(
         sweep_log, ode) -> None:
     log, written = sweep_log
     run_log = read_log(log)
-    assert run_log.format["format_version"] == str(FORMAT_VERSION) == "13"
+    assert run_log.format["format_version"] == str(FORMAT_VERSION) == "14"
     command = log_command(run_log)
     assert command.name == "fold-curve" and command.arguments["sweep"] is True
     assert command.arguments["seed"] == 1
@@ -104,20 +104,20 @@ def test_show_tells_the_sweep_its_local_traces_and_the_fold_curve(
     text = captured.out
     assert f"{log}: a fold sweep in gamma from gamma = 0.01 over [0, 0.2], following 2 " \
            "folds at kr = 26.0204, 3.95959; options: the defaults; seed entropy 1" in text
-    assert f"{log} run 1 (the branch): no-oxidation-ode, newton continuation: 29 points, " \
+    assert f"{log} run 1 (the branch): no-oxidation-ode, newton continuation: 33 points, " \
            "2 folds; stopped: p_range" in text
     sweep = swept(log)
     values = len({local.value for local in sweep.traces})
     assert f"{log}: {len(sweep.traces)} local traces (runs 2 to {1 + len(sweep.traces)}) at " \
            f"{values} values of gamma:" in text
-    assert "  gamma = 0.01095: run 2: 5 points, fold at kr = 23.8534 ± 5e-12; run 3: 4 " \
-           "points, fold at kr = 3.9557 ± 1.2e-13 (taken)" in text
+    assert "  gamma = 0.01095: run 2: 5 points, fold at kr = 23.8534 ± 1.3e-11; run 3: 4 " \
+           "points, fold at kr = 3.9557 ± 7.4e-12 (taken)" in text
     assert "  gamma = 0.125167: run 46: 12 points, no fold, stopped: max_points; run 47 " \
            "(attempt 2): 12 points, no fold, stopped: max_points; run 48 (attempt 3): 12 " \
            "points, no fold, stopped: max_points (no fold taken)" in text
-    assert f"{log}: the fold curve: 50 fold points at 25 values of gamma, stopped: vanished" \
+    assert f"{log}: the fold curve: 52 fold points at 26 values of gamma, stopped: vanished" \
         in text
-    assert "  cusp: gamma = 0.124868 ± 0.00023 at theta=0.66671 kr=3.3756" in text
+    assert "  cusp: gamma = 0.124989 ± 9.9e-05 at theta=0.66667 kr=3.3749" in text
     assert captured.err == ""
     assert main(["show", str(log), "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == written

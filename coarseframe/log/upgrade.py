@@ -1,5 +1,18 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 14 (:func:`_format_13`): an exact trace's step control aims at a third of
+``max_turn`` for the angle between the branch tangents at a step's two ends
+(``turn_between_tangents``); before, for the smaller of its turns from the secant and from
+the last point's tangent to the chord, half the branch's turn on a circle and blind to where
+the branch bends after the chord. After a point the step grows by as much as the
+new scales measure the last chord longer than the old ones did (``keep_step_length``), so
+that its physical length shrinks only when step control shrinks it; before, after short
+steps at a fold the scales (recent spacings) shrank with them and the steps shrank
+physically for a dozen points more. A detector's extra point solved along a bracket end's
+tangent that lands outside the bracket is solved again on the chord's hyperplane
+(``inner_points``); before, it was taken, and a Hopf point's regula falsi could close in on
+a place outside the crossing.
+
 Format 13 (:func:`_format_12`): where an exact model's fold (or multiplier crossing)
 between the last two points cannot be located because no extra point reaches the newest
 point's side, that point is refuted and the step retried shorter (the fold detector's
@@ -339,6 +352,22 @@ def _format_12(data: Any) -> Any:
             "detectors": _detectors_with(data, {"fold": _FORMAT_12_FOLD})}
 
 
+_FORMAT_13_CONTINUATION = {"turn_between_tangents": False, "keep_step_length": False,
+                           "inner_points": False}
+"""Continuation options added with format 14, at the values that redo what format 13 did."""
+
+
+def _format_13(data: Any) -> Any:
+    """A config of format 13 or older controlled an exact step by its turn from one end's
+    tangent to the chord only, let a step's physical length shrink with the scales and took
+    a detector's extra point wherever it landed: its continuator says so (its own settings
+    stay)."""
+    if not _arclength_config(data):
+        return data
+    return {**data, "continuator_params": {**_FORMAT_13_CONTINUATION,
+                                           **(data.get("continuator_params") or {})}}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -363,7 +392,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_10(data)
     if version < 12:
         data = _format_11(data)
-    return _format_12(data) if version < 13 else data
+    if version < 13:
+        data = _format_12(data)
+    return _format_13(data) if version < 14 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")

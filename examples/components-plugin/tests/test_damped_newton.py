@@ -41,11 +41,13 @@ def test_line_search_keeps_iterates_near_the_branch_with_large_steps():
     visited = {}
     for name in ("newton", "damped-newton"):
         collect = Collect()
-        # turn_from_tangent and retry_along_tangent off: every step judged from the secant
-        # and retried along it, so that both correctors meet the same overshooting arcs this
-        # comparison is about
+        # turn_from_tangent, turn_between_tangents and retry_along_tangent off: every step
+        # judged and controlled from the secant and retried along it, and keep_step_length
+        # off, so that both correctors meet the same overshooting arcs this comparison is
+        # about
         continuator = Registry().create("continuator", name, p_range=(2.0, 30.0), step=4.0,
                                         step_max=8.0, max_turn=80, turn_from_tangent=False,
+                                        turn_between_tangents=False, keep_step_length=False,
                                         retry_along_tangent=False)
         branch = continuator.trace(CoarseTimestepper(BoundedODE()), observers=[collect])
         assert branch.stop_reason == "p_range"

@@ -148,12 +148,42 @@ def test_a_narrow_hysteresis_loop_is_traced_with_defaults(continuator, a):
     """a = 0.01 and 1e-4 put both folds within |x| < 0.06 and |p| < 4e-4 of a branch traced
     over p in [-1, 1]: a default step from x = -0.29 lands at x = 0.48, beyond both, with
     both ends stable and dp/ds > 0. The step's cubic Hermite curve turns twice in p, so it
-    is refused and retried shorter (``refuse_hairpins``): both folds, to 1e-8 relative.
-    Before log format 13 the trace stepped over them and reported none."""
+    is refused and retried shorter (``refuse_hairpins``): both folds, each within its
+    error bar and the fold detector's precision (1e-10 relative to 1 + |p|). Before log
+    format 13 the trace stepped over them and reported none."""
     registry = Registry()
     model = registry.create("timestepper", "cubic", a=a)
     branch = registry.create("continuator", continuator, p_range=model.trace_range).trace(
         CoarseTimestepper(model))
     assert branch.stop_reason == "p_range"
-    assert [f.p for f in branch.folds] == pytest.approx([p for _, p in model.folds()],
-                                                         rel=1e-8)
+    expected = [p for _, p in model.folds()]
+    assert len(branch.folds) == len(expected)
+    for fold, p in zip(branch.folds, expected, strict=True):
+        assert abs(fold.p - p) <= max(fold.p_stderr, 1e-12) and fold.p_stderr <= 1e-10
+
+
+@pytest.mark.parametrize("continuator", ["feedback", "newton"])
+def test_the_unstable_branch_is_traced_and_steps_do_not_collapse(continuator):
+    """The default cubic S-curve: the middle, unstable, branch holds several points, and no
+    step between two of them (but the last ones, shortened to end at p_range) is shorter
+    than a fiftieth of the longest. Before log format 14 (``turn_between_tangents`` and
+    ``keep_step_length`` off) a step went over the lower fold to x = -0.22 and the next
+    along the whole middle branch, two points on it; after the short steps at the upper
+    fold the scales shrank with them and the steps shrank physically to 1/1000 of the
+    longest, for a dozen points."""
+    registry = Registry()
+    model = registry.create("timestepper", "cubic")
+    lo, hi = sorted(x for x, _ in model.folds())
+
+    def trace(**options):
+        branch = registry.create("continuator", continuator, p_range=model.trace_range,
+                                 **options).trace(CoarseTimestepper(model))
+        assert branch.stop_reason == "p_range" and len(branch.folds) == 2
+        x = np.array([pt.x[0] for pt in branch.points])
+        chords = np.hypot(np.diff(x), np.diff([pt.p for pt in branch.points]))[:-2]
+        return int(np.sum((x > lo) & (x < hi))), chords.min() / chords.max()
+
+    middle, shortest = trace()
+    assert middle >= 5 and shortest >= 0.02
+    assert trace(turn_between_tangents=False)[0] <= 2
+    assert trace(keep_step_length=False)[1] < 0.02

@@ -63,9 +63,12 @@ def check_against_the_ode(curve, second):
 
 
 def test_every_point_of_the_hopf_curve_is_a_hopf_point_of_the_ode(hopf_curves):
+    """Both curves across the window; at least 30 of their points Hopf points (37 with log
+    format 14's step control, 40 and more before, whose steps shrank physically after the
+    turn in k), at least one a neutral saddle."""
     counts = np.sum([check_against_the_ode(curve, "k") for curve in hopf_curves], axis=0)
     assert all(curve.stop_reason == "p_range" for curve in hopf_curves)
-    assert counts[0] >= 40 and counts[1] >= 1
+    assert counts[0] >= 30 and counts[1] >= 1
 
 
 def test_the_hopf_curve_turns_in_k_and_ends_in_the_odes_bt_points(hopf_curves, analytic_bt):

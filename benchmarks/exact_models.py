@@ -1,0 +1,100 @@
+"""Trace small deterministic models the defaults were not developed on (tests/exact_models.py)
+with default options, both continuators, and score their special points against the
+closed-form ones.
+
+    python benchmarks/exact_models.py [--models lorenz,cstr,selkov,henon,scaled-cubic,cubic]
+
+Lorenz (3 variables, Hopf; default start from the middle of its box, on the invariant z
+axis), a stirred tank reactor (folds and a Hopf point; the simulator blows up at the middle
+of the box), Sel'kov's glycolysis model (two Hopf points; a slow start), the Hénon map (a
+fold and a period doubling, from its fixed point at a = 0, each way), the cubic in units of
+1e4 and 1e-3 and the shipped unit cubic (the same diagram in other units). Per trace: points,
+rejected steps, coarse steps in all and per point, wall time, and each special point's
+relative error (frequencies too).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from exact_models import CSTR, Henon, Lorenz, ScaledCubic, Selkov  # noqa: E402
+
+from coarseframe import CoarseTimestepper, Registry  # noqa: E402
+from coarseframe.continuators import Start  # noqa: E402
+
+
+def _unit_cubic():
+    model = Registry().create("timestepper", "cubic")
+    return model, None, {"fold": [p for _, p in model.folds()]}
+
+
+def _cases():
+    """name -> (model, start or None, {kind: exact values}, {kind: exact frequencies})."""
+    lorenz, cstr, selkov, henon, scaled = Lorenz(), CSTR(), Selkov(), Henon(), ScaledCubic()
+    at_zero = henon.fixed_point(0.0)
+    return {
+        "lorenz": (lorenz, None, {"hopf": [lorenz.hopf()[0]]}, {"hopf": [lorenz.hopf()[1]]}),
+        "cstr": (cstr, None, {"fold": cstr.folds(), "hopf": [cstr.hopf()[0]]},
+                 {"hopf": [cstr.hopf()[1]]}),
+        "selkov": (selkov, None, {"hopf": [b for b, _ in selkov.hopf()]},
+                   {"hopf": [w for _, w in selkov.hopf()]}),
+        "henon-up": (henon, Start.at_parameter(0.0, at_zero), {"flip": [henon.flip()]}, {}),
+        "henon-down": (henon, Start.at_parameter(0.0, at_zero, direction=-1),
+                       {"fold": [henon.fold()]}, {}),
+        "scaled-cubic": (scaled, None, {"fold": scaled.folds()}, {}),
+        "cubic": (*_unit_cubic(), {}),
+    }
+
+
+def _errors(found, exact):
+    """Relative error of each exact value's nearest found one (None where none was found)."""
+    return [min((abs(f - e) / abs(e) for f in found), default=None) for e in exact]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    cases = _cases()
+    parser.add_argument("--models", default="lorenz,cstr,selkov,henon,scaled-cubic,cubic",
+                        help="comma-separated, of lorenz, cstr, selkov, henon, scaled-cubic, "
+                             "cubic")
+    args = parser.parse_args()
+    logging.getLogger("coarseframe").setLevel(logging.ERROR)
+    names = [n for name in args.models.split(",")
+             for n in ((f"{name}-up", f"{name}-down") if name == "henon" else (name,))]
+    print("| model | continuator | points (rejected) | coarse steps (per point) | wall | stop "
+          "| special points: relative error |")
+    print("|---|---|---|---|---|---|---|")
+    for name in names:
+        model, start, exact, frequencies = cases[name]
+        for continuator in ("feedback", "newton"):
+            tracer = Registry().create("continuator", continuator, p_range=model.trace_range)
+            started = time.perf_counter()
+            with CoarseTimestepper(model) as phi:
+                branch = tracer.trace(phi, start) if start else tracer.trace(phi)
+            seconds = time.perf_counter() - started
+            scores = []
+            for kind, values in exact.items():
+                found = [s for s in branch.special_points if s.kind == kind]
+                errors = _errors([s.p for s in found], values)
+                scores.append(f"{kind} " + ", ".join(
+                    "missed" if e is None else f"{e:.1e}" for e in errors))
+                if kind in frequencies:
+                    errors = _errors([s.frequency for s in found], frequencies[kind])
+                    scores.append("frequency " + ", ".join(
+                        "missed" if e is None else f"{e:.1e}" for e in errors))
+            extra = len(branch.special_points) - sum(len(v) for v in exact.values())
+            if extra:
+                scores.append(f"{extra:+d} special points")
+            print(f"| {name} | {continuator} | {len(branch.points)} ({branch.rejected_steps}) "
+                  f"| {branch.coarse_steps} ({branch.coarse_steps / len(branch.points):.1f}) "
+                  f"| {seconds:.1f} s | {branch.stop_reason} | {'; '.join(scores)} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,193 @@
+"""Small deterministic models written from docs/writing-a-plugin.md, not developed on, each
+with its special points known in closed form: traced with default options by
+``tests/test_exact_models.py`` and ``benchmarks/exact_models.py``.
+
+The ODEs are integrated by classical RK4 with steps of at most ``dt``; its map has exactly
+the ODE's steady states and folds (a zero eigenvalue of the ODE's Jacobian is a multiplier
+1 of the map), while its Hopf points lie off the ODE's by O(dt^5) relative (|R(i w dt)| < 1
+for RK4's stability function R), below 1e-7 here (measured: 7e-7 for Lorenz with dt =
+0.01, whose steps are therefore 0.004).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+
+class Deterministic:
+    """A deterministic timestepper whose microscopic state is the coarse one (subclasses
+    give ``evolve`` and the coarse variables)."""
+
+    stochastic = False
+    realizations = 1
+
+    def lift(self, x, p, rng):
+        return np.array(x, dtype=float)
+
+    def restrict(self, state):
+        return state
+
+
+class RK4Model(Deterministic):
+    """Evolved by RK4 (subclasses give ``rate``)."""
+
+    horizon = 0.5
+    dt = 0.01
+
+    def evolve(self, state, p, horizon, rng):
+        steps = max(1, math.ceil(horizon / self.dt - 1e-9))
+        h = horizon / steps
+        y = np.array(state, dtype=float)
+        for _ in range(steps):
+            k1 = self.rate(y, p)
+            k2 = self.rate(y + h / 2 * k1, p)
+            k3 = self.rate(y + h / 2 * k2, p)
+            k4 = self.rate(y + h * k3, p)
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return y
+
+
+class Lorenz(RK4Model):
+    """The Lorenz system (sigma = 10, beta = 8/3) in r: the branch C+ = (s, s, r - 1), s =
+    sqrt(beta (r - 1)), loses stability at the subcritical Hopf point r = sigma (sigma + beta
+    + 3) / (sigma - beta - 1), frequency sqrt(beta (sigma + r)). The middle of its box lies
+    on the invariant z axis, whose points flow to the origin, a saddle for r > 1."""
+
+    coarse_names = ("x", "y", "z")
+    coarse_bounds = ((-50.0, 50.0), (-50.0, 50.0), (0.0, 100.0))
+    parameter = "r"
+    parameter_bounds = (0.0, 100.0)
+    parameter_default = 2.0
+    trace_range = (2.0, 30.0)
+    horizon = 0.2
+    dt = 0.004  # the Hopf frequency is near 10: RK4's modulus error (w dt)^6 / 144 per step
+    sigma, beta = 10.0, 8.0 / 3.0
+
+    def rate(self, s, r):
+        x, y, z = s
+        return np.array([self.sigma * (y - x), x * (r - z) - y, x * y - self.beta * z])
+
+    def hopf(self) -> tuple[float, float]:
+        """(r, angular frequency) of the Hopf point."""
+        s, b = self.sigma, self.beta
+        r = s * (s + b + 3) / (s - b - 1)
+        return r, math.sqrt(b * (s + r))
+
+
+class CSTR(RK4Model):
+    """A first-order exothermic reaction in a cooled stirred tank (Uppal, Ray and Poore,
+    dimensionless, infinite activation energy): conversion x1, temperature x2, Damköhler
+    number Da. x1' = -x1 + Da (1 - x1) e^x2, x2' = -x2 + B Da (1 - x1) e^x2 - beta x2 with
+    B = 14, beta = 2: an S-curve in Da with two folds and a Hopf point on its upper branch.
+    At the middle of its box (x2 = 10) RK4 blows up."""
+
+    coarse_names = ("conversion", "temperature")
+    coarse_bounds = ((0.0, 1.0), (0.0, 20.0))
+    parameter = "Da"
+    parameter_bounds = (0.0, 1.0)
+    parameter_default = 0.05
+    trace_range = (0.05, 0.3)
+    B, beta = 14.0, 2.0
+
+    def rate(self, s, da):
+        x1, x2 = s
+        with np.errstate(over="ignore", invalid="ignore"):  # blowing up is its failure
+            reaction = da * (1 - x1) * np.exp(x2)
+        return np.array([-x1 + reaction, -x2 + self.B * reaction - self.beta * x2])
+
+    def _da(self, x1: float) -> float:
+        """The Damköhler number at which conversion x1 is steady (x2 = B x1 / (1 + beta))."""
+        return x1 / ((1 - x1) * math.exp(self.B * x1 / (1 + self.beta)))
+
+    def folds(self) -> list[float]:
+        """Da at the folds: d ln Da / d x1 = 1 / (x1 (1 - x1)) - B / (1 + beta) = 0."""
+        root = math.sqrt(1 - 4 * (1 + self.beta) / self.B)
+        return [self._da((1 - root) / 2), self._da((1 + root) / 2)]
+
+    def hopf(self) -> tuple[float, float]:
+        """(Da, angular frequency) where the Jacobian's trace, -1/(1 - x1) - 1 - beta + B x1,
+        vanishes on the upper branch, its determinant positive."""
+        x1 = brentq(lambda c: -1 / (1 - c) - 1 - self.beta + self.B * c, 0.7, 0.99)
+        det = (1 + self.beta - self.B * x1) / (1 - x1) + self.B * x1 / (1 - x1) * x1
+        return self._da(x1), math.sqrt(det)
+
+
+class Selkov(RK4Model):
+    """Sel'kov's glycolysis model x' = -x + a y + x^2 y, y' = b - a y - x^2 y (a = 0.08) in
+    b: the steady state (b, b / (a + b^2)) is unstable between two Hopf points, b^2 = (1 - 2a
+    -+ sqrt(1 - 8a)) / 2, frequency sqrt(a + b^2). Its slowest mode decays as e^(-0.12 t) at
+    b = 0.1: simulation from the middle of the box does not settle in 200 steps."""
+
+    coarse_names = ("x", "y")
+    coarse_bounds = ((0.0, 10.0), (0.0, 10.0))
+    parameter = "b"
+    parameter_bounds = (0.01, 3.0)
+    parameter_default = 0.1
+    trace_range = (0.1, 1.5)
+    a = 0.08
+
+    def rate(self, s, b):
+        x, y = s
+        return np.array([-x + self.a * y + x * x * y, b - self.a * y - x * x * y])
+
+    def hopf(self) -> list[tuple[float, float]]:
+        root = math.sqrt(1 - 8 * self.a)
+        values = [math.sqrt((1 - 2 * self.a + sign * root) / 2) for sign in (-1, 1)]
+        return [(b, math.sqrt(self.a + b * b)) for b in values]
+
+
+class Henon(Deterministic):
+    """The Hénon map x' = 1 - a x^2 + y, y' = b x (b = 0.3), one iterate per coarse step: its
+    fixed points are born in a fold at a = -(1 - b)^2 / 4 and the stable one period-doubles
+    (a multiplier crosses -1) at a = 3 (1 - b)^2 / 4."""
+
+    horizon = 1.0
+    coarse_names = ("x", "y")
+    coarse_bounds = ((-5.0, 5.0), (-5.0, 5.0))
+    parameter = "a"
+    parameter_bounds = (-1.0, 1.0)
+    parameter_default = 0.0
+    trace_range = (-0.2, 0.5)
+    b = 0.3
+
+    def evolve(self, state, a, horizon, rng):
+        x, y = state
+        for _ in range(max(1, round(horizon / self.horizon))):
+            x, y = 1 - a * x * x + y, self.b * x
+        return np.array([x, y])
+
+    def fixed_point(self, a: float) -> np.ndarray:
+        """The fixed point that is stable for small a > 0."""
+        x = (-(1 - self.b) + math.sqrt((1 - self.b) ** 2 + 4 * a)) / (2 * a) if a else \
+            1 / (1 - self.b)
+        return np.array([x, self.b * x])
+
+    def fold(self) -> float:
+        return -((1 - self.b) ** 2) / 4
+
+    def flip(self) -> float:
+        return 3 * (1 - self.b) ** 2 / 4
+
+
+class ScaledCubic(RK4Model):
+    """The cubic normal form u' = q + u - u^3 in other units: x = 1e4 u, p = 1e-3 q. Folds at
+    p = -+2e-3 / (3 sqrt 3); the same diagram as the unit cubic, point for point, if step
+    control is scale-free."""
+
+    coarse_names = ("x",)
+    coarse_bounds = ((-3e4, 3e4),)
+    parameter = "p"
+    parameter_bounds = (-1e-3, 1e-3)
+    parameter_default = -1e-3
+    trace_range = (-1e-3, 1e-3)
+    X, P = 1e4, 1e-3
+
+    def rate(self, y, p):
+        u, q = y / self.X, p / self.P
+        return self.X * (q + u - u**3)
+
+    def folds(self) -> list[float]:
+        return [self.P * 2 / (3 * math.sqrt(3)), -self.P * 2 / (3 * math.sqrt(3))]

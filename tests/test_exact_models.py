@@ -1,0 +1,102 @@
+"""Models the defaults were not developed on (tests/exact_models.py), traced with default
+options and checked against their closed-form special points."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from exact_models import CSTR, Henon, Lorenz, ScaledCubic, Selkov
+
+from coarseframe import CoarseTimestepper, Registry
+from coarseframe.continuators import Start
+
+CONTINUATORS = ["feedback", "newton"]
+
+
+def trace(model, continuator, start=None):
+    tracer = Registry().create("continuator", continuator, p_range=model.trace_range)
+    with CoarseTimestepper(model) as phi:
+        return tracer.trace(phi, start) if start else tracer.trace(phi)
+
+
+def of_kind(branch, kind):
+    return [s for s in branch.special_points if s.kind == kind]
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_lorenz_from_the_middle_of_its_box(continuator):
+    """The default start's simulation from (0, 0, 50) runs down the z axis to the saddle at
+    the origin, is nudged off and leaves it: it goes on to C+ (before log format 14 it gave
+    up there). Then the one Hopf point of C+, to 1e-6 with its frequency."""
+    model = Lorenz()
+    branch = trace(model, continuator)
+    assert branch.stop_reason == "p_range"
+    assert abs(branch.points[0].x[0]) == pytest.approx(math.sqrt(model.beta), rel=1e-9)
+    r, omega = model.hopf()
+    (hopf,) = of_kind(branch, "hopf")
+    assert hopf.p == pytest.approx(r, rel=1e-6)
+    assert hopf.frequency == pytest.approx(omega, rel=1e-6)
+    assert not of_kind(branch, "fold")
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_a_stirred_tank_reactor_s_curve_with_a_hopf_point(continuator):
+    """The simulator blows up from the middle of the box, so the default start simulates
+    from its lower corner; both folds to 1e-9, the Hopf point and its frequency to 1e-6."""
+    model = CSTR()
+    branch = trace(model, continuator)
+    assert branch.stop_reason == "p_range"
+    assert sorted(f.p for f in of_kind(branch, "fold")) == pytest.approx(
+        sorted(model.folds()), rel=1e-9)
+    da, omega = model.hopf()
+    (hopf,) = of_kind(branch, "hopf")
+    assert hopf.p == pytest.approx(da, rel=1e-6)
+    assert hopf.frequency == pytest.approx(omega, rel=1e-6)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_selkov_glycolysis_two_hopf_points(continuator):
+    """A slow approach at the start (finished by Newton), then both Hopf points."""
+    model = Selkov()
+    branch = trace(model, continuator)
+    assert branch.stop_reason == "p_range"
+    found = sorted((h.p, h.frequency) for h in of_kind(branch, "hopf"))
+    assert len(found) == 2
+    for (b, omega), (p, frequency) in zip(model.hopf(), found, strict=True):
+        assert p == pytest.approx(b, rel=1e-6) and frequency == pytest.approx(omega, rel=1e-6)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_the_henon_map_period_doubles_and_folds(continuator):
+    """From its stable fixed point at a = 0: upwards a multiplier crosses -1 (a flip),
+    downwards the branch folds; both to 1e-9."""
+    model = Henon()
+    up = trace(model, continuator, Start.at_parameter(0.0, model.fixed_point(0.0)))
+    assert [s.kind for s in up.special_points] == ["flip"]
+    assert up.special_points[0].p == pytest.approx(model.flip(), rel=1e-9)
+    down = trace(model, continuator,
+                 Start.at_parameter(0.0, model.fixed_point(0.0), direction=-1))
+    (fold,) = of_kind(down, "fold")
+    assert fold.p == pytest.approx(model.fold(), rel=1e-9)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_units_do_not_change_the_diagram(continuator):
+    """The cubic in units of 1e4 (state) and 1e-3 (parameter): both folds, and no more
+    points or coarse steps than a third above the unit cubic's (before log format 14 the
+    scaled trace took 484 coarse steps against 287)."""
+    registry = Registry()
+    unit = registry.create("timestepper", "cubic")
+    plain = registry.create("continuator", continuator, p_range=unit.trace_range).trace(
+        CoarseTimestepper(unit))
+    model = ScaledCubic()
+    scaled = trace(model, continuator)
+    assert scaled.stop_reason == "p_range"
+    assert sorted(f.p for f in scaled.folds) == pytest.approx(sorted(model.folds()),
+                                                              rel=1e-9)
+    assert scaled.coarse_steps <= 4 / 3 * plain.coarse_steps
+    assert len(scaled.points) <= 4 / 3 * len(plain.points)
+    ratio = np.array([pt.x[0] / model.X for pt in scaled.points])
+    assert np.all(np.abs(ratio) <= 1.5)
