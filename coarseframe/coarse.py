@@ -64,7 +64,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from coarseframe.cluster import DaskCluster, WorkerLost, check_installed
-from coarseframe.errors import InputError, SimulatorError, check_range, describe_failure
+from coarseframe.errors import (
+    InputError,
+    LeftBounds,
+    SimulatorError,
+    check_range,
+    describe_failure,
+)
 from coarseframe.observe import Broadcast, Observer
 from coarseframe.protocols import Timestepper, Vector
 from coarseframe.results import CoarseStep, FailedStep, Seed
@@ -233,11 +239,12 @@ def _inside_bounds(name: str, model: Timestepper, out: NDArray[np.float64],
     if not inside.all():
         row, i = np.argwhere(~inside)[0]
         value = float(out[row, i])
-        problem = ("not a finite number" if not math.isfinite(value)
-                   else f"outside its declared coarse_bounds [{lo[i]}, {hi[i]}]")
-        raise SimulatorError(f"timestepper {name!r}: restrict() returned "
-                             f"{model.coarse_names[i]} = {value!r}, {problem}, "
-                             f"{_where(model, indices[row], x, p)}")
+        finite = math.isfinite(value)
+        problem = (f"outside its declared coarse_bounds [{lo[i]}, {hi[i]}]" if finite
+                   else "not a finite number")
+        raise (LeftBounds if finite else SimulatorError)(
+            f"timestepper {name!r}: restrict() returned {model.coarse_names[i]} = "
+            f"{value!r}, {problem}, {_where(model, indices[row], x, p)}")
     return np.clip(out, lo, hi)
 
 
@@ -631,8 +638,9 @@ class CoarseTimestepper:
                                      f"state {samples[bad].tolist()} in realization {bad} at "
                                      f"x={x.tolist()}, {self.model.parameter}={p}")
         except SimulatorError as exc:
-            self.observers.notify("failed_step", FailedStep(self.calls, x, p, horizon, seed,
-                                                            str(exc)))
+            self.observers.notify("failed_step", FailedStep(
+                self.calls, x, p, horizon, seed, str(exc),
+                left_bounds=isinstance(exc, LeftBounds)))
             raise
         step = CoarseStep(x=x, p=p, horizon=horizon, mean=samples.mean(axis=0),
                           stderr=self._stderr(samples), samples=samples, seed=seed,

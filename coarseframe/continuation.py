@@ -46,7 +46,7 @@ from coarseframe.correct import (
     parameter_outside,
 )
 from coarseframe.detect import DetectionContext
-from coarseframe.errors import InputError, SimulatorError
+from coarseframe.errors import InputError, LeftBounds, SimulatorError
 from coarseframe.jacobian import FiniteDifference
 from coarseframe.folds import hairpin, jumped, side_of_one, turns_back
 from coarseframe.loopfit import LoopFit, absorb, change_rate
@@ -73,6 +73,10 @@ log = logging.getLogger(__name__)
 OWN_KEPT = 4
 """Points whose own linearization a trace keeps (``reuse_point_linearizations``): those the
 fold detector and a retry can ask for again are the last two or three."""
+
+END_SIGMAS = 4.0
+"""How near the parameter's bound, in standard errors of the last point's p, a trace whose
+corrector runs past it ends there (``bounded_end``)."""
 
 
 @attrs.frozen
@@ -137,7 +141,8 @@ class ContinuationConfig:
     failure_retries: int = bounded(
         3, 0, math.inf, integer=True,
         doc="consecutive simulator failures met by halving the step before the trace stops "
-            "with simulator_error (an overshoot where the model blows up; 0: stop at once)")
+            "with simulator_error (an overshoot where the model blows up; 0: stop at once), "
+            "or left_bounds where the last was a state beyond the model's coarse_bounds")
     max_point_noise: float = bounded(
         0.25, 0.0, math.inf,
         doc="stochastic models: a corrected point whose standard error (the norm over its "
@@ -304,6 +309,12 @@ class ContinuationConfig:
         "too lands outside (false: taken, as before log format 14: the Hopf detector's "
         "regula falsi then closed in on a place outside the crossing, 8e-5 off near the CO "
         "model's Bogdanov-Takens point, with an error bar of 6e-7)"))
+    bounded_end: bool = switch(True, doc=(
+        "a step rejected because the corrector went past the parameter's bound, heading "
+        "there from a point within 4 standard errors of p of it, where p_range ends no "
+        "earlier, ends the trace (stop reason p_range): no point can settle beyond that end, "
+        "and a noisy loop's iterates near it wander past (false: shorter steps until "
+        "step_underflow, as before log format 14)"))
     keep_step_length: bool = switch(True, doc=(
         "after a point, the step (in scaled units: recent spacings) grows by as much as the "
         "new scales measure the last chord longer than the old ones did (within step_max): "
@@ -694,10 +705,10 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         phi.ensemble = driver.ensemble_size(arc)
         predictor = scaling.to_physical(arc.predictor)
         before = phi.work
-        iterations = 0
+        iterations = beyond = 0
         try:
             model, correction = driver.corrected(arc, predictor, carry=True)
-            iterations = correction.iterations
+            iterations, beyond = correction.iterations, correction.beyond
             noise = model.base.stderr
             verdict, turn = _judge(correction, arc, points[-1], config,
                                    tangent=config.turn_from_tangent and not phi.stochastic,
@@ -709,8 +720,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         except SimulatorError as exc:
             failures += 1
             if failures > config.failure_retries:
-                broadcast.notify("error", Stop("simulator_error", str(exc)))
-                reason, message = "simulator_error", str(exc)
+                reason, message = _failed(exc)
+                broadcast.notify("error", Stop(reason, message))
                 break
             verdict = f"the simulator failed: {exc}"
         shorter = step * config.shrink >= config.step_min  # a retry would have a step left
@@ -750,8 +761,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             if failure is not None:
                 failures += 1
                 if not config.detector_retries or failures > config.failure_retries:
-                    broadcast.notify("error", Stop("simulator_error", str(failure)))
-                    reason, message = "simulator_error", str(failure)
+                    reason, message = _failed(failure)
+                    broadcast.notify("error", Stop(reason, message))
                     break
                 log.info("a detector's solve failed, the trace goes on: %s", failure)
             stops = [s.kind for s in found if s.kind in config.stop_on]
@@ -780,6 +791,12 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         broadcast.notify("branch_point", StepDecision(
             False, verdict, step, len(points), predictor, None, iterations, spent))
         log.info("step %.3g rejected: %s", step, verdict)
+        if config.bounded_end and beyond and _at_bounded_end(points, beyond, config.p_range,
+                                                              phi.model.parameter_bounds):
+            reason, message = "p_range", (
+                f"{phi.model.parameter} = {points[-1].p:.6g} is within a step of the "
+                f"parameter's bound, where p_range [{lo}, {hi}] ends too: {verdict}")
+            break
         step *= config.shrink
         if step < config.step_min:
             reason, message = "step_underflow", f"{STOP_REASONS['step_underflow']}: {verdict}"
@@ -789,6 +806,27 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                     continuator=continuator, **attrs.asdict(phi.work - at_start))
     broadcast.notify("stop", Stop(reason, message, branch))
     return branch
+
+
+def _at_bounded_end(points: Sequence[BranchPoint], side: int, p_range: tuple[float, float],
+                    bounds: tuple[float, float]) -> bool:
+    """Whether the trace, heading for the parameter's bound on ``side`` (+1 upper, -1 lower)
+    where p_range ends no earlier, has come within :data:`END_SIGMAS` standard errors of its
+    last point's p of it: no point can settle beyond that end, and nearer it a noisy loop's
+    iterates wander past; a point beyond p_range's end elsewhere ends the trace likewise."""
+    end = bounds[1] if side > 0 else bounds[0]
+    window_end = p_range[1] if side > 0 else p_range[0]
+    last, before = points[-1].p, points[-2].p
+    return (side * (window_end - end) >= 0 and side * (last - before) > 0
+            and abs(end - last) <= END_SIGMAS * points[-1].p_stderr)
+
+
+def _failed(exc: SimulatorError) -> tuple[str, str]:
+    """The stop reason and message of a trace whose simulator failed once too often:
+    ``left_bounds`` where the last failure was a state beyond the model's coarse_bounds."""
+    if isinstance(exc, LeftBounds):
+        return "left_bounds", f"{STOP_REASONS['left_bounds']}: {exc}"
+    return "simulator_error", str(exc)
 
 
 def _limit_to_range(arc: Arc, p1: float, p_range: tuple[float, float]) -> Arc | None:

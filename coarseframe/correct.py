@@ -180,6 +180,9 @@ class Correction:
     refresh: bool = True
     """Whether a failed carried model's arc is worth a fresh model's try at the predictor
     (:meth:`~coarseframe.continuation._Driver.corrected`)."""
+    beyond: int = 0
+    """+1 (-1) where the correction failed because an iterate's p, or the point's, went past
+    the parameter's upper (lower) bound; 0 otherwise."""
 
 
 class Corrector(Protocol):
@@ -392,7 +395,8 @@ class CorrectorRun:
         outside_bounds = parameter_outside(float(self.physical(settled.z)[1]),
                                            self.phi.model.parameter_bounds)
         if outside_bounds:
-            return self.failure(outside_bounds, refresh=False)
+            return self.failure(outside_bounds, refresh=False,
+                                beyond=self.past_bound(settled.z))
         scales = self.arc.scaling.scales[:-1]
         x = settled.z[:-1] * scales
         stderr = np.sqrt(np.clip(np.diag(settled.covariance)[:-1], 0, None)) * scales
@@ -406,9 +410,15 @@ class CorrectorRun:
         return Correction(True, "settled", len(self.loop), self.calls, z,
                           settled.covariance, tuple(self.loop), self.last_step)
 
-    def failure(self, message: str, refresh: bool = True) -> Correction:
+    def failure(self, message: str, refresh: bool = True, beyond: int = 0) -> Correction:
         return Correction(False, message, len(self.loop), self.calls, history=tuple(self.loop),
-                          last_step=self.last_step, refresh=refresh)
+                          last_step=self.last_step, refresh=refresh, beyond=beyond)
+
+    def past_bound(self, z: Vector) -> int:
+        """+1 (-1) where the scaled point z's p lies above (below) the parameter's bounds."""
+        p = float(z[-1] * self.arc.scaling.scales[-1])
+        lo, hi = self.phi.model.parameter_bounds
+        return 1 if p > hi else -1 if p < lo else 0
 
     def out_of_range(self, z: Vector) -> str | None:
         """Why the scaled point z is not worth evaluating, or None: p outside its bounds, or

@@ -25,6 +25,11 @@ class SimulatorError(CoarseframeError, RuntimeError):
     """A timestepper misbehaved (non-finite output, wrong shape, exception in a realization)."""
 
 
+class LeftBounds(SimulatorError):
+    """A simulation returned a coarse state beyond the model's declared ``coarse_bounds``:
+    where that persists, the branch runs out of the box the model is defined on."""
+
+
 class PluginError(CoarseframeError):
     """A plugin's own code failed outside a simulation (building a component, say); the
     message names the plugin and its distribution."""

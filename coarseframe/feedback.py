@@ -264,7 +264,7 @@ class FeedbackCorrector:
             problem = track.out_of_range(z)
             if problem:
                 return track.failure(f"closed loop diverged: {problem}",
-                                     refresh=rescued is None)
+                                     refresh=rescued is None, beyond=track.past_bound(z))
         return track.failure(f"closed loop did not settle in {max_iterations} iterations")
 
     def _rescued(self, phi: CoarseTimestepper, arc: Arc, track: CorrectorRun,

@@ -71,5 +71,6 @@ class NewtonCorrector:
                                      self.krylov_tolerance) if exact else J.solve(F))
             problem = track.out_of_range(z)
             if problem:
-                return track.failure(f"Newton diverged: {problem}", refresh=not diverging)
+                return track.failure(f"Newton diverged: {problem}", refresh=not diverging,
+                                     beyond=track.past_bound(z))
         return track.failure(f"Newton did not settle in {max_iterations} iterations")

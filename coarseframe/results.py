@@ -102,6 +102,9 @@ class FailedStep:
         call: which call of the coarse timestepper it was (1 for the first).
         x, p, horizon, seed: what was asked for.
         message: what the simulator error said.
+        left_bounds: whether it was a coarse state beyond the model's declared
+            ``coarse_bounds`` (:class:`~coarseframe.errors.LeftBounds`; false in logs before
+            format 14, which did not tell).
     """
 
     call: int = attrs.field(converter=int)
@@ -110,6 +113,7 @@ class FailedStep:
     horizon: float = float_field()
     seed: Seed
     message: str
+    left_bounds: bool = False
 
 
 @attrs.frozen
@@ -516,6 +520,8 @@ STOP_REASONS: Mapping[str, str] = {
     "max_points": "the requested number of points was reached",
     "step_underflow": "the step fell below step_min without an accepted point",
     "simulator_error": "the simulator failed",
+    "left_bounds": "the branch left the model's coarse_bounds (the simulator returned states "
+                   "beyond them)",
     "error": "the run failed (the message says why)",
     "interrupted": "the run was interrupted",
     "special_point": "a special point of a kind in stop_on was found",

@@ -1,6 +1,6 @@
-"""Small deterministic models written from docs/writing-a-plugin.md, not developed on, each
-with its special points known in closed form: traced with default options by
-``tests/test_exact_models.py`` and ``benchmarks/exact_models.py``.
+"""Small models written from docs/writing-a-plugin.md, not developed on: deterministic ones
+with their special points known in closed form, and a noisy cubic S-curve, traced with
+default options by ``tests/test_exact_models.py`` and ``benchmarks/exact_models.py``.
 
 The ODEs are integrated by classical RK4 with steps of at most ``dt``; its map has exactly
 the ODE's steady states and folds (a zero eigenvalue of the ODE's Jacobian is a multiplier
@@ -191,3 +191,34 @@ class ScaledCubic(RK4Model):
 
     def folds(self) -> list[float]:
         return [self.P * 2 / (3 * math.sqrt(3)), -self.P * 2 / (3 * math.sqrt(3))]
+
+
+class NoisyCubic:
+    """dx = (p + x - x^3) dt + s dW by Euler-Maruyama, an ensemble of paths: a stochastic
+    S-curve whose parameter's bounds are its trace range, so the corrector's noisy iterates
+    wander past the range's end near it."""
+
+    coarse_names = ("x",)
+    coarse_bounds = ((-3.0, 3.0),)
+    parameter = "p"
+    parameter_bounds = (-1.0, 1.0)
+    parameter_default = 0.0
+    trace_range = (-1.0, 1.0)
+    horizon = 0.5
+    stochastic = True
+    realizations = 100
+    s = 0.05
+    dt = 0.01
+
+    def lift(self, x, p, rng):
+        return float(x[0])
+
+    def evolve(self, y, p, horizon, rng):
+        steps = max(1, math.ceil(horizon / self.dt - 1e-9))
+        h = horizon / steps
+        for _ in range(steps):
+            y = y + h * (p + y - y**3) + self.s * math.sqrt(h) * rng.standard_normal()
+        return y
+
+    def restrict(self, y):
+        return np.array([y])

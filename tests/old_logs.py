@@ -9,7 +9,8 @@ import pytest
 from coarseframe.log import read_log
 from coarseframe.log.replay import as_recorded, check_replay, resume
 
-FORMAT_13 = {"turn_between_tangents": False, "keep_step_length": False, "inner_points": False}
+FORMAT_13 = {"turn_between_tangents": False, "keep_step_length": False, "inner_points": False,
+             "bounded_end": False}
 """The continuation options a trace config of format 13 or older reads back with."""
 
 

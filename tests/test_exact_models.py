@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from exact_models import CSTR, Henon, Lorenz, ScaledCubic, Selkov
+from exact_models import CSTR, Henon, Lorenz, NoisyCubic, ScaledCubic, Selkov
 
 from coarseframe import CoarseTimestepper, Registry
 from coarseframe.continuators import Start
@@ -15,9 +15,10 @@ from coarseframe.continuators import Start
 CONTINUATORS = ["feedback", "newton"]
 
 
-def trace(model, continuator, start=None):
-    tracer = Registry().create("continuator", continuator, p_range=model.trace_range)
-    with CoarseTimestepper(model) as phi:
+def trace(model, continuator, start=None, seed=None, **options):
+    tracer = Registry().create("continuator", continuator, p_range=model.trace_range,
+                               **options)
+    with CoarseTimestepper(model, seed=seed) as phi:
         return tracer.trace(phi, start) if start else tracer.trace(phi)
 
 
@@ -100,3 +101,43 @@ def test_units_do_not_change_the_diagram(continuator):
     assert len(scaled.points) <= 4 / 3 * len(plain.points)
     ratio = np.array([pt.x[0] / model.X for pt in scaled.points])
     assert np.all(np.abs(ratio) <= 1.5)
+
+
+def test_a_branch_that_leaves_the_box_stops_saying_so():
+    """Below its fold the Hénon map's other fixed point runs out of the box (x > 5): the
+    simulator's states beyond coarse_bounds end the trace with ``left_bounds`` (before log
+    format 14, ``simulator_error``), and a replay of its records, failed steps included,
+    redoes it."""
+    from coarseframe.log.replay import ReplayTimestepper
+    from coarseframe.observe import Collect
+    from coarseframe.results import FailedStep
+    from coarseframe.serialize import from_plain, to_plain
+
+    model = Henon()
+    start = Start.at_parameter(0.0, model.fixed_point(0.0), direction=-1)
+    collect = Collect()
+    tracer = Registry().create("continuator", "newton", p_range=model.trace_range)
+    phi = CoarseTimestepper(model, observers=[collect])
+    branch = tracer.trace(phi, start, observers=[collect])
+    assert branch.stop_reason == "left_bounds"
+    failed = collect.of("failed_step")
+    assert failed and all(f.left_bounds for f in failed)
+    assert from_plain(FailedStep, to_plain(failed[-1])) == failed[-1]
+    older = {k: v for k, v in to_plain(failed[-1]).items() if k != "left_bounds"}
+    assert not from_plain(FailedStep, older).left_bounds  # a format-13 record
+    replay = ReplayTimestepper(model, collect.of("coarse_step"), failed, seed=phi.entropy)
+    assert tracer.trace(replay, start) == branch
+
+
+def test_a_noisy_trace_ends_at_its_parameters_bound():
+    """Where p_range ends at the parameter's bound, a stochastic corrector's iterates near it
+    wander past: the trace ends there (p_range) once its last point is within 4 standard
+    errors of p of the bound, instead of shrinking its steps to step_underflow (as it did
+    before log format 14, and does with bounded_end off)."""
+    model = NoisyCubic()
+    branch = trace(model, "newton", seed=1)
+    assert branch.stop_reason == "p_range"
+    last = branch.points[-1]
+    assert 0 < 1.0 - last.p <= 4 * last.p_stderr
+    assert len(branch.folds) == 2
+    assert trace(model, "newton", seed=1, bounded_end=False).stop_reason == "step_underflow"

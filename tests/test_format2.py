@@ -350,8 +350,9 @@ def test_a_format_12_config_reports_an_unreachable_fold_as_located() -> None:
 def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink() -> None:
     """Format 14 controls an exact step by its two ends' tangents (``turn_between_tangents``),
     keeps a step's physical length when the scales shrink (``keep_step_length``) and keeps
-    a detector's extra points inside their bracket (``inner_points``): a format-13 config
-    of either continuator does none of these; its own settings stay, today's are left
+    a detector's extra points inside their bracket (``inner_points``) and ends a trace
+    whose noisy corrector runs past the parameter's bound there (``bounded_end``): a
+    format-13 config of either continuator does none of these; its own settings stay, today's are left
     alone, and other records are untouched."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
@@ -361,10 +362,11 @@ def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink(
                   "continuator": continuator, "continuator_params": {"max_turn": 20.0}}
         assert record(config, 13)["continuator_params"] == {
             "turn_between_tangents": False, "keep_step_length": False, "inner_points": False,
-            "max_turn": 20.0}
+            "bounded_end": False, "max_turn": 20.0}
         chosen = {**config, "continuator_params": {"turn_between_tangents": True,
                                                    "keep_step_length": True,
-                                                   "inner_points": True}}
+                                                   "inner_points": True,
+                                                   "bounded_end": True}}
         assert record(chosen, 13) == chosen
         assert record(config, FORMAT_VERSION) == config
     assert record({"kind": "something else"}, 13) == {"kind": "something else"}

@@ -32,6 +32,7 @@ from coarseframe.errors import (
     CoarseframeError,
     ControllabilityError,
     InputError,
+    LeftBounds,
     SimulatorError,
     check_range,
 )
@@ -120,7 +121,7 @@ class ReplayTimestepper(CoarseTimestepper):
             if problems:
                 raise LogError(f"replay diverged at failed call {self.calls}: "
                                + "; ".join(problems))
-            raise SimulatorError(failed.message)
+            raise (LeftBounds if failed.left_bounds else SimulatorError)(failed.message)
         if self.served < len(self.recorded):
             step = self.recorded[self.served]
             problems = _differences(step, x, p, horizon, seed)

@@ -11,7 +11,12 @@ steps at a fold the scales (recent spacings) shrank with them and the steps shra
 physically for a dozen points more. A detector's extra point solved along a bracket end's
 tangent that lands outside the bracket is solved again on the chord's hyperplane
 (``inner_points``); before, it was taken, and a Hopf point's regula falsi could close in on
-a place outside the crossing.
+a place outside the crossing. A trace whose noisy corrector runs past the parameter's
+bound, where p_range ends there too, from a point within 4 standard errors of p of it ends
+there (``bounded_end``); before, its steps shrank to step_underflow. A ``failed_step``
+record says whether the simulator returned a state beyond the model's coarse_bounds
+(``left_bounds``; older records read back false), and a trace that stops on such failures
+has the stop reason ``left_bounds``.
 
 Format 13 (:func:`_format_12`): where an exact model's fold (or multiplier crossing)
 between the last two points cannot be located because no extra point reaches the newest
@@ -353,15 +358,15 @@ def _format_12(data: Any) -> Any:
 
 
 _FORMAT_13_CONTINUATION = {"turn_between_tangents": False, "keep_step_length": False,
-                           "inner_points": False}
+                           "inner_points": False, "bounded_end": False}
 """Continuation options added with format 14, at the values that redo what format 13 did."""
 
 
 def _format_13(data: Any) -> Any:
     """A config of format 13 or older controlled an exact step by its turn from one end's
-    tangent to the chord only, let a step's physical length shrink with the scales and took
-    a detector's extra point wherever it landed: its continuator says so (its own settings
-    stay)."""
+    tangent to the chord only, let a step's physical length shrink with the scales, took
+    a detector's extra point wherever it landed and shrank steps at a bounded range's end:
+    its continuator says so (its own settings stay)."""
     if not _arclength_config(data):
         return data
     return {**data, "continuator_params": {**_FORMAT_13_CONTINUATION,
