@@ -1,16 +1,18 @@
 """Trace small deterministic models the defaults were not developed on (tests/exact_models.py)
 with default options, both continuators, and score their special points against the
-closed-form ones.
+closed-form (or extended-system) ones.
 
-    python benchmarks/exact_models.py [--models lorenz,cstr,selkov,henon,scaled-cubic,cubic]
+    python benchmarks/exact_models.py [--models lorenz,cstr,selkov,henon,scaled-cubic,cubic,bratu]
 
 Lorenz (3 variables, Hopf; default start from the middle of its box, on the invariant z
 axis), a stirred tank reactor (folds and a Hopf point; the simulator blows up at the middle
 of the box), Sel'kov's glycolysis model (two Hopf points; a slow start), the Hénon map (a
 fold and a period doubling, from its fixed point at a = 0, each way), the cubic in units of
-1e4 and 1e-3 and the shipped unit cubic (the same diagram in other units). Per trace: points,
-rejected steps, coarse steps in all and per point, wall time, and each special point's
-relative error (frequencies too).
+1e4 and 1e-3 and the shipped unit cubic (the same diagram in other units), and the Bratu
+problem on 40 grid points (a PDE on the slow subspace; its fold from the extended system).
+Per trace: points, rejected steps, coarse steps in all and per point, wall time, each special
+point's relative error (frequencies too), and, for the Bratu problem, the largest residual
+|Phi(x) - x| of a point relative to 1 + |x|.
 """
 
 from __future__ import annotations
@@ -21,9 +23,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from exact_models import CSTR, Henon, Lorenz, ScaledCubic, Selkov  # noqa: E402
+from exact_models import CSTR, Bratu, Henon, Lorenz, ScaledCubic, Selkov  # noqa: E402
 
 from coarseframe import CoarseTimestepper, Registry  # noqa: E402
 from coarseframe.continuators import Start  # noqa: E402
@@ -37,6 +41,7 @@ def _unit_cubic():
 def _cases():
     """name -> (model, start or None, {kind: exact values}, {kind: exact frequencies})."""
     lorenz, cstr, selkov, henon, scaled = Lorenz(), CSTR(), Selkov(), Henon(), ScaledCubic()
+    bratu = Bratu()
     at_zero = henon.fixed_point(0.0)
     return {
         "lorenz": (lorenz, None, {"hopf": [lorenz.hopf()[0]]}, {"hopf": [lorenz.hopf()[1]]}),
@@ -49,6 +54,7 @@ def _cases():
                        {"fold": [henon.fold()]}, {}),
         "scaled-cubic": (scaled, None, {"fold": scaled.folds()}, {}),
         "cubic": (*_unit_cubic(), {}),
+        "bratu": (bratu, None, {"fold": [bratu.fold()]}, {}),
     }
 
 
@@ -60,9 +66,9 @@ def _errors(found, exact):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     cases = _cases()
-    parser.add_argument("--models", default="lorenz,cstr,selkov,henon,scaled-cubic,cubic",
+    parser.add_argument("--models", default="lorenz,cstr,selkov,henon,scaled-cubic,cubic,bratu",
                         help="comma-separated, of lorenz, cstr, selkov, henon, scaled-cubic, "
-                             "cubic")
+                             "cubic, bratu")
     args = parser.parse_args()
     logging.getLogger("coarseframe").setLevel(logging.ERROR)
     names = [n for name in args.models.split(",")
@@ -91,6 +97,11 @@ def main() -> None:
             extra = len(branch.special_points) - sum(len(v) for v in exact.values())
             if extra:
                 scores.append(f"{extra:+d} special points")
+            if isinstance(model, Bratu):
+                residual = max(float(np.max(np.abs(model.evolve(pt.x, pt.p, model.horizon, None)
+                                                   - pt.x) / (1 + np.abs(pt.x))))
+                               for pt in branch.points)
+                scores.append(f"points' residual {residual:.1e}")
             print(f"| {name} | {continuator} | {len(branch.points)} ({branch.rejected_steps}) "
                   f"| {branch.coarse_steps} ({branch.coarse_steps / len(branch.points):.1f}) "
                   f"| {seconds:.1f} s | {branch.stop_reason} | {'; '.join(scores)} |")

@@ -309,6 +309,13 @@ class ContinuationConfig:
         "too lands outside (false: taken, as before log format 14: the Hopf detector's "
         "regula falsi then closed in on a place outside the crossing, 8e-5 off near the CO "
         "model's Bogdanov-Takens point, with an error bar of 6e-7)"))
+    slow_points_on_floor: bool = switch(True, doc=(
+        "an exact iteration on a slow-subspace model has settled only once its residuals are "
+        "inside the floor (slow_tolerance): the one-step estimate by the slow model alone, "
+        "which lacks what the Newton-Picard steps' Broyden updates and Krylov products "
+        "learnt, does not contract as they did (false: settled where the iteration's rate "
+        "promised the floor at the next iterate, as before log format 14: the tubular "
+        "reactor's points were up to 2.7e-5 off, relative, with slow_tolerance 1e-8)"))
     bounded_end: bool = switch(True, doc=(
         "a step rejected because the corrector went past the parameter's bound, heading "
         "there from a point within 4 standard errors of p of it, where p_range ends no "
@@ -345,7 +352,8 @@ class ContinuationConfig:
         return SettleRule(window=self.settle_window, tolerance=self.tolerance,
                           runaway=self.runaway, once=self.settle_once,
                           verify=self.verify_points, confirm_horizon=self.confirm_horizon,
-                          confirm_max=self.confirm_max)
+                          confirm_max=self.confirm_max,
+                          approximate_on_floor=self.slow_points_on_floor)
 
 
 def make_point(correction: Correction, arc: Arc, model: Model, spent: Work) -> BranchPoint:

@@ -60,7 +60,7 @@ from coarseframe.errors import InputError
 from coarseframe.fields import as_pairs
 from coarseframe.observe import announce
 from coarseframe.observe import Broadcast
-from coarseframe.params import bounded
+from coarseframe.params import bounded, switch
 from coarseframe.protocols import Vector
 from coarseframe.results import CoarseStep, Linearization, Spectrum, is_stable
 
@@ -204,8 +204,8 @@ def _stencil(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: flo
 
 
 def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: float,
-            points: int, one_sided: bool = False,
-            grow_one_side: bool = False) -> tuple[NDArray[np.float64], float, int]:
+            points: int, one_sided: bool = False, grow_one_side: bool = False,
+            far_side: bool = False) -> tuple[NDArray[np.float64], float, int]:
     """Per-realization slopes (R, m) along one coordinate (j < m: x_j; j = m: p), with the
     offset unit finally used and the coarse steps spent.
 
@@ -213,7 +213,10 @@ def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: floa
     to is grown and run again (at most :data:`MAX_GROWTH_ROUNDS` times, never beyond
     :data:`MAX_RELATIVE_STEP`). With ``grow_one_side`` a central difference (points = 1) is
     judged by its first side, -unit, against the base run, and its second side is run only
-    once the unit is final: a round costs one coarse step instead of two.
+    once the unit is final: a round costs one coarse step instead of two. With ``far_side``
+    the first side is the one farther from the base, which differs where the stencil moved
+    up from a lower bound: there the side below can be the base run itself, to which no
+    realization responds.
     """
     name, value, bounds = _coordinate(phi, base, direction)
     by_one_side = grow_one_side and phi.stochastic and points == 1 and not one_sided
@@ -224,9 +227,13 @@ def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: floa
             steps += 1
         elif by_one_side:
             centre = _centre(name, value, unit, bounds)
-            low = _perturbed(phi, base, direction, centre - unit)
-            # the events behind a response add up over the stencil's two halves (Poisson)
-            responded = 1 - (1 - float(np.mean(np.any(low != base.samples, axis=1)))) ** 2
+            first = centre + unit if far_side and centre > value else centre - unit
+            judged = _perturbed(phi, base, direction, first)
+            share = float(np.mean(np.any(judged != base.samples, axis=1)))
+            # the events behind a response add up over the stencil's length, 2 unit, of
+            # which the judged side covers |first - value| (Poisson)
+            cover = 2 * unit / abs(first - value) if far_side else 2.0
+            responded = 1 - (1 - share) ** cover
             steps += 1
         else:
             slopes, responded = _stencil(phi, base, direction, unit, points)
@@ -245,7 +252,8 @@ def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: floa
                         "in %s; its standard error may be too small",
                         100 * responded, unit * points, name)
         if by_one_side:
-            high = _perturbed(phi, base, direction, centre + unit)
+            other = _perturbed(phi, base, direction, 2 * centre - first)
+            low, high = (judged, other) if first < centre else (other, judged)
             slopes = (unit * high - unit * low) / (2 * unit**2)  # as _stencil, to the last bit
             steps += 1
         return slopes, unit, steps
@@ -255,7 +263,7 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
               factor: float = DEFAULT_FACTOR, min_quanta: int = DEFAULT_MIN_QUANTA,
               max_step: float = DEFAULT_MAX_STEP, parameter: bool = True,
               base: CoarseStep | None = None, one_sided: bool = False,
-              grow_one_side: bool = False) -> Linearization:
+              grow_one_side: bool = False, far_side: bool = False) -> Linearization:
     """A (and, with ``parameter``, B) at (x, p) with per-realization error bars.
 
     :param points: perturbations per side, K (1: central differences, more: regression).
@@ -265,6 +273,8 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
         where Phi is curved; see the module docstring).
     :param grow_one_side: a stochastic central difference whose perturbation is too small to
         respond to is grown on its first side alone (one coarse step per round, not two).
+    :param far_side: that first side is the one farther from the base run (see
+        :func:`_slopes`).
     :param factor, min_quanta, max_step: the stochastic perturbation rule (module
         docstring).
     :param parameter: also estimate B; without it B and its covariance are NaN.
@@ -289,7 +299,7 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
     for direction in range(m + 1 if parameter else m):
         unit = unit_x[direction] if direction < m else unit_p
         slopes[:, :, direction], used, spent = _slopes(phi, base, direction, unit, points,
-                                                       one_sided, grow_one_side)
+                                                       one_sided, grow_one_side, far_side)
         steps += spent
         if direction < m:
             unit_x[direction] = used
@@ -419,13 +429,19 @@ class FiniteDifference(_Perturbations):
                          "so that growing one too small costs a coarse step per round, not two "
                          "(false: both sides every round, as before format 4)",
                   "accepted": "true or false"})
+    far_side: bool = switch(True, doc=(
+        "stochastic central differences grown by one side: judge the side farther from the "
+        "base run, the upper one where the stencil moved up from a lower bound, for the "
+        "share of the stencil it covers (false: the lower side, counted as half the stencil, "
+        "as before log format 14; at a lower bound that is the base run itself: no "
+        "realization responded, and the step grew for nothing, to its cap)"))
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,
                   base: CoarseStep | None = None) -> Linearization:
         sided = phi.stochastic if self.one_sided is None else self.one_sided
         return linearize(phi, x, p, base=base, factor=self.factor, min_quanta=self.min_quanta,
                          max_step=self.max_step, one_sided=sided,
-                         grow_one_side=self.grow_one_side)
+                         grow_one_side=self.grow_one_side, far_side=self.far_side)
 
 
 @attrs.frozen

@@ -20,7 +20,9 @@ up), applied by the caller when it builds the iterates. There is no scatter to a
 then: with ``once``, an exact iteration has settled at the first iterate whose residuals
 contract and either would be inside the floor at the next iterate at that rate, or were
 predicted by the model to within the floor over the last move (:meth:`SettleRule.settled`);
-its one-step estimate is the point. Otherwise the settled point is the mean of
+its one-step estimate is the point (by a slow model's operator, which does not know what the
+iteration's refinements learnt, only once the residuals are inside the floor, with
+``approximate_on_floor``). Otherwise the settled point is the mean of
 the window's estimates (the last one for deterministic models); its covariance is the mean of
 J^-1 diag(s_k^2, 0) J^-T divided by the window length, the estimates' errors being
 independent (fresh random numbers at every coarse step).
@@ -95,6 +97,11 @@ class SettleRule:
     confirm_max: int = 10
     """Most confirming steps chained (a gap that the noise cannot tell from 0 asks for
     these)."""
+    approximate_on_floor: bool = False
+    """With ``once``, an exact iteration steered by an approximate operator (a slow model's
+    Newton-Picard solve, which lacks what the corrector's Broyden updates and Krylov
+    products learnt) has settled only once its residuals are inside the floor: a one-step
+    estimate by that operator need not contract as the iteration did."""
 
     def settled(self, history: list[Iterate], J: NDArray[np.float64] | Any,
                 J_stderr: NDArray[np.float64] | None = None) -> Settled | None:
@@ -233,6 +240,9 @@ class SettleRule:
             return None
         F = np.append(now.y - now.z[:-1], now.g)
         dense = isinstance(J, np.ndarray)
+        if (self.approximate_on_floor and not dense
+                and np.any(np.abs(residuals[1]) > self.z_crit)):
+            return None
         correction = np.linalg.solve(J, F) if dense else J.solve(F)
         rate = sizes[1] / sizes[0] if sizes[0] > 0 else 0.0
         if np.any(np.abs(residuals[1]) * rate > self.z_crit):

@@ -151,13 +151,16 @@ class SlowSubspace:
         "a warm start keeps only the previous basis's leading Schur directions (the modes "
         "the basis must hold, see contraction), then adds B's direction (false: the whole "
         "previous basis, which then grows by one column at every estimate)"))
+    far_side: bool = switch(True, doc=(
+        "dense path: finite-difference's far_side (a stochastic stencil moved up from a lower "
+        "bound is judged by its upper side; false: as before log format 14)"))
 
     def dense(self) -> FiniteDifference:
         """The estimator of the dense path (m <= ``dense_below``): ``finite-difference`` with
-        this one's ``factor``, ``min_quanta`` and ``max_step`` and its own defaults
-        otherwise."""
+        this one's ``factor``, ``min_quanta``, ``max_step`` and ``far_side`` and its own
+        defaults otherwise."""
         return FiniteDifference(factor=self.factor, min_quanta=self.min_quanta,
-                                max_step=self.max_step)
+                                max_step=self.max_step, far_side=self.far_side)
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,
                   base: CoarseStep | None = None,

@@ -14,7 +14,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import brentq
+from scipy.linalg import solve_banded
+from scipy.optimize import brentq, fsolve
 
 
 class Deterministic:
@@ -191,6 +192,55 @@ class ScaledCubic(RK4Model):
 
     def folds(self) -> list[float]:
         return [self.P * 2 / (3 * math.sqrt(3)), -self.P * 2 / (3 * math.sqrt(3))]
+
+
+class Bratu(Deterministic):
+    """The Bratu problem u_t = u_xx + lam e^u on (0, 1), u = 0 at both ends, on m interior
+    grid points, by semi-implicit Euler steps (I - dt L) u' = u + dt lam e^u: its fixed
+    points are the discrete problem's steady states exactly. One fold, near the continuous
+    problem's lam = 3.5138; the upper branch returns to small lam with max u growing."""
+
+    parameter = "lam"
+    parameter_bounds = (0.0, 10.0)
+    parameter_default = 1.0
+    trace_range = (0.5, 4.0)
+    horizon = 0.05
+    dt = 0.005
+
+    def __init__(self, m: int = 40):
+        self.m = m
+        self.coarse_names = tuple(f"u{i}" for i in range(m))
+        self.coarse_bounds = ((-1.0, 30.0),) * m
+        self.h2 = 1.0 / (m + 1) ** 2
+        r = self.dt / self.h2
+        self.banded = np.zeros((3, m))
+        self.banded[0, 1:] = self.banded[2, :-1] = -r
+        self.banded[1] = 1 + 2 * r
+
+    def evolve(self, u, lam, horizon, rng):
+        with np.errstate(over="ignore"):  # from the box's middle e^u overflows: inf is
+            for _ in range(max(1, math.ceil(horizon / self.dt - 1e-9))):  # a failure
+                u = solve_banded((1, 1), self.banded, u + self.dt * lam * np.exp(u))
+        return u
+
+    def residual(self, u: np.ndarray, lam: float) -> np.ndarray:
+        """u_xx + lam e^u on the grid."""
+        padded = np.concatenate([[0.0], u, [0.0]])
+        return (padded[:-2] - 2 * u + padded[2:]) / self.h2 + lam * np.exp(u)
+
+    def fold(self) -> float:
+        """lam at the fold, from the extended system F = 0, F_u v = 0, |v| = 1."""
+        m = self.m
+
+        def extended(z):
+            u, lam, v = z[:m], z[m], z[m + 1:]
+            padded = np.concatenate([[0.0], v, [0.0]])
+            jv = (padded[:-2] - 2 * v + padded[2:]) / self.h2 + lam * np.exp(u) * v
+            return np.concatenate([self.residual(u, lam), jv, [v @ v - 1]])
+
+        mode = np.sin(np.pi * np.arange(1, m + 1) / (m + 1))
+        guess = np.concatenate([1.4 * mode, [3.5], mode / np.linalg.norm(mode)])
+        return float(fsolve(extended, guess, xtol=1e-13)[m])
 
 
 class NoisyCubic:

@@ -10,8 +10,11 @@ from coarseframe.log import read_log
 from coarseframe.log.replay import as_recorded, check_replay, resume
 
 FORMAT_13 = {"turn_between_tangents": False, "keep_step_length": False, "inner_points": False,
-             "bounded_end": False}
+             "bounded_end": False, "slow_points_on_floor": False}
 """The continuation options a trace config of format 13 or older reads back with."""
+
+FORMAT_13_ESTIMATOR = {"far_side": False}
+"""The finite-difference and slow-subspace options it reads back with."""
 
 
 def assert_replays_every_record(old_log: Path) -> None:

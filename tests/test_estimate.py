@@ -355,6 +355,28 @@ def test_default_estimate_of_a_curved_lattice_response_is_unbiased():
     assert per_estimate < -1.5, per_estimate
 
 
+def test_a_stencil_moved_up_from_a_lower_bound_is_judged_by_its_upper_side(caplog):
+    """At the parameter's lower bound the central difference in p moves up, and its lower
+    side is the base run itself: judged by it, no realization responded and the step grew
+    tenfold for nothing (before log format 14; far_side off), biasing B by tens of standard
+    errors. Judged by the upper side, B is the one 0.01 inside the bound, at a like step."""
+    from exact_models import NoisyCubic
+
+    model, x = NoisyCubic(), -1.324717957244746  # x^3 - x + 1 = 0: steady at p = -1
+    with CoarseTimestepper(model, seed=0, executor="serial") as phi:
+        base = phi([x], -1.0)  # its step h has (-1 + h) - h == -1: the lower side is the base
+        with caplog.at_level("WARNING", logger="coarseframe.jacobian"):
+            far = FiniteDifference().linearize(phi, [x], -1.0, base=base)
+        assert not caplog.records
+        near = FiniteDifference(far_side=False).linearize(phi, [x], -1.0, base=base)
+        inside = FiniteDifference().linearize(phi, [x], -0.99)
+    assert far.h_p < 1.5 * inside.h_p  # not grown (their bases differ in spread)
+    assert abs(far.B[0] - inside.B[0]) < 4.5 * math.hypot(far.B_stderr[0], inside.B_stderr[0])
+    assert near.h_p >= 5 * far.h_p
+    assert abs(near.B[0] - far.B[0]) > 10 * math.hypot(near.B_stderr[0], far.B_stderr[0])
+    assert np.array_equal(near.A, far.A)
+
+
 def test_a_perturbation_too_small_to_respond_is_grown_on_one_side():
     """p barely matters at the toy's base point (half the realizations respond to the first
     kr step): the default grows it judging by one side (a coarse step per round), the former

@@ -7,9 +7,10 @@ import math
 
 import numpy as np
 import pytest
-from exact_models import CSTR, Henon, Lorenz, NoisyCubic, ScaledCubic, Selkov
+from exact_models import CSTR, Bratu, Henon, Lorenz, NoisyCubic, ScaledCubic, Selkov
 
 from coarseframe import CoarseTimestepper, Registry
+from coarseframe.continuation import ContinuationConfig
 from coarseframe.continuators import Start
 
 CONTINUATORS = ["feedback", "newton"]
@@ -101,6 +102,27 @@ def test_units_do_not_change_the_diagram(continuator):
     assert len(scaled.points) <= 4 / 3 * len(plain.points)
     ratio = np.array([pt.x[0] / model.X for pt in scaled.points])
     assert np.all(np.abs(ratio) <= 1.5)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_the_bratu_problem_on_40_grid_points(continuator):
+    """A PDE timestepper (m = 40, slow-subspace estimates) from the default start: the fold
+    to 1e-9 of the extended system's, every point a fixed point of the map to the noise
+    floor (4 slow_tolerance relative; before log format 14, up to 1.5e-5 off: the slow
+    model's one-step estimate was taken short of the floor), and the upper branch back to
+    the range's low end."""
+    model = Bratu()
+    branch = trace(model, continuator)
+    assert branch.stop_reason == "p_range"
+    (fold,) = branch.folds
+    assert fold.p == pytest.approx(model.fold(), rel=1e-9)
+    floor = 4 * ContinuationConfig().slow_tolerance
+    for point in branch.points:
+        image = model.evolve(point.x, point.p, model.horizon, None)
+        assert np.all(np.abs(image - point.x) <= floor * (1 + np.abs(point.x)))
+    first, last = branch.points[0], branch.points[-1]
+    assert [first.p, last.p] == pytest.approx([0.5, 0.5], abs=1e-3)
+    assert first.x.max() < 0.1 and last.x.max() > 5
 
 
 def test_a_branch_that_leaves_the_box_stops_saying_so():

@@ -15,7 +15,7 @@ import pytest
 
 from coarseframe.log import read_log
 from coarseframe.log.format import FORMAT_VERSION
-from old_logs import FORMAT_13, assert_replays_every_record, assert_resumes_from_its_first_half
+from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR, assert_replays_every_record, assert_resumes_from_its_first_half
 
 DATA = Path(__file__).parent / "data"
 FIXTURES = {"format2-ode.mcap": (16, "max_points"), "format2-kmc.mcap": (10, "step_underflow")}
@@ -50,8 +50,8 @@ def test_the_configuration_names_the_estimator_default_of_format_2(old_log: Path
     uncapped, and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert config.estimator is not None and config.estimator.name == "finite-difference"
-    assert config.estimator.params == {"one_sided": "auto", "grow_one_side": False,
-                                       "max_step": 0.0}
+    assert config.estimator.params == {**FORMAT_13_ESTIMATOR, "one_sided": "auto",
+                                       "grow_one_side": False, "max_step": 0.0}
 
 
 def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) -> None:
@@ -104,11 +104,11 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
         "max_point_noise": 0.0, "reuse_point_linearizations": False,
                                           "slow_retry_chord": False, "krylov": 3, "refresh_diverged": True}
     assert (read["estimator"]["name"], read["estimator"]["params"]) == (
-        "slow-subspace", {"expand": False, "max_step": 0.0})
+        "slow-subspace", {**FORMAT_13_ESTIMATOR, "expand": False, "max_step": 0.0})
     named = {**config, "estimator": {TYPE_KEY: "coarseframe.run:Choice",
                                      "name": "finite-difference",
                                      "params": {"max_step": 0.2}}}
-    assert record(named, 5)["estimator"]["params"] == {"max_step": 0.2}
+    assert record(named, 5)["estimator"]["params"] == {**FORMAT_13_ESTIMATOR, "max_step": 0.2}
     other = {**config, "continuator": "my-plugin-continuator"}
     assert record(other, 5) == other
 
@@ -307,14 +307,14 @@ def test_a_format_11_feedback_config_designs_as_it_did() -> None:
                                                         "must_move_fallback": False,
                                                         "slow_first_step": False}
     blocks = {TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace",
-              "params": {"expand": False}}
+              "params": {**FORMAT_13_ESTIMATOR, "expand": False}}
     assert record(config, 11)["estimator"] == blocks
     newton = {**config, "continuator": "newton", "continuator_params": {}}
     assert record(newton, 11)["estimator"] == blocks
     assert record(newton, 11)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False,
                                                          "jump_margin": 0.0,
                                                          "stop_closed": False}
-    chosen = {**newton, "estimator": {**blocks, "params": {"expand": True}}}
+    chosen = {**newton, "estimator": {**blocks, "params": {"expand": True, "far_side": True}}}
     assert record(chosen, 11)["estimator"] == chosen["estimator"]
     assert record(config, FORMAT_VERSION) == config
 
@@ -343,17 +343,21 @@ def test_a_format_12_config_reports_an_unreachable_fold_as_located() -> None:
                              "params": {"refute_unlocated": True,
                                         "unrefined_reach": True}}]}
     assert record(chosen, 12) == {**chosen, "continuator_params": {
-        **FORMAT_13, **chosen["continuator_params"]}}
+        **FORMAT_13, **chosen["continuator_params"]}, "estimator": {
+            TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace",
+            "params": FORMAT_13_ESTIMATOR}}
     assert record(config, FORMAT_VERSION) == config
 
 
 def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink() -> None:
     """Format 14 controls an exact step by its two ends' tangents (``turn_between_tangents``),
-    keeps a step's physical length when the scales shrink (``keep_step_length``) and keeps
-    a detector's extra points inside their bracket (``inner_points``) and ends a trace
-    whose noisy corrector runs past the parameter's bound there (``bounded_end``): a
-    format-13 config of either continuator does none of these; its own settings stay, today's are left
-    alone, and other records are untouched."""
+    keeps a step's physical length when the scales shrink (``keep_step_length``), keeps a
+    detector's extra points inside their bracket (``inner_points``), ends a trace whose
+    noisy corrector runs past the parameter's bound there (``bounded_end``), settles an
+    exact slow iteration inside the floor (``slow_points_on_floor``) and judges a
+    one-side-grown central difference by its far side (``far_side``): a format-13 config of
+    either continuator does none of these; its own settings stay, today's are left alone,
+    and other records are untouched."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
@@ -362,11 +366,15 @@ def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink(
                   "continuator": continuator, "continuator_params": {"max_turn": 20.0}}
         assert record(config, 13)["continuator_params"] == {
             "turn_between_tangents": False, "keep_step_length": False, "inner_points": False,
-            "bounded_end": False, "max_turn": 20.0}
+            "bounded_end": False, "slow_points_on_floor": False, "max_turn": 20.0}
+        assert record(config, 13)["estimator"]["params"] == FORMAT_13_ESTIMATOR
         chosen = {**config, "continuator_params": {"turn_between_tangents": True,
                                                    "keep_step_length": True,
                                                    "inner_points": True,
-                                                   "bounded_end": True}}
+                                                   "bounded_end": True,
+                                                   "slow_points_on_floor": True},
+                  "estimator": {TYPE_KEY: "coarseframe.run:Choice",
+                                "name": "finite-difference", "params": {"far_side": True}}}
         assert record(chosen, 13) == chosen
         assert record(config, FORMAT_VERSION) == config
     assert record({"kind": "something else"}, 13) == {"kind": "something else"}

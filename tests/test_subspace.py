@@ -31,7 +31,7 @@ from coarseframe.reduced import SlowModel, jacobian_action, krylov_step
 from coarseframe.results import Branch, BranchPoint, Linearization, SlowLinearization
 from coarseframe.run import TraceConfig, run_trace
 from coarseframe.subspace import SlowSubspace
-from old_logs import FORMAT_13
+from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR
 
 
 @attrs.frozen
@@ -352,7 +352,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
     data = upgrade.record(serialize.to_jsonable(config), 4)
     old = serialize.from_jsonable(data)
     assert old.estimator.name == "slow-subspace" and old.estimator.params == {
-        "expand": False, "trim": False, "max_step": 0.0}
+        **FORMAT_13_ESTIMATOR, "expand": False, "trim": False, "max_step": 0.0}
     assert old.continuator_params == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False,
                                       "slow_chord": False, "krylov": 0,
                                       "retry_along_tangent": False, "refuse_jumps": False,

@@ -13,10 +13,17 @@ tangent that lands outside the bracket is solved again on the chord's hyperplane
 (``inner_points``); before, it was taken, and a Hopf point's regula falsi could close in on
 a place outside the crossing. A trace whose noisy corrector runs past the parameter's
 bound, where p_range ends there too, from a point within 4 standard errors of p of it ends
-there (``bounded_end``); before, its steps shrank to step_underflow. A ``failed_step``
-record says whether the simulator returned a state beyond the model's coarse_bounds
-(``left_bounds``; older records read back false), and a trace that stops on such failures
-has the stop reason ``left_bounds``.
+there (``bounded_end``); before, its steps shrank to step_underflow. An exact iteration on
+a slow-subspace model settles only once its residuals are inside the floor
+(``slow_points_on_floor``); before, where its rate promised the floor at the next iterate,
+at a one-step estimate by the slow model alone, which left the tubular reactor's points up
+to 2.7e-5 off with slow_tolerance 1e-8. A ``failed_step`` record says whether the
+simulator returned a state beyond the model's coarse_bounds (``left_bounds``; older records
+read back false), and a trace that stops on such failures has the stop reason
+``left_bounds``. A stochastic central difference grown by one side is
+judged by its side farther from the base run, for the share of the stencil it covers
+(``far_side``); before, by its lower side as half the stencil, which at a lower bound is the
+base run itself: no realization responded and the step grew to its cap.
 
 Format 13 (:func:`_format_12`): where an exact model's fold (or multiplier crossing)
 between the last two points cannot be located because no extra point reaches the newest
@@ -358,19 +365,27 @@ def _format_12(data: Any) -> Any:
 
 
 _FORMAT_13_CONTINUATION = {"turn_between_tangents": False, "keep_step_length": False,
-                           "inner_points": False, "bounded_end": False}
+                           "inner_points": False, "bounded_end": False,
+                           "slow_points_on_floor": False}
 """Continuation options added with format 14, at the values that redo what format 13 did."""
+
+_FORMAT_13_ESTIMATOR = {"far_side": False}
+"""The estimators' option added with format 14, likewise: a stochastic central difference
+grown by one side was judged by its lower side, counted as half the stencil."""
 
 
 def _format_13(data: Any) -> Any:
     """A config of format 13 or older controlled an exact step by its turn from one end's
     tangent to the chord only, let a step's physical length shrink with the scales, took
-    a detector's extra point wherever it landed and shrank steps at a bounded range's end:
-    its continuator says so (its own settings stay)."""
+    a detector's extra point wherever it landed, shrank steps at a bounded range's end,
+    settled an exact slow-subspace iteration short of the floor, and judged a stochastic central difference grown by one side by its lower side: its
+    continuator and estimator say so (their own settings stay)."""
     if not _arclength_config(data):
         return data
-    return {**data, "continuator_params": {**_FORMAT_13_CONTINUATION,
-                                           **(data.get("continuator_params") or {})}}
+    return {**data, "estimator": _estimator_with(data, ("finite-difference", "slow-subspace"),
+                                                 _FORMAT_13_ESTIMATOR),
+            "continuator_params": {**_FORMAT_13_CONTINUATION,
+                                   **(data.get("continuator_params") or {})}}
 
 
 def record(data: Any, version: int) -> Any:
