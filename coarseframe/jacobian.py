@@ -60,7 +60,7 @@ from coarseframe.errors import InputError
 from coarseframe.fields import as_pairs
 from coarseframe.observe import announce
 from coarseframe.observe import Broadcast
-from coarseframe.params import bounded, switch
+from coarseframe.params import bounded, switch, to_switch
 from coarseframe.protocols import Vector
 from coarseframe.results import CoarseStep, Linearization, Spectrum, is_stable
 
@@ -406,7 +406,12 @@ class _Perturbations:
 
 
 def _one_sided(value: Any) -> bool | None:
-    return None if value is None or value == "auto" else bool(value)
+    return None if value is None or value == "auto" else to_switch(value)
+
+
+def _check_one_sided(instance: Any, attribute: attrs.Attribute, value: Any) -> None:
+    if value is not None and not isinstance(value, bool):
+        raise InputError(f"{attribute.name} must be true, false or auto, got {value!r}")
 
 
 @attrs.frozen
@@ -417,18 +422,16 @@ class FiniteDifference(_Perturbations):
     where Phi is curved: module docstring)."""
 
     one_sided: bool | None = attrs.field(
-        default=False, converter=_one_sided,
+        default=False, converter=_one_sided, validator=_check_one_sided,
         metadata={"doc": "forward differences (true) or central ones (false); auto: forward "
                          "for stochastic models, central for deterministic ones (the default "
                          "of logs before format 4, which replay with it)",
                   "accepted": "true, false or auto"})
-    grow_one_side: bool = attrs.field(
-        default=True, converter=bool,
-        metadata={"doc": "stochastic central differences: judge whether the realizations "
-                         "respond to a perturbation by its first side against the base run, "
-                         "so that growing one too small costs a coarse step per round, not two "
-                         "(false: both sides every round, as before format 4)",
-                  "accepted": "true or false"})
+    grow_one_side: bool = switch(True, doc=(
+        "stochastic central differences: judge whether the realizations respond to a "
+        "perturbation by its first side against the base run, so that growing one too small "
+        "costs a coarse step per round, not two (false: both sides every round, as before "
+        "format 4)"))
     far_side: bool = switch(True, doc=(
         "stochastic central differences grown by one side: judge the side farther from the "
         "base run, the upper one where the stencil moved up from a lower bound, for the "

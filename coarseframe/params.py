@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 import attrs
+import numpy as np
 
 from coarseframe.errors import InputError, check_range
 
@@ -80,9 +81,24 @@ def bounded(default: float, lo: float = -math.inf, hi: float = math.inf, *,
                        metadata={"doc": doc, "range": (lo, hi, lo_open, hi_open)})
 
 
+def to_switch(value: Any) -> Any:
+    """``True``/``False``, ``"true"``/``"false"`` (any case) and 1/0 as a bool; anything else
+    is left for :func:`check_switch` to refuse (``bool("false")`` would be true)."""
+    value = _to_number(value)
+    if isinstance(value, np.bool_) or (isinstance(value, numbers.Real)
+                                       and not isinstance(value, bool) and value in (0, 1)):
+        return bool(value)
+    return value
+
+
+def check_switch(instance: Any, attribute: attrs.Attribute, value: Any) -> None:
+    if not isinstance(value, bool):
+        raise InputError(f"{attribute.name} must be true or false, got {value!r}")
+
+
 def switch(default: bool, *, doc: str = "") -> Any:
     """An attrs field for an on/off option (``accepted``: true or false)."""
-    return attrs.field(default=default, converter=bool,
+    return attrs.field(default=default, converter=to_switch, validator=check_switch,
                        metadata={"doc": doc, "accepted": "true or false"})
 
 

@@ -73,6 +73,8 @@ def test_an_ensemble_size_outside_the_budget_is_refused(count: object) -> None:
     ("ensemble_noise", 0.0, "ensemble_noise = 0.0"),
     ("ensemble_noise", 1.5, "ensemble_noise = 1.5"),
     ("realization_budget", -1, "realization_budget = -1"),
+    ("bounded_end", "maybe", "bounded_end must be true or false, got 'maybe'"),
+    ("inner_points", 2, "inner_points must be true or false, got 2"),
 ])
 def test_bad_option_values_are_refused_naming_the_option(option: str, value: object,
                                                          message: str) -> None:
@@ -135,3 +137,17 @@ def test_coarse_steps_of_any_size_round_trip_through_the_log(adaptive_log: Path)
     steps = read_log(adaptive_log).records("coarse_step")
     assert all(isinstance(s, CoarseStep) and s.samples.shape == (s.realizations, 1)
                for s in steps)
+
+
+@pytest.mark.parametrize("value, read", [("false", False), ("TRUE", True), (0, False), (1, True),
+                                         (False, False)])
+def test_an_on_off_option_reads_true_false_and_one_zero(value: object, read: bool) -> None:
+    """``bool("false")`` is true: a switch parses its text instead (and refuses the rest)."""
+    assert Registry().create("continuator", "feedback", bounded_end=value).bounded_end \
+        is read
+    from coarseframe.jacobian import FiniteDifference
+
+    assert FiniteDifference(far_side=value).far_side is read
+    assert FiniteDifference(one_sided=value).one_sided is read
+    with pytest.raises(InputError, match="one_sided must be true, false or auto, got 'often'"):
+        FiniteDifference(one_sided="often")

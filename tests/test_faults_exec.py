@@ -50,6 +50,8 @@ HOSTILE = [
     (["step", ODE, "--x", "0.5", "--executor", "gpu"], "argument --executor: invalid choice"),
     (["step"], "the following arguments are required: MODEL, --x"),
     (["explode"], "argument COMMAND: invalid choice: 'explode'"),
+    (["trace", ODE, "--option", "bounded_end=maybe"],
+     "bounded_end must be true or false, got 'maybe'"),
     (["estimate", ODE, "--x", "0.5", "--points", "0"], "points = 0 is outside"),
     (["point", ODE, *FIG3, "--step", "0"], "argument --step: must be a positive number"),
     (["point", ODE, *FIG3, "--step", "nan"], "argument --step: expected a finite number"),
