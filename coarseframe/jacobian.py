@@ -164,7 +164,11 @@ def _coordinate(phi: CoarseTimestepper, base: CoarseStep,
 
 def _perturbed(phi: CoarseTimestepper, base: CoarseStep, direction: int,
                value: float) -> NDArray[np.float64]:
-    """Per-realization outcomes with coordinate ``direction`` set to ``value`` (same seed)."""
+    """Per-realization outcomes with coordinate ``direction`` set to ``value`` (same seed).
+    ``value`` is clipped into the coordinate's bounds: a stencil moved inward reaches a bound
+    exactly only up to rounding (centre - h for centre = lo + h can be an ulp below lo)."""
+    _, _, (lo, hi) = _coordinate(phi, base, direction)
+    value = min(max(value, lo), hi)
     x, p = base.x.copy(), base.p
     if direction < phi.dim:
         x[direction] = value

@@ -377,6 +377,21 @@ def test_a_stencil_moved_up_from_a_lower_bound_is_judged_by_its_upper_side(caplo
     assert np.array_equal(near.A, far.A)
 
 
+def test_a_stencil_at_a_bound_stays_inside_it_to_the_last_bit():
+    """At the lower bound 0.3 the stencil centred at 0.3 + h reaches 0.3 - an ulp below for
+    some h (3 of these 20 seeds): the perturbed runs are clipped into the bounds, where the
+    run below them was refused as an input error."""
+    from exact_models import NoisyCubic
+
+    class Bounded(NoisyCubic):
+        parameter_bounds = (0.3, 2.0)
+
+    for seed in range(20):
+        with CoarseTimestepper(Bounded(), seed=seed, executor="serial") as phi:
+            lin = FiniteDifference(far_side=False).linearize(phi, [1.2], 0.3)
+        assert np.isfinite(lin.B).all()
+
+
 def test_a_perturbation_too_small_to_respond_is_grown_on_one_side():
     """p barely matters at the toy's base point (half the realizations respond to the first
     kr step): the default grows it judging by one side (a coarse step per round), the former
