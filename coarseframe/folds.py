@@ -4,8 +4,10 @@ refined by solving for points between (the ``fold`` detector).
 A real multiplier crossing 1 between two points (det(A - I) changes sign beyond the noise) is
 a fold too, even when the step went over it so that p seems not to turn: the bracket is then
 halved until p turns inside it. Where it never does, the crossing is reported as a
-``multiplier-crossing`` (a branch point) rather than skipped. On a noisy branch, p turning at
-the middle of three points beyond their noise, with neither test seeing it (a step over a
+``multiplier-crossing`` (a branch point) rather than skipped; where the points next to a
+noisy crossing cannot tell their side of 1, it is bracketed by the nearest points either
+side that their noise decides (``across_undecided``). On a noisy branch, p turning at the
+middle of three points beyond their noise, with neither test seeing it (a step over a
 fold, or over a whole branch between two, between points whose tangents lie near a fold and
 have dp/ds signs that noise decides), is a fold as well (``missed_turns``). The converse
 noise, several changes of the tangents' dp/ds sign around one noisy fold, gives one fold
@@ -505,6 +507,25 @@ def crosses_one(first: BranchPoint, second: BranchPoint, parity: bool = True) ->
     return 0 not in sides and sides[0] != sides[1]
 
 
+def crossed_since(points: Sequence[BranchPoint], found: Sequence[SpecialPoint],
+                  parity: bool = True) -> int | None:
+    """The index of the last point before the newest whose side of a real multiplier at 1 is
+    decided (:func:`side_of_one`), where the points between are all undecided, the newest is
+    decided on the other side, and the fold detector found nothing since: a noisy crossing
+    whose neighbours' error bars straddle 1 (None where there is no such point)."""
+    newest = len(points) - 1
+    side = side_of_one(points[newest], parity)
+    if not side or newest < 2 or side_of_one(points[newest - 1], parity):
+        return None
+    start = next((i for i in range(newest - 2, -1, -1) if side_of_one(points[i], parity)),
+                 None)
+    if start is None or side_of_one(points[start], parity) == side:
+        return None
+    if any(sp.detector == KIND and sp.after >= start for sp in found):
+        return None
+    return start
+
+
 def _close_in(context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint],
               budget: int, parity: bool) -> tuple[tuple[BranchPoint, BranchPoint], int]:
     """Halve a bracket a multiplier crosses 1 in (a half step on from its left end, keeping the
@@ -613,6 +634,13 @@ class FoldDetector:
         "none) has in its error bar its distance in p from the nearer end of its bracket, "
         "how far the interpolation reached unchecked (false: the noise alone, none for an "
         "exact model, as before log format 13)"))
+    across_undecided: bool = switch(True, doc=(
+        "noisy models: a real multiplier that crossed 1 between two points whose sides the "
+        "noise decides, with only undecided points between them, is located in that bracket "
+        "too (false: only between neighbours, as before log format 14: a chain-binomial "
+        "epidemic's transcritical point went unreported, its neighbours' multipliers "
+        "0.86 +- 0.10 and 1.14 +- 0.12, though the points either side were 8 standard errors "
+        "from 1)"))
     refute_unlocated: bool = switch(True, doc=(
         "deterministic models: where a fold (or a multiplier crossing) between the last two "
         "points is not located to precision, or no extra point was found, and none landed "
@@ -620,6 +648,17 @@ class FoldDetector:
         "shorter step: the step jumped to another branch that the hyperplanes between the "
         "two do not reach (false: such a fold is reported where the jump left it, as "
         "before log format 13)"))
+
+    def _crossing_start(self, context: DetectionContext) -> int | None:
+        """The left end's index of a bracket a real multiplier crossed 1 in, ending at the
+        newest point: the last point but one, or (``across_undecided``) the last point whose
+        side the noise decides (:func:`crossed_since`); None where none crossed."""
+        points = context.points
+        if len(points) >= 2 and crosses_one(points[-2], points[-1], self.parity):
+            return len(points) - 2
+        if self.across_undecided:
+            return crossed_since(points, context.found, self.parity)
+        return None
 
     def _around(self, context: DetectionContext, exact: bool) -> tuple[BranchPoint, ...]:
         """The points, the last two linearized at themselves with ``relinearize`` (noisy)."""
@@ -641,16 +680,16 @@ class FoldDetector:
             points = self._around(context, exact)
             bracket = (points[-2], points[-1])
             fold = locate_fold(points, scaling, draws=self.draws)
-        elif len(points) >= 2 and crosses_one(points[-2], points[-1], self.parity):
+        elif (left := self._crossing_start(context)) is not None:
             points = self._around(context, exact)
-            bracket, budget = _close_in(context, (points[-2], points[-1]), max(budget, 1),
+            bracket, budget = _close_in(context, (points[left], points[-1]), max(budget, 1),
                                         self.parity)
             if not turns_between(list(bracket), scaling):
-                crossing = _crossing(bracket, len(points) - 2, self.parity)
+                crossing = _crossing(bracket, left, self.parity)
                 self._judge(context, crossing, bracket, exact)
                 return [crossing]
             fold = locate_fold(list(bracket), scaling, draws=self.draws)
-            fold = fold and attrs.evolve(fold, after=len(points) - 2)
+            fold = fold and attrs.evolve(fold, after=left)
         elif self.missed_turns and not exact and missed_turn(points, scaling):
             fold = locate_fold(points, scaling, draws=self.draws, by_points=True)
             return [] if fold is None else [fold]

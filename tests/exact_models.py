@@ -272,3 +272,35 @@ class NoisyCubic:
 
     def restrict(self, y):
         return np.array([y])
+
+
+class ChainBinomialSIS:
+    """An SIS epidemic among N people by chain-binomial steps (infection rate beta, recovery
+    rate 1): the disease-free state i = 0 is absorbing, its multiplier e^((beta - 1) T)
+    crosses 1 at the transcritical point beta = 1, where the endemic branch i = 1 - 1/beta
+    meets it."""
+
+    coarse_names = ("i",)
+    coarse_bounds = ((0.0, 1.0),)
+    parameter = "beta"
+    parameter_bounds = (0.0, 10.0)
+    parameter_default = 2.0
+    trace_range = (0.5, 4.0)
+    horizon = 1.0
+    stochastic = True
+    realizations = 100
+    N = 2000
+    dt = 0.05
+
+    def lift(self, x, p, rng):
+        return int(round(x[0] * self.N))
+
+    def evolve(self, infected, beta, horizon, rng):
+        for _ in range(round(horizon / self.dt)):
+            force = beta * infected / self.N
+            new = rng.binomial(self.N - infected, 1 - math.exp(-force * self.dt))
+            infected = infected + new - rng.binomial(infected, 1 - math.exp(-self.dt))
+        return infected
+
+    def restrict(self, infected):
+        return np.array([infected / self.N])

@@ -16,6 +16,9 @@ FORMAT_13 = {"turn_between_tangents": False, "keep_step_length": False, "inner_p
 FORMAT_13_ESTIMATOR = {"far_side": False}
 """The finite-difference and slow-subspace options it reads back with."""
 
+FORMAT_13_FOLD = {"across_undecided": False}
+"""The fold detector's option it reads back with."""
+
 
 def assert_replays_every_record(old_log: Path) -> None:
     """Replaying the log redoes every record it holds, and no other."""

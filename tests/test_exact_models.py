@@ -7,7 +7,16 @@ import math
 
 import numpy as np
 import pytest
-from exact_models import CSTR, Bratu, Henon, Lorenz, NoisyCubic, ScaledCubic, Selkov
+from exact_models import (
+    CSTR,
+    Bratu,
+    ChainBinomialSIS,
+    Henon,
+    Lorenz,
+    NoisyCubic,
+    ScaledCubic,
+    Selkov,
+)
 
 from coarseframe import CoarseTimestepper, Registry
 from coarseframe.continuation import ContinuationConfig
@@ -163,3 +172,22 @@ def test_a_noisy_trace_ends_at_its_parameters_bound():
     assert 0 < 1.0 - last.p <= 4 * last.p_stderr
     assert len(branch.folds) == 2
     assert trace(model, "newton", seed=1, bounded_end=False).stop_reason == "step_underflow"
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_a_noisy_transcritical_point_between_undecided_neighbours(continuator):
+    """Along an epidemic's absorbing disease-free state the multiplier crosses 1 at beta = 1
+    between two points whose error bars both straddle 1: located in the bracket of the
+    nearest points either side that their noise decides, its error bar covering 1 (before
+    log format 14, and with across_undecided off, it went unreported)."""
+    model = ChainBinomialSIS()
+    branch = trace(model, continuator, seed=1)
+    assert branch.stop_reason == "p_range"
+    assert all(pt.x[0] == 0 for pt in branch.points)
+    (crossing,) = branch.special_points
+    assert crossing.kind == "multiplier-crossing"
+    assert abs(crossing.p - 1.0) <= crossing.p_stderr
+    fold = Registry().create("detector", "fold", across_undecided=False)
+    hopf, flip = Registry().create("detector", "hopf"), Registry().create("detector", "flip")
+    before = trace(model, continuator, seed=1, detectors=[fold, hopf, flip])
+    assert not before.special_points

@@ -15,7 +15,7 @@ import pytest
 
 from coarseframe.log import read_log
 from coarseframe.log.format import FORMAT_VERSION
-from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR, assert_replays_every_record, assert_resumes_from_its_first_half
+from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR, FORMAT_13_FOLD, assert_replays_every_record, assert_resumes_from_its_first_half
 
 DATA = Path(__file__).parent / "data"
 FIXTURES = {"format2-ode.mcap": (16, "max_points"), "format2-kmc.mcap": (10, "step_underflow")}
@@ -59,7 +59,7 @@ def test_the_configuration_names_the_fold_detector_of_format_2(old_log: Path) ->
     (``missed_turns``); a format-2 run did not, and its configuration says so."""
     config = read_log(old_log).records("config")[0]
     assert [d.name for d in config.detectors] == ["fold"]
-    assert config.detectors[0].params == {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "two_sided": False, "missed_turns": False,
+    assert config.detectors[0].params == {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "two_sided": False, "missed_turns": False,
                                           "parity": False, "refine_by_points": False, "relinearize": False}
 
 
@@ -74,14 +74,14 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
               "continuator": "feedback", "detectors": None}
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
-        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
         ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"missed_turns": True, "draws": 50}}]}
     assert record(chosen, 4)["detectors"][0]["params"] == {
-        "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
+        **FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": True, "draws": 50}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -97,7 +97,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
@@ -128,7 +128,7 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -148,7 +148,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False,
                                           "jump_margin": 0.0, "stop_closed": False,
@@ -203,12 +203,13 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
                                           "slow_finish": False, "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"one_per_crossing": True}}]}
-    assert record(chosen, 8)["detectors"][0]["params"] == {"one_per_crossing": True,
+    assert record(chosen, 8)["detectors"][0]["params"] == {**FORMAT_13_FOLD,
+                                                           "one_per_crossing": True,
                                                            "refute_unlocated": False,
                                                            "unrefined_reach": False,
                                                            "denoised_change": False, "precision": 0.0,
@@ -233,7 +234,7 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
         "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False,
         "turn_noise_chord": False, "slow_tolerance": 0.0}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 8)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "slow_retry_chord": False,
                                                          "slow_finish": False,
@@ -259,7 +260,7 @@ def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
     read = record(config, 9)
     assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 1e-6}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 9)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
                                                          "stall_krylov": 0}
@@ -279,10 +280,11 @@ def test_a_format_10_config_counts_a_noisy_folds_whole_change() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {}}
     assert [(d["name"], d["params"]) for d in record(config, 10)["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "unrefined_reach": False, "denoised_change": False}), ("hopf", {})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False}), ("hopf", {})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"denoised_change": True}}]}
-    assert record(chosen, 10)["detectors"][0]["params"] == {"refute_unlocated": False,
+    assert record(chosen, 10)["detectors"][0]["params"] == {**FORMAT_13_FOLD,
+                                                             "refute_unlocated": False,
                                                              "unrefined_reach": False,
                                                              "denoised_change": True}
     assert record(config, 10)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False}
@@ -333,7 +335,7 @@ def test_a_format_12_config_reports_an_unreachable_fold_as_located() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-chain-ode",
               "continuator": "newton", "continuator_params": {}}
     assert [(d["name"], d["params"]) for d in record(config, 12)["detectors"]] == [
-        ("fold", {"refute_unlocated": False, "unrefined_reach": False}), ("hopf", {})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False}), ("hopf", {})]
     assert record(config, 12)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False,
                                                          "jump_margin": 0.0,
                                                          "stop_closed": False}
@@ -345,7 +347,9 @@ def test_a_format_12_config_reports_an_unreachable_fold_as_located() -> None:
     assert record(chosen, 12) == {**chosen, "continuator_params": {
         **FORMAT_13, **chosen["continuator_params"]}, "estimator": {
             TYPE_KEY: "coarseframe.run:Choice", "name": "slow-subspace",
-            "params": FORMAT_13_ESTIMATOR}}
+            "params": FORMAT_13_ESTIMATOR}, "detectors": [{
+                **chosen["detectors"][0], "params": {
+                    **FORMAT_13_FOLD, **chosen["detectors"][0]["params"]}}]}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -355,9 +359,10 @@ def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink(
     detector's extra points inside their bracket (``inner_points``), ends a trace whose
     noisy corrector runs past the parameter's bound there (``bounded_end``), settles an
     exact slow iteration inside the floor (``slow_points_on_floor``) and judges a
-    one-side-grown central difference by its far side (``far_side``): a format-13 config of
-    either continuator does none of these; its own settings stay, today's are left alone,
-    and other records are untouched."""
+    one-side-grown central difference by its far side (``far_side``) and locates a noisy
+    multiplier crossing across undecided points (``across_undecided``): a format-13 config of
+    either continuator does none of these (one that chose no detectors ran fold, hopf and
+    flip); its own settings stay, today's are left alone, and other records are untouched."""
     from coarseframe.log.upgrade import record
     from coarseframe.serialize import TYPE_KEY
 
@@ -368,13 +373,17 @@ def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink(
             "turn_between_tangents": False, "keep_step_length": False, "inner_points": False,
             "bounded_end": False, "slow_points_on_floor": False, "max_turn": 20.0}
         assert record(config, 13)["estimator"]["params"] == FORMAT_13_ESTIMATOR
+        assert [(d["name"], d["params"]) for d in record(config, 13)["detectors"]] == [
+            ("fold", FORMAT_13_FOLD), ("hopf", {}), ("flip", {})]
         chosen = {**config, "continuator_params": {"turn_between_tangents": True,
                                                    "keep_step_length": True,
                                                    "inner_points": True,
                                                    "bounded_end": True,
                                                    "slow_points_on_floor": True},
                   "estimator": {TYPE_KEY: "coarseframe.run:Choice",
-                                "name": "finite-difference", "params": {"far_side": True}}}
+                                "name": "finite-difference", "params": {"far_side": True}},
+                  "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
+                                 "params": {"across_undecided": True}}]}
         assert record(chosen, 13) == chosen
         assert record(config, FORMAT_VERSION) == config
     assert record({"kind": "something else"}, 13) == {"kind": "something else"}

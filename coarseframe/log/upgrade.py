@@ -23,7 +23,10 @@ read back false), and a trace that stops on such failures has the stop reason
 ``left_bounds``. A stochastic central difference grown by one side is
 judged by its side farther from the base run, for the share of the stencil it covers
 (``far_side``); before, by its lower side as half the stencil, which at a lower bound is the
-base run itself: no realization responded and the step grew to its cap.
+base run itself: no realization responded and the step grew to its cap. The fold detector
+locates a noisy real multiplier's crossing of 1 between the last two points whose sides the
+noise decides, with undecided ones between (``across_undecided``); before, between
+neighbours only, and a crossing whose neighbours straddled 1 went unreported.
 
 Format 13 (:func:`_format_12`): where an exact model's fold (or multiplier crossing)
 between the last two points cannot be located because no extra point reaches the newest
@@ -369,6 +372,12 @@ _FORMAT_13_CONTINUATION = {"turn_between_tangents": False, "keep_step_length": F
                            "slow_points_on_floor": False}
 """Continuation options added with format 14, at the values that redo what format 13 did."""
 
+_FORMAT_13_FOLD = {"across_undecided": False}
+"""The fold detector's option added with format 14, likewise: a noisy multiplier crossing
+was looked for between neighbours only. (A format-13 config that chose no detectors ran
+fold, hopf and flip, the defaults since the flip detector came within format 13; older
+formats' configs name theirs by now.)"""
+
 _FORMAT_13_ESTIMATOR = {"far_side": False}
 """The estimators' option added with format 14, likewise: a stochastic central difference
 grown by one side was judged by its lower side, counted as half the stencil."""
@@ -378,12 +387,16 @@ def _format_13(data: Any) -> Any:
     """A config of format 13 or older controlled an exact step by its turn from one end's
     tangent to the chord only, let a step's physical length shrink with the scales, took
     a detector's extra point wherever it landed, shrank steps at a bounded range's end,
-    settled an exact slow-subspace iteration short of the floor, and judged a stochastic central difference grown by one side by its lower side: its
-    continuator and estimator say so (their own settings stay)."""
+    settled an exact slow-subspace iteration short of the floor, judged a stochastic
+    central difference grown by one side by its lower side, and looked for a noisy
+    multiplier crossing between neighbours only: its continuator, estimator and fold
+    detector say so (their own settings stay)."""
     if not _arclength_config(data):
         return data
     return {**data, "estimator": _estimator_with(data, ("finite-difference", "slow-subspace"),
                                                  _FORMAT_13_ESTIMATOR),
+            "detectors": _detectors_with(data, {"fold": _FORMAT_13_FOLD},
+                                         ("fold", "hopf", "flip")),
             "continuator_params": {**_FORMAT_13_CONTINUATION,
                                    **(data.get("continuator_params") or {})}}
 
