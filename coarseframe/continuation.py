@@ -802,8 +802,9 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         if config.bounded_end and beyond and _at_bounded_end(points, beyond, config.p_range,
                                                               phi.model.parameter_bounds):
             reason, message = "p_range", (
-                f"{phi.model.parameter} = {points[-1].p:.6g} is within a step of the "
-                f"parameter's bound, where p_range [{lo}, {hi}] ends too: {verdict}")
+                f"{phi.model.parameter} = {points[-1].p:.6g} is within {END_SIGMAS:g} "
+                f"standard errors of the parameter's bound, where p_range [{lo}, {hi}] ends "
+                f"too: {verdict}")
             break
         step *= config.shrink
         if step < config.step_min:
