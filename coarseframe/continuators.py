@@ -157,10 +157,10 @@ class Start:
     is part of the run and its log.
 
     From a parameter value the first point is the stable steady state reached by simulation
-    from ``x`` (default: each of :func:`default_start_states` until one settles), the second the one reached at
-    ``p + direction * first_step * min(max(1, |p|), w)`` from the first, w the width of the
-    trace's window in p (its p_range within the parameter's bounds): a parameter whose whole
-    range is narrower than 1 is not stepped out of it. The simulation first runs
+    from ``x`` (default: each of :func:`default_start_states` until one settles), the second
+    the one reached at ``p + direction * first_step * min(max(1, |p|), w)`` from the first,
+    w the width of the trace's window in p (its p_range within the parameter's bounds): a
+    parameter whose whole range is narrower than 1 is not stepped out of it. The simulation first runs
     through the transient with growing horizons, for up to ``transient`` model horizons of
     simulated time, then settles at the model's own horizon.
     """
@@ -233,7 +233,6 @@ class Start:
             noises.append(noise)
             x = steady.x
         return points, noises
-
 
     def _first_steady_state(self, phi: CoarseTimestepper, p: float,
                             broadcast: Broadcast) -> SteadyState:

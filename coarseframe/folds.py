@@ -113,6 +113,12 @@ def missed_turn(points: Sequence[BranchPoint], scaling: Scaling) -> bool:
     return _p_turns(points)
 
 
+def _last_decided(points: Sequence[BranchPoint], end: int, parity: bool) -> int | None:
+    """The index of the last point before ``end`` whose side of a real multiplier at 1 its
+    noise decides (:func:`side_of_one`), or None."""
+    return next((i for i in range(end - 1, -1, -1) if side_of_one(points[i], parity)), None)
+
+
 def noise_flip(points: Sequence[BranchPoint], found: Sequence[SpecialPoint],
                parity: bool = True) -> bool:
     """Whether the newest change of sign of the tangents' dp/ds (between the last two points)
@@ -123,7 +129,7 @@ def noise_flip(points: Sequence[BranchPoint], found: Sequence[SpecialPoint],
     (one crossing gives one fold), or if the newest point is decided on the same side as that
     one (no crossing between them at all)."""
     newest = len(points) - 1
-    start = next((i for i in range(newest - 1, -1, -1) if side_of_one(points[i], parity)), None)
+    start = _last_decided(points, newest, parity)
     first = 0 if start is None else start
     if any(sp.kind == KIND and sp.after >= first for sp in found):
         return True
@@ -517,8 +523,7 @@ def crossed_since(points: Sequence[BranchPoint], found: Sequence[SpecialPoint],
     side = side_of_one(points[newest], parity)
     if not side or newest < 2 or side_of_one(points[newest - 1], parity):
         return None
-    start = next((i for i in range(newest - 2, -1, -1) if side_of_one(points[i], parity)),
-                 None)
+    start = _last_decided(points, newest - 1, parity)
     if start is None or side_of_one(points[start], parity) == side:
         return None
     if any(sp.detector == KIND and sp.after >= start for sp in found):
