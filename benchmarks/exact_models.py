@@ -9,7 +9,10 @@ axis), a stirred tank reactor (folds and a Hopf point; the simulator blows up at
 of the box), Sel'kov's glycolysis model (two Hopf points; a slow start), the Hénon map (a
 fold and a period doubling, from its fixed point at a = 0, each way), the cubic in units of
 1e4 and 1e-3 and the shipped unit cubic (the same diagram in other units), and the Bratu
-problem on 40 grid points (a PDE on the slow subspace; its fold from the extended system).
+problem on 40 grid points (a PDE on the slow subspace; its fold from the extended system),
+the Chafee-Infante problem on 30 (branch points of its trivial branch, two of them in one
+step) and a Brusselator chain of 32 cells (two Hopf points and a Turing crossing in one
+step).
 Per trace: points, rejected steps, coarse steps in all and per point, wall time, each special
 point's relative error (frequencies too), and, for the Bratu problem, the largest residual
 |Phi(x) - x| of a point relative to 1 + |x|.
@@ -27,7 +30,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from exact_models import CSTR, Bratu, Henon, Lorenz, ScaledCubic, Selkov  # noqa: E402
+from exact_models import (  # noqa: E402
+    CSTR,
+    Bratu,
+    BrusselatorChain,
+    ChafeeInfante,
+    Henon,
+    Lorenz,
+    ScaledCubic,
+    Selkov,
+)
 
 from coarseframe import CoarseTimestepper, Registry  # noqa: E402
 from coarseframe.continuators import Start  # noqa: E402
@@ -41,8 +53,11 @@ def _unit_cubic():
 def _cases():
     """name -> (model, start or None, {kind: exact values}, {kind: exact frequencies})."""
     lorenz, cstr, selkov, henon, scaled = Lorenz(), CSTR(), Selkov(), Henon(), ScaledCubic()
-    bratu = Bratu()
+    bratu, chafee, brusselator = Bratu(), ChafeeInfante(), BrusselatorChain()
     at_zero = henon.fixed_point(0.0)
+    hopf = brusselator.hopf(3.0)
+    uniform = np.concatenate([np.full(brusselator.cells, brusselator.a),
+                              np.full(brusselator.cells, 1 / brusselator.a)])
     return {
         "lorenz": (lorenz, None, {"hopf": [lorenz.hopf()[0]]}, {"hopf": [lorenz.hopf()[1]]}),
         "cstr": (cstr, None, {"fold": cstr.folds(), "hopf": [cstr.hopf()[0]]},
@@ -55,6 +70,13 @@ def _cases():
         "scaled-cubic": (scaled, None, {"fold": scaled.folds()}, {}),
         "cubic": (*_unit_cubic(), {}),
         "bratu": (bratu, None, {"fold": [bratu.fold()]}, {}),
+        "chafee-infante": (chafee, None,
+                           {"multiplier-crossing": chafee.branch_points(chafee.trace_range[1])},
+                           {}),
+        "brusselator": (brusselator, Start.at_parameter(1.0, uniform),
+                        {"hopf": [b for b, _ in hopf],
+                         "multiplier-crossing": [brusselator.turing()]},
+                        {"hopf": [w for _, w in hopf]}),
     }
 
 
@@ -66,9 +88,10 @@ def _errors(found, exact):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     cases = _cases()
-    parser.add_argument("--models", default="lorenz,cstr,selkov,henon,scaled-cubic,cubic,bratu",
+    parser.add_argument("--models", default="lorenz,cstr,selkov,henon,scaled-cubic,cubic,bratu,"
+                                            "chafee-infante,brusselator",
                         help="comma-separated, of lorenz, cstr, selkov, henon, scaled-cubic, "
-                             "cubic, bratu")
+                             "cubic, bratu, chafee-infante, brusselator")
     args = parser.parse_args()
     logging.getLogger("coarseframe").setLevel(logging.ERROR)
     names = [n for name in args.models.split(",")

@@ -9,6 +9,7 @@ the continuation's own estimator and corrector.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
@@ -149,3 +150,71 @@ def narrowed(bracket: tuple[BranchPoint, BranchPoint], inner: BranchPoint,
     weights = [1.0, 1.0]
     weights[end] = halved
     return bracket, weights, end
+
+
+def real(mu: np.ndarray) -> np.ndarray:
+    """Which of the multipliers ``mu`` are real (to rounding)."""
+    return np.abs(mu.imag) <= 1e-12 * np.maximum(1.0, np.abs(mu))
+
+
+def outside(point: BranchPoint) -> int:
+    """How many multipliers lie outside the unit circle."""
+    return int(np.sum(np.abs(point.multipliers) > 1))
+
+
+def complex_outside(point: BranchPoint) -> int:
+    """How many complex multipliers (both of each pair) lie outside the unit circle."""
+    mu = point.multipliers
+    return int(np.sum(~real(mu) & (np.abs(mu) > 1)))
+
+
+def real_outside(point: BranchPoint) -> int:
+    """How many real multipliers lie outside the unit circle."""
+    return outside(point) - complex_outside(point)
+
+
+def crossings(first: BranchPoint, second: BranchPoint, count: Callable[[BranchPoint], int],
+              unit: int, partner: Callable[[BranchPoint], int]) -> int:
+    """How many crossings of the circle that ``count`` counts (real multipliers beyond 1 or
+    -1, ``unit`` 1; complex ones outside it, 2) lie between two points, at least: the
+    count's change less what collisions off the circle can explain (two multipliers outside
+    it meeting, real ones turning into a complex pair or back, move two between ``count``
+    and its ``partner``, complex outside for real ones and back, the other way)."""
+    change, traded = count(second) - count(first), partner(second) - partner(first)
+    if change * traded < 0:
+        change = int(np.sign(change)) * max(0, abs(change) - 2 * math.ceil(abs(traded) / 2))
+    return abs(change) // unit
+
+
+def several(first: BranchPoint, second: BranchPoint, count: Callable[[BranchPoint], int],
+            unit: int, partner: Callable[[BranchPoint], int]) -> bool:
+    """Whether more than one crossing lies between two points (:func:`crossings`)."""
+    return crossings(first, second, count, unit, partner) >= 2
+
+
+def separated(context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint],
+              count: Callable[[BranchPoint], int], unit: int, budget: int,
+              rough: bool = False) -> list[tuple[BranchPoint, BranchPoint]]:
+    """The pieces of ``bracket``, left to right, that hold one crossing each: where
+    ``count`` changes by more than ``unit`` between a piece's ends (a step over several
+    crossings, which a test of sign sees as one, or as none where they cancel), the piece
+    is halved by an extra point (half its chord on from its left end), at most ``budget``
+    of them; pieces where the count does not change are dropped, and one still holding
+    several crossings when the budget is spent (or an extra point is not found; crossings
+    at the same place, of a symmetric model, say) is kept as it is."""
+    pieces: list[tuple[BranchPoint, BranchPoint]] = []
+    pending, solves = [bracket], 0
+    while pending:
+        left, right = pending.pop(0)
+        change = abs(count(right) - count(left))
+        if change <= unit or solves >= budget:
+            if change:
+                pieces.append((left, right))
+            continue
+        middle = context.solve_between(left, right, 0.5, rough=rough)
+        solves += 1
+        if middle is None:
+            pieces.append((left, right))
+            continue
+        pending[:0] = [(left, middle), (middle, right)]
+    return pieces

@@ -21,7 +21,15 @@ import attrs
 import numpy as np
 
 from coarseframe.arc import stacked, stacked_stderr
-from coarseframe.detect import DetectionContext, narrowed, noisy
+from coarseframe.detect import (
+    DetectionContext,
+    complex_outside,
+    narrowed,
+    noisy,
+    real,
+    separated,
+    several,
+)
 from coarseframe.errors import InputError
 from coarseframe.hopf import PROBE_SIGMAS
 from coarseframe.params import bounded, switch
@@ -32,18 +40,18 @@ Z_SIDE = 3.0
 """Standard errors 1 + mu must be from 0 for a noisy point's side of -1 to count."""
 
 
-def _nearest(point: BranchPoint) -> tuple[float, float] | None:
-    """(1 + mu, its standard error) for the point's real multiplier nearest -1; None where it
-    has no real multiplier."""
+def _nearest(point: BranchPoint, side: int = 0) -> tuple[float, float] | None:
+    """(1 + mu, its standard error) for the point's real multiplier nearest -1 (of those
+    above it, ``side`` 1, or below, -1); None where it has no such multiplier."""
     mu = point.multipliers
     if not mu.size:
         return None
     stderr = (point.eigenvalues_stderr[:, 0] if point.eigenvalues_stderr.shape[0] == mu.size
               else np.zeros(mu.size))
-    real = _real(mu)
-    if not np.any(real):
+    reals = real(mu) & ((side == 0) | (np.sign(mu.real + 1) == side))
+    if not np.any(reals):
         return None
-    index = np.flatnonzero(real)[np.argmin(np.abs(mu.real[real] + 1))]
+    index = np.flatnonzero(reals)[np.argmin(np.abs(mu.real[reals] + 1))]
     return float(mu.real[index] + 1), float(stderr[index])
 
 
@@ -55,12 +63,13 @@ def side_of_minus_one(point: BranchPoint) -> int:
     if nearest is None or abs(nearest[0]) <= Z_SIDE * nearest[1]:
         return 0
     mu = point.multipliers
-    return int(np.sign(np.prod(1 + mu.real[_real(mu)])))
+    return int(np.sign(np.prod(1 + mu.real[real(mu)])))
 
 
-def _real(mu: np.ndarray) -> np.ndarray:
-    """Which of the multipliers ``mu`` are real (to rounding)."""
-    return np.abs(mu.imag) <= 1e-12 * np.maximum(1.0, np.abs(mu))
+def _below_minus_one(point: BranchPoint) -> int:
+    """How many real multipliers lie below -1."""
+    mu = point.multipliers
+    return int(np.sum(real(mu) & (mu.real < -1)))
 
 
 def crosses_minus_one(first: BranchPoint, second: BranchPoint) -> bool:
@@ -99,20 +108,52 @@ class FlipDetector:
         "interpolation, so that the bracket closes from both sides (false: plain regula "
         "falsi)"))
 
+    separate: bool = switch(True, doc=(
+        "deterministic models: a step across which more than one real multiplier crossed "
+        "-1 (the number below -1 changed by 2 or more, and the number outside the circle by "
+        "as many) is halved by extra points until each piece holds one crossing, and each "
+        "is located, at each end by the multiplier nearest -1 on the side the crossing one "
+        "is on (false: a sign test sees one crossing, or none where two cancel, and the "
+        "multiplier nearest -1 is taken, as before log format 15: a step over a pair of "
+        "logistic maps' flips at r = 2.857 and 3 reported none; separated by the nearest "
+        "multipliers, the first was put at 2.979)"))
+
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
-        if len(points) < 2 or not crosses_minus_one(points[-2], points[-1]):
+        if len(points) < 2:
             return []
         left, right = points[-2:]
         exact = not noisy((left, right))
+        if self.separate and exact and several(left, right, _below_minus_one, 1,
+                                               complex_outside):
+            pieces = separated(context, (left, right), _below_minus_one, 1,
+                               self.exact_refinements, rough=True)
+            return [found for piece in pieces
+                    for found in self._located_in(context, *piece)]
+        if not crosses_minus_one(left, right):
+            return []
         if not exact and self.relinearize:
             left, right = (context.relinearized(pt) for pt in (left, right))
             if not crosses_minus_one(left, right):
                 return []
+        return self._located_in(context, left, right)
+
+    def _located_in(self, context: DetectionContext, left: BranchPoint,
+                    right: BranchPoint) -> list[SpecialPoint]:
+        """The flip in the bracket ``left``, ``right`` (the last two points, or a piece of
+        their step), by regula falsi on 1 + mu of the multiplier nearest -1: with
+        ``separate``, where the number below -1 differs between the exact ends, on the side
+        of -1 the crossing one is at each end (another may be nearer: a bracket's value
+        there had the wrong sign, and the location stuck at its end)."""
+        points = context.points
+        exact = not noisy((left, right))
+        sides, below = (0, 0), _below_minus_one(right) - _below_minus_one(left)
+        if self.separate and exact and below:
+            sides = (1, -1) if below > 0 else (-1, 1)
         budget = self.exact_refinements if exact else self.refinements
         outer = left, right  # the step's own bracket: 1 + mu's slope along it
         weights, kept, change = [1.0, 1.0], -1, math.inf
-        fraction = _fraction(left, right, weights)
+        fraction = _fraction(left, right, weights, sides)
         p = _at(left, right, fraction)[-1]
         for _ in range(budget):
             inner = context.solve_between(left, right, fraction, rough=True)
@@ -123,12 +164,12 @@ class FlipDetector:
             if step is None:
                 break
             (left, right), weights, kept = step
-            fraction = _fraction(left, right, weights)
-            moved = _at(left, right, _fraction(left, right, [1.0, 1.0]))[-1]
+            fraction = _fraction(left, right, weights, sides)
+            moved = _at(left, right, _fraction(left, right, [1.0, 1.0], sides))[-1]
             change, p = abs(moved - p), moved
             if change <= max(context.tolerance, self.precision) * (1.0 + abs(p)):
                 break
-        t = _fraction(left, right, [1.0, 1.0])
+        t = _fraction(left, right, [1.0, 1.0], sides)
         z = _at(left, right, t)
         errors = (1 - t) * stacked_stderr(left) + t * stacked_stderr(right)
         width = abs(right.p - left.p)
@@ -183,16 +224,19 @@ def _position_spread(context: DetectionContext, left: BranchPoint, right: Branch
     return math.sqrt(variance * ((1 - t) ** 2 + t**2))
 
 
-def _fraction(left: BranchPoint, right: BranchPoint, weights: list[float]) -> float:
-    """Where along the bracket 1 + mu of the multiplier nearest -1 vanishes, by linear
-    interpolation of the ends' values times ``weights`` (Illinois)."""
-    a, b = _value(left)[0] * weights[0], _value(right)[0] * weights[1]
+def _fraction(left: BranchPoint, right: BranchPoint, weights: list[float],
+              sides: tuple[int, int] = (0, 0)) -> float:
+    """Where along the bracket 1 + mu of the multiplier nearest -1 (on ``sides`` of it, see
+    :func:`_nearest`) vanishes, by linear interpolation of the ends' values times
+    ``weights`` (Illinois)."""
+    a, b = (_value(pt, side)[0] * w for pt, side, w in zip((left, right), sides, weights,
+                                                             strict=True))
     return float(np.clip(a / (a - b), 0.0, 1.0))
 
 
-def _value(point: BranchPoint) -> tuple[float, float]:
+def _value(point: BranchPoint, side: int = 0) -> tuple[float, float]:
     """:func:`_nearest` of a point whose side of -1 was decided (so it has one)."""
-    nearest = _nearest(point)
+    nearest = _nearest(point, side)
     if nearest is None:
         raise ValueError("a point without real multipliers has no side of -1")
     return nearest

@@ -39,7 +39,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.arc import Arc, Scaling, point_tangent, stacked
-from coarseframe.detect import DetectionContext, noisy
+from coarseframe.detect import (
+    DetectionContext,
+    complex_outside,
+    noisy,
+    real,
+    separated,
+    several,
+)
 from coarseframe.params import bounded, switch
 from coarseframe.results import BranchPoint, SpecialPoint
 
@@ -505,6 +512,12 @@ def side_of_one(point: BranchPoint, parity: bool = True) -> int:
     return int(np.sign(value))
 
 
+def _above_one(point: BranchPoint) -> int:
+    """How many real multipliers lie above 1."""
+    mu = point.multipliers
+    return int(np.sum(real(mu) & (mu.real > 1)))
+
+
 def crosses_one(first: BranchPoint, second: BranchPoint, parity: bool = True) -> bool:
     """Whether a real multiplier crossed 1 between two points, beyond their noise: a fold (or
     a branch point) lies between them even where the step went over it so that p seems not
@@ -558,7 +571,8 @@ def _crossing(bracket: tuple[BranchPoint, BranchPoint], after: int,
     interpolated as prod(1 - mu), see :func:`side_of_one`)."""
     left, right = bracket
     values = [_crossing_value(pt, parity) for pt in bracket]
-    weight = values[0] / (values[0] - values[1])
+    # an even number crossed where the sign did not change (at one place: a symmetric model)
+    weight = values[0] / (values[0] - values[1]) if values[0] * values[1] < 0 else 0.5
     z = (1 - weight) * stacked(left) + weight * stacked(right)
     half = np.abs(stacked(right) - stacked(left)) / 2
     return SpecialPoint(kind="multiplier-crossing", x=z[:-1], x_stderr=half[:-1], p=z[-1],
@@ -654,12 +668,23 @@ class FoldDetector:
         "two do not reach (false: such a fold is reported where the jump left it, as "
         "before log format 13)"))
 
-    def _crossing_start(self, context: DetectionContext) -> int | None:
+    separate: bool = switch(True, doc=(
+        "deterministic models: a step across which more than one real multiplier crossed "
+        "1 (the number above 1 changed by 2 or more, and the number outside the circle by "
+        "as many) is halved by extra points until each piece holds one crossing, and each "
+        "is located (false: a sign test sees one crossing, or none where two cancel, as "
+        "before log format 15: of a Chafee-Infante PDE's branch points at lam = 39.3 and "
+        "88.1, crossed in one step, neither was reported)"))
+
+    def _crossing_start(self, context: DetectionContext, exact: bool) -> int | None:
         """The left end's index of a bracket a real multiplier crossed 1 in, ending at the
-        newest point: the last point but one, or (``across_undecided``) the last point whose
-        side the noise decides (:func:`crossed_since`); None where none crossed."""
+        newest point: the last point but one, also where (``separate``, exact) several
+        crossed so that the sign test sees none, or (``across_undecided``) the last point
+        whose side the noise decides (:func:`crossed_since`); None where none crossed."""
         points = context.points
-        if len(points) >= 2 and crosses_one(points[-2], points[-1], self.parity):
+        if len(points) >= 2 and (crosses_one(points[-2], points[-1], self.parity) or (
+                self.separate and exact and several(*points[-2:], _above_one, 1,
+                                                    complex_outside))):
             return len(points) - 2
         if self.across_undecided:
             return crossed_since(points, context.found, self.parity)
@@ -676,7 +701,6 @@ class FoldDetector:
         points, scaling = context.points, context.scaling
         exact = not noisy(points[-3:])
         budget = self.exact_refinements if exact and self.refinements else self.refinements
-        bracket = None
         if turns_between(points, scaling):
             if (self.one_per_crossing and not exact
                     and noise_flip(points, context.found, self.parity)
@@ -685,21 +709,38 @@ class FoldDetector:
             points = self._around(context, exact)
             bracket = (points[-2], points[-1])
             fold = locate_fold(points, scaling, draws=self.draws)
-        elif (left := self._crossing_start(context)) is not None:
+        elif (left := self._crossing_start(context, exact)) is not None:
             points = self._around(context, exact)
-            bracket, budget = _close_in(context, (points[left], points[-1]), max(budget, 1),
-                                        self.parity)
-            if not turns_between(list(bracket), scaling):
-                crossing = _crossing(bracket, left, self.parity)
-                self._judge(context, crossing, bracket, exact)
-                return [crossing]
-            fold = locate_fold(list(bracket), scaling, draws=self.draws)
-            fold = fold and attrs.evolve(fold, after=left)
+            bracket = (points[left], points[-1])
+            pieces = (separated(context, bracket, _above_one, 1, budget)
+                      if self.separate and exact
+                      and several(*bracket, _above_one, 1, complex_outside) else [bracket])
+            return [found for piece in pieces
+                    for found in self._in_crossing(context, piece, left, budget, exact)]
         elif self.missed_turns and not exact and missed_turn(points, scaling):
             fold = locate_fold(points, scaling, draws=self.draws, by_points=True)
             return [] if fold is None else [fold]
         else:
             return []
+        return self._refined(context, fold, bracket, budget, exact)
+
+    def _in_crossing(self, context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint],
+                     after: int, budget: int, exact: bool) -> list[SpecialPoint]:
+        """The fold, or the branch point where p does not turn, in a bracket a real
+        multiplier crossed 1 in (halved until p turns inside it)."""
+        bracket, budget = _close_in(context, bracket, max(budget, 1), self.parity)
+        if not turns_between(list(bracket), context.scaling):
+            crossing = _crossing(bracket, after, self.parity)
+            self._judge(context, crossing, bracket, exact)
+            return [crossing]
+        fold = locate_fold(list(bracket), context.scaling, draws=self.draws)
+        return self._refined(context, fold and attrs.evolve(fold, after=after), bracket,
+                             budget, exact)
+
+    def _refined(self, context: DetectionContext, fold: SpecialPoint | None,
+                 bracket: tuple[BranchPoint, BranchPoint], budget: int,
+                 exact: bool) -> list[SpecialPoint]:
+        """The located ``fold`` refined by extra points in its ``bracket`` (with a budget)."""
         if fold is None:
             return []
         if not budget:

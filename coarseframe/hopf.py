@@ -46,13 +46,22 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 
 import attrs
 import numpy as np
 from numpy.typing import NDArray
 
 from coarseframe.arc import stacked
-from coarseframe.detect import DetectionContext, narrowed
+from coarseframe.detect import (
+    DetectionContext,
+    complex_outside,
+    narrowed,
+    outside,
+    crossings,
+    real_outside,
+    separated,
+)
 from coarseframe.errors import InputError
 from coarseframe.jacobian import eigen_sensitivities
 from coarseframe.params import bounded, switch
@@ -177,9 +186,34 @@ def _pairs(first: BranchPoint, second: BranchPoint, *, real_pairs: bool = True,
     return _pair(first, mu[1]), _pair(second, mu[0])
 
 
-def _outside(point: BranchPoint) -> int:
-    """How many multipliers lie outside the unit circle."""
-    return int(np.sum(np.abs(point.multipliers) > 1))
+def _complex(mu: NDArray[np.complex128]) -> NDArray[np.bool_]:
+    """Which of the multipliers ``mu`` are complex with a positive imaginary part."""
+    return mu.imag > 1e-12 * np.maximum(1.0, np.abs(mu))
+
+
+def _nearest_circle(point: BranchPoint, side: int = 0) -> complex | None:
+    """The point's complex multiplier (positive imaginary part) nearest the unit circle,
+    outside it (``side`` 1), inside (-1) or either (0); None where there is none."""
+    mu = point.multipliers
+    chosen = _complex(mu) & ((side == 0) | ((np.abs(mu) > 1) == (side > 0)))
+    if not np.any(chosen):
+        return None
+    candidates = mu[chosen]
+    return complex(candidates[np.argmin(np.abs(np.abs(candidates) - 1))])
+
+
+def _crossing_pairs(first: BranchPoint, second: BranchPoint) -> tuple[Pair | None, Pair | None]:
+    """The pairs of a bracket that one complex pair crossed the circle in: at the end it
+    left from, the pair nearest the circle on that side; at the other, the one nearest it
+    on the side it went to (the leading pair, which another pair may be, need not cross)."""
+    leaving = 1 if complex_outside(second) > complex_outside(first) else -1
+    mu = _nearest_circle(first, -leaving), _nearest_circle(second, leaving)
+    return tuple(None if m is None else _complex_pair(pt, m)  # type: ignore[return-value]
+                 for pt, m in zip((first, second), mu, strict=True))
+
+
+def _changes_complex_outside(first: BranchPoint, second: BranchPoint) -> bool:
+    return complex_outside(first) != complex_outside(second)
 
 
 def _side(pair: Pair | None) -> int:
@@ -200,7 +234,7 @@ def crosses_circle(first: BranchPoint, second: BranchPoint, counted: bool = True
                                            continued=continued))
     if not (a != 0 and b != 0 and a != b):
         return False
-    return not counted or _outside(first) != _outside(second)
+    return not counted or outside(first) != outside(second)
 
 
 def _fraction(pairs: tuple[Pair, Pair], weights: tuple[float, float] = (1.0, 1.0)) -> float:
@@ -415,6 +449,16 @@ class HopfDetector:
         "bracket overshoots; a refined bracket's last change is mostly noise already "
         "counted, and is not added)"))
 
+    separate: bool = switch(True, doc=(
+        "deterministic models: a step across which more than one complex pair crossed the "
+        "circle (the complex multipliers outside it changed by 4 or more, beyond what "
+        "collisions off it explain) is halved by extra points until each piece holds one "
+        "crossing, and each is located by the pair that crossed in it; so is a step where "
+        "one pair crossed but not the leading one (false: the leading pair's crossings "
+        "only, as before log format 15: a Brusselator PDE's three Hopf points in one step "
+        "gave one, at b = 2.47 +- 0.54 for 2.0, and a Brusselator chain's second, crossed "
+        "with the first pair outside, went unreported)"))
+
     def _bracket(self, points: tuple[BranchPoint, ...]) -> int | None:
         """Index of the point a crossing ends the branch at, from the newest point back:
         the one before it, or with ``bridge`` the last one decided; None without a crossing."""
@@ -427,7 +471,7 @@ class HopfDetector:
                 return None
             if sides[0] != 0:
                 crossed = sides[0] != sides[1] and (
-                    not self.counted or _outside(points[index]) != _outside(newest))
+                    not self.counted or outside(points[index]) != outside(newest))
                 return index if crossed else None
             if not self.bridge:
                 return None
@@ -455,7 +499,7 @@ class HopfDetector:
                 continue
             if sides[0] == sides[1]:
                 nearest = candidate
-            elif not self.counted or _outside(candidate) != _outside(nearest):
+            elif not self.counted or outside(candidate) != outside(nearest):
                 return index, candidate, nearest
             else:
                 return None
@@ -463,9 +507,18 @@ class HopfDetector:
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
+        crossed = 0  # pairs that crossed in the last step, by the counts (exact, separate)
+        if self.separate and len(points) >= 2 and not any(
+                np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in points[-2:]):
+            crossed = crossings(points[-2], points[-1], complex_outside, 2, real_outside)
+        if crossed >= 2:
+            pieces = separated(context, (points[-2], points[-1]), complex_outside, 2,
+                               self.exact_refinements, rough=True)
+            return [found for left, right in pieces for found in self._by_counts(
+                context, left, right)]
         start = self._bracket(points) if len(points) >= 2 else None
-        if start is None:
-            return []
+        if start is None:  # the leading pair did not cross; another one may have
+            return self._by_counts(context, *points[-2:]) if crossed else []
         left, right = points[start], points[-1]
         noisy = any(np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in (left, right))
         if noisy and self.relinearize:
@@ -473,8 +526,33 @@ class HopfDetector:
             if confirmed is None:
                 return []
             start, left, right = confirmed
+        return self._located_in(
+            context, start, left, right, noisy,
+            functools.partial(_pairs, real_pairs=self.real_pairs, continued=self.continued),
+            functools.partial(crosses_circle, counted=self.counted, real_pairs=self.real_pairs,
+                              continued=self.continued), leading_pair)
+
+    def _by_counts(self, context: DetectionContext, left: BranchPoint,
+                   right: BranchPoint) -> list[SpecialPoint]:
+        """The Hopf point of the one pair that crossed in an exact bracket, located by that
+        pair (:func:`_crossing_pairs`), the number outside the circle telling the halves."""
+        return self._located_in(context, len(context.points) - 2, left, right, False,
+                                _crossing_pairs, _changes_complex_outside, _nearest_circle)
+
+    def _located_in(self, context: DetectionContext, start: int, left: BranchPoint,
+                    right: BranchPoint, noisy: bool,
+                    pairs_of: Callable[[BranchPoint, BranchPoint],
+                                       tuple[Pair | None, Pair | None]],
+                    crosses: Callable[[BranchPoint, BranchPoint], bool],
+                    pair_at: Callable[[BranchPoint], complex | None]) -> list[SpecialPoint]:
+        """The Hopf point in the bracket ``left``, ``right`` (after the point ``start``), by
+        regula falsi on the ``pairs_of`` its ends, keeping the half that ``crosses`` says
+        the crossing is in; ``pair_at`` a solved point's pair whose angle is the frequency.
+        Nothing where the bracket's pairs are real (a neutral saddle) or missing."""
         budget = self.refinements if noisy else self.exact_refinements
-        pairs = _pairs(left, right, real_pairs=self.real_pairs, continued=self.continued)
+        pairs = pairs_of(left, right)
+        if pairs[0] is None or pairs[1] is None:
+            return []
         change = math.inf
         z, _ = _located(left, right, pairs)
         weights, kept = [1.0, 1.0], -1
@@ -483,13 +561,14 @@ class HopfDetector:
                                           rough=True)
             if inner is None:
                 break
-            step = narrowed((left, right), inner, functools.partial(
-                crosses_circle, counted=self.counted, real_pairs=self.real_pairs,
-                continued=self.continued), weights, kept, self.illinois)
+            step = narrowed((left, right), inner, crosses, weights, kept, self.illinois)
             if step is None:
                 break
             (left, right), weights, kept = step
-            pairs = _pairs(left, right, real_pairs=self.real_pairs, continued=self.continued)
+            moved_pairs = pairs_of(left, right)
+            if moved_pairs[0] is None or moved_pairs[1] is None:
+                break
+            pairs = moved_pairs
             moved, _ = _located(left, right, pairs)
             change = float(abs(moved[-1] - z[-1]))
             z = moved
@@ -500,7 +579,7 @@ class HopfDetector:
         z, angle = _located(left, right, pairs)
         if self.solve_crossing and not noisy:
             at = context.solve_between(left, right, _fraction(pairs), rough=True)
-            mu = None if at is None else leading_pair(at)
+            mu = None if at is None else pair_at(at)
             if at is not None and mu is None:
                 return []
             angle = abs(float(np.angle(mu))) if mu is not None else angle

@@ -243,6 +243,91 @@ class Bratu(Deterministic):
         return float(fsolve(extended, guess, xtol=1e-13)[m])
 
 
+class BrusselatorChain(RK4Model):
+    """The Brusselator u' = a - (b + 1) u + u^2 v + Du u'', v' = b u - u^2 v + Dv v'' on N
+    cells with no-flux ends (m = 2N: the slow subspace), by classical RK4: its uniform state
+    (a, b / a) loses stability to the uniform oscillation at b = 1 + a^2 (frequency a), and
+    to a Turing mode at :meth:`turing`, neither of which p, acting on every cell alike, can
+    hold once it is unstable (spatial modes, and the oscillation beside them)."""
+
+    a, Du, Dv, cells = 1.0, 0.01, 0.02, 32
+    parameter = "b"
+    parameter_bounds = (0.0, 10.0)
+    parameter_default = 1.0
+    trace_range = (1.0, 3.0)
+    horizon = 0.5
+    dt = 0.01
+
+    @property
+    def coarse_names(self) -> tuple[str, ...]:
+        return (*(f"u{i}" for i in range(self.cells)), *(f"v{i}" for i in range(self.cells)))
+
+    @property
+    def coarse_bounds(self) -> tuple[tuple[float, float], ...]:
+        return ((0.0, 20.0),) * (2 * self.cells)
+
+    def rate(self, y: np.ndarray, b: float) -> np.ndarray:
+        u, v = y[:self.cells], y[self.cells:]
+        padded = np.pad(y.reshape(2, -1), ((0, 0), (1, 1)), mode="edge")
+        lap = (padded[:, 2:] - 2 * padded[:, 1:-1] + padded[:, :-2]) * self.cells**2
+        return np.concatenate([self.a - (b + 1) * u + u * u * v + self.Du * lap[0],
+                               b * u - u * u * v + self.Dv * lap[1]])
+
+    def hopf(self, upto: float) -> list[tuple[float, float]]:
+        """(b, angular frequency) of the Hopf points up to ``upto``: where the trace of
+        J - diag(Du, Dv) lambda_n vanishes for a cosine mode n >= 0 (eigenvalue -lambda_n),
+        b = 1 + a^2 + (Du + Dv) lambda_n, with a positive determinant, the frequency's
+        square: a^2 b - (a^2 + Dv lambda_n)^2."""
+        found = []
+        for n in range(self.cells):
+            lam = (2 - 2 * math.cos(n * math.pi / self.cells)) * self.cells**2
+            b = 1 + self.a**2 + (self.Du + self.Dv) * lam
+            square = self.a**2 * b - (self.a**2 + self.Dv * lam) ** 2
+            if b <= upto and square > 0:
+                found.append((b, math.sqrt(square)))
+        return found
+
+    def turing(self) -> float:
+        """The least b at which det(J - lambda_n D) of a cosine mode n >= 1 of the cells'
+        Laplacian (eigenvalue -lambda_n) vanishes: a real eigenvalue crosses 0."""
+        def det(b: float, n: int) -> float:
+            lam = (2 - 2 * math.cos(n * math.pi / self.cells)) * self.cells**2
+            return ((b - 1 - self.Du * lam) * (-self.a**2 - self.Dv * lam)
+                    + b * self.a**2)
+
+        grid = np.linspace(1.0, 5.0, 401)
+        return min(brentq(det, lo, hi, args=(n,)) for n in range(1, self.cells)
+                   for lo, hi in zip(grid[:-1], grid[1:], strict=True)
+                   if det(lo, n) * det(hi, n) < 0)
+
+
+class ChafeeInfante(Bratu):
+    """The Chafee-Infante problem u_t = u_xx + lam (u - u^3) on (0, 1), u = 0 at both ends,
+    on m interior grid points by semi-implicit Euler steps: the trivial branch u = 0 has a
+    branch point (a pitchfork) wherever lam is an eigenvalue of minus the grid Laplacian,
+    where a real multiplier crosses 1; the trace's steps along the straight branch grow to
+    take two at once."""
+
+    parameter_bounds = (0.0, 200.0)
+    parameter_default = 0.0
+    trace_range = (0.0, 100.0)
+
+    def __init__(self, m: int = 30):
+        super().__init__(m)
+        self.coarse_bounds = ((-3.0, 3.0),) * m
+
+    def evolve(self, u, lam, horizon, rng):
+        for _ in range(max(1, math.ceil(horizon / self.dt - 1e-9))):
+            u = solve_banded((1, 1), self.banded, u + self.dt * lam * (u - u**3))
+        return u
+
+    def branch_points(self, upto: float) -> list[float]:
+        """lam at the trivial branch's branch points up to ``upto``."""
+        k = np.arange(1, self.m + 1)
+        values = 4 / self.h2 * np.sin(k * np.pi / (2 * (self.m + 1))) ** 2
+        return [float(v) for v in values if v <= upto]
+
+
 class NoisyCubic:
     """dx = (p + x - x^3) dt + s dW by Euler-Maruyama, an ensemble of paths: a stochastic
     S-curve whose parameter's bounds are its trace range, so the corrector's noisy iterates

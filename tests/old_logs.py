@@ -16,8 +16,11 @@ FORMAT_13 = {"turn_between_tangents": False, "keep_step_length": False, "inner_p
 FORMAT_13_ESTIMATOR = {"far_side": False}
 """The finite-difference and slow-subspace options it reads back with."""
 
-FORMAT_13_FOLD = {"across_undecided": False}
-"""The fold detector's option it reads back with."""
+FORMAT_14_DETECTOR = {"separate": False}
+"""The fold, Hopf and flip detectors' option a config of format 14 or older reads back with."""
+
+FORMAT_13_FOLD = {"across_undecided": False, **FORMAT_14_DETECTOR}
+"""The fold detector's options a config of format 13 or older reads back with."""
 
 
 def assert_replays_every_record(old_log: Path) -> None:

@@ -10,6 +10,7 @@ import pytest
 from exact_models import (
     CSTR,
     Bratu,
+    ChafeeInfante,
     ChainBinomialSIS,
     Henon,
     Lorenz,
@@ -191,3 +192,21 @@ def test_a_noisy_transcritical_point_between_undecided_neighbours(continuator):
     hopf, flip = Registry().create("detector", "hopf"), Registry().create("detector", "flip")
     before = trace(model, continuator, seed=1, detectors=[fold, hopf, flip])
     assert not before.special_points
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_two_branch_points_in_one_step_of_the_chafee_infante_problem(continuator):
+    """The trivial branch's steps grow along it until one takes the branch points at lam =
+    39.3 and 88.1 at once: the multipliers above 1 go from 1 to 3, the sign test sees
+    nothing, and the step is separated into pieces with one crossing each."""
+    model = ChafeeInfante()
+    branch = trace(model, continuator)
+    assert branch.stop_reason == "p_range"
+    exact = model.branch_points(model.trace_range[1])
+    assert len(exact) == 3
+    found = sorted(of_kind(branch, "multiplier-crossing"), key=lambda s: s.p)
+    assert [s.p for s in found] == pytest.approx(exact, rel=1e-7)
+    assert not of_kind(branch, "fold")
+    unseparated = trace(model, continuator,
+                        detectors=[Registry().create("detector", "fold", separate=False)])
+    assert len(of_kind(unseparated, "multiplier-crossing")) == 1

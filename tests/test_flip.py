@@ -7,7 +7,7 @@ import pytest
 
 from coarseframe import CoarseTimestepper
 from coarseframe.continuators import FeedbackContinuator, NewtonContinuator, Start
-from coarseframe.flip import crosses_minus_one, side_of_minus_one
+from coarseframe.flip import FlipDetector, crosses_minus_one, side_of_minus_one
 from coarseframe.results import BranchPoint
 
 
@@ -83,3 +83,40 @@ def test_a_noisy_period_doubling_is_located_within_its_errors(continuator) -> No
     flips = [s for s in branch.special_points if s.kind == "flip"]
     assert len(flips) == 1 and flips[0].p_stderr > 0
     assert abs(flips[0].p - 3.0) <= 4 * flips[0].p_stderr
+
+
+class TwoLogistic(Logistic):
+    """Two uncoupled logistic maps, x -> r x (1 - x) and y -> s r y (1 - y): flips at r =
+    3 / s and 3, close enough for one step to take both."""
+
+    coarse_names = ("x", "y")
+    coarse_bounds = ((-1.0, 2.0),) * 2
+    s = 1.05
+
+    def evolve(self, state, p, horizon, rng):
+        r = np.array([p, self.s * p])
+        return r * state * (1 - state)
+
+    def fixed_point(self, r: float) -> list[float]:
+        return [1 - 1 / r, 1 - 1 / (self.s * r)]
+
+
+@pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
+def test_two_period_doublings_in_one_step_are_both_located(continuator) -> None:
+    """The step from r = 2.76 to 3.21 takes both flips: the sign of prod(1 + mu) does not
+    change, and before log format 15 neither was reported (``separate`` = false). Separated,
+    each is located by the multiplier that crossed in its piece (the one nearest -1 at the
+    piece's far end is the other map's: the first flip was put at 2.979)."""
+    model = TwoLogistic()
+    start = Start.from_points(model.fixed_point(1.5), 1.5, model.fixed_point(1.6), 1.6)
+    for separate in (True, False):
+        tracer = continuator(p_range=(1.5, 3.2), detectors=[FlipDetector(separate=separate)])
+        branch = tracer.trace(CoarseTimestepper(model), start)
+        assert any(a.p < 3 / model.s and b.p > 3 for a, b in zip(branch.points,
+                                                                 branch.points[1:]))
+        flips = sorted(branch.special_points, key=lambda s: s.p)
+        if separate:
+            assert [f.p for f in flips] == pytest.approx([3 / model.s, 3.0], abs=1e-8)
+            assert all(0 < f.p_stderr < 1e-6 for f in flips)
+        else:
+            assert not flips

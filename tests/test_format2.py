@@ -15,7 +15,7 @@ import pytest
 
 from coarseframe.log import read_log
 from coarseframe.log.format import FORMAT_VERSION
-from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR, FORMAT_13_FOLD, assert_replays_every_record, assert_resumes_from_its_first_half
+from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR, FORMAT_13_FOLD, FORMAT_14_DETECTOR, assert_replays_every_record, assert_resumes_from_its_first_half
 
 DATA = Path(__file__).parent / "data"
 FIXTURES = {"format2-ode.mcap": (16, "max_points"), "format2-kmc.mcap": (10, "step_underflow")}
@@ -75,7 +75,7 @@ def test_a_format_4_config_names_the_default_detectors_with_their_old_options() 
     choices = record(config, 4)["detectors"]
     assert [(c["name"], c["params"]) for c in choices] == [
         ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
-        ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
+        ("hopf", {**FORMAT_14_DETECTOR, "counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
@@ -97,7 +97,7 @@ def test_a_format_5_config_retries_along_the_secant_without_a_perturbation_cap()
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 5)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False}), ("hopf", {**FORMAT_14_DETECTOR, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "step": 0.5, "retry_along_tangent": False,
                                           "refuse_jumps": False, "detector_retries": False,
@@ -128,7 +128,7 @@ def test_a_format_6_config_linearizes_anew_and_refines_folds_by_tangents() -> No
                                           "noisy_lqr": False, "slow_retry_chord": False,
                                           "slow_finish": False}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False}), ("hopf", {**FORMAT_14_DETECTOR, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert record(config, FORMAT_VERSION) == config
     other = {**config, "continuator": "my-plugin-continuator"}
@@ -148,7 +148,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
               "continuator": "newton", "continuator_params": {"step": 0.5}}
     read = record(config, 7)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"solve_crossing": False,
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {**FORMAT_14_DETECTOR, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False,
                                           "jump_margin": 0.0, "stop_closed": False,
@@ -158,7 +158,7 @@ def test_a_format_7_config_interpolates_exact_hopf_points() -> None:
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "hopf",
                                        "params": {"solve_crossing": True}}]}
     assert record(chosen, 7)["detectors"][0]["params"] == {
-        "solve_crossing": True, "relinearize": False, "position_noise": False,
+        **FORMAT_14_DETECTOR, "solve_crossing": True, "relinearize": False, "position_noise": False,
         "angle_interpolation": False, "continued": False}
     assert record(config, FORMAT_VERSION) == config
 
@@ -203,7 +203,7 @@ def test_a_format_8_config_takes_every_tangent_flip_for_a_fold() -> None:
               "continuator": "feedback", "continuator_params": {"step": 0.5}}
     read = record(config, 8)
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {**FORMAT_14_DETECTOR, "continued": False})]
     assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0, "verify_points": False, "slow_retry_chord": False,
                                           "slow_finish": False, "stall_krylov": 0, "step": 0.5}
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
@@ -234,7 +234,7 @@ def test_a_format_8_config_runs_newton_picard_as_it_did() -> None:
         "krylov": 4, "refresh_diverged": True, "slow_retry_chord": False, "verify_points": False,
         "turn_noise_chord": False, "slow_tolerance": 0.0}
     assert [(d["name"], d["params"]) for d in record(config, 8)["detectors"]] == [
-        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {"continued": False})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False}), ("hopf", {**FORMAT_14_DETECTOR, "continued": False})]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 8)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "slow_retry_chord": False,
                                                          "slow_finish": False,
@@ -260,7 +260,7 @@ def test_a_format_9_config_settles_and_refines_to_the_tolerance() -> None:
     read = record(config, 9)
     assert read["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "turn_noise_chord": False, "slow_tolerance": 1e-6}
     assert [(d["name"], d["params"]) for d in read["detectors"]] == [
-        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False}), ("hopf", {**FORMAT_14_DETECTOR, })]
     feedback = {**config, "continuator": "feedback", "continuator_params": {}}
     assert record(feedback, 9)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False, "jump_margin": 0.0, "stop_closed": False, "newton_fallback": False, "slow_first_step": False, "commensurate": False, "must_move_fallback": False, "turn_noise_chord": False, "slow_tolerance": 0.0,
                                                          "stall_krylov": 0}
@@ -280,7 +280,7 @@ def test_a_format_10_config_counts_a_noisy_folds_whole_change() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-oxidation-kmc",
               "continuator": "feedback", "continuator_params": {}}
     assert [(d["name"], d["params"]) for d in record(config, 10)["detectors"]] == [
-        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False}), ("hopf", {})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False}), ("hopf", {**FORMAT_14_DETECTOR, })]
     chosen = {**config, "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
                                        "params": {"denoised_change": True}}]}
     assert record(chosen, 10)["detectors"][0]["params"] == {**FORMAT_13_FOLD,
@@ -335,7 +335,7 @@ def test_a_format_12_config_reports_an_unreachable_fold_as_located() -> None:
     config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "no-chain-ode",
               "continuator": "newton", "continuator_params": {}}
     assert [(d["name"], d["params"]) for d in record(config, 12)["detectors"]] == [
-        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False}), ("hopf", {})]
+        ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False}), ("hopf", {**FORMAT_14_DETECTOR, })]
     assert record(config, 12)["continuator_params"] == {**FORMAT_13, "refuse_hairpins": False,
                                                          "jump_margin": 0.0,
                                                          "stop_closed": False}
@@ -374,7 +374,7 @@ def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink(
             "bounded_end": False, "slow_points_on_floor": False, "max_turn": 20.0}
         assert record(config, 13)["estimator"]["params"] == FORMAT_13_ESTIMATOR
         assert [(d["name"], d["params"]) for d in record(config, 13)["detectors"]] == [
-            ("fold", FORMAT_13_FOLD), ("hopf", {}), ("flip", {})]
+            ("fold", FORMAT_13_FOLD), ("hopf", FORMAT_14_DETECTOR), ("flip", FORMAT_14_DETECTOR)]
         chosen = {**config, "continuator_params": {"turn_between_tangents": True,
                                                    "keep_step_length": True,
                                                    "inner_points": True,
@@ -383,7 +383,28 @@ def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink(
                   "estimator": {TYPE_KEY: "coarseframe.run:Choice",
                                 "name": "finite-difference", "params": {"far_side": True}},
                   "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
-                                 "params": {"across_undecided": True}}]}
+                                 "params": {"across_undecided": True, "separate": True}}]}
         assert record(chosen, 13) == chosen
         assert record(config, FORMAT_VERSION) == config
     assert record({"kind": "something else"}, 13) == {"kind": "something else"}
+
+
+def test_a_format_14_config_judged_a_step_over_several_crossings_as_one() -> None:
+    """Format 15 separates an exact step over several crossings of one kind into pieces
+    (the fold, Hopf and flip detectors' ``separate``): a format-14 config's detectors, named
+    or not (then fold, hopf and flip), do not; its own settings stay, today's are left
+    alone, and other records are untouched."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "cubic",
+              "continuator": "newton"}
+    assert [(d["name"], d["params"]) for d in record(config, 14)["detectors"]] == [
+        (name, FORMAT_14_DETECTOR) for name in ("fold", "hopf", "flip")]
+    chosen = {**config, "detectors": [
+        {TYPE_KEY: "coarseframe.run:Choice", "name": "hopf", "params": {"separate": True}},
+        {TYPE_KEY: "coarseframe.run:Choice", "name": "fold", "params": {"refinements": 2}}]}
+    assert [d["params"] for d in record(chosen, 14)["detectors"]] == [
+        {"separate": True}, {**FORMAT_14_DETECTOR, "refinements": 2}]
+    assert record(config, FORMAT_VERSION) == config
+    assert record({"kind": "something else"}, 14) == {"kind": "something else"}

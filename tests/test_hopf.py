@@ -8,9 +8,12 @@ import math
 import attrs
 import numpy as np
 import pytest
+from exact_models import BrusselatorChain
 
 from coarseframe import CoarseTimestepper
 from coarseframe.continuators import FeedbackContinuator, NewtonContinuator, Start
+from coarseframe.detect import complex_outside, crossings, real, real_outside, several
+from coarseframe.folds import FoldDetector, crosses_one
 from coarseframe.hopf import HopfDetector, crosses_circle, leading_pair
 from coarseframe.results import BranchPoint
 
@@ -308,84 +311,94 @@ def test_a_crossing_is_judged_by_the_points_own_linearizations(relinearize):
         0 if relinearize else 1)
 
 
-class BrusselatorChain:
-    """The Brusselator u' = a - (b + 1) u + u^2 v + Du u'', v' = b u - u^2 v + Dv v'' on N
-    cells with no-flux ends (m = 2N: the slow subspace), by classical RK4: its uniform state
-    (a, b / a) loses stability to the uniform oscillation at b = 1 + a^2 (frequency a), and
-    to a Turing mode at :meth:`turing`, neither of which p, acting on every cell alike, can
-    hold once it is unstable (spatial modes, and the oscillation beside them)."""
-
-    a, Du, Dv, cells = 1.0, 0.01, 0.02, 32
-    parameter = "b"
-    parameter_bounds = (0.0, 10.0)
-    parameter_default = 1.0
-    horizon = 0.5
-    stochastic = False
-    realizations = 1
-
-    @property
-    def coarse_names(self) -> tuple[str, ...]:
-        return (*(f"u{i}" for i in range(self.cells)), *(f"v{i}" for i in range(self.cells)))
-
-    @property
-    def coarse_bounds(self) -> tuple[tuple[float, float], ...]:
-        return ((0.0, 20.0),) * (2 * self.cells)
-
-    def lift(self, x, p, rng):
-        return np.array(x, dtype=float)
-
-    def restrict(self, state):
-        return state
-
-    def _rate(self, y: np.ndarray, b: float) -> np.ndarray:
-        u, v = y[:self.cells], y[self.cells:]
-        padded = np.pad(y.reshape(2, -1), ((0, 0), (1, 1)), mode="edge")
-        lap = (padded[:, 2:] - 2 * padded[:, 1:-1] + padded[:, :-2]) * self.cells**2
-        return np.concatenate([self.a - (b + 1) * u + u * u * v + self.Du * lap[0],
-                               b * u - u * u * v + self.Dv * lap[1]])
-
-    def evolve(self, state, p, horizon, rng):
-        y, steps = np.array(state, dtype=float), 50
-        h = horizon / steps
-        for _ in range(steps):
-            k1 = self._rate(y, p)
-            k2 = self._rate(y + h / 2 * k1, p)
-            k3 = self._rate(y + h / 2 * k2, p)
-            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + self._rate(y + h * k3, p))
-        return y
-
-    def turing(self) -> float:
-        """The least b at which det(J - lambda_n D) of a cosine mode n >= 1 of the cells'
-        Laplacian (eigenvalue -lambda_n) vanishes: a real eigenvalue crosses 0."""
-        from scipy.optimize import brentq
-
-        def det(b: float, n: int) -> float:
-            lam = (2 - 2 * math.cos(n * math.pi / self.cells)) * self.cells**2
-            return ((b - 1 - self.Du * lam) * (-self.a**2 - self.Dv * lam)
-                    + b * self.a**2)
-
-        grid = np.linspace(1.0, 5.0, 401)
-        return min(brentq(det, lo, hi, args=(n,)) for n in range(1, self.cells)
-                   for lo, hi in zip(grid[:-1], grid[1:], strict=True)
-                   if det(lo, n) * det(hi, n) < 0)
-
-
 @pytest.mark.parametrize("continuator", [FeedbackContinuator, NewtonContinuator])
 def test_a_pde_beyond_its_hopf_and_turing_points_is_traced_with_defaults(continuator):
-    """64 variables, default options: the Hopf point at b = 2 with frequency 1 and the
-    Turing crossing, both located, and the trace runs on to the end of its window. Beyond
-    the Hopf point p has no authority over the modes that must move; ``feedback`` then finds
-    each point by Newton steps on its model (``newton_fallback``): before log format 13 it
-    stopped with ``step_underflow``, every design failing, its Hopf point unrefined at
-    2.14 +- 0.27."""
+    """64 variables, default options: the Hopf points of the uniform mode at b = 2 with
+    frequency 1 and of the first cosine mode, and the Turing crossing, all located, and the
+    trace runs on to the end of its window. One step takes all three: the second Hopf point
+    is found by separating it from the first (the detector's ``separate``; before log format
+    15 it went unreported). Beyond the first Hopf point p has no authority over the modes
+    that must move; ``feedback`` then finds each point by Newton steps on its model
+    (``newton_fallback``): before log format 13 it stopped with ``step_underflow``, every
+    design failing, its Hopf point unrefined at 2.14 +- 0.27."""
     model = BrusselatorChain()
     uniform = np.concatenate([np.full(model.cells, model.a), np.full(model.cells, 1 / model.a)])
     branch = continuator(p_range=(1.0, 3.0)).trace(CoarseTimestepper(model),
                                                    Start.at_parameter(1.0, uniform))
     assert branch.stop_reason == "p_range"
-    hopf = [s for s in branch.special_points if s.kind == "hopf"]
-    assert len(hopf) == 1 and hopf[0].p == pytest.approx(1 + model.a**2, rel=1e-5)
-    assert hopf[0].frequency == pytest.approx(model.a, rel=1e-5)
+    hopf = sorted((s for s in branch.special_points if s.kind == "hopf"), key=lambda s: s.p)
+    exact = model.hopf(3.0)
+    assert exact[0] == pytest.approx((1 + model.a**2, model.a)) and len(exact) == 2
+    assert [(s.p, s.frequency) for s in hopf] == [pytest.approx(e, rel=1e-5) for e in exact]
     crossing = [s for s in branch.special_points if s.kind == "multiplier-crossing"]
     assert len(crossing) == 1
     assert abs(crossing[0].p - model.turing()) <= max(crossing[0].p_stderr, 1e-6)
+
+
+def test_several_crossings_are_told_from_collisions_off_the_circle():
+    """A step's ends say several crossings happened when a count changed by two crossings
+    or more beyond what collisions off the circle explain (``detect.several``)."""
+    def point(multipliers: list[complex]) -> BranchPoint:
+        mu = np.array(multipliers, dtype=np.complex128)
+        return BranchPoint(x=[0.0], x_stderr=[0.0], p=0.0, p_stderr=0.0,
+                           eigenvalues=np.column_stack([mu.real, mu.imag]),
+                           stable=False, coarse_steps=1)
+
+    def above_one(pt: BranchPoint) -> int:
+        mu = pt.multipliers
+        return int(np.sum(real(mu) & (mu.real > 1)))
+
+    two_pairs_in = point([0.9 + 0.3j, 0.9 - 0.3j, 0.8 + 0.2j, 0.8 - 0.2j])
+    two_pairs_out = point([1.2 + 0.3j, 1.2 - 0.3j, 1.1 + 0.2j, 1.1 - 0.2j])
+    four_real_out = point([1.5, 1.4, 1.3, 1.2])
+    assert several(two_pairs_in, two_pairs_out, complex_outside, 2, real_outside)
+    assert several(two_pairs_out, two_pairs_in, complex_outside, 2, real_outside)
+    # both pairs collided on the real axis outside the circle: nothing crossed it
+    assert not several(two_pairs_out, four_real_out, complex_outside, 2, real_outside)
+    assert not several(four_real_out, two_pairs_out, above_one, 1, complex_outside)
+    # one pair crossed, and a real multiplier crossed 1 besides: one crossing of each kind
+    one_out = point([1.2 + 0.3j, 1.2 - 0.3j, 1.05, 0.8 + 0.2j, 0.8 - 0.2j])
+    assert not several(two_pairs_in, one_out, complex_outside, 2, real_outside)
+    # two real multipliers crossed 1 (the sign test sees none), with a pair crossing too
+    assert several(point([1.3, 0.9, 0.8, 0.7 + 0.1j, 0.7 - 0.1j]),
+                   point([1.3, 1.1, 1.05, 1.2 + 0.1j, 1.2 - 0.1j]), above_one, 1,
+                   complex_outside)
+    assert not crosses_one(point([1.3, 0.9, 0.8]), point([1.3, 1.1, 1.05]))
+    # the tubular reactor's ignition fold: a pair outside collided into 2.59 and 0.99
+    before = point([1.248 + 0.567j, 1.248 - 0.567j, 0.081 + 0.176j, 0.081 - 0.176j, 0.005])
+    after = point([2.585, 0.988, 0.047 + 0.164j, 0.047 - 0.164j, 2.3e-5])
+    assert crossings(before, after, complex_outside, 2, real_outside) == 0
+    assert crossings(two_pairs_in, one_out, complex_outside, 2, real_outside) == 1
+
+
+def test_a_pair_crossing_beside_one_already_outside_is_located():
+    """From b = 2.1, where the uniform mode's pair is outside the circle, the first cosine
+    mode's pair crosses at 2.296: the leading pair does not cross there, and before log
+    format 15 the Hopf point went unreported (``separate`` = false)."""
+    model = BrusselatorChain()
+
+    def uniform(b: float) -> np.ndarray:
+        return np.concatenate([np.full(model.cells, model.a), np.full(model.cells, b / model.a)])
+
+    start = Start.from_points(uniform(2.1), 2.1, uniform(2.12), 2.12)
+    (b, omega) = model.hopf(3.0)[1]
+    for separate in (True, False):
+        tracer = NewtonContinuator(p_range=(2.1, 2.6),
+                                   detectors=[HopfDetector(separate=separate)])
+        found = tracer.trace(CoarseTimestepper(model), start).special_points
+        if separate:
+            (hopf,) = found
+            assert (hopf.p, hopf.frequency) == pytest.approx((b, omega), rel=1e-6)
+        else:
+            assert not found
+
+
+def test_a_pde_without_separated_crossings_reports_one_hopf_point():
+    """The check that the PDE's second Hopf point is the separation's doing: without it,
+    the step over both reports only the first."""
+    model = BrusselatorChain()
+    uniform = np.concatenate([np.full(model.cells, model.a), np.full(model.cells, 1 / model.a)])
+    tracer = NewtonContinuator(p_range=(1.0, 3.0),
+                               detectors=[FoldDetector(), HopfDetector(separate=False)])
+    branch = tracer.trace(CoarseTimestepper(model), Start.at_parameter(1.0, uniform))
+    assert [s.kind for s in branch.special_points].count("hopf") == 1

@@ -31,7 +31,7 @@ from coarseframe.reduced import SlowModel, jacobian_action, krylov_step
 from coarseframe.results import Branch, BranchPoint, Linearization, SlowLinearization
 from coarseframe.run import TraceConfig, run_trace
 from coarseframe.subspace import SlowSubspace
-from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR, FORMAT_13_FOLD
+from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR, FORMAT_13_FOLD, FORMAT_14_DETECTOR
 
 
 @attrs.frozen
@@ -361,7 +361,7 @@ def test_format_4_configs_read_with_the_options_they_ran() -> None:
         "refresh_diverged": True, "slow_retry_chord": False}
     assert [(d.name, d.params) for d in old.detectors] == [
         ("fold", {**FORMAT_13_FOLD, "refute_unlocated": False, "unrefined_reach": False, "denoised_change": False, "precision": 0.0, "tangent_retry": False, "one_per_crossing": False, "refine_by_points": False, "relinearize": False, "parity": False, "missed_turns": False}),
-        ("hopf", {"counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
+        ("hopf", {**FORMAT_14_DETECTOR, "counted": False, "illinois": False, "precision": 0.0, "real_pairs": False,
                   "bridge": False, "angle_noise": False, "solve_crossing": False,
                   "relinearize": False, "position_noise": False, "angle_interpolation": False, "continued": False})]
     assert upgrade.record(serialize.to_jsonable(config), FORMAT_VERSION) == serialize.to_jsonable(config)

@@ -60,7 +60,7 @@ def test_the_log_holds_the_command_the_branch_and_each_local_trace_as_a_run(
         sweep_log, ode) -> None:
     log, written = sweep_log
     run_log = read_log(log)
-    assert run_log.format["format_version"] == str(FORMAT_VERSION) == "14"
+    assert run_log.format["format_version"] == str(FORMAT_VERSION) == "15"
     command = log_command(run_log)
     assert command.name == "fold-curve" and command.arguments["sweep"] is True
     assert command.arguments["seed"] == 1

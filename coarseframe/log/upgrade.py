@@ -1,5 +1,14 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 15 (:func:`_format_14`): an exact step across which more than one multiplier (or
+complex pair) crossed the circle the same way, as the counts at its two ends show beyond
+what collisions off the circle explain, is halved by the fold, Hopf or flip detector's
+extra points until each piece holds one crossing, and each is located (``separate``);
+before, a test of sign saw one crossing, or none where two cancelled, and the Hopf
+detector located the leading pair's: two branch points of a Chafee-Infante PDE and the
+second Hopf point of a Brusselator chain, each crossed in one step with another, went
+unreported.
+
 Format 14 (:func:`_format_13`): an exact trace's step control aims at a third of
 ``max_turn`` for the angle between the branch tangents at a step's two ends
 (``turn_between_tangents``); before, for the smaller of its turns from the secant and from
@@ -401,6 +410,23 @@ def _format_13(data: Any) -> Any:
                                    **(data.get("continuator_params") or {})}}
 
 
+_FORMAT_14_DETECTOR = {"separate": False}
+"""The fold, Hopf and flip detectors' option added with format 15, at the value that redoes
+what format 14 did: a step over several crossings of one kind was judged by a test of sign
+(or the leading pair), as one crossing or none."""
+
+
+def _format_14(data: Any) -> Any:
+    """A config of format 14 or older judged a step over several crossings of one kind as
+    one crossing (or none): its fold, Hopf and flip detectors say so (their own settings
+    stay; a config that chose no detectors ran those three)."""
+    if not _arclength_config(data):
+        return data
+    return {**data, "detectors": _detectors_with(
+        data, dict.fromkeys(("fold", "hopf", "flip"), _FORMAT_14_DETECTOR),
+        ("fold", "hopf", "flip"))}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -427,7 +453,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_11(data)
     if version < 13:
         data = _format_12(data)
-    return _format_13(data) if version < 14 else data
+    if version < 14:
+        data = _format_13(data)
+    return _format_14(data) if version < 15 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
