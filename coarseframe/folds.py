@@ -4,7 +4,10 @@ refined by solving for points between (the ``fold`` detector).
 A real multiplier crossing 1 between two points (det(A - I) changes sign beyond the noise) is
 a fold too, even when the step went over it so that p seems not to turn: the bracket is then
 halved until p turns inside it. Where it never does, the crossing is reported as a
-``multiplier-crossing`` (a branch point) rather than skipped; where the points next to a
+``multiplier-crossing`` (a branch point) rather than skipped. Where an exact step went over
+several crossings, the number of real multipliers above 1 at its ends says so (a sign test
+sees one, or none where two cancel), and it is first separated into pieces with one each
+(``separate``); where the points next to a
 noisy crossing cannot tell their side of 1, it is bracketed by the nearest points either
 side that their noise decides (``across_undecided``). On a noisy branch, p turning at the
 middle of three points beyond their noise, with neither test seeing it (a step over a
