@@ -2,7 +2,7 @@
 with default options, both continuators, and score their special points against the
 closed-form (or extended-system) ones.
 
-    python benchmarks/exact_models.py [--models lorenz,cstr,selkov,henon,scaled-cubic,cubic,bratu]
+    python benchmarks/exact_models.py [--models lorenz,cstr,...,brusselator]
 
 Lorenz (3 variables, Hopf; default start from the middle of its box, on the invariant z
 axis), a stirred tank reactor (folds and a Hopf point; the simulator blows up at the middle
@@ -10,9 +10,10 @@ of the box), Sel'kov's glycolysis model (two Hopf points; a slow start), the Hé
 fold and a period doubling, from its fixed point at a = 0, each way), the cubic in units of
 1e4 and 1e-3 and the shipped unit cubic (the same diagram in other units), and the Bratu
 problem on 40 grid points (a PDE on the slow subspace; its fold from the extended system),
-the Chafee-Infante problem on 30 (branch points of its trivial branch, two of them in one
-step) and a Brusselator chain of 32 cells (two Hopf points and a Turing crossing in one
-step).
+a stirred tank in kelvin and mol/L (variables three decades apart in size), a quintic with
+four folds, the Chafee-Infante problem on 30 grid points (branch points of its trivial
+branch, two of them in one step) and a Brusselator chain of 32 cells (two Hopf points and a
+Turing crossing in one step).
 Per trace: points, rejected steps, coarse steps in all and per point, wall time, each special
 point's relative error (frequencies too), and, for the Bratu problem, the largest residual
 |Phi(x) - x| of a point relative to 1 + |x|.
@@ -35,8 +36,10 @@ from exact_models import (  # noqa: E402
     Bratu,
     BrusselatorChain,
     ChafeeInfante,
+    DimensionalCSTR,
     Henon,
     Lorenz,
+    Quintic,
     ScaledCubic,
     Selkov,
 )
@@ -54,6 +57,7 @@ def _cases():
     """name -> (model, start or None, {kind: exact values}, {kind: exact frequencies})."""
     lorenz, cstr, selkov, henon, scaled = Lorenz(), CSTR(), Selkov(), Henon(), ScaledCubic()
     bratu, chafee, brusselator = Bratu(), ChafeeInfante(), BrusselatorChain()
+    kelvin, quintic = DimensionalCSTR(), Quintic()
     at_zero = henon.fixed_point(0.0)
     hopf = brusselator.hopf(3.0)
     uniform = np.concatenate([np.full(brusselator.cells, brusselator.a),
@@ -70,6 +74,9 @@ def _cases():
         "scaled-cubic": (scaled, None, {"fold": scaled.folds()}, {}),
         "cubic": (*_unit_cubic(), {}),
         "bratu": (bratu, None, {"fold": [bratu.fold()]}, {}),
+        "cstr-kelvin": (kelvin, None, {"fold": kelvin.folds(), "hopf": [kelvin.hopf()[0]]},
+                        {"hopf": [kelvin.hopf()[1]]}),
+        "quintic": (quintic, None, {"fold": quintic.folds()}, {}),
         "chafee-infante": (chafee, None,
                            {"multiplier-crossing": chafee.branch_points(chafee.trace_range[1])},
                            {}),
@@ -89,9 +96,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     cases = _cases()
     parser.add_argument("--models", default="lorenz,cstr,selkov,henon,scaled-cubic,cubic,bratu,"
-                                            "chafee-infante,brusselator",
+                                            "cstr-kelvin,quintic,chafee-infante,brusselator",
                         help="comma-separated, of lorenz, cstr, selkov, henon, scaled-cubic, "
-                             "cubic, bratu, chafee-infante, brusselator")
+                             "cubic, bratu, cstr-kelvin, quintic, chafee-infante, brusselator")
     args = parser.parse_args()
     logging.getLogger("coarseframe").setLevel(logging.ERROR)
     names = [n for name in args.models.split(",")

@@ -42,12 +42,13 @@ class RK4Model(Deterministic):
         steps = max(1, math.ceil(horizon / self.dt - 1e-9))
         h = horizon / steps
         y = np.array(state, dtype=float)
-        for _ in range(steps):
-            k1 = self.rate(y, p)
-            k2 = self.rate(y + h / 2 * k1, p)
-            k3 = self.rate(y + h / 2 * k2, p)
-            k4 = self.rate(y + h * k3, p)
-            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        with np.errstate(over="ignore", invalid="ignore"):  # a blow-up (inf, nan) is a failure
+            for _ in range(steps):
+                k1 = self.rate(y, p)
+                k2 = self.rate(y + h / 2 * k1, p)
+                k3 = self.rate(y + h / 2 * k2, p)
+                k4 = self.rate(y + h * k3, p)
+                y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         return y
 
 
@@ -326,6 +327,78 @@ class ChafeeInfante(Bratu):
         k = np.arange(1, self.m + 1)
         values = 4 / self.h2 * np.sin(k * np.pi / (2 * (self.m + 1))) ** 2
         return [float(v) for v in values if v <= upto]
+
+
+class DimensionalCSTR(RK4Model):
+    """An exothermic stirred tank in its own units (Seborg's example): concentration C in
+    mol/L (0-1), temperature T in K (300-500), the coolant's temperature Tc in K the
+    parameter; C' = q (Cf - C) - k(T) C, T' = q (Tf - T) + beta k(T) C + gamma (Tc - T),
+    k(T) = k0 exp(-E/T). An S-curve in Tc with two folds and a Hopf point on its upper
+    branch, from the extended systems det J = 0 and tr J = 0 (scipy)."""
+
+    coarse_names = ("C", "T")
+    coarse_bounds = ((0.0, 1.0), (250.0, 600.0))
+    parameter = "Tc"
+    parameter_bounds = (250.0, 350.0)
+    parameter_default = 280.0
+    trace_range = (280.0, 320.0)
+    horizon = 0.5
+    dt = 0.005
+    q, Cf, Tf, k0, E = 1.0, 1.0, 350.0, 7.2e10, 8750.0
+    beta, gamma = 5e4 / (1000 * 0.239), 5e4 / (100 * 1000 * 0.239)
+
+    def rate(self, y, Tc):
+        C, T = y
+        with np.errstate(over="ignore", invalid="ignore"):  # blowing up is its failure
+            r = self.k0 * np.exp(-self.E / T) * C
+            return np.array([self.q * (self.Cf - C) - r,
+                             self.q * (self.Tf - T) + self.beta * r + self.gamma * (Tc - T)])
+
+    def jacobian(self, C: float, T: float) -> np.ndarray:
+        k = self.k0 * math.exp(-self.E / T)
+        dk = k * self.E / T**2
+        return np.array([[-self.q - k, -dk * C],
+                         [self.beta * k, -self.q + self.beta * dk * C - self.gamma]])
+
+    def _solved(self, test, guess) -> np.ndarray:
+        def extended(z):
+            return [*self.rate(z[:2], z[2]), test(self.jacobian(z[0], z[1]))]
+        z = fsolve(extended, guess, xtol=1e-13)
+        if not np.allclose(extended(z), 0.0, atol=1e-8):
+            raise RuntimeError(f"the extended system did not converge from {guess}")
+        return z
+
+    def folds(self) -> list[float]:
+        return sorted(float(self._solved(np.linalg.det, guess)[2])
+                      for guess in ([0.1, 400.0, 300.0], [0.9, 320.0, 310.0]))
+
+    def hopf(self) -> tuple[float, float]:
+        """(Tc, angular frequency) of the Hopf point."""
+        C, T, Tc = self._solved(np.trace, [0.3, 380.0, 306.0])
+        return float(Tc), math.sqrt(np.linalg.det(self.jacobian(C, T)))
+
+
+class Quintic(RK4Model):
+    """x' = p - (x^5 - 5 x^3 + 4 x) / 4: a branch with four folds, where x^2 = (15 +-
+    sqrt(145)) / 10, traced over two stable and two unstable stretches between them."""
+
+    coarse_names = ("x",)
+    coarse_bounds = ((-3.0, 3.0),)
+    parameter = "p"
+    parameter_bounds = (-3.0, 3.0)
+    parameter_default = -1.5
+    trace_range = (-1.5, 1.5)
+
+    @staticmethod
+    def _g(x: float) -> float:
+        return (x**5 - 5 * x**3 + 4 * x) / 4
+
+    def rate(self, y, p):
+        return np.array([p - self._g(y[0])])
+
+    def folds(self) -> list[float]:
+        roots = [math.sqrt((15 + s * math.sqrt(145)) / 10) for s in (1, -1)]
+        return sorted(self._g(sign * x) for x in roots for sign in (1, -1))
 
 
 class NoisyCubic:

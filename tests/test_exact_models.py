@@ -12,9 +12,11 @@ from exact_models import (
     Bratu,
     ChafeeInfante,
     ChainBinomialSIS,
+    DimensionalCSTR,
     Henon,
     Lorenz,
     NoisyCubic,
+    Quintic,
     ScaledCubic,
     Selkov,
 )
@@ -210,3 +212,31 @@ def test_two_branch_points_in_one_step_of_the_chafee_infante_problem(continuator
     unseparated = trace(model, continuator,
                         detectors=[Registry().create("detector", "fold", separate=False)])
     assert len(of_kind(unseparated, "multiplier-crossing")) == 1
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_a_stirred_tank_in_kelvin_and_mol_per_litre(continuator):
+    """State variables three decades apart in size (C ~ 0.1 mol/L, T ~ 380 K) and a
+    parameter of 300 K, default options: both folds to 1e-9, the Hopf point and its
+    frequency to 1e-6, every point of the trace on the branch."""
+    model = DimensionalCSTR()
+    branch = trace(model, continuator)
+    assert branch.stop_reason == "p_range"
+    folds = sorted(s.p for s in of_kind(branch, "fold"))
+    assert folds == pytest.approx(model.folds(), rel=1e-9)
+    (hopf,) = of_kind(branch, "hopf")
+    assert (hopf.p, hopf.frequency) == pytest.approx(model.hopf(), rel=1e-6)
+    for point in branch.points:
+        assert np.abs(model.rate(point.x, point.p)) == pytest.approx([0, 0], abs=1e-6)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_four_folds_of_a_quintic(continuator):
+    """A branch that turns four times: every fold to 1e-9, at most 15 coarse steps per
+    point, and the trace reaches the end of its range."""
+    model = Quintic()
+    branch = trace(model, continuator)
+    assert branch.stop_reason == "p_range"
+    assert sorted(s.p for s in of_kind(branch, "fold")) == pytest.approx(model.folds(),
+                                                                        rel=1e-9)
+    assert branch.coarse_steps <= 15 * len(branch.points)
