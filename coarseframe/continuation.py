@@ -809,12 +809,47 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         step *= config.shrink
         if step < config.step_min:
             reason, message = "step_underflow", f"{STOP_REASONS['step_underflow']}: {verdict}"
+            if not phi.stochastic:
+                message += _not_isolated(points, phi.model.coarse_names)
             break
     branch = Branch(model=name, parameter=phi.model.parameter, points=points,
                     special_points=special, stop_reason=reason, rejected_steps=rejections,
                     continuator=continuator, **attrs.asdict(phi.work - at_start))
     broadcast.notify("stop", Stop(reason, message, branch))
     return branch
+
+
+UNIT_MULTIPLIER = 1e-8
+"""How near 1 a real multiplier of every exact point must be for a trace that fails to
+step to say that its steady states are not isolated (:func:`_not_isolated`)."""
+
+
+def _not_isolated(points: Sequence[BranchPoint], names: Sequence[str]) -> str:
+    """Why an exact trace may fail to step, where every point has a real multiplier 1 (to
+    :data:`UNIT_MULTIPLIER`): its steady states are not isolated (a model that conserves a
+    quantity, given all the variables of a conserved sum), and the branch's direction is not
+    defined; where the points carry A, the combination of the variables that multiplier
+    keeps (its left eigenvector: what a conservation law conserves). Empty otherwise."""
+    def unit(point: BranchPoint) -> bool:
+        mu = point.multipliers
+        return bool(np.any((np.abs(mu.imag) <= UNIT_MULTIPLIER)
+                           & (np.abs(mu.real - 1) <= UNIT_MULTIPLIER)))
+
+    if not points or not all(unit(point) for point in points):
+        return ""
+    hint = (f"; every point has a real multiplier within {UNIT_MULTIPLIER:g} of 1: its "
+            "steady states are not isolated, as where the model conserves a quantity (all "
+            "the variables of a conserved sum given as coarse variables), so that no branch "
+            "direction is defined; give coarse variables without it (drop one of the sum)")
+    last = points[-1]
+    if last.A.size:
+        values, vectors = np.linalg.eig(last.A.T)
+        v = np.real(vectors[:, int(np.argmin(np.abs(values - 1)))])
+        v = v / v[int(np.argmax(np.abs(v)))]
+        hint += " (the combination that multiplier keeps: " + ", ".join(
+            f"{name} {value:.3g}" for name, value in zip(names, v, strict=True)
+            if abs(value) > 1e-3) + ")"
+    return hint
 
 
 def _at_bounded_end(points: Sequence[BranchPoint], side: int, p_range: tuple[float, float],

@@ -401,6 +401,25 @@ class Quintic(RK4Model):
         return sorted(self._g(sign * x) for x in roots for sign in (1, -1))
 
 
+class Conserved(RK4Model):
+    """x <-> y with a cubic autocatalysis, r = p y - x - x^3 + 1.5 x^2 y, x' = r, y' = -r:
+    x + y is conserved, and a new user gives both as coarse variables. Its steady states
+    are not isolated (a line of them for each p), every multiplier set has a 1, and no
+    branch direction is defined."""
+
+    coarse_names = ("x", "y")
+    coarse_bounds = ((0.0, 2.0), (0.0, 2.0))
+    parameter = "p"
+    parameter_bounds = (0.0, 5.0)
+    parameter_default = 0.5
+    trace_range = (0.5, 3.0)
+
+    def rate(self, s, p):
+        x, y = s
+        r = p * y - x - x**3 + 1.5 * x**2 * y
+        return np.array([r, -r])
+
+
 class NoisyCubic:
     """dx = (p + x - x^3) dt + s dW by Euler-Maruyama, an ensemble of paths: a stochastic
     S-curve whose parameter's bounds are its trace range, so the corrector's noisy iterates

@@ -12,6 +12,7 @@ from exact_models import (
     Bratu,
     ChafeeInfante,
     ChainBinomialSIS,
+    Conserved,
     DimensionalCSTR,
     Henon,
     Lorenz,
@@ -240,3 +241,35 @@ def test_four_folds_of_a_quintic(continuator):
     assert sorted(s.p for s in of_kind(branch, "fold")) == pytest.approx(model.folds(),
                                                                         rel=1e-9)
     assert branch.coarse_steps <= 15 * len(branch.points)
+
+
+class _Stops:
+    def __init__(self):
+        self.messages = []
+
+    def notify(self, topic, record):
+        if topic == "stop":
+            self.messages.append(record.message)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_a_conserved_sum_is_named_when_the_trace_cannot_step(continuator):
+    """A model that conserves x + y, given both: the trace cannot step (no branch direction
+    is defined where the steady states are not isolated), and its stop says why, naming the
+    conserved combination (before, only that the step fell below step_min)."""
+    model = Conserved()
+    stops = _Stops()
+    tracer = Registry().create("continuator", continuator, p_range=model.trace_range)
+    with CoarseTimestepper(model) as phi:
+        branch = tracer.trace(phi, observers=[stops])
+    assert branch.stop_reason == "step_underflow"
+    (message,) = stops.messages
+    assert "steady states are not isolated" in message
+    assert message.endswith("(the combination that multiplier keeps: x 1, y 1)")
+    # a model without one says nothing of it
+    cubic = _Stops()
+    model = Registry().create("timestepper", "cubic")
+    with CoarseTimestepper(model) as phi:
+        Registry().create("continuator", continuator, p_range=(-1.0, 1.0)).trace(
+            phi, observers=[cubic])
+    assert "not isolated" not in cubic.messages[0]
