@@ -811,6 +811,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             reason, message = "step_underflow", f"{STOP_REASONS['step_underflow']}: {verdict}"
             if not phi.stochastic:
                 message += _not_isolated(points, phi.model.coarse_names)
+            message += _expanding(points, phi.horizon)
             break
     branch = Branch(model=name, parameter=phi.model.parameter, points=points,
                     special_points=special, stop_reason=reason, rejected_steps=rejections,
@@ -850,6 +851,27 @@ def _not_isolated(points: Sequence[BranchPoint], names: Sequence[str]) -> str:
             f"{name} {value:.3g}" for name, value in zip(names, v, strict=True)
             if abs(value) > 1e-3) + ")"
     return hint
+
+
+EXPANDING = 100.0
+"""How large the last point's largest |mu| must be for a trace that fails to step to say
+that its horizon may be too long (:func:`_expanding`)."""
+
+
+def _expanding(points: Sequence[BranchPoint], horizon: float) -> str:
+    """Why a trace may fail to step where its last point's largest multiplier is above
+    :data:`EXPANDING`: its mode grows that much over the horizon (|mu| = e^(lambda T)), and
+    the corrector's linear model of Phi_T holds over ever smaller steps (a cubic's unstable
+    branch at T = 50: |mu| up to 2000 before the steps underflowed; at T = 5, |mu| up to 150,
+    it is traced). Empty otherwise."""
+    largest = float(np.max(np.abs(points[-1].multipliers))) if points else 0.0
+    if not largest > EXPANDING:
+        return ""
+    return (f"; the last point's largest multiplier is |mu| = {largest:.3g}: over the horizon "
+            f"T = {horizon:g} its mode grows that much (|mu| = e^(lambda T), lambda = "
+            f"{math.log(largest) / horizon:.3g} here, and it may grow further along the "
+            "branch), and a linear model of Phi_T holds over ever smaller steps; a shorter "
+            "horizon keeps |mu| moderate")
 
 
 def _at_bounded_end(points: Sequence[BranchPoint], side: int, p_range: tuple[float, float],

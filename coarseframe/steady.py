@@ -7,7 +7,10 @@ visibly changes. What "visibly" means depends on the noise:
   above ``tol``, where they are not rounding) bounds the distance to the fixed point by
   q / (1 - q) |x(k+1) - x(k)|; converged when that bound is below ``tol``. A start so close to
   a fixed point that no difference exceeds ``tol`` is nudged once by sqrt(tol) so that the
-  contraction can be measured at all.
+  contraction can be measured at all; where the next difference is within ``tol`` again (a
+  map that contracts by more than sqrt(tol) per step, the time-T map of a long horizon, say),
+  that one ratio is the contraction (before, it waited for a second and ran to
+  ``max_steps``).
 * stochastic: over the last ``window`` iterates, the least-squares drift per step must be within
   ``z`` standard errors of zero, computed from each step's own standard error as if the iterates
   were independent (strict: their positive autocorrelation would make the true error larger).
@@ -190,6 +193,8 @@ def relax(phi: CoarseTimestepper, x: ArrayLike, p: float, *, max_steps: int = 20
                     return _settled(track, stderrs[-window:], covs[-window:])
             continue
         q = differences.contraction()
+        if q is None and nudged and norm <= tol and differences.measured:
+            q = max(differences.measured)  # back within tol of it in a step: that one ratio
         if q is not None and q < 1 and q / (1 - q) * norm <= tol:
             bound = q / (1 - q) * norm
             return track.result(x, success=True, residual=residual, residual_stderr=step.stderr,

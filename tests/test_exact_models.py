@@ -273,3 +273,45 @@ def test_a_conserved_sum_is_named_when_the_trace_cannot_step(continuator):
         Registry().create("continuator", continuator, p_range=(-1.0, 1.0)).trace(
             phi, observers=[cubic])
     assert "not isolated" not in cubic.messages[0]
+
+
+class LongHorizonCubic(ScaledCubic):
+    """The unit cubic u' = q + u - u^3 with the horizon T = 50: the unstable branch's
+    multiplier e^(lambda T) reaches e^50."""
+
+    X, P = 1.0, 1.0
+    coarse_bounds = ((-3.0, 3.0),)
+    parameter_bounds = (-1.0, 1.0)
+    parameter_default = -1.0
+    trace_range = (-1.0, 1.0)
+    horizon = 50.0
+
+
+def test_a_map_that_contracts_at_once_settles_at_once():
+    """T = 50 on the cubic: each step contracts the stable state's error by 1e-10, so after
+    the nudge that measures the contraction the next difference is rounding: that one ratio
+    is the contraction (before, the simulation waited for a second one and ran to
+    max_steps = 200 without settling)."""
+    from coarseframe.steady import relax
+
+    model = LongHorizonCubic()
+    with CoarseTimestepper(model) as phi:
+        steady = relax(phi, [0.0], -1.0)
+    assert steady.success and steady.coarse_steps <= 5
+    assert steady.x[0] ** 3 - steady.x[0] == pytest.approx(-1.0, abs=1e-9)
+
+
+def test_a_stop_for_want_of_a_step_names_a_large_multiplier():
+    """Where the last point's |mu| is above 100 (the cubic's unstable branch at T = 50 grew
+    to 2000 before its steps underflowed), the stop says the horizon makes it that large;
+    below, nothing is said."""
+    from coarseframe.continuation import _expanding
+    from coarseframe.results import BranchPoint
+
+    def point(mu: float) -> BranchPoint:
+        return BranchPoint(x=[0.0], x_stderr=[0.0], p=0.0, p_stderr=0.0,
+                           eigenvalues=[[mu, 0.0]], stable=False, coarse_steps=1)
+
+    hint = _expanding([point(2020.0)], 50.0)
+    assert "|mu| = 2.02e+03: over the horizon T = 50" in hint and "lambda = 0.152" in hint
+    assert _expanding([point(2020.0), point(50.0)], 50.0) == ""
