@@ -56,9 +56,9 @@ from coarseframe.arc import stacked
 from coarseframe.detect import (
     DetectionContext,
     complex_outside,
+    crossings,
     narrowed,
     outside,
-    crossings,
     real_outside,
     separated,
 )
@@ -74,10 +74,20 @@ Z_SIDE = 3.0
 Vector = NDArray[np.float64]
 
 
+def _noisy(points: tuple[BranchPoint, ...]) -> bool:
+    """Whether any of the points carries noise in its p or its linearization."""
+    return any(np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in points)
+
+
+def _complex(mu: NDArray[np.complex128]) -> NDArray[np.bool_]:
+    """Which of the multipliers ``mu`` are complex with a positive imaginary part."""
+    return mu.imag > 1e-12 * np.maximum(1.0, np.abs(mu))
+
+
 def leading_pair(point: BranchPoint) -> complex | None:
     """The complex multiplier (positive imaginary part) of largest modulus, or None."""
     mu = point.multipliers
-    complex_ = mu[mu.imag > 1e-12 * np.maximum(1.0, np.abs(mu))]
+    complex_ = mu[_complex(mu)]
     return None if complex_.size == 0 else complex(complex_[np.argmax(np.abs(complex_))])
 
 
@@ -184,11 +194,6 @@ def _pairs(first: BranchPoint, second: BranchPoint, *, real_pairs: bool = True,
     if not real_pairs or None not in mu:
         return _pair(first, None), _pair(second, None)
     return _pair(first, mu[1]), _pair(second, mu[0])
-
-
-def _complex(mu: NDArray[np.complex128]) -> NDArray[np.bool_]:
-    """Which of the multipliers ``mu`` are complex with a positive imaginary part."""
-    return mu.imag > 1e-12 * np.maximum(1.0, np.abs(mu))
 
 
 def _nearest_circle(point: BranchPoint, side: int = 0) -> complex | None:
@@ -508,8 +513,7 @@ class HopfDetector:
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
         crossed = 0  # pairs that crossed in the last step, by the counts (exact, separate)
-        if self.separate and len(points) >= 2 and not any(
-                np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in points[-2:]):
+        if self.separate and len(points) >= 2 and not _noisy(points[-2:]):
             crossed = crossings(points[-2], points[-1], complex_outside, 2, real_outside)
         if crossed >= 2:
             pieces = separated(context, (points[-2], points[-1]), complex_outside, 2,
@@ -520,7 +524,7 @@ class HopfDetector:
         if start is None:  # the leading pair did not cross; another one may have
             return self._by_counts(context, *points[-2:]) if crossed else []
         left, right = points[start], points[-1]
-        noisy = any(np.any(pt.A_stderr > 0) or pt.p_stderr > 0 for pt in (left, right))
+        noisy = _noisy((left, right))
         if noisy and self.relinearize:
             confirmed = self._own_bracket(context, start)
             if confirmed is None:
