@@ -260,15 +260,22 @@ def _settled(track: _Trajectory, stderrs: list[Vector],
     track.steps += lin.coarse_steps
     stability = spectrum(lin)
     radius, radius_stderr = stability.spectral_radius, stability.spectral_radius_stderr
-    if radius >= 1:
+
+    def failed(why: str) -> SteadyState:
         return track.result(mean, success=False, residual=residual,
                             residual_stderr=residual_stderr, spectral_radius=radius,
-                            message=f"no drift over {window} steps, but the coarse Jacobian "
-                                    f"there has |mu| = {radius:.4g} +- {radius_stderr:.2g} "
-                                    ">= 1: at or near an unstable steady state or a fold "
-                                    "(try newton)")
+                            message=f"no drift over {window} steps, but {why}")
+
+    if radius >= 1:
+        return failed(f"the coarse Jacobian there has |mu| = {radius:.4g} +- "
+                      f"{radius_stderr:.2g} >= 1: at or near an unstable steady state or a "
+                      "fold (try newton)")
     gain = np.linalg.inv(np.eye(phi.dim) - lin.A)
     cov = gain @ np.mean(covs, axis=0) @ gain.T / window
+    if not (np.all(np.isfinite(cov)) and np.all(np.diag(cov) >= 0)):
+        return failed(f"I - A is singular there (|mu| = {radius:.4g}, to rounding 1): the "
+                      "steady states are not isolated, as where the model conserves a "
+                      "quantity that its coarse variables hold whole")
     return track.result(mean, success=True, residual=residual, residual_stderr=residual_stderr,
                         cov=cov, spectral_radius=radius,
                         message=f"settled: no drift over the last {window} steps; "

@@ -420,6 +420,19 @@ class Conserved(RK4Model):
         return np.array([r, -r])
 
 
+class NoisyConserved(Conserved):
+    """:class:`Conserved` with noise that keeps x + y too (each realization moves x by
+    N(0, 0.01^2) and y back by as much): the noisy estimate of A has its multiplier 1 to
+    rounding."""
+
+    stochastic = True
+    realizations = 100
+
+    def evolve(self, state, p, horizon, rng):
+        moved = 0.01 * rng.standard_normal()
+        return super().evolve(state, p, horizon, rng) + np.array([moved, -moved])
+
+
 class NoisyCubic:
     """dx = (p + x - x^3) dt + s dW by Euler-Maruyama, an ensemble of paths: a stochastic
     S-curve whose parameter's bounds are its trace range, so the corrector's noisy iterates

@@ -16,6 +16,7 @@ from exact_models import (
     DimensionalCSTR,
     Henon,
     Lorenz,
+    NoisyConserved,
     NoisyCubic,
     Quintic,
     ScaledCubic,
@@ -315,3 +316,18 @@ def test_a_stop_for_want_of_a_step_names_a_large_multiplier():
     hint = _expanding([point(2020.0)], 50.0)
     assert "|mu| = 2.02e+03: over the horizon T = 50" in hint and "lambda = 0.152" in hint
     assert _expanding([point(2020.0), point(50.0)], 50.0) == ""
+
+
+def test_a_noisy_conserved_sum_is_refused_at_the_start():
+    """With noise that keeps x + y, a stationary window's I - A is singular to rounding: its
+    covariance had negative variances (x_stderr nan at the first point), the scaled arc was
+    nan, and the trace stopped at once with "p reached the end of p_range". Now the
+    simulation fails there, saying why, and the default start says no steady state was
+    found."""
+    from coarseframe.errors import InputError
+
+    model = NoisyConserved()
+    tracer = Registry().create("continuator", "newton", p_range=model.trace_range)
+    with CoarseTimestepper(model, seed=1) as phi, pytest.raises(
+            InputError, match="I - A is singular there .*the steady states are not isolated"):
+        tracer.trace(phi)
