@@ -110,8 +110,8 @@ class FlipDetector:
 
     separate: bool = switch(True, doc=(
         "deterministic models: a step across which more than one real multiplier crossed "
-        "-1 (the number below -1 changed by 2 or more, and the number outside the circle by "
-        "as many) is halved by extra points until each piece holds one crossing, and each "
+        "-1 (the number below -1 changed by 2 or more, beyond what collisions off the "
+        "circle explain) is halved by extra points until each piece holds one crossing, and each "
         "is located, at each end by the multiplier nearest -1 on the side the crossing one "
         "is on (false: a sign test sees one crossing, or none where two cancel, and the "
         "multiplier nearest -1 is taken, as before log format 15: a step over a pair of "

@@ -673,8 +673,8 @@ class FoldDetector:
 
     separate: bool = switch(True, doc=(
         "deterministic models: a step across which more than one real multiplier crossed "
-        "1 (the number above 1 changed by 2 or more, and the number outside the circle by "
-        "as many) is halved by extra points until each piece holds one crossing, and each "
+        "1 (the number above 1 changed by 2 or more, beyond what collisions off the "
+        "circle explain) is halved by extra points until each piece holds one crossing, and each "
         "is located (false: a sign test sees one crossing, or none where two cancel, as "
         "before log format 15: of a Chafee-Infante PDE's branch points at lam = 39.3 and "
         "88.1, crossed in one step, neither was reported)"))
