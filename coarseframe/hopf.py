@@ -59,6 +59,7 @@ from coarseframe.detect import (
     crossings,
     narrowed,
     outside,
+    real,
     real_outside,
     separated,
 )
@@ -81,7 +82,7 @@ def _noisy(points: tuple[BranchPoint, ...]) -> bool:
 
 def _complex(mu: NDArray[np.complex128]) -> NDArray[np.bool_]:
     """Which of the multipliers ``mu`` are complex with a positive imaginary part."""
-    return mu.imag > 1e-12 * np.maximum(1.0, np.abs(mu))
+    return ~real(mu) & (mu.imag > 0)
 
 
 def leading_pair(point: BranchPoint) -> complex | None:
@@ -168,15 +169,15 @@ def _continuation(point: BranchPoint, reference: complex, real_pairs: bool) -> P
     mu = point.multipliers
     index = int(np.argmin(np.abs(mu.real + 1j * np.abs(mu.imag) - reference)))
     nearest = mu[index]
-    if abs(nearest.imag) > 1e-12 * max(1.0, abs(nearest)):
+    reals = real(mu)
+    if not reals[index]:
         return _complex_pair(point, complex(nearest.real, abs(nearest.imag)))
     if not real_pairs:
         return _pair(point, None)
-    real = np.abs(mu.imag) <= 1e-12 * np.maximum(1.0, np.abs(mu))
-    real[index] = False
-    if not np.any(real):
+    reals[index] = False
+    if not np.any(reals):
         return None
-    a, others = float(nearest.real), mu[real].real
+    a, others = float(nearest.real), mu[reals].real
     b = others[np.argmin(np.abs(a + others - 2 * reference.real)
                          + np.abs(a * others - abs(reference) ** 2))]
     return _collided(point, a, float(b))
