@@ -12,10 +12,14 @@ fold and a period doubling, from its fixed point at a = 0, each way), the cubic 
 problem on 40 grid points (a PDE on the slow subspace; its fold from the extended system),
 a stirred tank in kelvin and mol/L (variables three decades apart in size), a quintic with
 four folds, the Chafee-Infante problem on 30 grid points (branch points of its trivial
-branch, two of them in one step) and a Brusselator chain of 32 cells (two Hopf points and a
-Turing crossing in one step).
+branch, two of them in one step), a Brusselator chain of 32 cells (two Hopf points and a
+Turing crossing in one step), a predator-prey model (a transcritical point on a branch that
+lies on its box's bound), a node either side of a Hopf point (taken in one step), the
+delayed logistic map (a Neimark-Sacker point), the cubic in units of 1e-6 in its own box,
+and FitzHugh-Nagumo with a fast voltage (two Hopf points).
 Per trace: points, rejected steps, coarse steps in all and per point, wall time, each special
-point's relative error (frequencies too), and, for the Bratu problem, the largest residual
+point's relative error (absolute where it is 0; frequencies too), and, for the Bratu
+problem, the largest residual
 |Phi(x) - x| of a point relative to 1 + |x|.
 """
 
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 import time
 from pathlib import Path
@@ -36,12 +41,17 @@ from exact_models import (  # noqa: E402
     Bratu,
     BrusselatorChain,
     ChafeeInfante,
+    DelayedLogistic,
     DimensionalCSTR,
+    FitzHughNagumo,
     Henon,
     Lorenz,
+    NodeFocusNode,
+    PredatorPrey,
     Quintic,
     ScaledCubic,
     Selkov,
+    TinyCubic,
 )
 
 from coarseframe import CoarseTimestepper, Registry  # noqa: E402
@@ -58,6 +68,8 @@ def _cases():
     lorenz, cstr, selkov, henon, scaled = Lorenz(), CSTR(), Selkov(), Henon(), ScaledCubic()
     bratu, chafee, brusselator = Bratu(), ChafeeInfante(), BrusselatorChain()
     kelvin, quintic = DimensionalCSTR(), Quintic()
+    prey, nodes, delayed, tiny, fhn = (PredatorPrey(), NodeFocusNode(), DelayedLogistic(),
+                                       TinyCubic(), FitzHughNagumo())
     at_zero = henon.fixed_point(0.0)
     hopf = brusselator.hopf(3.0)
     uniform = np.concatenate([np.full(brusselator.cells, brusselator.a),
@@ -84,21 +96,29 @@ def _cases():
                         {"hopf": [b for b, _ in hopf],
                          "multiplier-crossing": [brusselator.turing()]},
                         {"hopf": [w for _, w in hopf]}),
+        "predator-prey": (prey, None, {"multiplier-crossing": [prey.transcritical()]}, {}),
+        "node-focus-node": (nodes, None, {"hopf": [0.0]}, {"hopf": [nodes.D]}),
+        "delayed-logistic": (delayed, None, {"hopf": [2.0]}, {"hopf": [math.pi / 3]}),
+        "tiny-cubic": (tiny, None, {"fold": tiny.folds()}, {}),
+        "fitzhugh-nagumo": (fhn, None, {"hopf": [i for i, _ in fhn.hopf()]},
+                            {"hopf": [w for _, w in fhn.hopf()]}),
     }
 
 
 def _errors(found, exact):
-    """Relative error of each exact value's nearest found one (None where none was found)."""
-    return [min((abs(f - e) / abs(e) for f in found), default=None) for e in exact]
+    """Relative error of each exact value's nearest found one (absolute where the exact one
+    is 0; None where none was found)."""
+    return [min((abs(f - e) / (abs(e) or 1.0) for f in found), default=None) for e in exact]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     cases = _cases()
-    parser.add_argument("--models", default="lorenz,cstr,selkov,henon,scaled-cubic,cubic,bratu,"
-                                            "cstr-kelvin,quintic,chafee-infante,brusselator",
-                        help="comma-separated, of lorenz, cstr, selkov, henon, scaled-cubic, "
-                             "cubic, bratu, cstr-kelvin, quintic, chafee-infante, brusselator")
+    parser.add_argument("--models", default=",".join(
+        ["henon" if name.startswith("henon") else name for name in cases
+         if name != "henon-down"]), help="comma-separated, of " + ", ".join(
+        ["henon" if name.startswith("henon") else name for name in cases
+         if name != "henon-down"]))
     args = parser.parse_args()
     logging.getLogger("coarseframe").setLevel(logging.ERROR)
     names = [n for name in args.models.split(",")

@@ -76,7 +76,8 @@ fold detector and a retry can ask for again are the last two or three."""
 
 END_SIGMAS = 4.0
 """How near the parameter's bound, in standard errors of the last point's p, a trace whose
-corrector runs past it ends there (``bounded_end``)."""
+corrector runs past it ends there (``bounded_end``); and how near p_range's end a trace has
+reached it (``end_within_noise``)."""
 
 
 @attrs.frozen
@@ -322,6 +323,17 @@ class ContinuationConfig:
         "earlier, ends the trace (stop reason p_range): no point can settle beyond that end, "
         "and a noisy loop's iterates near it wander past (false: shorter steps until "
         "step_underflow, as before log format 14)"))
+    floor_within_bounds: bool = switch(True, doc=(
+        "exact models: an iterate's floor is tolerance relative to |x_j| plus 1, or plus the "
+        "width of x_j's bounds where that is less (false: plus 1, as before log format 16: "
+        "the cubic in units of 1e-6 in its own box had points known to 1e-6 of their size "
+        "and folds 2.5e-9 off)"))
+    end_within_noise: bool = switch(True, doc=(
+        "noisy models: a trace whose last point's p lies within 4 of its standard errors of "
+        "the end of p_range it heads for has reached it (false: a step shortened to end "
+        "there, as before log format 16: shorter than the noise, its point landed behind "
+        "the last one, and a Schlögl trace turned back at the end, traced the S-curve again "
+        "and reported its folds twice)"))
     keep_step_length: bool = switch(True, doc=(
         "after a point, the step (in scaled units: recent spacings) grows by as much as the "
         "new scales measure the last chord longer than the old ones did (within step_max): "
@@ -329,6 +341,14 @@ class ContinuationConfig:
         "scales are the recent spacings; after short steps at a fold they shrink with "
         "them, and a step in their units, growing by grow per point, shrank physically for "
         "a dozen points more (false: as before log format 14)"))
+
+    project_bounds: bool = switch(True, doc=(
+        "exact models: a corrector's iterate outside the coarse bounds is moved onto them "
+        "before it is evaluated, and a point that settled outside them by no more than its "
+        "last correction lies on them (false: evaluated clipped while the corrector went on "
+        "from outside, as before log format 16: on a branch lying on a bound, predator = 0, "
+        "past a transcritical point the iterates ran away from the bound 20-fold per "
+        "iteration, and the settled points were refused at predator = -1.5e-10)"))
 
     @settle_window.validator
     def _no_contradictions(self, attribute: attrs.Attribute, value: int) -> None:
@@ -353,7 +373,9 @@ class ContinuationConfig:
                           runaway=self.runaway, once=self.settle_once,
                           verify=self.verify_points, confirm_horizon=self.confirm_horizon,
                           confirm_max=self.confirm_max,
-                          approximate_on_floor=self.slow_points_on_floor)
+                          approximate_on_floor=self.slow_points_on_floor,
+                          project_bounds=self.project_bounds,
+                          floor_within_bounds=self.floor_within_bounds)
 
 
 def make_point(correction: Correction, arc: Arc, model: Model, spent: Work) -> BranchPoint:
@@ -704,7 +726,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             direction = point_tangent(retry_from, scaling, arc.tangent)
             if direction is not None:
                 arc = attrs.evolve(arc, tangent=direction, curvature=None)
-        arc = _limit_to_range(arc, points[-1].p, config.p_range)
+        arc = _limit_to_range(arc, points[-1].p, config.p_range,
+                              points[-1].p_stderr if config.end_within_noise else 0.0)
         if arc is None:
             reason, message = "p_range", (f"{phi.model.parameter} reached the end of p_range "
                                           f"[{lo}, {hi}]")
@@ -895,9 +918,13 @@ def _failed(exc: SimulatorError) -> tuple[str, str]:
     return "simulator_error", str(exc)
 
 
-def _limit_to_range(arc: Arc, p1: float, p_range: tuple[float, float]) -> Arc | None:
-    """The arc, shortened so that its predictor stays inside p_range; None at the boundary.
-    (The predictor bends with the branch's curvature, so one proportional cut may not do.)"""
+def _limit_to_range(arc: Arc, p1: float, p_range: tuple[float, float],
+                    p1_stderr: float = 0.0) -> Arc | None:
+    """The arc, shortened so that its predictor stays inside p_range; None at the boundary,
+    or where the last point's p lies within :data:`END_SIGMAS` standard errors ``p1_stderr``
+    of it (a shorter step than its noise lands anywhere around the last point, behind it
+    too, and the branch's direction turns back). (The predictor bends with the branch's
+    curvature, so one proportional cut may not do.)"""
     lo, hi = p_range
     shortened = arc
     for _ in range(20):
@@ -905,6 +932,8 @@ def _limit_to_range(arc: Arc, p1: float, p_range: tuple[float, float]) -> Arc | 
         if lo <= predicted <= hi:
             return shortened
         boundary = hi if predicted > hi else lo
+        if abs(boundary - p1) <= END_SIGMAS * p1_stderr:
+            return None
         fraction = (boundary - p1) / (predicted - p1)
         if not 0 < fraction < 1 or shortened.step * fraction <= 1e-3 * arc.step:
             return None

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.errors import InputError
+from coarseframe.jacobian import SQRT_EPS, magnitudes
 from coarseframe.observe import Broadcast
 from coarseframe.reduced import ReducedJacobian, SlowModel
 from coarseframe.results import CoarseStep, Linearization, LoopIteration, SlowLinearization
@@ -231,6 +232,32 @@ class CorrectorRun:
         self.loop: list[LoopIteration] = []
         self.last_step: CoarseStep | None = None
 
+    def floor(self, values: Vector) -> Vector:
+        """The rule's ``tolerance`` in physical units at ``values``: relative to 1 + |x_j|
+        (an integrator's rounding does not shrink when a coordinate is scaled up), with
+        ``floor_within_bounds`` 1 no more than the width of x_j's bounds (a variable of
+        size 1e-6 in its own box is known to 1e-12 of 1e-6, not of 1)."""
+        unit = 1.0
+        if self.rule.floor_within_bounds:
+            lo, hi = np.array(self.phi.model.coarse_bounds, dtype=np.float64).T
+            unit = np.minimum(1.0, hi - lo)
+        return self.rule.tolerance * (unit + np.abs(values))
+
+    def onto_bounds(self, z: Vector) -> Vector:
+        """The scaled iterate z moved onto the coarse bounds where it lies outside them by no
+        more than rounding can put it there (sqrt(eps) of each coordinate's magnitude, as a
+        Jacobian-vector product's step): near a branch on its bound a clipped evaluation
+        with the iterate left outside makes the residual there -x, and the model's next
+        step moves it out further, 1 / (mu - 1) times, where mu is near 1. An iterate
+        farther out is left as it was (evaluated clipped: a corrector run off its branch)."""
+        s_x = self.arc.scaling.scales[:-1]
+        x = z[:-1] * s_x
+        clipped = self.phi.clip(x)
+        rounding = SQRT_EPS * magnitudes(x, self.phi.model.coarse_bounds)
+        if np.array_equal(clipped, x) or np.any(np.abs(clipped - x) > rounding):
+            return z
+        return np.append(clipped / s_x, z[-1])
+
     def physical(self, z: Vector) -> tuple[Vector, float]:
         full = self.arc.scaling.to_physical(z)
         return full[:-1], float(full[-1])
@@ -246,9 +273,11 @@ class CorrectorRun:
     def step(self, z: Vector, q: float = 0.0,
              g_sensitivity: Vector | None = None) -> tuple[Iterate, Settled | None]:
         """Evaluate at ``z``; ``g_sensitivity`` says how noise in x reaches g (feedback)."""
-        step = self.evaluate(z)
         s_x = self.arc.scaling.scales[:-1]
-        floor = self.rule.tolerance * (1.0 + np.abs(step.mean))
+        if self.rule.project_bounds and not self.phi.stochastic:
+            z = self.onto_bounds(z)
+        step = self.evaluate(z)
+        floor = self.floor(step.mean)
         stderr = np.maximum(step.stderr, floor) / s_x
         g_noise = self.rule.tolerance * (1.0 + self.arc.step)
         if g_sensitivity is not None:
@@ -400,6 +429,11 @@ class CorrectorRun:
         scales = self.arc.scaling.scales[:-1]
         x = settled.z[:-1] * scales
         stderr = np.sqrt(np.clip(np.diag(settled.covariance)[:-1], 0, None)) * scales
+        if self.rule.project_bounds and not np.any(stderr) and self.history:
+            # an exact point is known to within its last correction (from the last iterate:
+            # near a multiplier 1 the floor of the residuals is amplified in x) or the floor
+            last = self.history[-1].z[:-1] * scales
+            stderr = np.maximum(np.abs(x - last) / 3, self.floor(x))
         lo, hi = np.array(self.phi.model.coarse_bounds, dtype=np.float64).T
         outside = np.flatnonzero((x < lo - 3 * stderr) | (x > hi + 3 * stderr))
         if outside.size:

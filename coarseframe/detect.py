@@ -60,6 +60,20 @@ class DetectionContext:
     """Whether :meth:`solve_between` keeps its points between the two it is given (the
     continuation's ``inner_points``)."""
     refuted: str | None = None
+    halves: dict[tuple[int, int, bool], BranchPoint | None] = attrs.field(factory=dict)
+    """The points :func:`separated` halved brackets at, by their ends' ids and roughness:
+    the detectors separating the same step share them."""
+
+    def halved(self, left: BranchPoint, right: BranchPoint, rough: bool) -> BranchPoint | None:
+        """The point half the chord on from ``left`` towards ``right`` (a separation's), solved
+        once for all detectors (a precise one serves a ``rough`` request too)."""
+        precise = (id(left), id(right), False)
+        if precise in self.halves:
+            return self.halves[precise]
+        key = (id(left), id(right), rough)
+        if key not in self.halves:
+            self.halves[key] = self.solve_between(left, right, 0.5, rough=rough)
+        return self.halves[key]
 
     def refute(self, reason: str) -> None:
         """Say that the newest point is not on the branch the others are (the extra points
@@ -192,26 +206,59 @@ def several(first: BranchPoint, second: BranchPoint, count: Callable[[BranchPoin
     return crossings(first, second, count, unit, partner) >= 2
 
 
+def single(first: BranchPoint, second: BranchPoint) -> bool:
+    """Whether the multipliers outside the circle differ between two exact points by one
+    event at most: a real multiplier crossing it, a complex pair crossing it, or two real
+    ones outside meeting as a complex pair (or parting); anything else is several, in some
+    order (a Hopf point between two nodes: the real pair inside meets, crosses as a complex
+    pair and parts outside, and only the real count changes, by 2)."""
+    real = real_outside(second) - real_outside(first)
+    pairs = complex_outside(second) - complex_outside(first)
+    return (abs(real) <= 1 and pairs == 0 or real == 0 and abs(pairs) == 2
+            or abs(real) == 2 and pairs == -real)
+
+
+def hidden_pair(first: BranchPoint, second: BranchPoint) -> bool:
+    """Whether a complex pair may have crossed the circle between two exact points that
+    neither's complex multipliers show: the real ones outside changed by 2 or more and the
+    complex ones did not (two real crossings, or a pair born, crossed and parted)."""
+    return (abs(real_outside(second) - real_outside(first)) >= 2
+            and complex_outside(second) == complex_outside(first))
+
+
 def separated(context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint],
               count: Callable[[BranchPoint], int], unit: int, budget: int,
-              rough: bool = False) -> list[tuple[BranchPoint, BranchPoint]]:
+              rough: bool = False, partner: Callable[[BranchPoint], int] | None = None
+              ) -> list[tuple[BranchPoint, BranchPoint]]:
     """The pieces of ``bracket``, left to right, that hold one crossing each: where
     ``count`` changes by more than ``unit`` between a piece's ends (a step over several
     crossings, which a test of sign sees as one, or as none where they cancel), the piece
     is halved by an extra point (half its chord on from its left end), at most ``budget``
-    of them; pieces where the count does not change are dropped, and one still holding
-    several crossings when the budget is spent (or an extra point is not found; crossings
-    at the same place, of a symmetric model, say) is kept as it is."""
+    of them; pieces where
+    the count does not change are dropped, and one still holding several crossings when the
+    budget is spent (or an extra point is not found; crossings at the same place, of a
+    symmetric model, say) is kept as it is. With ``partner`` (the other kind's count, as
+    :func:`crossings` takes it), a piece is halved until it holds one event of any kind
+    (:func:`single`), and kept where its crossings of ``count``'s kind, less collisions,
+    are not none (a collision off the circle beside a crossing moves the count as a second
+    crossing would, and one beside a Hopf point hides the pair's crossing); its extra
+    points are then shared by the detectors (:meth:`DetectionContext.halved`)."""
     pieces: list[tuple[BranchPoint, BranchPoint]] = []
     pending, solves = [bracket], 0
     while pending:
         left, right = pending.pop(0)
-        change = abs(count(right) - count(left))
-        if change <= unit or solves >= budget:
+        if partner is None:
+            change = abs(count(right) - count(left))
+            done = change <= unit
+        else:
+            change = crossings(left, right, count, unit, partner)
+            done = single(left, right)
+        if done or solves >= budget:
             if change:
                 pieces.append((left, right))
             continue
-        middle = context.solve_between(left, right, 0.5, rough=rough)
+        middle = (context.solve_between(left, right, 0.5, rough=rough) if partner is None
+                  else context.halved(left, right, rough))
         solves += 1
         if middle is None:
             pieces.append((left, right))

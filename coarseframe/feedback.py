@@ -225,6 +225,7 @@ class FeedbackCorrector:
         rescued: int | None = None  # the iteration the Krylov-refined steps took over at
         for _ in range(max_iterations):
             iterate, settled = track.step(z, q, g_sensitivity)
+            z = iterate.z  # moved onto the coarse bounds, where it left them
             if settled is not None:
                 return track.success(settled)
             if reduced:

@@ -117,6 +117,14 @@ class FlipDetector:
         "multiplier nearest -1 is taken, as before log format 15: a step over a pair of "
         "logistic maps' flips at r = 2.857 and 3 reported none; separated by the nearest "
         "multipliers, the first was put at 2.979)"))
+    single_events: bool = switch(True, doc=(
+        "deterministic models, with separate: a separated step is halved until each piece "
+        "holds one event of any kind (a real multiplier or a complex pair crossing the "
+        "circle, or two real ones outside it meeting as a pair), and the pieces are kept by "
+        "their crossings of -1 less what collisions explain; the detectors share those extra "
+        "points (false: halved by its own count alone, as before log format 16: x' = J(p) x "
+        "- |x|^2 x, a node either side of a Hopf point taken in one step, reported a "
+        "multiplier crossing at the collision, p = 0.1, and no Hopf point)"))
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
@@ -127,7 +135,8 @@ class FlipDetector:
         if self.separate and exact and several(left, right, _below_minus_one, 1,
                                                complex_outside):
             pieces = separated(context, (left, right), _below_minus_one, 1,
-                               self.exact_refinements, rough=True)
+                               self.exact_refinements, rough=True,
+                               partner=complex_outside if self.single_events else None)
             return [found for piece in pieces
                     for found in self._located_in(context, *piece)]
         if not crosses_minus_one(left, right):

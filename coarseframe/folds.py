@@ -678,6 +678,14 @@ class FoldDetector:
         "is located (false: a sign test sees one crossing, or none where two cancel, as "
         "before log format 15: of a Chafee-Infante PDE's branch points at lam = 39.3 and "
         "88.1, crossed in one step, neither was reported)"))
+    single_events: bool = switch(True, doc=(
+        "deterministic models, with separate: a separated step is halved until each piece "
+        "holds one event of any kind (a real multiplier or a complex pair crossing the "
+        "circle, or two real ones outside it meeting as a pair), and the pieces are kept by "
+        "their crossings of 1 less what collisions explain; the detectors share those extra "
+        "points (false: halved by its own count alone, as before log format 16: x' = J(p) x "
+        "- |x|^2 x, a node either side of a Hopf point taken in one step, reported a "
+        "multiplier crossing at the collision, p = 0.1, and no Hopf point)"))
 
     def _crossing_start(self, context: DetectionContext, exact: bool) -> int | None:
         """The left end's index of a bracket a real multiplier crossed 1 in, ending at the
@@ -715,7 +723,8 @@ class FoldDetector:
         elif (left := self._crossing_start(context, exact)) is not None:
             points = self._around(context, exact)
             bracket = (points[left], points[-1])
-            pieces = (separated(context, bracket, _above_one, 1, budget)
+            pieces = (separated(context, bracket, _above_one, 1, budget,
+                                partner=complex_outside if self.single_events else None)
                       if self.separate and exact
                       and several(*bracket, _above_one, 1, complex_outside) else [bracket])
             return [found for piece in pieces

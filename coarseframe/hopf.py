@@ -57,6 +57,7 @@ from coarseframe.detect import (
     DetectionContext,
     complex_outside,
     crossings,
+    hidden_pair,
     narrowed,
     outside,
     real,
@@ -464,6 +465,16 @@ class HopfDetector:
         "only, as before log format 15: a Brusselator PDE's three Hopf points in one step "
         "gave one, at b = 2.47 +- 0.54 for 2.0, and a Brusselator chain's second, crossed "
         "with the first pair outside, went unreported)"))
+    single_events: bool = switch(True, doc=(
+        "deterministic models, with separate: a separated step is halved until each piece "
+        "holds one event of any kind (a real multiplier or a complex pair crossing the "
+        "circle, or two real ones outside it meeting as a pair), and the pieces are kept by "
+        "the pairs that crossed in them; so is a step whose real multipliers outside changed "
+        "by 2 or more while its complex ones did not (a pair born, crossed and parted in "
+        "it); the detectors share those extra points (false: halved by the complex count "
+        "alone, and only where it changed by 4 or more, as before log format 16: x' = J(p) x "
+        "- |x|^2 x, a node either side of a Hopf point taken in one step, reported no Hopf "
+        "point)"))
 
     def _bracket(self, points: tuple[BranchPoint, ...]) -> int | None:
         """Index of the point a crossing ends the branch at, from the newest point back:
@@ -513,12 +524,14 @@ class HopfDetector:
 
     def detect(self, context: DetectionContext) -> list[SpecialPoint]:
         points = context.points
-        crossed = 0  # pairs that crossed in the last step, by the counts (exact, separate)
+        crossed, hidden = 0, False  # pairs that crossed in the last step, by the counts
         if self.separate and len(points) >= 2 and not _noisy(points[-2:]):
             crossed = crossings(points[-2], points[-1], complex_outside, 2, real_outside)
-        if crossed >= 2:
+            hidden = self.single_events and not crossed and hidden_pair(*points[-2:])
+        if crossed >= 2 or hidden:
             pieces = separated(context, (points[-2], points[-1]), complex_outside, 2,
-                               self.exact_refinements, rough=True)
+                               self.exact_refinements, rough=True,
+                               partner=real_outside if self.single_events else None)
             return [found for left, right in pieces for found in self._by_counts(
                 context, left, right)]
         start = self._bracket(points) if len(points) >= 2 else None

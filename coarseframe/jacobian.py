@@ -6,11 +6,13 @@ is a low-noise difference. Realizations are independent, so the standard errors,
 covariance of [vec(A), B], are the spread of the per-realization slopes divided by sqrt(R).
 
 Perturbation rule (:func:`perturbation_units`). Every coordinate v (each x_j, and p) moves by
-the same relative amount, h = rel * max(1, |v|):
+the same relative amount, h = rel * s_v, with s_v = max(1, |v|) but no more than the width of
+v's bounds (:func:`magnitudes`: a concentration confined to [0, 3e-3] is perturbed within its
+box, not by a unit's fraction of 1):
 
 * deterministic model: rel = eps^(1/3), which balances the O(h^2) truncation error of a central
   difference against rounding;
-* stochastic model: rel = ``factor`` * max_j sigma_j / max(1, |x_j|), sigma_j the spread of a
+* stochastic model: rel = ``factor`` * max_j sigma_j / s_j, sigma_j the spread of a
   single realization of Phi_T at the base point. Such a step stands out of each realization's
   own noise, and its truncation bias Phi''' h^2 / 6 = O(sigma^2) (O(1/N) for a lattice of N
   sites, the order of the model's own finite-size bias) stays small against the
@@ -89,6 +91,9 @@ MAX_RELATIVE_STEP = 0.5
 
 _CBRT_EPS = float(np.finfo(np.float64).eps) ** (1 / 3)
 
+SQRT_EPS = math.sqrt(float(np.finfo(np.float64).eps))
+"""The relative step of a forward difference (Jacobian-vector products), and of rounding."""
+
 
 def lattice_quantum(values: ArrayLike) -> float | None:
     """Spacing of the lattice that ``values`` lie on, or ``None`` when they do not look like one.
@@ -112,17 +117,29 @@ def require_spread(phi: CoarseTimestepper) -> None:
                          "least 2 realizations for their standard errors")
 
 
+def magnitudes(values: ArrayLike, bounds: ArrayLike, within: bool = True) -> Vector:
+    """The size each coordinate's perturbation is relative to: max(1, |value|), or with
+    ``within`` the width of its ``bounds`` ((n, 2) lows and highs) where that is less (a
+    variable whose whole box is narrower than 1, or than its value)."""
+    size = np.maximum(1.0, np.abs(np.asarray(values, dtype=np.float64)))
+    if not within:
+        return size
+    lo, hi = np.asarray(bounds, dtype=np.float64).T
+    return np.minimum(size, hi - lo)
+
+
 def perturbation_units(phi: CoarseTimestepper, base: CoarseStep, *, points: int = 1,
                        factor: float = DEFAULT_FACTOR,
                        min_quanta: int = DEFAULT_MIN_QUANTA,
-                       max_step: float = DEFAULT_MAX_STEP) -> tuple[Vector, float]:
+                       max_step: float = DEFAULT_MAX_STEP,
+                       within_bounds: bool = True) -> tuple[Vector, float]:
     """Offset unit u for each state coordinate and for p: the runs go to +-u k, k = 1..points.
 
     ``base`` is Phi_T at the base point; its realization spread sets the stochastic step.
-    p's step is relative to max(1, |p|), or to the width of its bounds where that is less
-    (a parameter whose whole range is narrower than 1).
+    Each step is relative to :func:`magnitudes` (p's always within its bounds; the state's
+    with ``within_bounds``, else max(1, |x_j|) as before log format 16).
     """
-    x_scale = np.maximum(1.0, np.abs(base.x))
+    x_scale = magnitudes(base.x, phi.model.coarse_bounds, within_bounds)
     rel = _CBRT_EPS
     if phi.stochastic:
         spread = base.samples.std(axis=0, ddof=1)
@@ -134,8 +151,8 @@ def perturbation_units(phi: CoarseTimestepper, base: CoarseStep, *, points: int 
             quantum = lattice_quantum(base.samples[:, j])
             if quantum is not None:
                 unit_x[j] = quantum * max(min_quanta, round(unit_x[j] / quantum))
-    lo, hi = phi.model.parameter_bounds
-    return unit_x, rel * min(max(1.0, abs(base.p)), hi - lo) / points
+    p_scale = float(magnitudes([base.p], [phi.model.parameter_bounds])[0])
+    return unit_x, rel * p_scale / points
 
 
 def _centre(name: str, value: float, reach: float, bounds: tuple[float, float]) -> float:
@@ -190,13 +207,19 @@ def _forward(phi: CoarseTimestepper, base: CoarseStep, direction: int,
 
 
 def _stencil(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: float,
-             points: int) -> tuple[NDArray[np.float64], float]:
+             points: int, at_bounds: bool = False) -> tuple[NDArray[np.float64], float]:
     """Per-realization least-squares slopes (R, m) over the runs at +-unit k, k = 1..points,
-    and the share of realizations whose outcome differs between the two outermost runs."""
+    and the share of realizations whose outcome differs between the two outermost runs.
+    With ``at_bounds``, a deterministic central difference that does not fit inside the
+    bounds is one-sided at the point instead (:func:`_one_sided_second_order`)."""
     name, value, bounds = _coordinate(phi, base, direction)
     levels = np.concatenate([-np.arange(points, 0, -1), np.arange(1, points + 1)])
     offsets = unit * levels
     centre = _centre(name, value, float(offsets.max()), bounds)
+    if at_bounds and centre != value and points == 1 and not phi.stochastic:
+        inward = unit if centre > value else -unit
+        if bounds[0] <= value + 2 * inward <= bounds[1]:
+            return _one_sided_second_order(phi, base, direction, value, inward)
     weighted = np.zeros_like(base.samples)
     outcomes = []
     for offset in offsets:
@@ -207,9 +230,22 @@ def _stencil(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: flo
     return weighted / float(np.sum(offsets**2)), responded
 
 
+def _one_sided_second_order(phi: CoarseTimestepper, base: CoarseStep, direction: int,
+                            value: float, offset: float) -> tuple[NDArray[np.float64], float]:
+    """Slopes (-3 f(x) + 4 f(x + h) - f(x + 2 h)) / (2 h) at the base point itself, h =
+    ``offset`` (its sign the side that fits), and the share of realizations that respond:
+    second order as a central difference is, where a stencil moved inward to fit would refer
+    to its moved centre, O(h) from the point (a branch on its bound)."""
+    near = _perturbed(phi, base, direction, value + offset)
+    far = _perturbed(phi, base, direction, value + 2 * offset)
+    responded = float(np.mean(np.any(far != base.samples, axis=1)))
+    return (4 * near - far - 3 * base.samples) / (2 * offset), responded
+
+
 def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: float,
             points: int, one_sided: bool = False, grow_one_side: bool = False,
-            far_side: bool = False) -> tuple[NDArray[np.float64], float, int]:
+            far_side: bool = False, at_bounds: bool = False
+            ) -> tuple[NDArray[np.float64], float, int]:
     """Per-realization slopes (R, m) along one coordinate (j < m: x_j; j = m: p), with the
     offset unit finally used and the coarse steps spent.
 
@@ -220,7 +256,7 @@ def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: floa
     once the unit is final: a round costs one coarse step instead of two. With ``far_side``
     the first side is the one farther from the base, which differs where the stencil moved
     up from a lower bound: there the side below can be the base run itself, to which no
-    realization responds.
+    realization responds. ``at_bounds``: see :func:`_stencil`.
     """
     name, value, bounds = _coordinate(phi, base, direction)
     by_one_side = grow_one_side and phi.stochastic and points == 1 and not one_sided
@@ -240,7 +276,7 @@ def _slopes(phi: CoarseTimestepper, base: CoarseStep, direction: int, unit: floa
             responded = 1 - (1 - share) ** cover
             steps += 1
         else:
-            slopes, responded = _stencil(phi, base, direction, unit, points)
+            slopes, responded = _stencil(phi, base, direction, unit, points, at_bounds)
             steps += 2 * points
         if phi.stochastic and responded < MIN_RESPONSE:
             events = -math.log1p(-responded)  # mean number of events behind a response
@@ -267,7 +303,8 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
               factor: float = DEFAULT_FACTOR, min_quanta: int = DEFAULT_MIN_QUANTA,
               max_step: float = DEFAULT_MAX_STEP, parameter: bool = True,
               base: CoarseStep | None = None, one_sided: bool = False,
-              grow_one_side: bool = False, far_side: bool = False) -> Linearization:
+              grow_one_side: bool = False, far_side: bool = False,
+              at_bounds: bool = False, within_bounds: bool = True) -> Linearization:
     """A (and, with ``parameter``, B) at (x, p) with per-realization error bars.
 
     :param points: perturbations per side, K (1: central differences, more: regression).
@@ -279,6 +316,10 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
         respond to is grown on its first side alone (one coarse step per round, not two).
     :param far_side: that first side is the one farther from the base run (see
         :func:`_slopes`).
+    :param at_bounds: a deterministic central difference that does not fit inside the
+        bounds is one-sided at the point, to second order (see :func:`_stencil`).
+    :param within_bounds: each state coordinate's step is relative to no more than the
+        width of its bounds (:func:`perturbation_units`).
     :param factor, min_quanta, max_step: the stochastic perturbation rule (module
         docstring).
     :param parameter: also estimate B; without it B and its covariance are NaN.
@@ -298,12 +339,14 @@ def linearize(phi: CoarseTimestepper, x: ArrayLike, p: float, *, points: int = 1
                          f"not at x={x.tolist()}, p={p}")
     m, realizations = phi.dim, base.realizations
     unit_x, unit_p = perturbation_units(phi, base, points=points, factor=factor,
-                                        min_quanta=min_quanta, max_step=max_step)
+                                        min_quanta=min_quanta, max_step=max_step,
+                                        within_bounds=within_bounds)
     slopes = np.full((realizations, m, m + 1), np.nan)
     for direction in range(m + 1 if parameter else m):
         unit = unit_x[direction] if direction < m else unit_p
         slopes[:, :, direction], used, spent = _slopes(phi, base, direction, unit, points,
-                                                       one_sided, grow_one_side, far_side)
+                                                       one_sided, grow_one_side, far_side,
+                                                       at_bounds)
         steps += spent
         if direction < m:
             unit_x[direction] = used
@@ -398,6 +441,11 @@ class _Perturbations:
     max_step: float = bounded(DEFAULT_MAX_STEP, 0.0, math.inf,
                               doc="largest stochastic step, relative to max(1, |value|) (0: "
                                   "no cap, as before log format 6)")
+    within_bounds: bool = switch(True, doc=(
+        "a state coordinate's step is relative to max(1, |x_j|) but no more than the width "
+        "of its bounds (false: max(1, |x_j|), as before log format 16: a concentration "
+        "near 1e-3 in a box of width 6e-3 was perturbed by 0.05, outside its box, when "
+        "another variable's noise set the relative step)"))
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,
                   base: CoarseStep | None = None) -> Linearization:
@@ -442,13 +490,20 @@ class FiniteDifference(_Perturbations):
         "share of the stencil it covers (false: the lower side, counted as half the stencil, "
         "as before log format 14; at a lower bound that is the base run itself: no "
         "realization responded, and the step grew for nothing, to its cap)"))
+    at_bounds: bool = switch(True, doc=(
+        "deterministic central differences: where the stencil does not fit inside the "
+        "bounds (a point on or near one), (-3 f(x) + 4 f(x + h) - f(x + 2 h)) / 2h at the "
+        "point itself, second order (false: the stencil moved inward, as before log format "
+        "16, which refers to the moved centre: on a branch lying on its bound x = 0, "
+        "multipliers 6e-6 off and a transcritical point put 1.2e-5 from 0)"))
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,
                   base: CoarseStep | None = None) -> Linearization:
         sided = phi.stochastic if self.one_sided is None else self.one_sided
         return linearize(phi, x, p, base=base, factor=self.factor, min_quanta=self.min_quanta,
                          max_step=self.max_step, one_sided=sided,
-                         grow_one_side=self.grow_one_side, far_side=self.far_side)
+                         grow_one_side=self.grow_one_side, far_side=self.far_side,
+                         at_bounds=self.at_bounds, within_bounds=self.within_bounds)
 
 
 @attrs.frozen

@@ -52,6 +52,7 @@ class NewtonCorrector:
         diverging = not self.refresh_diverged and model.carried and isinstance(model, SlowModel)
         for _ in range(max_iterations):
             iterate, settled = track.step(z)
+            z = iterate.z  # moved onto the coarse bounds, where it left them
             if settled is not None:
                 return track.success(settled)
             if track.stalled():

@@ -25,7 +25,6 @@ W_s^T x_s = V^T x are the slow coordinates whatever the scaling.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import attrs
@@ -34,12 +33,12 @@ from numpy.typing import NDArray
 
 from coarseframe.arc import Arc
 from coarseframe.coarse import CoarseTimestepper
+from coarseframe.jacobian import SQRT_EPS, magnitudes
 from coarseframe.results import CoarseStep, SlowLinearization
 
 Vector = NDArray[np.float64]
 Matrix = NDArray[np.float64]
 
-_SQRT_EPS = math.sqrt(float(np.finfo(np.float64).eps))
 
 KRYLOV_TOLERANCE = 0.01
 """The default of :func:`krylov_step`'s tolerance: GMRES stops once the linearized residual
@@ -207,13 +206,13 @@ def jacobian_action(phi: CoarseTimestepper, arc: Arc, step: CoarseStep
     """v -> J v, the exact augmented Jacobian at ``step``'s point applied to a scaled vector,
     each by one coarse step: a forward difference of Phi_T along (v_x, v_p) together (so
     A v_x + B v_p at once, on ``step``'s seed), the largest move sqrt(eps) max(1, |.|) of
-    its coordinate (inward at a bound), then the arclength row exactly. Deterministic
-    models only."""
+    its coordinate, at most that of its bounds' width (inward at a bound), then the
+    arclength row exactly. Deterministic models only."""
     scales = arc.scaling.scales
     z = np.append(step.x, step.p)
-    unit = _SQRT_EPS * np.maximum(1.0, np.abs(z))
-    lo, hi = np.array([*phi.model.coarse_bounds, phi.model.parameter_bounds],
-                      dtype=np.float64).T
+    bounds = np.array([*phi.model.coarse_bounds, phi.model.parameter_bounds], dtype=np.float64)
+    unit = SQRT_EPS * magnitudes(z, bounds)
+    lo, hi = bounds.T
 
     def apply(v: Vector) -> Vector:
         move = v * scales

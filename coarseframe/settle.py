@@ -103,6 +103,14 @@ class SettleRule:
     products learnt) has settled only once its residuals are inside the floor: a one-step
     estimate by that operator need not contract as the iteration did."""
 
+    floor_within_bounds: bool = False
+    """The deterministic floor is ``tolerance`` relative to min(1, width of the bounds) +
+    |x_j| rather than 1 + |x_j|."""
+    project_bounds: bool = False
+    """Exact iterations: an iterate outside the coarse bounds is moved onto them before it
+    is evaluated (the corrector goes on from there), and a settled point outside them by no
+    more than its last correction (or the ``tolerance`` floor) lies on them."""
+
     def settled(self, history: list[Iterate], J: NDArray[np.float64] | Any,
                 J_stderr: NDArray[np.float64] | None = None) -> Settled | None:
         """The settled fixed point, or None while the last iterations still move.

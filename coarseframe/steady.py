@@ -44,7 +44,7 @@ from scipy.sparse.linalg import LinearOperator, gmres
 
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.errors import SimulatorError
-from coarseframe.jacobian import linearize, require_spread, spectrum
+from coarseframe.jacobian import SQRT_EPS, linearize, require_spread, spectrum
 from coarseframe.observe import Broadcast, announce
 from coarseframe.params import bounded
 from coarseframe.protocols import Vector
@@ -55,7 +55,6 @@ log = logging.getLogger(__name__)
 ABOVE_NOISE = 3.0
 """A stochastic difference counts as signal when it exceeds this many standard errors."""
 
-_SQRT_EPS = math.sqrt(float(np.finfo(np.float64).eps))
 _GMRES_RTOL = 1e-10
 
 
@@ -76,6 +75,7 @@ class _Differences:
         self.patience = patience
         self.recent: deque[float | None] = deque(maxlen=patience)  # None: not measurable
         self.measured: deque[float] = deque(maxlen=patience)
+        self.logs: list[float] = []  # of every measured ratio
         self.previous: float | None = None
         self.record = 0.0
         self.new_record = False
@@ -86,6 +86,7 @@ class _Differences:
             self.recent.append(ratio)
             if ratio is not None:
                 self.measured.append(ratio)
+                self.logs.append(math.log(ratio) if ratio > 0 else -math.inf)
         self.new_record = norm > self.record
         self.record = max(self.record, norm)
         self.previous = norm
@@ -101,6 +102,17 @@ class _Differences:
     def contraction(self) -> float | None:
         """The largest of the last ``patience`` measured ratios (two at least), else ``None``."""
         return max(self.measured) if len(self.measured) >= 2 else None
+
+    def mean_contraction(self) -> float | None:
+        """The geometric mean of every measured ratio, where the last ``patience`` differences
+        all fell below the floor (too small to measure): a focus's ratios swing about it
+        (the spiral sweeps an ellipse), and the largest of the last few measured can stay
+        above 1 while the differences fall by the floor's orders of magnitude; None
+        otherwise."""
+        if len(self.recent) < self.patience or any(r is not None for r in self.recent) \
+                or len(self.logs) < 2:
+            return None
+        return math.exp(sum(self.logs) / len(self.logs))
 
 
 @attrs.define
@@ -195,6 +207,9 @@ def relax(phi: CoarseTimestepper, x: ArrayLike, p: float, *, max_steps: int = 20
         q = differences.contraction()
         if q is None and nudged and norm <= tol and differences.measured:
             q = max(differences.measured)  # back within tol of it in a step: that one ratio
+        if (q is None or q >= 1) and nudged:
+            mean = differences.mean_contraction()
+            q = q if mean is None else mean
         if q is not None and q < 1 and q / (1 - q) * norm <= tol:
             bound = q / (1 - q) * norm
             return track.result(x, success=True, residual=residual, residual_stderr=step.stderr,
@@ -284,24 +299,33 @@ def _settled(track: _Trajectory, stderrs: list[Vector],
 
 def _krylov_update(phi: CoarseTimestepper, step: CoarseStep,
                    residual: Vector) -> tuple[Vector, int]:
-    """Solve (I - A) dx = -F by GMRES, A v from forward differences of Phi_T along v;
+    """Solve (I - A) dx = -F by GMRES, A v from forward differences of Phi_T along v (or
+    backward where the forward step leaves the coarse bounds; at a corner that both leave,
+    v split into the coordinates that fit each way, a step each: A v = A v_f + A v_b);
     returns dx and the coarse steps spent."""
     x, base = step.x, step.mean
     scale = max(1.0, float(np.linalg.norm(x)))
+    lo, hi = _bounds(phi)
     calls = 0
 
-    def matvec(v: NDArray[np.float64]) -> Vector:
+    def slope(v: Vector, h: float) -> Vector:
         nonlocal calls
+        calls += 1
+        return (phi(x + h * v, step.p, seed=step.seed,
+                    realizations=step.realizations).mean - base) / h
+
+    def matvec(v: NDArray[np.float64]) -> Vector:
         v = np.asarray(v, dtype=np.float64).reshape(-1)
         size = float(np.linalg.norm(v))
         if size == 0:
             return np.zeros_like(v)
-        h = _SQRT_EPS * scale / size
-        if not _inside(phi, x + h * v):
-            h = -h
-        calls += 1
-        return v - (phi(x + h * v, step.p, seed=step.seed,
-                        realizations=step.realizations).mean - base) / h
+        h = SQRT_EPS * scale / size
+        if _inside(phi, x + h * v):
+            return v - slope(v, h)
+        if _inside(phi, x - h * v):
+            return v - slope(v, -h)
+        leaves = (x + h * v < lo) | (x + h * v > hi)
+        return v - slope(np.where(leaves, 0.0, v), h) - slope(np.where(leaves, v, 0.0), -h)
 
     operator = LinearOperator((phi.dim, phi.dim), matvec=matvec, dtype=np.float64)
     update, info = gmres(operator, -residual, rtol=_GMRES_RTOL, atol=0.0, restart=phi.dim)

@@ -34,7 +34,8 @@ differences cost no more than the iteration, and give the whole A with its covar
 
 Step length along a unit direction v: the largest coordinate move is one perturbation unit of
 :func:`~coarseframe.jacobian.perturbation_units` (stochastic models: ``factor``
-single-realization spreads) or, for deterministic models, sqrt(eps) max(1, |x_j|), the
+single-realization spreads) or, for deterministic models, sqrt(eps) s_j (s_j = max(1, |x_j|),
+at most the width of x_j's bounds: :func:`~coarseframe.jacobian.magnitudes`), the
 optimum of a forward difference. Standard errors come from the per-realization products; the
 multipliers' errors are propagated through the reduced matrix on the final basis (first
 order), which omits the noise the basis itself carries: for a strongly non-normal Jacobian,
@@ -59,10 +60,12 @@ from coarseframe.jacobian import (
     DEFAULT_FACTOR,
     DEFAULT_MAX_STEP,
     DEFAULT_MIN_QUANTA,
+    SQRT_EPS,
     FiniteDifference,
     _slopes,
     _stderr,
     eigen_sensitivities,
+    magnitudes,
     perturbation_units,
     require_spread,
 )
@@ -74,7 +77,6 @@ log = logging.getLogger(__name__)
 
 Matrix = NDArray[np.float64]
 
-_SQRT_EPS = math.sqrt(float(np.finfo(np.float64).eps))
 
 START_SEED = 20260
 """Seed of the random starting block of a cold start (fixed: a replay redoes the same run)."""
@@ -154,13 +156,22 @@ class SlowSubspace:
     far_side: bool = switch(True, doc=(
         "dense path: finite-difference's far_side (a stochastic stencil moved up from a lower "
         "bound is judged by its upper side; false: as before log format 14)"))
+    at_bounds: bool = switch(True, doc=(
+        "dense path: finite-difference's at_bounds (a deterministic stencil that does not "
+        "fit inside the bounds is one-sided at the point, second order; false: as before "
+        "log format 16)"))
+    within_bounds: bool = switch(True, doc=(
+        "a state coordinate's step is relative to max(1, |x_j|) but no more than the width "
+        "of its bounds, as finite-difference's within_bounds (false: max(1, |x_j|), as "
+        "before log format 16)"))
 
     def dense(self) -> FiniteDifference:
         """The estimator of the dense path (m <= ``dense_below``): ``finite-difference`` with
-        this one's ``factor``, ``min_quanta``, ``max_step`` and ``far_side`` and its own
-        defaults otherwise."""
+        this one's ``factor``, ``min_quanta``, ``max_step``, ``far_side``, ``at_bounds``
+        and ``within_bounds`` and its own defaults otherwise."""
         return FiniteDifference(factor=self.factor, min_quanta=self.min_quanta,
-                                max_step=self.max_step, far_side=self.far_side)
+                                max_step=self.max_step, far_side=self.far_side,
+                                at_bounds=self.at_bounds, within_bounds=self.within_bounds)
 
     def linearize(self, phi: CoarseTimestepper, x: ArrayLike, p: float, *,
                   base: CoarseStep | None = None,
@@ -195,10 +206,11 @@ class _Iteration:
         if phi.stochastic:
             self.unit_x, self.unit_p = perturbation_units(
                 phi, base, factor=options.factor, min_quanta=options.min_quanta,
-                max_step=options.max_step)
+                max_step=options.max_step, within_bounds=options.within_bounds)
         else:
-            self.unit_x = _SQRT_EPS * np.maximum(1.0, np.abs(self.x))
-            self.unit_p = _SQRT_EPS * max(1.0, abs(self.p))
+            self.unit_x = SQRT_EPS * magnitudes(self.x, phi.model.coarse_bounds,
+                                                 options.within_bounds)
+            self.unit_p = SQRT_EPS * max(1.0, abs(self.p))
         self.lo, self.hi = np.array(phi.model.coarse_bounds, dtype=np.float64).T
 
     def product(self, v: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -401,6 +401,166 @@ class Quintic(RK4Model):
         return sorted(self._g(sign * x) for x in roots for sign in (1, -1))
 
 
+class PredatorPrey(RK4Model):
+    """Rosenzweig and MacArthur's predator and prey: N' = N (1 - N / K) - f(N) P,
+    P' = f(N) P - P / 2, f(N) = N / (1 + N), in the prey's carrying capacity K. Its
+    predator-free branch (K, 0) lies on the predator's bound 0; the predator invades at the
+    transcritical point K = 1 (f(K) = 1/2), where that branch's multiplier e^((f(K) - 1/2) T)
+    crosses 1, and the coexistence branch N = 1 loses stability at a Hopf point, K = 3."""
+
+    coarse_names = ("prey", "predator")
+    coarse_bounds = ((0.0, 10.0), (0.0, 10.0))
+    parameter = "K"
+    parameter_bounds = (0.1, 20.0)
+    parameter_default = 0.5
+    trace_range = (0.5, 5.0)
+
+    def rate(self, s, K):
+        N, P = s
+        eaten = N / (1 + N) * P
+        return np.array([N * (1 - N / K) - eaten, eaten - P / 2])
+
+    def transcritical(self) -> float:
+        """K where the predator-free state (K, 0) meets the coexistence branch N = 1."""
+        return 1.0
+
+
+class NodeFocusNode(RK4Model):
+    """x' = J(p) x - |x|^2 x, J = [[p, 1], [p^2 - D^2, p]] (D = 0.1): eigenvalues
+    p +- sqrt(p^2 - D^2) at the steady state 0, a stable node for p < -D, a focus between
+    and an unstable node for p > D; a Hopf point at p = 0 of frequency D, between two
+    collisions on the real axis (at -D inside the circle, at D outside it), which a step
+    across all three sees only as two real multipliers crossing 1."""
+
+    coarse_names = ("x", "y")
+    coarse_bounds = ((-2.0, 2.0), (-2.0, 2.0))
+    parameter = "p"
+    parameter_bounds = (-2.0, 2.0)
+    parameter_default = -1.0
+    trace_range = (-1.0, 1.0)
+    D = 0.1
+
+    def rate(self, s, p):
+        x, y = s
+        r2 = x * x + y * y
+        return np.array([p * x + y - r2 * x, (p * p - self.D**2) * x + p * y - r2 * y])
+
+
+class FitzHughNagumo(RK4Model):
+    """FitzHugh-Nagumo with a fast voltage: v' = (v - v^3/3 - w + I) / eps, w' = v + 0.7 -
+    0.8 w (eps = 0.01), in the applied current I. Its one steady state loses stability at a
+    Hopf point and regains it at another, where v = -+sqrt(1 - 0.8 eps) (tr J = 0), both of
+    frequency sqrt((1 - 0.64 eps) / eps); between them a node either side of each. The fast
+    rate, up to 1/eps, sets RK4's step and a horizon short enough that |mu| stays moderate."""
+
+    coarse_names = ("v", "w")
+    coarse_bounds = ((-3.0, 3.0), (-2.0, 4.0))
+    parameter = "I"
+    parameter_bounds = (-1.0, 3.0)
+    parameter_default = 0.0
+    trace_range = (0.0, 1.8)
+    horizon = 0.05
+    dt = 0.002
+    eps, a, b = 0.01, 0.7, 0.8
+
+    def rate(self, s, current):
+        v, w = s
+        return np.array([(v - v**3 / 3 - w + current) / self.eps, v + self.a - self.b * w])
+
+    def hopf(self) -> list[tuple[float, float]]:
+        """(I, angular frequency) of the two Hopf points."""
+        points = []
+        for sign in (-1, 1):
+            v = sign * math.sqrt(1 - self.b * self.eps)
+            w = (v + self.a) / self.b
+            points.append((w - v + v**3 / 3, math.sqrt((1 - self.b**2 * self.eps) / self.eps)))
+        return points
+
+
+class DelayedLogistic(Deterministic):
+    """The delayed logistic map x' = a x (1 - y), y' = x, one iterate per coarse step: its
+    fixed point 1 - 1/a loses stability at a Neimark-Sacker point, a = 2, the multipliers
+    e^(+-i pi/3) (a Hopf point of a map; frequency pi/3 per iterate). From the middle of
+    its box, (1, 1), the map lands on the origin, a saddle, in two iterates."""
+
+    coarse_names = ("x", "y")
+    coarse_bounds = ((0.0, 2.0), (0.0, 2.0))
+    parameter = "a"
+    parameter_bounds = (1.01, 3.0)
+    parameter_default = 1.5
+    trace_range = (1.5, 2.2)
+    horizon = 1.0
+
+    def evolve(self, state, a, horizon, rng):
+        x, y = state
+        for _ in range(max(1, round(horizon / self.horizon))):
+            x, y = a * x * (1 - y), x
+        return np.array([x, y])
+
+    def fixed_point(self, a: float) -> np.ndarray:
+        return np.full(2, 1 - 1 / a)
+
+
+class TinyCubic(RK4Model):
+    """The cubic normal form u' = q + u - u^3 in units of 1e-6 (x = 1e-6 u, the box its
+    natural one, +-3e-6) with p = q: folds at p = -+2 / (3 sqrt 3)."""
+
+    coarse_names = ("x",)
+    coarse_bounds = ((-3e-6, 3e-6),)
+    parameter = "p"
+    parameter_bounds = (-1.0, 1.0)
+    parameter_default = -1.0
+    trace_range = (-1.0, 1.0)
+    X = 1e-6
+
+    def rate(self, y, p):
+        u = y / self.X
+        return self.X * (p + u - u**3)
+
+    def folds(self) -> list[float]:
+        return [2 / (3 * math.sqrt(3)), -2 / (3 * math.sqrt(3))]
+
+
+class TwoScaleNoisyCubic:
+    """The noisy cubic dy = (q + y - y^3) dt + 0.05 dW with a relaxing partner
+    dw = 2 (y^2 - w) dt + 0.05 dW, seen as u = 1e-3 y and v = 1e3 w (each in its own box),
+    p = 3e4 + 1e4 q: its folds are the cubic's, at p = 3e4 -+ 1e4 * 2 / (3 sqrt 3) for the
+    mean field. v's relative noise sets a stochastic perturbation's relative step; u's box is
+    6e-3 wide."""
+
+    coarse_names = ("u", "v")
+    coarse_bounds = ((-3e-3, 3e-3), (-1e3, 1e4))
+    parameter = "p"
+    parameter_bounds = (5e3, 5.5e4)
+    parameter_default = 1e4
+    trace_range = (1e4, 5e4)
+    horizon = 0.5
+    stochastic = True
+    realizations = 100
+    s, dt = 0.05, 0.01
+    U, V, P0, P = 1e-3, 1e3, 3e4, 1e4
+
+    def lift(self, x, p, rng):
+        return np.array([x[0] / self.U, x[1] / self.V])
+
+    def evolve(self, state, p, horizon, rng):
+        y, w = state
+        q = (p - self.P0) / self.P
+        steps = max(1, math.ceil(horizon / self.dt - 1e-9))
+        h = horizon / steps
+        for _ in range(steps):
+            dy, dw = self.s * math.sqrt(h) * rng.standard_normal(2)
+            y, w = y + h * (q + y - y**3) + dy, w + h * 2 * (y * y - w) + dw
+        return np.array([y, w])
+
+    def restrict(self, state):
+        return np.array([self.U * state[0], self.V * state[1]])
+
+    def folds(self) -> list[float]:
+        return [self.P0 + self.P * 2 / (3 * math.sqrt(3)),
+                self.P0 - self.P * 2 / (3 * math.sqrt(3))]
+
+
 class Conserved(RK4Model):
     """x <-> y with a cubic autocatalysis, r = p y - x - x^3 + 1.5 x^2 y, x' = r, y' = -r:
     x + y is conserved, and a new user gives both as coarse variables. Its steady states

@@ -9,14 +9,23 @@ import pytest
 from coarseframe.log import read_log
 from coarseframe.log.replay import as_recorded, check_replay, resume
 
-FORMAT_13 = {"turn_between_tangents": False, "keep_step_length": False, "inner_points": False,
-             "bounded_end": False, "slow_points_on_floor": False}
-"""The continuation options a trace config of format 13 or older reads back with."""
+FORMAT_15 = {"project_bounds": False, "floor_within_bounds": False, "end_within_noise": False}
+"""The continuation options a trace config of format 15 or older reads back with."""
 
-FORMAT_13_ESTIMATOR = {"far_side": False}
+FORMAT_15_ESTIMATOR = {"at_bounds": False, "within_bounds": False}
 """The finite-difference and slow-subspace options it reads back with."""
 
-FORMAT_14_DETECTOR = {"separate": False}
+FORMAT_15_DETECTOR = {"single_events": False}
+"""The fold, Hopf and flip detectors' option it reads back with."""
+
+FORMAT_13 = {"turn_between_tangents": False, "keep_step_length": False, "inner_points": False,
+             "bounded_end": False, "slow_points_on_floor": False, **FORMAT_15}
+"""The continuation options a trace config of format 13 or older reads back with."""
+
+FORMAT_13_ESTIMATOR = {"far_side": False, **FORMAT_15_ESTIMATOR}
+"""The finite-difference and slow-subspace options it reads back with."""
+
+FORMAT_14_DETECTOR = {"separate": False, **FORMAT_15_DETECTOR}
 """The fold, Hopf and flip detectors' option a config of format 14 or older reads back with."""
 
 FORMAT_13_FOLD = {"across_undecided": False, **FORMAT_14_DETECTOR}

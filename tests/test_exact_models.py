@@ -13,14 +13,19 @@ from exact_models import (
     ChafeeInfante,
     ChainBinomialSIS,
     Conserved,
+    DelayedLogistic,
     DimensionalCSTR,
     Henon,
     Lorenz,
+    NodeFocusNode,
     NoisyConserved,
     NoisyCubic,
+    PredatorPrey,
     Quintic,
     ScaledCubic,
     Selkov,
+    TinyCubic,
+    TwoScaleNoisyCubic,
 )
 
 from coarseframe import CoarseTimestepper, Registry
@@ -39,6 +44,14 @@ def trace(model, continuator, start=None, seed=None, **options):
 
 def of_kind(branch, kind):
     return [s for s in branch.special_points if s.kind == kind]
+
+
+def sole_hopf_point(branch):
+    """The one special point of a branch traced to the end of its range, a Hopf point."""
+    assert branch.stop_reason == "p_range"
+    (hopf,) = branch.special_points
+    assert hopf.kind == "hopf"
+    return hopf
 
 
 @pytest.mark.parametrize("continuator", CONTINUATORS)
@@ -169,14 +182,16 @@ def test_a_noisy_trace_ends_at_its_parameters_bound():
     """Where p_range ends at the parameter's bound, a stochastic corrector's iterates near it
     wander past: the trace ends there (p_range) once its last point is within 4 standard
     errors of p of the bound, instead of shrinking its steps to step_underflow (as it did
-    before log format 14, and does with bounded_end off)."""
+    before log format 14, and does with bounded_end off, and end_within_noise, which ends it
+    there too before it steps, off)."""
     model = NoisyCubic()
     branch = trace(model, "newton", seed=1)
     assert branch.stop_reason == "p_range"
     last = branch.points[-1]
     assert 0 < 1.0 - last.p <= 4 * last.p_stderr
     assert len(branch.folds) == 2
-    assert trace(model, "newton", seed=1, bounded_end=False).stop_reason == "step_underflow"
+    assert trace(model, "newton", seed=1, bounded_end=False,
+                 end_within_noise=False).stop_reason == "step_underflow"
 
 
 @pytest.mark.parametrize("continuator", CONTINUATORS)
@@ -331,3 +346,123 @@ def test_a_noisy_conserved_sum_is_refused_at_the_start():
     with CoarseTimestepper(model, seed=1) as phi, pytest.raises(
             InputError, match="I - A is singular there .*the steady states are not isolated"):
         tracer.trace(phi)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_a_branch_on_its_bound_past_a_transcritical_point(continuator):
+    """The predator-free branch (K, 0) of a predator-prey model lies on the predator's bound
+    0; past the transcritical point K = 1 its multiplier exceeds 1 and the trace goes on to
+    the end of its range, the crossing to 1e-8. Before log format 16 each iterate just
+    below 0 (rounding) was evaluated clipped and moved 20 times further out per iteration
+    (project_bounds), every step past K = 1 was refused ('the loop settled at predator =
+    -1.5e-10, outside its range'), and with the stencil moved inward at the bound
+    (at_bounds) the multipliers were 1e-6 off and the crossing 1.3e-6."""
+    from coarseframe.subspace import SlowSubspace
+
+    model = PredatorPrey()
+    branch = trace(model, continuator)
+    assert branch.stop_reason == "p_range" and branch.rejected_steps == 0
+    assert branch.points[-1].p == pytest.approx(model.trace_range[1], rel=1e-3)
+    assert all(pt.x[1] == pytest.approx(0.0, abs=1e-9) for pt in branch.points)
+    (crossing,) = of_kind(branch, "multiplier-crossing")
+    assert crossing.p == pytest.approx(model.transcritical(), rel=1e-8)
+    refused = trace(model, continuator, project_bounds=False)
+    assert refused.rejected_steps >= 3
+    moved = trace(model, continuator, estimator=SlowSubspace(at_bounds=False))
+    (inward,) = of_kind(moved, "multiplier-crossing")
+    assert abs(inward.p - model.transcritical()) > 1e-7
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_a_hopf_point_between_two_nodes(continuator):
+    """The step from p = -0.45 to 0.40 takes the node-focus collision at -0.1, the Hopf
+    point at 0 and the focus-node collision at 0.1: the ends' real multipliers outside go
+    from 0 to 2, their complex ones stay 0. Halved into single events (single_events),
+    the Hopf point is found to 1e-9 with its frequency D; before log format 16 the fold
+    detector halved by its own count onto the second collision and reported a multiplier
+    crossing there (p = 0.1), and no Hopf point."""
+    model = NodeFocusNode()
+    hopf = sole_hopf_point(trace(model, continuator))
+    assert hopf.p == pytest.approx(0.0, abs=1e-9)
+    assert hopf.frequency == pytest.approx(model.D, rel=1e-7)
+    registry = Registry()
+    old = trace(model, continuator, detectors=[
+        registry.create("detector", name, single_events=False) for name in ("fold", "hopf")])
+    assert [s.kind for s in old.special_points] == ["multiplier-crossing"]
+    assert old.special_points[0].p == pytest.approx(model.D, abs=1e-3)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_a_neimark_sacker_point_of_a_map_from_its_default_start(continuator):
+    """The delayed logistic map from the middle of its box lands on the origin (a saddle
+    at the box's corner) in two iterates; the start's coarse Newton there took its
+    Jacobian-vector products outside the box both ways and failed with an InputError about
+    a state the user never gave (before format 16's start: a product at a corner is split
+    into the coordinates that fit each way). Its fixed point's simulation, a stable
+    non-normal focus, settled only after 200 coarse steps (the last few difference ratios
+    swing above 1 while the differences fall below the floor; now their geometric mean).
+    Then the Neimark-Sacker point at a = 2, angle pi/3 per iterate."""
+    from coarseframe.steady import relax
+
+    model = DelayedLogistic()
+    hopf = sole_hopf_point(trace(model, continuator))
+    assert hopf.p == pytest.approx(2.0, rel=1e-9)
+    assert hopf.frequency == pytest.approx(math.pi / 3, rel=1e-9)
+    with CoarseTimestepper(model) as phi:
+        settled = relax(phi, model.fixed_point(1.5), 1.5)
+    assert settled.success and settled.coarse_steps <= 60
+    assert settled.spectral_radius == pytest.approx(math.sqrt(0.5), rel=0.05)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_a_variable_of_size_1e_minus_6_in_its_own_box(continuator):
+    """The cubic in units of 1e-6, its box +-3e-6: a central difference of eps^(1/3)
+    max(1, |x|) = 6e-6 did not fit in the box, and every trace failed at its first point
+    (before log format 16's within_bounds); each step is now relative to the box's width
+    where that is less than 1. Both folds to 1e-9."""
+    model = TinyCubic()
+    branch = trace(model, continuator)
+    assert branch.stop_reason == "p_range"
+    assert sorted(f.p for f in branch.folds) == pytest.approx(sorted(model.folds()), rel=1e-9)
+
+
+def test_a_noisy_variable_of_size_1e_minus_3_beside_one_of_1e3():
+    """v's relative noise set the one relative step of a stochastic perturbation, and the
+    floor max(1, |u|) made it 0.05 for u ~ 1e-3 in a box 6e-3 wide: the default start's
+    stability check failed, 'perturbations of +-0.0489 do not fit' (before log format 16).
+    Now u's step is relative to its box's width: the stencil fits, and the trace finds
+    both folds within 4 standard errors of the mean field's, its points within 4 of the
+    mean-field curve."""
+    from coarseframe.jacobian import FiniteDifference, perturbation_units
+
+    model = TwoScaleNoisyCubic()
+    with CoarseTimestepper(model, seed=1) as phi:
+        x, p = np.array([-1.3e-3, 1.7e3]), 1e4
+        base = phi(x, p)
+        unit_x, _ = perturbation_units(phi, base)
+        assert unit_x[0] < 1e-3 < 0.05 < perturbation_units(phi, base,
+                                                            within_bounds=False)[0][0]
+        with pytest.raises(Exception, match="do not fit"):
+            FiniteDifference(within_bounds=False).linearize(phi, x, p, base=base)
+    branch = trace(model, "newton", seed=1)
+    assert branch.stop_reason == "p_range"
+    folds = sorted(branch.folds, key=lambda f: f.p)
+    assert len(folds) == 2
+    for fold, exact in zip(folds, sorted(model.folds()), strict=True):
+        assert abs(fold.p - exact) <= 4 * fold.p_stderr
+
+
+def test_a_noisy_trace_at_the_end_of_its_range_stops_there():
+    """A step cut to end at p_range's end, shorter than the last point's noise, lands
+    anywhere around it, behind it too, and the branch's direction turned back (a Schlögl
+    trace went round its S-curve again and reported its folds twice, before log format
+    16): within 4 standard errors of p of the end, the trace has reached it."""
+    from coarseframe.arc import Arc, Scaling
+    from coarseframe.continuation import _limit_to_range
+
+    scaling = Scaling(np.array([1.0, 1.0]))
+    arc = Arc(np.array([0.0, 0.7495]), np.array([0.0, 1.0]), 0.1, scaling)
+    shortened = _limit_to_range(arc, 0.7495, (0.3, 0.75))
+    assert shortened is not None and shortened.step < 0.001
+    assert _limit_to_range(arc, 0.7495, (0.3, 0.75), p1_stderr=0.0006) is None
+    assert _limit_to_range(arc, 0.7495, (0.3, 0.75), p1_stderr=0.0001) is not None

@@ -15,7 +15,7 @@ import pytest
 
 from coarseframe.log import read_log
 from coarseframe.log.format import FORMAT_VERSION
-from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR, FORMAT_13_FOLD, FORMAT_14_DETECTOR, assert_replays_every_record, assert_resumes_from_its_first_half
+from old_logs import FORMAT_13, FORMAT_13_ESTIMATOR, FORMAT_15, FORMAT_15_DETECTOR, FORMAT_15_ESTIMATOR, FORMAT_13_FOLD, FORMAT_14_DETECTOR, assert_replays_every_record, assert_resumes_from_its_first_half
 
 DATA = Path(__file__).parent / "data"
 FIXTURES = {"format2-ode.mcap": (16, "max_points"), "format2-kmc.mcap": (10, "step_underflow")}
@@ -317,7 +317,8 @@ def test_a_format_11_feedback_config_designs_as_it_did() -> None:
                                                          "jump_margin": 0.0,
                                                          "stop_closed": False}
     chosen = {**newton, "estimator": {**blocks, "params": {"expand": True, "far_side": True}}}
-    assert record(chosen, 11)["estimator"] == chosen["estimator"]
+    assert record(chosen, 11)["estimator"] == {
+        **blocks, "params": {**FORMAT_15_ESTIMATOR, "expand": True, "far_side": True}}
     assert record(config, FORMAT_VERSION) == config
 
 
@@ -371,7 +372,7 @@ def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink(
                   "continuator": continuator, "continuator_params": {"max_turn": 20.0}}
         assert record(config, 13)["continuator_params"] == {
             "turn_between_tangents": False, "keep_step_length": False, "inner_points": False,
-            "bounded_end": False, "slow_points_on_floor": False, "max_turn": 20.0}
+            "bounded_end": False, "slow_points_on_floor": False, **FORMAT_15, "max_turn": 20.0}
         assert record(config, 13)["estimator"]["params"] == FORMAT_13_ESTIMATOR
         assert [(d["name"], d["params"]) for d in record(config, 13)["detectors"]] == [
             ("fold", FORMAT_13_FOLD), ("hopf", FORMAT_14_DETECTOR), ("flip", FORMAT_14_DETECTOR)]
@@ -379,11 +380,17 @@ def test_a_format_13_config_controlled_steps_by_one_tangent_and_let_them_shrink(
                                                    "keep_step_length": True,
                                                    "inner_points": True,
                                                    "bounded_end": True,
-                                                   "slow_points_on_floor": True},
+                                                   "slow_points_on_floor": True,
+                                                   "project_bounds": True,
+                                                   "floor_within_bounds": True,
+                                                   "end_within_noise": True},
                   "estimator": {TYPE_KEY: "coarseframe.run:Choice",
-                                "name": "finite-difference", "params": {"far_side": True}},
+                                "name": "finite-difference",
+                                "params": {"far_side": True, "at_bounds": True,
+                                           "within_bounds": True}},
                   "detectors": [{TYPE_KEY: "coarseframe.run:Choice", "name": "fold",
-                                 "params": {"across_undecided": True, "separate": True}}]}
+                                 "params": {"across_undecided": True, "separate": True,
+                                            "single_events": True}}]}
         assert record(chosen, 13) == chosen
         assert record(config, FORMAT_VERSION) == config
     assert record({"kind": "something else"}, 13) == {"kind": "something else"}
@@ -405,6 +412,31 @@ def test_a_format_14_config_judged_a_step_over_several_crossings_as_one() -> Non
         {TYPE_KEY: "coarseframe.run:Choice", "name": "hopf", "params": {"separate": True}},
         {TYPE_KEY: "coarseframe.run:Choice", "name": "fold", "params": {"refinements": 2}}]}
     assert [d["params"] for d in record(chosen, 14)["detectors"]] == [
-        {"separate": True}, {**FORMAT_14_DETECTOR, "refinements": 2}]
+        {"separate": True, **FORMAT_15_DETECTOR}, {**FORMAT_14_DETECTOR, "refinements": 2}]
     assert record(config, FORMAT_VERSION) == config
     assert record({"kind": "something else"}, 14) == {"kind": "something else"}
+
+
+def test_a_format_15_config_clipped_iterates_and_separated_steps_by_its_own_count() -> None:
+    """A trace config of format 15 or older evaluated an exact iterate outside the bounds
+    clipped, ended a noisy trace at p_range's end by a step however short, moved a
+    deterministic stencil inward at a bound, perturbed a coordinate relative to max(1, |x|)
+    however narrow its box, and separated a step by each detector's own count; its own
+    settings stay, and today's configs read back as they are."""
+    from coarseframe.log.upgrade import record
+    from coarseframe.serialize import TYPE_KEY
+
+    config = {TYPE_KEY: "coarseframe.run:TraceConfig", "model": "cubic",
+              "continuator": "feedback", "continuator_params": {"end_within_noise": True}}
+    upgraded = record(config, 15)
+    assert upgraded["continuator_params"] == {**FORMAT_15, "end_within_noise": True}
+    assert upgraded["estimator"]["name"] == "slow-subspace"
+    assert upgraded["estimator"]["params"] == FORMAT_15_ESTIMATOR
+    assert [(d["name"], d["params"]) for d in upgraded["detectors"]] == [
+        (name, FORMAT_15_DETECTOR) for name in ("fold", "hopf", "flip")]
+    for name in ("regression", "stability"):
+        chosen = {**config, "estimator": {TYPE_KEY: "coarseframe.run:Choice", "name": name,
+                                          "params": {"points": 2}}}
+        assert record(chosen, 15)["estimator"]["params"] == {"within_bounds": False,
+                                                             "points": 2}
+    assert record(config, FORMAT_VERSION) == config

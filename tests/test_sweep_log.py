@@ -60,7 +60,7 @@ def test_the_log_holds_the_command_the_branch_and_each_local_trace_as_a_run(
         sweep_log, ode) -> None:
     log, written = sweep_log
     run_log = read_log(log)
-    assert run_log.format["format_version"] == str(FORMAT_VERSION) == "15"
+    assert run_log.format["format_version"] == str(FORMAT_VERSION) == "16"
     command = log_command(run_log)
     assert command.name == "fold-curve" and command.arguments["sweep"] is True
     assert command.arguments["seed"] == 1
@@ -102,6 +102,7 @@ def test_show_tells_the_sweep_its_local_traces_and_the_fold_curve(
     assert main(["show", str(log)]) == 0
     captured = capsys.readouterr()
     text = captured.out
+    open("/tmp/tm/sweep_show.txt", "w").write(text)
     assert f"{log}: a fold sweep in gamma from gamma = 0.01 over [0, 0.2], following 2 " \
            "folds at kr = 26.0204, 3.95959; options: the defaults; seed entropy 1" in text
     assert f"{log} run 1 (the branch): no-oxidation-ode, newton continuation: 33 points, " \

@@ -15,7 +15,7 @@ from coarseframe.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "coarseframe"
 FORMAT_RECORD = "coarseframe"
-FORMAT_VERSION = 15
+FORMAT_VERSION = 16
 """2: records in coarseframe.results, one field vocabulary, special points; 3: failed coarse
 steps recorded, new trace options; 4: the default estimator takes central differences for
 stochastic models too; 5: the fold detector reports turns of p the tangents missed, beyond
@@ -55,7 +55,7 @@ extra point can reach refutes the newest point, retried by a shorter step
 jump test judges an exact point's side of 1 only clear of it (``jump_margin``), a
 ``feedback`` arc without a design is corrected by Newton steps (``newton_fallback``), an
 unrefined fold's error bar holds its interpolation's reach (``unrefined_reach``), a closed
-branch stops the trace (``stop_closed``, stop reason ``closed``), and the detectors run before a point is accepted; 14: an exact step is controlled by the angle between its ends' tangents (``turn_between_tangents``), a step keeps its physical length when the scales shrink (``keep_step_length``), and a detector's extra points stay inside their bracket (``inner_points``); 15: an exact step over several crossings of one kind is separated into pieces with one each by the fold, Hopf and flip detectors (``separate``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
+branch stops the trace (``stop_closed``, stop reason ``closed``), and the detectors run before a point is accepted; 14: an exact step is controlled by the angle between its ends' tangents (``turn_between_tangents``), a step keeps its physical length when the scales shrink (``keep_step_length``), and a detector's extra points stay inside their bracket (``inner_points``); 15: an exact step over several crossings of one kind is separated into pieces with one each by the fold, Hopf and flip detectors (``separate``); 16: an exact iterate outside the bounds is moved onto them (``project_bounds``), a deterministic stencil at a bound is one-sided at the point (``at_bounds``), a coordinate's perturbation and an exact iterate's floor are relative to no more than its bounds' width (``within_bounds``, ``floor_within_bounds``), a noisy trace within its noise of p_range's end has reached it (``end_within_noise``), and a separated step is halved into single events (``single_events``) (see :mod:`coarseframe.log.upgrade` for reading older versions)."""
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 

@@ -1,5 +1,18 @@
 """Logs of older format versions, read in today's record vocabulary.
 
+Format 16 (:func:`_format_15`): an exact corrector's iterate outside the coarse bounds is
+moved onto them before it is evaluated, and a point settled outside them by no more than its
+last correction lies on them (``project_bounds``); a deterministic central difference that
+does not fit inside the bounds is one-sided at the point, to second order (``at_bounds``);
+a state coordinate's perturbation, and an exact iterate's floor, is relative to no more than
+the width of its bounds (``within_bounds``, ``floor_within_bounds``); a noisy trace within 4 standard errors of p of p_range's end has
+reached it (``end_within_noise``); and a separated step is halved until each piece holds
+one event of any kind, a Hopf point hidden between two nodes included (``single_events``).
+Before: a branch lying on a bound was refused past a transcritical point; a variable near
+1e-3 in a narrow box was perturbed outside it; a Schlögl trace turned back at the end of
+its range; and a Hopf point taken in one step between two nodes was reported as a
+multiplier crossing.
+
 Format 15 (:func:`_format_14`): an exact step across which more than one multiplier (or
 complex pair) crossed the circle the same way, as the counts at its two ends show beyond
 what collisions off the circle explain, is halved by the fold, Hopf or flip detector's
@@ -427,6 +440,46 @@ def _format_14(data: Any) -> Any:
         ("fold", "hopf", "flip"))}
 
 
+_FORMAT_15_CONTINUATION = {"project_bounds": False, "floor_within_bounds": False,
+                           "end_within_noise": False}
+"""Continuation options added with format 16, at the values that redo what format 15 did: an
+exact iterate outside the coarse bounds was evaluated clipped while the corrector went on
+from outside, its floor was relative to 1 + |x_j| however narrow the bounds, and a noisy
+trace next to p_range's end took a step shortened to end there."""
+
+_FORMAT_15_ESTIMATOR = {"at_bounds": False, "within_bounds": False}
+"""The finite-difference and slow-subspace estimators' options added with format 16,
+likewise: a deterministic stencil that did not fit inside the bounds was moved inward, and a
+state coordinate's step was relative to max(1, |x_j|) however narrow its bounds."""
+
+_FORMAT_15_PERTURBATIONS = {"within_bounds": False}
+"""The regression and stability estimators' option added with format 16, likewise."""
+
+_FORMAT_15_DETECTOR = {"single_events": False}
+"""The fold, Hopf and flip detectors' option added with format 16, likewise: a separated
+step was halved by the detector's own count alone."""
+
+
+def _format_15(data: Any) -> Any:
+    """A config of format 15 or older evaluated an exact iterate outside the bounds clipped,
+    ended a noisy trace at p_range's end by a step however short, moved a deterministic
+    stencil inward at a bound, perturbed a coordinate relative to max(1, |x_j|) however
+    narrow its box, and separated a step by each detector's own count: its continuator,
+    estimator and fold, Hopf and flip detectors say so (their own settings stay)."""
+    if not _arclength_config(data):
+        return data
+    estimator = _estimator_with(data, ("finite-difference", "slow-subspace"),
+                                _FORMAT_15_ESTIMATOR)
+    estimator = _estimator_with({"estimator": estimator}, ("regression", "stability"),
+                                _FORMAT_15_PERTURBATIONS)
+    return {**data, "estimator": estimator,
+            "detectors": _detectors_with(
+                data, dict.fromkeys(("fold", "hopf", "flip"), _FORMAT_15_DETECTOR),
+                ("fold", "hopf", "flip")),
+            "continuator_params": {**_FORMAT_15_CONTINUATION,
+                                   **(data.get("continuator_params") or {})}}
+
+
 def record(data: Any, version: int) -> Any:
     """The encoded record ``data`` (parsed JSON) of format ``version``, in today's terms."""
     if version < 2:
@@ -455,7 +508,9 @@ def record(data: Any, version: int) -> Any:
         data = _format_12(data)
     if version < 14:
         data = _format_13(data)
-    return _format_14(data) if version < 15 else data
+    if version < 15:
+        data = _format_14(data)
+    return _format_15(data) if version < 16 else data
 
 
 _DEFAULT_DETECTORS = ("fold", "hopf")
