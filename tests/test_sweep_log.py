@@ -102,7 +102,6 @@ def test_show_tells_the_sweep_its_local_traces_and_the_fold_curve(
     assert main(["show", str(log)]) == 0
     captured = capsys.readouterr()
     text = captured.out
-    open("/tmp/tm/sweep_show.txt", "w").write(text)
     assert f"{log}: a fold sweep in gamma from gamma = 0.01 over [0, 0.2], following 2 " \
            "folds at kr = 26.0204, 3.95959; options: the defaults; seed entropy 1" in text
     assert f"{log} run 1 (the branch): no-oxidation-ode, newton continuation: 33 points, " \
