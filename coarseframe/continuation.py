@@ -328,6 +328,12 @@ class ContinuationConfig:
         "width of x_j's bounds where that is less (false: plus 1, as before log format 16: "
         "the cubic in units of 1e-6 in its own box had points known to 1e-6 of their size "
         "and folds 2.5e-9 off)"))
+    edge_of_box: bool = switch(True, doc=(
+        "a trace whose step fell below step_min after its first predictor from the last "
+        "point left the coarse bounds (the branch runs out of the box, as where it meets a "
+        "bound at a transcritical point) stops with left_bounds, saying where (false: "
+        "step_underflow, as before log format 16, with the corrector's last failure only: "
+        "'closed loop diverged: r = -3.3e5 left its range')"))
     end_within_noise: bool = switch(True, doc=(
         "noisy models: a trace whose last point's p lies within 4 of its standard errors of "
         "the end of p_range it heads for has reached it (false: a step shortened to end "
@@ -698,6 +704,7 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
     step = config.step
     failures = rejections = 0
     rejected = False
+    heading_out = ""  # where the first step from the last point left the coarse bounds
     retry_from: BranchPoint | None = None
     """The last point, linearized at itself, whose tangent the retries of a rejected step
     follow (``retry_along_tangent``)."""
@@ -735,6 +742,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
         # a step shortened at the end of p_range needs the noise of its own length
         phi.ensemble = driver.ensemble_size(arc)
         predictor = scaling.to_physical(arc.predictor)
+        if not rejected:  # the first step from the last point: does the branch head out?
+            heading_out = _outside_box(predictor, phi.model) if config.edge_of_box else ""
         before = phi.work
         iterations = beyond = 0
         try:
@@ -830,6 +839,12 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                 f"too: {verdict}")
             break
         step *= config.shrink
+        if step < config.step_min and heading_out:
+            reason, message = "left_bounds", (
+                f"{STOP_REASONS['left_bounds']}: the branch heads out of them at "
+                f"{phi.model.parameter} = {points[-1].p:.6g} (the first step from there "
+                f"predicted {heading_out}, and no shorter one was accepted: {verdict})")
+            break
         if step < config.step_min:
             reason, message = "step_underflow", f"{STOP_REASONS['step_underflow']}: {verdict}"
             if not phi.stochastic:
@@ -841,6 +856,17 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
                     continuator=continuator, **attrs.asdict(phi.work - at_start))
     broadcast.notify("stop", Stop(reason, message, branch))
     return branch
+
+
+def _outside_box(predictor: np.ndarray, model: Any) -> str:
+    """The first state coordinate of a physical ``predictor`` (x, p) outside the model's
+    coarse bounds, as 'name = value, below (above) its bound', or empty where none is."""
+    x = np.asarray(predictor[:-1], dtype=np.float64)
+    lo, hi = np.array(model.coarse_bounds, dtype=np.float64).T
+    for j in np.flatnonzero((x < lo) | (x > hi)):
+        side, bound = ("below", lo[j]) if x[j] < lo[j] else ("above", hi[j])
+        return f"{model.coarse_names[j]} = {x[j]:.4g}, {side} its bound {bound:g}"
+    return ""
 
 
 UNIT_MULTIPLIER = 1e-8

@@ -521,7 +521,7 @@ STOP_REASONS: Mapping[str, str] = {
     "step_underflow": "the step fell below step_min without an accepted point",
     "simulator_error": "the simulator failed",
     "left_bounds": "the branch left the model's coarse_bounds (the simulator returned states "
-                   "beyond them)",
+                   "beyond them, or the steps head out of them)",
     "error": "the run failed (the message says why)",
     "interrupted": "the run was interrupted",
     "special_point": "a special point of a kind in stop_on was found",

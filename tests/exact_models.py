@@ -425,6 +425,22 @@ class PredatorPrey(RK4Model):
         return 1.0
 
 
+class Transcritical(RK4Model):
+    """x' = r x - x^2 in a box whose lower bound is the branch x = 0: the branch x = r, traced
+    down from r = 0.5, meets the bound at the transcritical point r = 0 and runs out of the
+    box below it."""
+
+    coarse_names = ("x",)
+    coarse_bounds = ((0.0, 2.0),)
+    parameter = "r"
+    parameter_bounds = (-1.0, 2.0)
+    parameter_default = 0.5
+    trace_range = (-0.5, 1.0)
+
+    def rate(self, s, r):
+        return np.array([r * s[0] - s[0] ** 2])
+
+
 class NodeFocusNode(RK4Model):
     """x' = J(p) x - |x|^2 x, J = [[p, 1], [p^2 - D^2, p]] (D = 0.1): eigenvalues
     p +- sqrt(p^2 - D^2) at the steady state 0, a stable node for p < -D, a focus between

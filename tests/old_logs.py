@@ -9,7 +9,8 @@ import pytest
 from coarseframe.log import read_log
 from coarseframe.log.replay import as_recorded, check_replay, resume
 
-FORMAT_15 = {"project_bounds": False, "floor_within_bounds": False, "end_within_noise": False}
+FORMAT_15 = {"project_bounds": False, "floor_within_bounds": False, "end_within_noise": False,
+             "edge_of_box": False}
 """The continuation options a trace config of format 15 or older reads back with."""
 
 FORMAT_15_ESTIMATOR = {"at_bounds": False, "within_bounds": False}

@@ -25,6 +25,7 @@ from exact_models import (
     ScaledCubic,
     Selkov,
     TinyCubic,
+    Transcritical,
     TwoScaleNoisyCubic,
 )
 
@@ -466,3 +467,25 @@ def test_a_noisy_trace_at_the_end_of_its_range_stops_there():
     assert shortened is not None and shortened.step < 0.001
     assert _limit_to_range(arc, 0.7495, (0.3, 0.75), p1_stderr=0.0006) is None
     assert _limit_to_range(arc, 0.7495, (0.3, 0.75), p1_stderr=0.0001) is not None
+
+
+def test_a_branch_that_runs_out_of_its_box_at_a_bound_stops_saying_so():
+    """The branch x = r meets the bound x = 0 at the transcritical point r = 0; the closed
+    loop fails on every step from its last point near it, the first of which predicted x
+    below 0: the trace stops with left_bounds, naming the variable and the bound (before log
+    format 16, step_underflow with the loop's last failure, that r = -3.3e5 left its
+    range)."""
+    from coarseframe.observe import Collect
+
+    model = Transcritical()
+    start = Start.at_parameter(0.5, [0.5], direction=-1)
+    collect = Collect()
+    tracer = Registry().create("continuator", "feedback", p_range=model.trace_range)
+    with CoarseTimestepper(model) as phi:
+        branch = tracer.trace(phi, start, observers=[collect])
+    assert branch.stop_reason == "left_bounds"
+    (stop,) = collect.of("stop")
+    assert "heads out of them at r = " in stop.message and "below its bound 0" in stop.message
+    assert 0 < branch.points[-1].p < 0.01
+    old = trace(model, "feedback", start, edge_of_box=False)
+    assert old.stop_reason == "step_underflow"
