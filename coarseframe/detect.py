@@ -234,15 +234,15 @@ def separated(context: DetectionContext, bracket: tuple[BranchPoint, BranchPoint
     ``count`` changes by more than ``unit`` between a piece's ends (a step over several
     crossings, which a test of sign sees as one, or as none where they cancel), the piece
     is halved by an extra point (half its chord on from its left end), at most ``budget``
-    of them; pieces where
-    the count does not change are dropped, and one still holding several crossings when the
-    budget is spent (or an extra point is not found; crossings at the same place, of a
-    symmetric model, say) is kept as it is. With ``partner`` (the other kind's count, as
-    :func:`crossings` takes it), a piece is halved until it holds one event of any kind
-    (:func:`single`), and kept where its crossings of ``count``'s kind, less collisions,
-    are not none (a collision off the circle beside a crossing moves the count as a second
-    crossing would, and one beside a Hopf point hides the pair's crossing); its extra
-    points are then shared by the detectors (:meth:`DetectionContext.halved`)."""
+    of them; pieces where the count does not change are dropped, and one still holding
+    several crossings when the budget is spent (or an extra point is not found; crossings
+    at the same place, of a symmetric model, say) is kept as it is. With ``partner`` (the
+    other kind's count, as :func:`crossings` takes it), a piece is halved until it holds
+    one event of any kind (:func:`single`), and kept where its crossings of ``count``'s
+    kind, less collisions, are not none (a collision off the circle beside a crossing moves
+    the count as a second crossing would, and one beside a Hopf point hides the pair's
+    crossing); its extra points are then shared by the detectors
+    (:meth:`DetectionContext.halved`)."""
     pieces: list[tuple[BranchPoint, BranchPoint]] = []
     pending, solves = [bracket], 0
     while pending:
