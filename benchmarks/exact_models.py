@@ -16,7 +16,9 @@ branch, two of them in one step), a Brusselator chain of 32 cells (two Hopf poin
 Turing crossing in one step), a predator-prey model (a transcritical point on a branch that
 lies on its box's bound), a node either side of a Hopf point (taken in one step), the
 delayed logistic map (a Neimark-Sacker point), the cubic in units of 1e-6 in its own box,
-and FitzHugh-Nagumo with a fast voltage (two Hopf points).
+FitzHugh-Nagumo with a fast voltage (two Hopf points), an SIR epidemic (a transcritical
+point on a branch at a corner of the box) and a branch point beside a fold (both in one
+step).
 Per trace: points, rejected steps, coarse steps in all and per point, wall time, each special
 point's relative error (absolute where it is 0; frequencies too), and, for the Bratu
 problem, the largest residual
@@ -39,6 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from exact_models import (  # noqa: E402
     CSTR,
     Bratu,
+    BranchPointBesideFold,
     BrusselatorChain,
     ChafeeInfante,
     DelayedLogistic,
@@ -51,6 +54,7 @@ from exact_models import (  # noqa: E402
     Quintic,
     ScaledCubic,
     Selkov,
+    SIRVital,
     TinyCubic,
 )
 
@@ -70,6 +74,7 @@ def _cases():
     kelvin, quintic = DimensionalCSTR(), Quintic()
     prey, nodes, delayed, tiny, fhn = (PredatorPrey(), NodeFocusNode(), DelayedLogistic(),
                                        TinyCubic(), FitzHughNagumo())
+    beside = BranchPointBesideFold()
     at_zero = henon.fixed_point(0.0)
     hopf = brusselator.hopf(3.0)
     uniform = np.concatenate([np.full(brusselator.cells, brusselator.a),
@@ -102,6 +107,9 @@ def _cases():
         "tiny-cubic": (tiny, None, {"fold": tiny.folds()}, {}),
         "fitzhugh-nagumo": (fhn, None, {"hopf": [i for i, _ in fhn.hopf()]},
                             {"hopf": [w for _, w in fhn.hopf()]}),
+        "sir": (SIRVital(), None, {"multiplier-crossing": [1.0]}, {}),
+        "branch-point-fold": (beside, Start.at_parameter(1.0, [1.0, 0.0], direction=-1),
+                              {"multiplier-crossing": [beside.c**2], "fold": [0.0]}, {}),
     }
 
 

@@ -328,6 +328,11 @@ class ContinuationConfig:
         "width of x_j's bounds where that is less (false: plus 1, as before log format 16: "
         "the cubic in units of 1e-6 in its own box had points known to 1e-6 of their size "
         "and folds 2.5e-9 off)"))
+    jump_counted: bool = switch(True, doc=(
+        "with refuse_jumps: exact neighbours of a turn of p between which the number of real "
+        "multipliers above 1 changed did not jump to another branch (false: judged by the "
+        "sign of prod(1 - mu) alone, as before log format 16: a fold with a branch point "
+        "beside it crosses two, the sign stays, and every step past them was refused)"))
     edge_of_box: bool = switch(True, doc=(
         "a trace whose step fell below step_min after its first predictor from the last "
         "point left the coarse bounds (the branch runs out of the box, as where it meets a "
@@ -770,7 +775,8 @@ def _trace(phi: CoarseTimestepper, start: Sequence[BranchPoint], stages: Stages,
             if config.turn_between_tangents and not phi.stochastic:
                 across = tangent_turn(points[-1], point, scaling)
                 turn = turn if across is None else across
-            if config.refuse_jumps and jumped([*points[-2:], point], config.jump_margin):
+            if config.refuse_jumps and jumped([*points[-2:], point], config.jump_margin,
+                                              config.jump_counted):
                 verdict = ("p turned at the last point, but no real multiplier crossed 1 "
                            "between its neighbours: the step jumped to another branch")
             elif (config.refuse_hairpins and not phi.stochastic and shorter

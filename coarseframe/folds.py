@@ -45,6 +45,7 @@ from coarseframe.arc import Arc, Scaling, point_tangent, stacked
 from coarseframe.detect import (
     DetectionContext,
     complex_outside,
+    crossings,
     noisy,
     real,
     separated,
@@ -86,14 +87,20 @@ def _p_turns(points: Sequence[BranchPoint]) -> bool:
             and abs(second) > Z_SIDE * math.hypot(b.p_stderr, c.p_stderr))
 
 
-def jumped(points: Sequence[BranchPoint], margin: float = 0.0) -> bool:
+def jumped(points: Sequence[BranchPoint], margin: float = 0.0, counted: bool = False) -> bool:
     """Whether the newest of ``points`` lies on another branch: p turned at the point before
     it beyond the noise, as at a fold, yet its neighbours lie on one side of a real
     multiplier at 1, both sides decided beyond their noise (an exact point's, where its
     real multipliers lie farther than ``margin`` from 1); across a fold one multiplier
     crosses 1. (A long step from a fold can land on the next branch over, whose chord the
-    fold's tangent does not tell from the branch's own.)"""
+    fold's tangent does not tell from the branch's own.) With ``counted``, exact neighbours
+    between which the real multipliers above 1 changed in number (less what collisions
+    explain) did not jump: a fold and a branch point beside it cross two, and the sign of
+    prod(1 - mu) stays."""
     if len(points) < 3:
+        return False
+    if counted and not noisy([points[-3], points[-1]]) and crossings(
+            points[-3], points[-1], _above_one, 1, complex_outside):
         return False
     sides = [side_of_one(pt) if _clear_of_one(pt, margin) else 0
              for pt in (points[-3], points[-1])]
@@ -682,10 +689,13 @@ class FoldDetector:
         "deterministic models, with separate: a separated step is halved until each piece "
         "holds one event of any kind (a real multiplier or a complex pair crossing the "
         "circle, or two real ones outside it meeting as a pair), and the pieces are kept by "
-        "their crossings of 1 less what collisions explain; the detectors share those extra "
-        "points (false: halved by its own count alone, as before log format 16: x' = J(p) x "
-        "- |x|^2 x, a node either side of a Hopf point taken in one step, reported a "
-        "multiplier crossing at the collision, p = 0.1, and no Hopf point)"))
+        "their crossings of 1 less what collisions explain; so is a step p turns in where "
+        "more than one real multiplier crossed 1 (a fold and a branch point beside it); the "
+        "detectors share those extra points (false: halved by its own count alone, and a "
+        "turn located as a fold only, as before log format 16: x' = J(p) x - |x|^2 x, a node "
+        "either side of a Hopf point taken in one step, reported a multiplier crossing at "
+        "the collision, p = 0.1, and no Hopf point; a branch point 0.0025 before a fold went "
+        "unreported)"))
 
     def _crossing_start(self, context: DetectionContext, exact: bool) -> int | None:
         """The left end's index of a bracket a real multiplier crossed 1 in, ending at the
@@ -713,6 +723,12 @@ class FoldDetector:
         exact = not noisy(points[-3:])
         budget = self.exact_refinements if exact and self.refinements else self.refinements
         if turns_between(points, scaling):
+            if self.single_events and self.separate and exact and several(
+                    *points[-2:], _above_one, 1, complex_outside):  # a fold and more
+                pieces = separated(context, (points[-2], points[-1]), _above_one, 1, budget,
+                                   partner=complex_outside)
+                return [found for piece in pieces for found in self._in_crossing(
+                    context, piece, len(points) - 2, budget, exact)]
             if (self.one_per_crossing and not exact
                     and noise_flip(points, context.found, self.parity)
                     and not (len(points) >= 3 and _p_turns(points))):

@@ -151,10 +151,17 @@ def _inside(phi: CoarseTimestepper, x: Vector) -> bool:
 
 
 def _kick(phi: CoarseTimestepper, x: Vector, size: float) -> Vector:
-    """``x`` moved by ``size`` (times max(1, |x_j|)) along a fixed direction, inside the bounds."""
+    """``x`` moved by ``size`` (times max(1, |x_j|)) along a fixed direction or its opposite,
+    inside the bounds; at a corner of the box that both leave (one variable on its upper
+    bound, another on its lower), each coordinate whose move would leave them moves the
+    other way."""
     direction = 1.0 / np.arange(1, phi.dim + 1)
     step = size * np.maximum(1.0, np.abs(x)) * direction / np.linalg.norm(direction)
-    return x + step if _inside(phi, x + step) else x - step
+    for moved in (x + step, x - step):
+        if _inside(phi, moved):
+            return moved
+    lo, hi = _bounds(phi)
+    return np.where((x + step > hi) | (x + step < lo), x - step, x + step)
 
 
 def relax(phi: CoarseTimestepper, x: ArrayLike, p: float, *, max_steps: int = 200,

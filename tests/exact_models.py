@@ -441,6 +441,42 @@ class Transcritical(RK4Model):
         return np.array([r * s[0] - s[0] ** 2])
 
 
+class SIRVital(RK4Model):
+    """An SIR epidemic with births and deaths (rate 1/5; recovery 4/5), R dropped: S' = 1/5 -
+    R0 S I - S / 5, I' = R0 S I - I. Its disease-free state (1, 0) is a corner of the box
+    (S on its upper bound, I on its lower); the endemic branch (1/R0, (1 - 1/R0) / 5) meets
+    it at the transcritical point R0 = 1."""
+
+    coarse_names = ("S", "I")
+    coarse_bounds = ((0.0, 1.0), (0.0, 1.0))
+    parameter = "R0"
+    parameter_bounds = (0.0, 10.0)
+    parameter_default = 0.5
+    trace_range = (0.5, 3.0)
+
+    def rate(self, s, r0):
+        S, I = s
+        return np.array([0.2 - r0 * S * I - 0.2 * S, r0 * S * I - I])
+
+
+class BranchPointBesideFold(RK4Model):
+    """x' = p - x^2, y' = (c - x) y - y^3 (c = 0.05) on y = 0, traced down from p = 1 along
+    x = sqrt(p): the y mode crosses 1 at the branch point p = c^2 = 0.0025 (a pitchfork of
+    the symmetry y -> -y), the x mode at the fold p = 0, both in one step."""
+
+    coarse_names = ("x", "y")
+    coarse_bounds = ((-2.0, 2.0), (-1.0, 1.0))
+    parameter = "p"
+    parameter_bounds = (-1.0, 2.0)
+    parameter_default = 1.0
+    trace_range = (-0.5, 1.0)
+    c = 0.05
+
+    def rate(self, s, p):
+        x, y = s
+        return np.array([p - x * x, (self.c - x) * y - y**3])
+
+
 class NodeFocusNode(RK4Model):
     """x' = J(p) x - |x|^2 x, J = [[p, 1], [p^2 - D^2, p]] (D = 0.1): eigenvalues
     p +- sqrt(p^2 - D^2) at the steady state 0, a stable node for p < -D, a focus between

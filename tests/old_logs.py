@@ -10,7 +10,7 @@ from coarseframe.log import read_log
 from coarseframe.log.replay import as_recorded, check_replay, resume
 
 FORMAT_15 = {"project_bounds": False, "floor_within_bounds": False, "end_within_noise": False,
-             "edge_of_box": False}
+             "edge_of_box": False, "jump_counted": False}
 """The continuation options a trace config of format 15 or older reads back with."""
 
 FORMAT_15_ESTIMATOR = {"at_bounds": False, "within_bounds": False}

@@ -10,6 +10,7 @@ import pytest
 from exact_models import (
     CSTR,
     Bratu,
+    BranchPointBesideFold,
     ChafeeInfante,
     ChainBinomialSIS,
     Conserved,
@@ -24,6 +25,7 @@ from exact_models import (
     Quintic,
     ScaledCubic,
     Selkov,
+    SIRVital,
     TinyCubic,
     Transcritical,
     TwoScaleNoisyCubic,
@@ -488,4 +490,40 @@ def test_a_branch_that_runs_out_of_its_box_at_a_bound_stops_saying_so():
     assert "heads out of them at r = " in stop.message and "below its bound 0" in stop.message
     assert 0 < branch.points[-1].p < 0.01
     old = trace(model, "feedback", start, edge_of_box=False)
+    assert old.stop_reason == "step_underflow"
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_an_epidemic_from_its_disease_free_corner(continuator):
+    """The SIR model's disease-free state (1, 0) is a corner of its box: the default
+    start's nudge off it (along a fixed direction, or its opposite) left the box both ways,
+    and every start failed, 'I = -4.47e-07 is outside the accepted range' (before; now each
+    coordinate that would leave moves the other way). Then the transcritical point R0 = 1,
+    on the branch that lies on the box's corner."""
+    branch = trace(SIRVital(), continuator)
+    assert branch.stop_reason == "p_range"
+    assert branch.points[0].x == pytest.approx([1.0, 0.0], abs=1e-9)
+    (crossing,) = branch.special_points
+    assert crossing.kind == "multiplier-crossing"
+    assert crossing.p == pytest.approx(1.0, rel=1e-8)
+
+
+@pytest.mark.parametrize("continuator", CONTINUATORS)
+def test_a_branch_point_beside_a_fold(continuator):
+    """The step from p = 0.011 over the branch point at 0.0025 and the fold at 0 takes two
+    multipliers across 1: the sign of prod(1 - mu) stays, and before log format 16 the turn
+    of p read as a jump to another branch (jump_counted): every step past the fold was
+    refused, step_underflow, and the branch point went unreported (single_events). Now
+    both, to 1e-8 of the branch point and 1e-12 of the fold, and on round the fold to the
+    end of the range."""
+    model = BranchPointBesideFold()
+    start = Start.at_parameter(1.0, [1.0, 0.0], direction=-1)
+    branch = trace(model, continuator, start)
+    assert branch.stop_reason == "p_range"
+    assert [s.kind for s in branch.special_points] == ["multiplier-crossing", "fold"]
+    crossing, fold = branch.special_points
+    assert crossing.p == pytest.approx(model.c**2, rel=1e-7)
+    assert fold.p == pytest.approx(0.0, abs=1e-12)
+    assert branch.points[-1].p > 0.9
+    old = trace(model, continuator, start, jump_counted=False)
     assert old.stop_reason == "step_underflow"

@@ -8,8 +8,10 @@ a state coordinate's perturbation, and an exact iterate's floor, is relative to 
 the width of its bounds (``within_bounds``, ``floor_within_bounds``); a noisy trace within 4 standard errors of p of p_range's end has
 reached it (``end_within_noise``); a trace whose first step from its last point left the
 coarse bounds and whose shorter ones all failed stops with ``left_bounds``
-(``edge_of_box``); and a separated step is halved until each piece holds one event of any
-kind, a Hopf point hidden between two nodes included (``single_events``).
+(``edge_of_box``); a turn of p across which the number of real multipliers above 1
+changed is no jump to another branch (``jump_counted``); and a separated step is halved
+until each piece holds one event of any kind, a Hopf point hidden between two nodes and a
+branch point beside a fold included (``single_events``).
 Before: a branch lying on a bound was refused past a transcritical point; a variable near
 1e-3 in a narrow box was perturbed outside it; a Schlögl trace turned back at the end of
 its range; and a Hopf point taken in one step between two nodes was reported as a
@@ -443,12 +445,14 @@ def _format_14(data: Any) -> Any:
 
 
 _FORMAT_15_CONTINUATION = {"project_bounds": False, "floor_within_bounds": False,
-                           "end_within_noise": False, "edge_of_box": False}
+                           "end_within_noise": False, "edge_of_box": False,
+                           "jump_counted": False}
 """Continuation options added with format 16, at the values that redo what format 15 did: an
 exact iterate outside the coarse bounds was evaluated clipped while the corrector went on
 from outside, its floor was relative to 1 + |x_j| however narrow the bounds, a noisy trace
-next to p_range's end took a step shortened to end there, and a branch heading out of the
-box stopped with step_underflow."""
+next to p_range's end took a step shortened to end there, a branch heading out of the box
+stopped with step_underflow, and a turn of p was judged a jump by the sign of prod(1 - mu)
+alone."""
 
 _FORMAT_15_ESTIMATOR = {"at_bounds": False, "within_bounds": False}
 """The finite-difference and slow-subspace estimators' options added with format 16,
