@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import attrs
@@ -42,6 +42,8 @@ from coarseframe.results import Branch, BranchPoint, SteadyState
 from coarseframe.steady import approach, coarse_newton, relax
 from coarseframe.subspace import SlowSubspace
 
+log = logging.getLogger(__name__)
+
 
 def _optional_vector(value: Any) -> tuple[float, ...] | None:
     return None if value is None else tuple(float(v) for v in np.atleast_1d(value))
@@ -66,13 +68,15 @@ def _steady_state(phi: CoarseTimestepper, x: np.ndarray, p: float, transient: fl
     spent = 0
     for _ in range(1 if phi.stochastic else START_ATTEMPTS):
         near, used = approach(phi, x, p, budget=transient) if transient > 0 else (x, 0)
-        steady = relax(phi, near, p)
+        # a deterministic simulation that does not settle is finished by Newton below
+        steady = relax(phi, near, p) if phi.stochastic else _quietly(relax, phi, near, p)
         spent += used + steady.coarse_steps
         if steady.success or phi.stochastic:
             break
         solved = _stable_newton(phi, steady)
         spent += solved.coarse_steps
         if solved.success:
+            log.info("simulation at %s = %g: %s", phi.model.parameter, p, solved.message)
             steady = solved
             break
         x = steady.x
@@ -88,7 +92,7 @@ def _steady_state(phi: CoarseTimestepper, x: np.ndarray, p: float, transient: fl
 def _stable_newton(phi: CoarseTimestepper, simulated: SteadyState) -> SteadyState:
     """The steady state coarse Newton finds from where a simulation stopped, successful only
     where a linearization there has every |mu| < 1."""
-    solved = _newton_quietly(phi, simulated.x, simulated.p)
+    solved = _quietly(coarse_newton, phi, simulated.x, simulated.p)
     if not solved.success:
         return solved
     linearization = linearize(phi, solved.x, solved.p, parameter=False)
@@ -107,19 +111,19 @@ def _polished(phi: CoarseTimestepper, x: np.ndarray, p: float, iterations: int) 
     if not lo <= p <= hi:
         raise InputError(f"a start point's {phi.model.parameter} = {p:.6g} lies outside the "
                          "parameter's bounds")
-    solved = _newton_quietly(phi, x, p, max_iter=iterations)
+    solved = _quietly(coarse_newton, phi, x, p, max_iter=iterations)
     return phi.clip(solved.x) if solved.success else x
 
 
-def _newton_quietly(phi: CoarseTimestepper, x: np.ndarray, p: float,
-                    max_iter: int = 30) -> SteadyState:
-    """Coarse Newton without its warning on failure: here a failed attempt is expected, and
-    handled."""
+def _quietly(solver: Callable[..., SteadyState], *args: Any, **kwargs: Any) -> SteadyState:
+    """A steady-state ``solver`` (coarse Newton, a simulation) without its warning on
+    failure: here a failed attempt is expected, and handled (a start that fails in the end
+    says why)."""
     steady = logging.getLogger("coarseframe.steady")
     level = steady.level
     steady.setLevel(logging.ERROR)
     try:
-        return coarse_newton(phi, x, p, max_iter=max_iter)
+        return solver(*args, **kwargs)
     finally:
         steady.setLevel(level)
 

@@ -527,3 +527,18 @@ def test_a_branch_point_beside_a_fold(continuator):
     assert branch.points[-1].p > 0.9
     old = trace(model, continuator, start, jump_counted=False)
     assert old.stop_reason == "step_underflow"
+
+
+def test_a_start_that_recovers_by_newton_warns_of_nothing(caplog):
+    """The node-focus-node model's start at p = -1 is a node whose slow multiplier is 0.997:
+    its simulation runs out of steps and coarse Newton finishes it. That start used to log
+    'not settled after max_steps = 200 coarse steps' as a warning, for a start that went on
+    to succeed; the simulation's failure is said only where the start fails (in its
+    error), and its recovery at info."""
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="coarseframe"):
+        branch = trace(NodeFocusNode(), "newton", max_points=3)
+    assert branch.points[0].x == pytest.approx([0.0, 0.0], abs=1e-9)
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert any("coarse Newton from there" in r.getMessage() for r in caplog.records)
