@@ -497,7 +497,9 @@ class SpecialPoint:
 
     Attributes:
         kind: what it is (``"fold"``, ...): detectors name their kinds.
-        x, x_stderr, p, p_stderr: its location and standard errors (zero for an exact model).
+        x, x_stderr, p, p_stderr: its location and standard errors (for an exact model, how
+            closely the detector located it: its refinement's last change, or half its final
+            bracket where it was only bracketed, as a multiplier crossing is).
         after: index of the branch point before it (-1 when unknown).
         detector: registry name of the detector that found it.
         frequency, frequency_stderr: angular frequency (per unit time) of the oscillation a
