@@ -237,10 +237,8 @@ class CorrectorRun:
         (an integrator's rounding does not shrink when a coordinate is scaled up), with
         ``floor_within_bounds`` 1 no more than the width of x_j's bounds (a variable of
         size 1e-6 in its own box is known to 1e-12 of 1e-6, not of 1)."""
-        unit = 1.0
-        if self.rule.floor_within_bounds:
-            lo, hi = np.array(self.phi.model.coarse_bounds, dtype=np.float64).T
-            unit = np.minimum(1.0, hi - lo)
+        unit = magnitudes(np.zeros_like(values), self.phi.model.coarse_bounds,
+                          self.rule.floor_within_bounds)
         return self.rule.tolerance * (unit + np.abs(values))
 
     def onto_bounds(self, z: Vector) -> Vector:

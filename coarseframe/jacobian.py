@@ -128,6 +128,34 @@ def magnitudes(values: ArrayLike, bounds: ArrayLike, within: bool = True) -> Vec
     return np.minimum(size, hi - lo)
 
 
+def room(x: Vector, v: Vector, lo: Vector, hi: Vector) -> float:
+    """The largest t >= 0 with x + t v inside the bounds [lo, hi]."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        limits = np.where(v > 0, (hi - x) / v, np.where(v < 0, (lo - x) / v, np.inf))
+    return float(np.min(limits))
+
+
+def moves_inside(x: Vector, v: Vector, h: float, lo: Vector,
+                 hi: Vector) -> list[tuple[Vector, float]]:
+    """The moves (direction, step) from x whose difference quotients add up to the slope
+    along v for the step h, each inside the bounds [lo, hi]: forward, or backward where the
+    forward step leaves them (a state at its bound). Where both would (a state at the bounds
+    of coordinates that v moves in opposite senses: a corner of the box, a lattice's fully
+    covered compartments), v is split: the coordinates the forward step keeps inside move
+    forward, the others backward, with a step both fit (J v = J v_f + J v_b)."""
+    if room(x, v, lo, hi) >= h:
+        return [(v, h)]
+    if room(x, -v, lo, hi) >= h:
+        return [(v, -h)]
+    outside = (x + h * v > hi) | (x + h * v < lo)
+    forward, backward = np.where(outside, 0.0, v), np.where(outside, v, 0.0)
+    h = min(h, room(x, forward, lo, hi), room(x, -backward, lo, hi))
+    if h <= 0:
+        raise InputError(f"the state {x.tolist()} lies on its coarse bounds in both senses "
+                         "of a direction: no difference quotient along it there")
+    return [(backward, -h)] + ([(forward, h)] if np.any(forward) else [])
+
+
 def perturbation_units(phi: CoarseTimestepper, base: CoarseStep, *, points: int = 1,
                        factor: float = DEFAULT_FACTOR,
                        min_quanta: int = DEFAULT_MIN_QUANTA,

@@ -33,6 +33,7 @@ x + dx with that covariance.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections import deque
@@ -44,7 +45,7 @@ from scipy.sparse.linalg import LinearOperator, gmres
 
 from coarseframe.coarse import CoarseTimestepper
 from coarseframe.errors import SimulatorError
-from coarseframe.jacobian import SQRT_EPS, linearize, require_spread, spectrum
+from coarseframe.jacobian import SQRT_EPS, linearize, moves_inside, require_spread, spectrum
 from coarseframe.observe import Broadcast, announce
 from coarseframe.params import bounded
 from coarseframe.protocols import Vector
@@ -307,9 +308,8 @@ def _settled(track: _Trajectory, stderrs: list[Vector],
 def _krylov_update(phi: CoarseTimestepper, step: CoarseStep,
                    residual: Vector) -> tuple[Vector, int]:
     """Solve (I - A) dx = -F by GMRES, A v from forward differences of Phi_T along v (or
-    backward where the forward step leaves the coarse bounds; at a corner that both leave,
-    v split into the coordinates that fit each way, a step each: A v = A v_f + A v_b);
-    returns dx and the coarse steps spent."""
+    backward, or split, where the forward step leaves the coarse bounds:
+    :func:`~coarseframe.jacobian.moves_inside`); returns dx and the coarse steps spent."""
     x, base = step.x, step.mean
     scale = max(1.0, float(np.linalg.norm(x)))
     lo, hi = _bounds(phi)
@@ -326,13 +326,8 @@ def _krylov_update(phi: CoarseTimestepper, step: CoarseStep,
         size = float(np.linalg.norm(v))
         if size == 0:
             return np.zeros_like(v)
-        h = SQRT_EPS * scale / size
-        if _inside(phi, x + h * v):
-            return v - slope(v, h)
-        if _inside(phi, x - h * v):
-            return v - slope(v, -h)
-        leaves = (x + h * v < lo) | (x + h * v > hi)
-        return v - slope(np.where(leaves, 0.0, v), h) - slope(np.where(leaves, v, 0.0), -h)
+        moves = moves_inside(x, v, SQRT_EPS * scale / size, lo, hi)
+        return v - functools.reduce(np.add, (slope(direction, h) for direction, h in moves))
 
     operator = LinearOperator((phi.dim, phi.dim), matvec=matvec, dtype=np.float64)
     update, info = gmres(operator, -residual, rtol=_GMRES_RTOL, atol=0.0, restart=phi.dim)

@@ -44,6 +44,7 @@ whose slow left eigenvectors reach outside the basis, they may be somewhat too s
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from typing import Any
@@ -66,6 +67,7 @@ from coarseframe.jacobian import (
     _stderr,
     eigen_sensitivities,
     magnitudes,
+    moves_inside,
     perturbation_units,
     require_spread,
 )
@@ -215,31 +217,12 @@ class _Iteration:
 
     def product(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Per-realization slopes (R, m) of Phi_T along the unit direction v: one step
-        forward, or backward where the forward step leaves the coarse bounds (a state at
-        its bound). Where both would (a state at the bounds of coordinates that v moves in
-        opposite senses, as a lattice's fully covered compartments are), v is split: the
-        coordinates the forward step keeps inside move forward, the others backward, a step
-        each, and the slopes add (J v = J v_f + J v_b)."""
+        forward, or backward where the forward step leaves the coarse bounds, or v split
+        where both would (:func:`~coarseframe.jacobian.moves_inside`), the slopes adding."""
         h = 1.0 / float(np.max(np.abs(v) / self.unit_x))
-        if self._room(v) >= h:
-            return self._slopes(v, h)
-        if self._room(-v) >= h:
-            return self._slopes(v, -h)
-        outside = (self.x + h * v > self.hi) | (self.x + h * v < self.lo)
-        forward, backward = np.where(outside, 0.0, v), np.where(outside, v, 0.0)
-        h = min(h, self._room(forward), self._room(-backward))
-        if h <= 0:
-            raise InputError(f"the state {self.x.tolist()} lies on its coarse bounds in both "
-                             "senses of a slow-subspace direction: no product there")
-        slopes = self._slopes(backward, -h)
-        return slopes + self._slopes(forward, h) if np.any(forward) else slopes
-
-    def _room(self, v: NDArray[np.float64]) -> float:
-        """The largest t >= 0 with x + t v inside the coarse bounds."""
-        with np.errstate(divide="ignore", invalid="ignore"):
-            limits = np.where(v > 0, (self.hi - self.x) / v,
-                              np.where(v < 0, (self.lo - self.x) / v, np.inf))
-        return float(np.min(limits))
+        moves = moves_inside(self.x, v, h, self.lo, self.hi)
+        return functools.reduce(np.add, (self._slopes(direction, step)
+                                         for direction, step in moves))
 
     def _slopes(self, v: NDArray[np.float64], h: float) -> NDArray[np.float64]:
         """(Phi_T(x + h v) - Phi_T(x)) / h per realization, on the base run's seed."""

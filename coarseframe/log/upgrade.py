@@ -5,13 +5,13 @@ moved onto them before it is evaluated, and a point settled outside them by no m
 last correction lies on them (``project_bounds``); a deterministic central difference that
 does not fit inside the bounds is one-sided at the point, to second order (``at_bounds``);
 a state coordinate's perturbation, and an exact iterate's floor, is relative to no more than
-the width of its bounds (``within_bounds``, ``floor_within_bounds``); a noisy trace within 4 standard errors of p of p_range's end has
-reached it (``end_within_noise``); a trace whose first step from its last point left the
-coarse bounds and whose shorter ones all failed stops with ``left_bounds``
-(``edge_of_box``); a turn of p across which the number of real multipliers above 1
-changed is no jump to another branch (``jump_counted``); and a separated step is halved
-until each piece holds one event of any kind, a Hopf point hidden between two nodes and a
-branch point beside a fold included (``single_events``).
+the width of its bounds (``within_bounds``, ``floor_within_bounds``); a noisy trace within 4
+standard errors of p of p_range's end has reached it (``end_within_noise``); a trace whose
+first step from its last point left the coarse bounds and whose shorter ones all failed
+stops with ``left_bounds`` (``edge_of_box``); a turn of p across which the number of real
+multipliers above 1 changed is no jump to another branch (``jump_counted``); and a separated
+step is halved until each piece holds one event of any kind, a Hopf point hidden between two
+nodes and a branch point beside a fold included (``single_events``).
 Before: a branch lying on a bound was refused past a transcritical point; a variable near
 1e-3 in a narrow box was perturbed outside it; a Schlögl trace turned back at the end of
 its range; and a Hopf point taken in one step between two nodes was reported as a
